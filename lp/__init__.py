@@ -1,0 +1,1 @@
+"""lp: photogrammetric least-squares adjustment toolkit."""

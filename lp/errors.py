@@ -1,0 +1,36 @@
+"""Exceptions of the toolkit.
+
+Every error a user can cause by bad input is an :class:`LpError`; the CLI prints its one-line
+message and exits with code 2. Anything else is a bug and keeps its traceback.
+"""
+from __future__ import annotations
+
+
+class LpError(Exception):
+    """Base class of the errors the CLI reports in one line with exit code 2."""
+
+
+class InputError(LpError):
+    """Bad user input: names the file, the key and the problem; the CLI prints str(e) and exits 2."""
+
+    def __init__(self, path, key, problem):
+        self.path = str(path) if path is not None else None
+        self.key, self.problem = key, problem
+        where = self.path or "<input>"
+        super().__init__(f"{where}: {key}: {problem}" if key else f"{where}: {problem}")
+
+
+class ProblemError(LpError):
+    """The adjustment problem is ill-posed as stated (too few observations, a point behind a camera...)."""
+
+
+class UndeterminedError(ProblemError):
+    """Some parameters cannot be determined from the observations (rank or datum defect).
+
+    ``sentences`` holds one plain-language sentence per null-space direction, e.g.
+    "the X0 of camera 'left' is not determined by these observations".
+    """
+
+    def __init__(self, sentences):
+        self.sentences = list(sentences)
+        super().__init__("undetermined parameters: " + "; ".join(self.sentences))

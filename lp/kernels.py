@@ -1,0 +1,288 @@
+"""Symbolic residual kernels: casadi builds the exact Jacobians, gcc compiles them.
+
+For an observation type the kernel of one row takes
+
+    (global ambient values..., latent, data, sqrt_info (4, row-major 2x2), pad)
+
+and whitens the residual ``r = L · (q_pred − q_obs)``. The Jacobians are taken with respect to the
+*tangent* increments of the globals and of the latent, at zero increment (lp.variables).
+
+Two kernels per observation type, both mapped over fixed-size chunks of rows:
+
+- **fused** (latent dim 0 or 1): sums, inside compiled code, each row's contribution to the
+  reduced (Schur-complemented) normal matrix and gradient, and returns per row only what the
+  back-substitution of its latent needs. Rows never leave C as Jacobians.
+- **blocks**: returns each row's whitened residual and Jacobian blocks, for tie points (whose
+  latent spans several rows) and for the final statistics (redundancy numbers).
+
+A padding row has ``pad = 1`` and zero ``sqrt_info``; it contributes nothing.
+
+Compiled kernels are cached on disk by the hash of their C source (``LP_CACHE_DIR``, default
+``~/.cache/lp``). Set ``LP_COMPILE=0``, or lack a C compiler, to run casadi's interpreter instead
+(same numbers, a few times slower).
+"""
+from __future__ import annotations
+
+import hashlib
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+import threading
+import warnings
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+CHUNK = 512
+
+_LOCK = threading.Lock()
+_MEMO: dict = {}
+
+
+def cache_dir() -> Path:
+    """Where compiled kernels are kept."""
+    return Path(os.environ.get("LP_CACHE_DIR", Path.home() / ".cache" / "lp"))
+
+
+def compile_enabled() -> bool:
+    """True when kernels are compiled to C (LP_COMPILE != 0 and a C compiler is found)."""
+    return os.environ.get("LP_COMPILE", "1") != "0" and shutil.which(os.environ.get("CC", "gcc")) is not None
+
+
+def _compile(f: ca.Function) -> ca.Function:
+    """Generate C for ``f``, compile it once (cached by source hash) and load it with casadi.external."""
+    with tempfile.TemporaryDirectory() as tmp:
+        cg = ca.CodeGenerator(f"{f.name()}.c", {"with_header": False})
+        cg.add(f)
+        cg.generate(tmp + os.sep)
+        src = Path(tmp, f"{f.name()}.c").read_text()
+    digest = hashlib.sha1((src + ca.__version__).encode()).hexdigest()[:16]
+    out = cache_dir() / f"{f.name()}_{digest}.so"
+    if not out.exists():
+        out.parent.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryDirectory() as tmp:
+            c_file = Path(tmp, "k.c")
+            c_file.write_text(src)
+            so_tmp = Path(tmp, "k.so")
+            cmd = [os.environ.get("CC", "gcc"), "-O2", "-fPIC", "-shared", "-o", str(so_tmp), str(c_file), "-lm"]
+            res = subprocess.run(cmd, capture_output=True, text=True)
+            if res.returncode != 0:
+                raise RuntimeError(f"compiling kernel {f.name()} failed: {res.stderr[:500]}")
+            shutil.move(str(so_tmp), str(out) + ".tmp")
+            os.replace(str(out) + ".tmp", out)
+    return ca.external(f.name(), str(out))
+
+
+def maybe_compile(f: ca.Function) -> ca.Function:
+    """Compiled version of ``f`` when compilation is enabled and works, else ``f`` itself."""
+    if not compile_enabled():
+        return f
+    try:
+        return _compile(f)
+    except Exception as exc:  # no compiler, read-only cache...
+        warnings.warn(f"lp: running kernel {f.name()} interpreted ({exc})", RuntimeWarning, stacklevel=2)
+        return f
+
+
+class RowKernels:
+    """The fused and blocks kernels of one observation type (one symbolic signature)."""
+
+    def __init__(self, obs, chunk: int = CHUNK):
+        gvars = obs.global_vars()
+        m = obs.latent_dim
+        k = obs.data().shape[1]
+        self.m, self.k, self.chunk = m, k, chunk
+        self.gdims = [v.ambient_dim for v in gvars]
+        self.G = sum(v.tangent_dim for v in gvars)
+
+        gv = [ca.SX.sym(f"g{i}", v.ambient_dim) for i, v in enumerate(gvars)]
+        dg = [ca.SX.sym(f"dg{i}", v.tangent_dim) for i, v in enumerate(gvars)]
+        lat = ca.SX.sym("lat", max(m, 1))
+        dl = ca.SX.sym("dl", max(m, 1))
+        data = ca.SX.sym("data", k)
+        Lf = ca.SX.sym("L", 4)
+        pad = ca.SX.sym("pad")
+        L = ca.vertcat(ca.horzcat(Lf[0], Lf[1]), ca.horzcat(Lf[2], Lf[3]))
+
+        retracted = [v.retract_sym(x, d) for v, x, d in zip(gvars, gv, dg)]
+        res = obs.residual_sym(retracted, lat + dl if m else lat, data)
+        r = L @ res
+        dG = ca.vertcat(*dg)
+        Jg = ca.jacobian(r, dG)
+        Jl = ca.jacobian(r, dl) if m else ca.SX.zeros(2, 1)
+        subs_from = dg + [dl]
+        subs_to = [ca.SX.zeros(d.shape) for d in dg] + [ca.SX.zeros(dl.shape)]
+        r0, Jg0, Jl0 = ca.substitute([r, Jg, Jl], subs_from, subs_to)
+
+        ins = gv + [lat, data, Lf, pad]
+        n_g = len(gv)
+        shared = list(range(n_g))  # globals are the same for every row of a batch
+        name = "k_" + hashlib.sha1(repr(obs.signature).encode()).hexdigest()[:10]
+
+        blocks = ca.Function(name + "_blocks", ins, [r0, Jg0, Jl0])
+        self.blocks = maybe_compile(blocks.map(name + "_blocks_map", "serial", chunk, shared, []))
+
+        if m <= 1:
+            Ngg = Jg0.T @ Jg0
+            bg = Jg0.T @ r0
+            cost = ca.dot(r0, r0)
+            if m == 1:
+                Nll = ca.dot(Jl0, Jl0) + pad
+                Ngl = Jg0.T @ Jl0
+                bl = ca.dot(Jl0, r0)
+                S = Ngg - (Ngl @ Ngl.T) / Nll
+                s = bg - Ngl * (bl / Nll)
+                a = Ngl / Nll  # back substitution: dl = -(b + a . dg)
+                b = bl / Nll
+                outs = [S, s, cost, a, b]
+                reduce_out = [0, 1, 2]
+            else:
+                outs = [Ngg, bg, cost]
+                reduce_out = [0, 1, 2]
+            fused = ca.Function(name + "_fused", ins, outs)
+            self.fused = maybe_compile(fused.map(name + "_fused_map", "serial", chunk, shared, reduce_out))
+        else:
+            self.fused = None
+
+
+def kernels_for(obs) -> RowKernels:
+    """The (memoised) kernels of an observation's signature."""
+    key = (obs.signature, obs.data().shape[1], CHUNK)
+    with _LOCK:
+        kern = _MEMO.get(key)
+        if kern is None:
+            kern = RowKernels(obs)
+            _MEMO[key] = kern
+    return kern
+
+
+def _mv(a: np.ndarray):
+    return memoryview(a.reshape(-1))
+
+
+class BatchRunner:
+    """Evaluates one observation batch chunk by chunk on numpy memory bound to casadi buffers.
+
+    Arrays are laid out row-major with the row index first, which is exactly casadi's column-major
+    layout of the mapped (horizontally stacked) inputs and outputs.
+    """
+
+    def __init__(self, obs, kern: RowKernels):
+        self.obs, self.kern = obs, kern
+        n, ch = obs.n, kern.chunk
+        self.n = n
+        self.n_chunks = max(1, -(-n // ch))
+        npad = self.n_chunks * ch
+        m1 = max(kern.m, 1)
+        G = kern.G
+        self.g = [np.zeros(d) for d in kern.gdims]
+        self.lat = np.zeros((npad, m1))
+        self.data = np.zeros((npad, kern.k))
+        self.L = np.zeros((npad, 4))
+        self.pad = np.ones((npad, 1))
+        d = obs.data()
+        self.data[:n] = d
+        self.data[n:] = d[0] if n else 0.0
+        self.L[:n] = obs.sqrt_info.reshape(n, 4)
+        self.pad[:n] = 0.0
+        self.weights = np.ones(n)  # IRLS weights multiply the sqrt information
+        self._fused_bufs = None
+        self._blocks_bufs = None
+        if kern.fused is not None:
+            self.S = np.zeros((self.n_chunks, G, G))
+            self.s = np.zeros((self.n_chunks, G))
+            self.cost = np.zeros((self.n_chunks, 1))
+            if kern.m == 1:
+                self.a = np.zeros((npad, G))
+                self.b = np.zeros((npad, 1))
+
+    def set_weights(self, w: np.ndarray):
+        """Scale each row's sqrt information by sqrt(w) (robust reweighting); w = 1 restores it."""
+        self.weights = np.asarray(w, float).reshape(self.n)
+        self.L[: self.n] = self.obs.sqrt_info.reshape(self.n, 4) * np.sqrt(self.weights)[:, None]
+
+    def set_state(self, gvals: list, latent: np.ndarray | None):
+        """Copy the current global values and latents into the bound buffers."""
+        for dst, src in zip(self.g, gvals):
+            dst[:] = src
+        if latent is not None and self.kern.m:
+            self.lat[: self.n] = latent
+            self.lat[self.n :] = latent[0] if self.n else 0.0
+
+    def _bind(self, f, outs):
+        bufs = []
+        ch = self.kern.chunk
+        for c in range(self.n_chunks):
+            sl = slice(c * ch, (c + 1) * ch)
+            buf, trig = f.buffer()
+            keep = []
+            for i, arr in enumerate(self.g + [self.lat[sl], self.data[sl], self.L[sl], self.pad[sl]]):
+                mv = _mv(arr)
+                buf.set_arg(i, mv)
+                keep.append(mv)
+            for i, arr in enumerate(outs(c, sl)):
+                mv = _mv(arr)
+                buf.set_res(i, mv)
+                keep.append(mv)
+            bufs.append((buf, trig, keep))
+        return bufs
+
+    def fused(self):
+        """Evaluate the fused kernel: returns (S (G,G), s (G,), cost); per-row a, b stay in self."""
+        if self._fused_bufs is None:
+            if self.kern.m == 1:
+                outs = lambda c, sl: [self.S[c], self.s[c], self.cost[c], self.a[sl], self.b[sl]]
+            else:
+                outs = lambda c, sl: [self.S[c], self.s[c], self.cost[c]]
+            self._fused_bufs = self._bind(self.kern.fused, outs)
+        for buf, trig, _ in self._fused_bufs:
+            trig()
+            if buf.ret() != 0:  # pragma: no cover
+                raise RuntimeError("kernel evaluation failed")
+        return self.S.sum(0), self.s.sum(0), float(self.cost.sum())
+
+    def blocks(self):
+        """Evaluate the blocks kernel: whitened r (n,2), Jg (n,2,G), Jl (n,2,m)."""
+        ch, G, m1 = self.kern.chunk, self.kern.G, max(self.kern.m, 1)
+        npad = self.n_chunks * ch
+        if self._blocks_bufs is None:
+            self.r_out = np.zeros((npad, 2))
+            self.Jg_out = np.zeros((npad, G, 2))
+            self.Jl_out = np.zeros((npad, m1, 2))
+            outs = lambda c, sl: [self.r_out[sl], self.Jg_out[sl], self.Jl_out[sl]]
+            self._blocks_bufs = self._bind(self.kern.blocks, outs)
+        for buf, trig, _ in self._blocks_bufs:
+            trig()
+        n = self.n
+        return (
+            self.r_out[:n].copy(),
+            np.swapaxes(self.Jg_out[:n], 1, 2).copy(),
+            np.swapaxes(self.Jl_out[:n, : self.kern.m], 1, 2).copy(),
+        )
+
+
+def prior_function(prior):
+    """casadi Function (values...) -> (r, J wrt the tangents of prior.vars) for a prior (not mapped)."""
+    vs = [ca.SX.sym(f"v{i}", v.ambient_dim) for i, v in enumerate(prior.vars)]
+    ds = [ca.SX.sym(f"d{i}", v.tangent_dim) for i, v in enumerate(prior.vars)]
+    r = prior.residual_sym([v.retract_sym(x, d) for v, x, d in zip(prior.vars, vs, ds)])
+    J = ca.jacobian(r, ca.vertcat(*ds))
+    r0, J0 = ca.substitute([r, J], ds, [ca.SX.zeros(d.shape) for d in ds])
+    return ca.Function("prior", vs, [r0, J0])
+
+
+def present_function(var, chart=None):
+    """casadi Function value -> (presented quantities, d quantities / d tangent) for reports."""
+    x = ca.SX.sym("x", var.ambient_dim)
+    d = ca.SX.sym("d", var.tangent_dim)
+    p = var.present_sym(var.retract_sym(x, d), chart)
+    J = ca.jacobian(p, d)
+    p0, J0 = ca.substitute([p, J], [d], [ca.SX.zeros(d.shape)])
+    return ca.Function("present", [x], [p0, J0])
+
+
+if __name__ == "__main__":  # pragma: no cover
+    print(cache_dir(), compile_enabled(), file=sys.stderr)

@@ -1,0 +1,478 @@
+"""The adjustment problem: observations + priors, with fixed and equal parameters as *problem*
+properties; ``analyze()`` before ``solve()`` (jaxls style).
+
+Gauss-Newton (optionally Levenberg-Marquardt) with Schur elimination of every latent block:
+a curve point's t (1x1 block, eliminated inside the compiled kernel) and a tie point's X (3x3 block,
+eliminated in numpy over its rays). The reduced system holds only the free global parameters, so
+time and memory per iteration grow linearly with the number of observations; the full Jacobian is
+never formed. See docs/solver.md for the equations.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.linalg
+
+from .errors import ProblemError, UndeterminedError
+from .kernels import BatchRunner, kernels_for, prior_function
+from .observations import CurvePoints, ImageObservations, Prior, TiePoints
+from .variables import IntrinsicsVar, PoseVar, Values, Var
+
+
+@dataclass
+class SolveOptions:
+    """Solver settings.
+
+    ``method``: "gn" (Gauss-Newton, every step taken) or "lm" (Levenberg-Marquardt: damped steps,
+    rejected when the cost rises). ``xtol``: stop when the largest step, measured as its effect on the
+    whitened residuals (σ units), is below this. ``ftol``: stop when the relative decrease of the cost
+    is below this. ``rank_tol``: relative eigenvalue of the scaled normal matrix under which a
+    direction counts as undetermined.
+    """
+
+    method: str = "gn"
+    max_iterations: int = 50
+    xtol: float = 1e-8
+    ftol: float = 1e-14
+    lm_lambda0: float = 1e-4
+    rank_tol: float = 1e-12
+    verbose: bool = False
+
+    def __post_init__(self):
+        if self.method not in ("gn", "lm"):
+            raise ValueError(f"method must be 'gn' or 'lm', not {self.method!r}")
+
+
+@dataclass
+class IterationLog:
+    """One line of the iteration log."""
+
+    iteration: int
+    cost: float
+    step_norm: float
+    damping: float
+    accepted: bool = True
+
+
+def _component_index(var: Var, comp) -> int:
+    if isinstance(comp, (int, np.integer)):
+        if not 0 <= comp < var.tangent_dim:
+            raise ValueError(f"{var.label} has no component {comp}")
+        return int(comp)
+    if comp not in var.tangent_names:
+        raise ValueError(f"{var.label} has no parameter {comp!r}; it has {', '.join(var.tangent_names)}")
+    return var.tangent_names.index(comp)
+
+
+class Problem:
+    """An adjustment problem.
+
+    Parameters
+    ----------
+    observations:
+        image observation batches (ControlPoints, CurvePoints, TiePoints, ImagedPoints).
+    priors:
+        ValuePrior / DistancePrior residuals.
+    fixed:
+        what is held at its value: a Var (all of it) or ``(var, name_or_names)`` for components,
+        e.g. ``(intr, ("k1", "k2", "k3", "p1", "p2", "skew"))``. Intrinsics are free unless fixed.
+    equal:
+        pairs ``((var_a, name_a), (var_b, name_b))`` of additive components estimated as one parameter
+        (e.g. fx = fy, or the radius of two circles).
+    """
+
+    def __init__(self, observations, priors=(), fixed=(), equal=()):
+        self.observations = list(observations)
+        self.priors = list(priors)
+        self.fixed = list(fixed)
+        self.equal = list(equal)
+        if not self.observations and not self.priors:
+            raise ProblemError("the problem has no observations")
+
+    def variables(self) -> list:
+        """Every global variable, in order of first appearance."""
+        seen = {}
+        for obs in self.observations:
+            parts = obs.parts() if isinstance(obs, TiePoints) else [obs]
+            for p in parts:
+                for v in p.global_vars():
+                    seen.setdefault(v, None)
+        for pr in self.priors:
+            for v in pr.vars:
+                seen.setdefault(v, None)
+        return list(seen)
+
+    def analyze(self) -> "AnalyzedProblem":
+        """Index the parameters, build (and compile) the kernels, check the structure."""
+        return AnalyzedProblem(self)
+
+
+class AnalyzedProblem:
+    """A problem ready to solve: parameter index, kernels and the free/fixed/equal map."""
+
+    def __init__(self, problem: Problem):
+        self.problem = problem
+        self.vars = problem.variables()
+        self.offset = {}
+        n = 0
+        for v in self.vars:
+            self.offset[v] = n
+            n += v.tangent_dim
+        self.n_full = n
+        self._build_free_map()
+        self._build_parts()
+        self.n_latent = sum(p.n * p.latent_dim for p, _, _ in self.parts if isinstance(p, CurvePoints))
+        self.n_latent += sum(3 * t.n_points for t in self.ties)
+        self.n_rows = 2 * sum(o.n for o in problem.observations) + len(problem.priors)
+        self.dof = self.n_rows - self.n_free - self.n_latent
+        if self.dof < 0:
+            raise ProblemError(
+                f"too few observations: {self.n_rows} residuals for {self.n_free} free parameters "
+                f"and {self.n_latent} latent unknowns (redundancy {self.dof})"
+            )
+
+    # -- indexing ---------------------------------------------------------------------------
+    def full_index(self, var: Var) -> np.ndarray:
+        """Indices of a variable's tangent components in the full parameter vector."""
+        return self.offset[var] + np.arange(var.tangent_dim)
+
+    def _build_free_map(self):
+        fixed = np.zeros(self.n_full, bool)
+        for item in self.problem.fixed:
+            var, comps = (item, None) if isinstance(item, Var) else item
+            if var not in self.offset:
+                raise ProblemError(f"fixed {var.label} does not appear in any observation or prior")
+            if comps is None:
+                fixed[self.full_index(var)] = True
+            else:
+                comps = [comps] if isinstance(comps, (str, int)) else comps
+                for c in comps:
+                    fixed[self.offset[var] + _component_index(var, c)] = True
+        parent = np.arange(self.n_full)
+
+        def find(i):
+            while parent[i] != i:
+                i = parent[i]
+            return i
+
+        for (va, ca_), (vb, cb) in self.problem.equal:
+            for v, c in ((va, ca_), (vb, cb)):
+                if v not in self.offset:
+                    raise ProblemError(f"equal: {v.label} does not appear in any observation or prior")
+                if v.additive[_component_index(v, c)] is None:
+                    raise ProblemError(f"equal: {c} of {v.label} is not an additive parameter")
+            ia = self.offset[va] + _component_index(va, ca_)
+            ib = self.offset[vb] + _component_index(vb, cb)
+            if fixed[ia] != fixed[ib]:
+                raise ProblemError(f"equal: {ca_} of {va.label} and {cb} of {vb.label} are not both free or both fixed")
+            parent[find(ib)] = find(ia)
+        self.equal_pairs = [
+            (self.offset[va] + _component_index(va, ca_), self.offset[vb] + _component_index(vb, cb), va, vb)
+            for (va, ca_), (vb, cb) in self.problem.equal
+        ]
+        col = -np.ones(self.n_full, int)
+        roots = {}
+        for i in range(self.n_full):
+            if fixed[i]:
+                continue
+            r = find(i)
+            if r not in roots:
+                roots[r] = len(roots)
+            col[i] = roots[r]
+        self.free_col = col
+        self.n_free = len(roots)
+        P = np.zeros((self.n_full, self.n_free))
+        idx = np.flatnonzero(col >= 0)
+        P[idx, col[idx]] = 1.0
+        self.P = P
+        # the name of each free column: its first full component
+        self.free_components = []
+        for j in range(self.n_free):
+            i = int(np.flatnonzero(col == j)[0])
+            self.free_components.append(self._component_of(i))
+
+    def _component_of(self, i: int):
+        for v in self.vars:
+            o = self.offset[v]
+            if o <= i < o + v.tangent_dim:
+                return v, i - o
+        raise IndexError(i)  # pragma: no cover
+
+    def _build_parts(self):
+        self.parts = []  # (part, runner, gidx) for fused / row-latent batches
+        self.ties = []
+        self.tie_parts = {}  # TiePoints -> list of (part, runner, gidx)
+        for obs in self.problem.observations:
+            if isinstance(obs, TiePoints):
+                self.ties.append(obs)
+                lst = []
+                for part in obs.parts():
+                    kern = kernels_for(part)
+                    gidx = np.concatenate([self.full_index(v) for v in part.global_vars()])
+                    lst.append((part, BatchRunner(part, kern), gidx))
+                self.tie_parts[obs] = lst
+            elif isinstance(obs, ImageObservations):
+                if obs.n == 0:
+                    raise ProblemError(f"{obs.label}: no points")
+                kern = kernels_for(obs)
+                gidx = np.concatenate([self.full_index(v) for v in obs.global_vars()])
+                self.parts.append((obs, BatchRunner(obs, kern), gidx))
+            else:
+                raise ProblemError(f"unknown observation type {type(obs).__name__}")
+        self.prior_fns = [(pr, prior_function(pr), np.concatenate([self.full_index(v) for v in pr.vars]))
+                          for pr in self.problem.priors]
+
+    # -- state ------------------------------------------------------------------------------
+    def cameras(self, values: Values) -> dict:
+        """lp.camera.Camera objects for every view of the problem at the given values."""
+        from .camera import Camera, Intrinsics, Pose
+
+        views = {}
+        for obs in self.problem.observations:
+            for v in (obs.views if isinstance(obs, TiePoints) else [obs.view]):
+                views.setdefault(v, None)
+        out = {}
+        for view in views:
+            intr = Intrinsics.from_vector(values[view.intrinsics], width=view.width, height=view.height)
+            R, C = PoseVar.split(values[view.pose])
+            out[view] = Camera(intr, Pose(R_cam_world=R, C_world=C), name=view.name)
+        return out
+
+    def check_values(self, values: Values) -> Values:
+        """A validated copy of the values of every variable of the problem."""
+        vals = Values()
+        for v in self.vars:
+            if v not in values:
+                raise ProblemError(f"no initial value for {v.label}")
+            try:
+                vals[v] = v.check_value(values[v])
+            except ValueError as exc:
+                raise ProblemError(str(exc)) from None
+        for ia, ib, va, vb in self.equal_pairs:  # equal components start equal
+            ja, jb = va.additive[ia - self.offset[va]], vb.additive[ib - self.offset[vb]]
+            vals[vb][jb] = vals[va][ja]
+        return vals
+
+    def initial_latents(self, values: Values) -> dict:
+        """Closed-form starting latents: t by ray-curve intersection, tie points by triangulation.
+
+        Raises ProblemError when a point lies behind its camera.
+        """
+        cams = self.cameras(values)
+        lat = {}
+        for part, _, _ in self.parts:
+            if isinstance(part, CurvePoints):
+                t = part.init_latent(values, cams)
+                if not np.all(np.isfinite(t)):
+                    raise ProblemError(f"{part.label}: no starting curve parameter for some points")
+                lat[part] = t
+                p = part.curve.points([values[v] for v in part.curve.vars], t[:, 0])
+            elif hasattr(part, "p_world"):
+                p = part.p_world
+            else:
+                p = values[part.point][None, :]
+            self._check_in_front(cams[part.view], p, part.label)
+        for tie in self.ties:
+            try:
+                X = tie.triangulate(cams)
+            except ValueError as exc:
+                raise ProblemError(str(exc)) from None
+            lat[tie] = X
+            for view in dict.fromkeys(tie.views):
+                rows = [i for i, v in enumerate(tie.views) if v is view]
+                self._check_in_front(cams[view], X[tie.point_index[rows]], tie.label)
+        return lat
+
+    @staticmethod
+    def _check_in_front(cam, p_world, label):
+        z = cam.pose.to_cam(np.atleast_2d(p_world))[:, 2]
+        behind = int(np.sum(z <= 0))
+        if behind:
+            raise ProblemError(f"camera '{cam.name}' has {behind} of the {len(z)} points of {label} behind it (z_cam <= 0)")
+
+    # -- linearisation ------------------------------------------------------------------------
+    def linearize(self, values: Values, latents: dict):
+        """Reduced normal matrix S (full index), gradient s and cost vᵀPv at the given state.
+
+        Per-row back-substitution data stay in the runners until the next call.
+        """
+        S = np.zeros((self.n_full, self.n_full))
+        s = np.zeros(self.n_full)
+        cost = 0.0
+        for part, run, gidx in self.parts:
+            run.set_state([values[v] for v in part.global_vars()], latents.get(part))
+            S_l, s_l, c = run.fused()
+            S[np.ix_(gidx, gidx)] += S_l
+            s[gidx] += s_l
+            cost += c
+        self._tie_state = {}
+        for tie in self.ties:
+            cost += self._tie_schur(tie, values, latents[tie], S, s)
+        for pr, fn, gidx in self.prior_fns:
+            r, J = fn(*[values[v] for v in pr.vars])
+            r = float(r)
+            J = np.asarray(J).reshape(1, -1)
+            S[np.ix_(gidx, gidx)] += J.T @ J
+            s[gidx] += J[0] * r
+            cost += r * r
+        return S, s, cost
+
+    def _tie_schur(self, tie: TiePoints, values, X, S, s):
+        P = tie.n_points
+        Nll = np.zeros((P, 3, 3))
+        bl = np.zeros((P, 3))
+        B = []  # per part: (P, G, 3) sums of Jgᵀ Jl over the rays of each point in that view
+        cost = 0.0
+        for part, run, gidx in self.tie_parts[tie]:
+            run.set_state([values[v] for v in part.global_vars()], None)
+            run.lat[: part.n] = X[tie.point_index[part.rows]]
+            r, Jg, Jl = run.blocks()
+            pid = tie.point_index[part.rows]
+            S[np.ix_(gidx, gidx)] += np.einsum("nia,nib->ab", Jg, Jg)
+            s[gidx] += np.einsum("nia,ni->a", Jg, r)
+            cost += float(np.sum(r * r))
+            np.add.at(Nll, pid, np.einsum("nia,nib->nab", Jl, Jl))
+            np.add.at(bl, pid, np.einsum("nia,ni->na", Jl, r))
+            Bp = np.zeros((P, Jg.shape[2], 3))
+            np.add.at(Bp, pid, np.einsum("nia,nib->nab", Jg, Jl))
+            B.append((Bp, gidx))
+        Ninv = np.linalg.inv(Nll)
+        for Bv, gv in B:
+            s[gv] -= np.einsum("pai,pi->a", Bv, np.einsum("pij,pj->pi", Ninv, bl))
+            for Bw, gw in B:
+                S[np.ix_(gv, gw)] -= np.einsum("pai,pib->ab", Bv, np.einsum("pij,pbj->pib", Ninv, Bw))
+        self._tie_state[tie] = (Ninv, bl, B)
+        return cost
+
+    # -- solving ------------------------------------------------------------------------------
+    def _reduce(self, S, s):
+        return self.P.T @ S @ self.P, self.P.T @ s
+
+    def undetermined(self, S_f: np.ndarray, rank_tol: float) -> list:
+        """Sentences naming the undetermined free-parameter directions of a reduced normal matrix."""
+        d = np.sqrt(np.clip(np.diag(S_f), 0, None))
+        sentences = []
+        zero = d <= 1e-300 + 1e-14 * (d.max() if d.size else 0)
+        for j in np.flatnonzero(zero):
+            v, i = self.free_components[j]
+            sentences.append(f"{v.describe(i)} is not determined by these observations (no observation depends on it)")
+        keep = np.flatnonzero(~zero)
+        if keep.size:
+            A = S_f[np.ix_(keep, keep)] / np.outer(d[keep], d[keep])
+            w, V = np.linalg.eigh(A)
+            null = V[:, w < rank_tol * max(w.max(), 1e-300)]
+            if null.shape[1]:
+                # a basis with one dominant parameter per vector (pivoted QR)
+                _, _, piv = scipy.linalg.qr(null.T, pivoting=True)
+                piv = piv[: null.shape[1]]
+                basis = null @ np.linalg.inv(null[piv, :])
+                for k in range(basis.shape[1]):
+                    vec = basis[:, k] / d[keep]  # back to unscaled parameter units
+                    vec /= np.abs(vec).max()
+                    big = np.flatnonzero(np.abs(vec) > 0.05)
+                    big = big[np.argsort(-np.abs(vec[big]))]
+                    names = [self.free_components[keep[j]] for j in big]
+                    if len(big) == 1:
+                        v, i = names[0]
+                        sentences.append(f"{v.describe(i)} is not determined by these observations")
+                    else:
+                        terms = " ".join(
+                            f"{'+' if vec[j] > 0 else '-'}{abs(vec[j]):.2g}·[{v.describe(i)}]"
+                            for j, (v, i) in zip(big[:6], names[:6])
+                        )
+                        more = f" and {len(big) - 6} more" if len(big) > 6 else ""
+                        sentences.append(
+                            f"{names[0][0].describe(names[0][1])} is not determined by these observations: "
+                            f"it trades off with the others along the direction {terms}{more}"
+                        )
+        return sentences
+
+    def solve(self, values: Values, options: SolveOptions | None = None, latents: dict | None = None) -> "Solution":
+        """Adjust: returns a :class:`Solution` (values, latents, covariance, log)."""
+        opt = options or SolveOptions()
+        x = self.check_values(values)
+        lat = latents if latents is not None else self.initial_latents(x)
+        lat = {k: np.array(v, float) for k, v in lat.items()}
+        S, s, cost = self.linearize(x, lat)
+        S_f, s_f = self._reduce(S, s)
+        und = self.undetermined(S_f, opt.rank_tol)
+        if und:
+            raise UndeterminedError(und)
+        log = [IterationLog(0, cost, 0.0, 0.0)]
+        lam = opt.lm_lambda0 if opt.method == "lm" else 0.0
+        converged, message = False, "maximum number of iterations reached"
+        it = 0
+        n_eval = 1
+        while it < opt.max_iterations:
+            it += 1
+            d = np.sqrt(np.diag(S_f))
+            A = S_f / np.outer(d, d)
+            try:
+                cf = scipy.linalg.cho_factor(A + lam * np.eye(self.n_free))
+                y = -scipy.linalg.cho_solve(cf, s_f / d)
+            except np.linalg.LinAlgError:
+                und = self.undetermined(S_f, max(opt.rank_tol, 1e-10))
+                raise UndeterminedError(und or ["the normal matrix became singular during the iterations"]) from None
+            step = y / d
+            step_norm = float(np.abs(y).max())  # effect on the whitened residuals
+            x_new, lat_new = self._apply(x, lat, step)
+            S_new, s_new, cost_new = self.linearize(x_new, lat_new)
+            n_eval += 1
+            if not np.isfinite(cost_new):
+                cost_new = np.inf
+            accepted = opt.method == "gn" or cost_new <= cost
+            log.append(IterationLog(it, cost_new, step_norm, lam, accepted))
+            if opt.verbose:
+                print(f"iter {it:3d}  cost {cost_new:.6e}  step {step_norm:.3e}  lambda {lam:.1e}  {'ok' if accepted else 'rejected'}")
+            if accepted:
+                decrease = cost - cost_new
+                x, lat, S, s, cost = x_new, lat_new, S_new, s_new, cost_new
+                S_f, s_f = self._reduce(S, s)
+                if opt.method == "lm":
+                    lam = max(lam / 10.0, 1e-12)
+                if step_norm < opt.xtol:
+                    converged, message = True, f"step below xtol ({step_norm:.2e} < {opt.xtol:g})"
+                    break
+                if abs(decrease) <= opt.ftol * max(cost, 1e-300) and step_norm < 1e-4:
+                    converged, message = True, f"relative cost change below ftol ({opt.ftol:g})"
+                    break
+                if not np.isfinite(cost):
+                    message = "the cost is not finite"
+                    break
+            else:
+                lam = min(lam * 10.0, 1e12)
+                S, s, cost = self.linearize(x, lat)  # restore back-substitution data at x
+                S_f, s_f = self._reduce(S, s)
+                if lam >= 1e12:
+                    message = "damping reached its limit without a decrease of the cost"
+                    break
+        und = self.undetermined(S_f, opt.rank_tol)
+        if und:
+            raise UndeterminedError(und)
+        d = np.sqrt(np.diag(S_f))
+        Q = np.linalg.inv(S_f / np.outer(d, d)) / np.outer(d, d)
+        Q = 0.5 * (Q + Q.T)
+        from .solution import Solution
+
+        return Solution(self, x, lat, cost, Q, converged, it, message, log, n_evaluations=n_eval)
+
+    def _apply(self, x: Values, lat: dict, step_free: np.ndarray):
+        """Retract globals by a free step and back-substitute every latent."""
+        full = self.P @ step_free
+        x_new = Values()
+        for v in self.vars:
+            x_new[v] = v.retract(x[v], full[self.full_index(v)])
+        lat_new = {}
+        for part, run, gidx in self.parts:
+            if isinstance(part, CurvePoints):
+                n = part.n
+                dl = -(run.b[:n, 0] + run.a[:n] @ full[gidx])
+                lat_new[part] = lat[part] + dl[:, None]
+        for tie in self.ties:
+            Ninv, bl, B = self._tie_state[tie]
+            rhs = bl.copy()
+            for Bv, gv in B:
+                rhs += np.einsum("pai,a->pi", Bv, full[gv])
+            lat_new[tie] = lat[tie] - np.einsum("pij,pj->pi", Ninv, rhs)
+        return x_new, lat_new
