@@ -126,6 +126,9 @@ class AnalyzedProblem:
         self.n_latent += sum(3 * t.n_points for t in self.ties)
         self.n_rows = 2 * sum(o.n for o in problem.observations) + len(problem.priors)
         self.dof = self.n_rows - self.n_free - self.n_latent
+
+    def check_redundancy(self):
+        """Raise ProblemError when there are fewer residuals than unknowns."""
         if self.dof < 0:
             raise ProblemError(
                 f"too few observations: {self.n_rows} residuals for {self.n_free} free parameters "
@@ -391,6 +394,7 @@ class AnalyzedProblem:
     def solve(self, values: Values, options: SolveOptions | None = None, latents: dict | None = None) -> "Solution":
         """Adjust: returns a :class:`Solution` (values, latents, covariance, log)."""
         opt = options or SolveOptions()
+        self.check_redundancy()
         x = self.check_values(values)
         lat = latents if latents is not None else self.initial_latents(x)
         lat = {k: np.array(v, float) for k, v in lat.items()}
@@ -421,7 +425,8 @@ class AnalyzedProblem:
             n_eval += 1
             if not np.isfinite(cost_new):
                 cost_new = np.inf
-            accepted = opt.method == "gn" or cost_new <= cost
+            # (a rise within round-off of the cost sum counts as no rise)
+            accepted = opt.method == "gn" or cost_new <= cost * (1 + 1e-12) + 1e-300
             log.append(IterationLog(it, cost_new, step_norm, lam, accepted))
             if opt.verbose:
                 print(f"iter {it:3d}  cost {cost_new:.6e}  step {step_norm:.3e}  lambda {lam:.1e}  {'ok' if accepted else 'rejected'}")
@@ -441,6 +446,11 @@ class AnalyzedProblem:
                     message = "the cost is not finite"
                     break
             else:
+                if step_norm < opt.xtol:  # the rejected step is below round-off: x is the minimum
+                    S, s, cost = self.linearize(x, lat)
+                    S_f, s_f = self._reduce(S, s)
+                    converged, message = True, f"step below xtol ({step_norm:.2e} < {opt.xtol:g})"
+                    break
                 lam = min(lam * 10.0, 1e12)
                 S, s, cost = self.linearize(x, lat)  # restore back-substitution data at x
                 S_f, s_f = self._reduce(S, s)

@@ -61,3 +61,81 @@ def random_rotation_about(R: np.ndarray, rng: np.random.Generator, angle_deg: fl
     axis = rng.normal(size=3)
     axis /= np.linalg.norm(axis)
     return exp_so3(np.radians(angle_deg) * axis) @ R
+
+
+def camera_variables(cameras) -> tuple[list, "Values"]:
+    """A View (own IntrinsicsVar and PoseVar) per camera, and Values holding the cameras' parameters."""
+    from .observations import View
+    from .variables import IntrinsicsVar, Values
+
+    views, vals = [], Values()
+    for cam in cameras:
+        iv, pv = IntrinsicsVar(cam.name), PoseVar(cam.name)
+        vals[iv] = IntrinsicsVar.value_from(cam.intrinsics)
+        vals[pv] = PoseVar.value_from_pose(cam.pose)
+        views.append(View(cam.name, iv, pv, cam.intrinsics.width, cam.intrinsics.height))
+    return views, vals
+
+
+def curve_observations(cameras, views, curves, truth, n: int, sigma: float, rng: np.random.Generator,
+                       t_ranges=None) -> list:
+    """CurvePoints of every curve in every view: ``n`` points each, sampled from the true values.
+
+    ``t_ranges`` maps a curve to its (t_min, t_max); default (0, 2π) (circles).
+    """
+    from .observations import CurvePoints
+
+    obs = []
+    for cam, view in zip(cameras, views):
+        for curve in curves:
+            tr = (t_ranges or {}).get(curve, (0.0, 2 * np.pi))
+            q, _ = sample_curve(cam, curve, [truth[v] for v in curve.vars], n, sigma, rng, tr)
+            obs.append(CurvePoints(view, curve, q, sigma if sigma > 0 else 1.0))  # noise-free data: unit weights
+    return obs
+
+
+def lines_and_circles(rng: np.random.Generator, sigma: float = 0.3, n: int = 100, distance: float = 600.0):
+    """A small synthetic part seen by a stereo pair: the four edges of a 100 x 80 mm rectangle (turned 30°) and two
+    circles (r 30 at z = 0, r 20 at z = 40 with a 5° tilt). Returns (cameras, views, curves, truth, obs).
+    """
+    from .curves import CircleCurve, LineCurve
+    from .variables import CircleVar, LineVar
+
+    cameras = stereo_cameras([0, 0, 20], distance, 30.0, 1600.0, 1024, 1024)
+    views, truth = camera_variables(cameras)
+    curves, t_ranges = [], {}
+    # turned 30° about z so that no edge is parallel to the stereo baseline (such a line is not
+    # determined by two views: it lies in an epipolar plane)
+    corners = np.array([[-50, -40, 0], [50, -40, 0], [50, 40, 0], [-50, 40, 0]], float)
+    c30, s30 = np.cos(np.radians(30)), np.sin(np.radians(30))
+    corners = corners @ np.array([[c30, s30, 0], [-s30, c30, 0], [0, 0, 1]])
+    for i in range(4):
+        a, b = corners[i], corners[(i + 1) % 4]
+        var = LineVar(f"edge{i + 1}")
+        truth[var] = LineVar.value_from(0.5 * (a + b), b - a)
+        c = LineCurve(var)
+        half = 0.5 * np.linalg.norm(b - a)
+        t_ranges[c] = (-half, half)
+        curves.append(c)
+    for name, center, normal, r in (("hole", [0, 0, 0], [0, 0, 1], 30.0),
+                                    ("boss", [20, 10, 40], [np.sin(np.radians(5)), 0, np.cos(np.radians(5))], 20.0)):
+        var = CircleVar(name)
+        truth[var] = CircleVar.value_from(center, normal, r)
+        curves.append(CircleCurve(var))
+    obs = curve_observations(cameras, views, curves, truth, n, sigma, rng, t_ranges)
+    return cameras, views, curves, truth, obs
+
+
+def perturb_values(values, variables, rng: np.random.Generator, scale: float = 1.0):
+    """A copy of ``values`` with each listed variable moved by a random tangent step.
+
+    The step is ``scale`` × (1 mm for lengths, 1° for angles, 1% for radii) per component.
+    """
+    out = values.copy()
+    for var in variables:
+        step = np.zeros(var.tangent_dim)
+        for i, (name, unit) in enumerate(zip(var.tangent_names, var.tangent_units)):
+            size = np.radians(1.0) if unit == "rad" else (0.01 * values[var][var.additive[i]] if name == "radius" else 1.0)
+            step[i] = scale * size * rng.choice([-1.0, 1.0]) * rng.uniform(0.5, 1.0)
+        out[var] = var.retract(values[var], step)
+    return out

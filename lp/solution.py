@@ -135,7 +135,7 @@ class Solution:
         for pr, fn, gidx in an.prior_fns:
             r, J = fn(*[self.values[v] for v in pr.vars])
             J = np.asarray(J).reshape(1, -1)
-            h = float(J @ Cfull[np.ix_(gidx, gidx)] @ J.T)
+            h = float((J @ Cfull[np.ix_(gidx, gidx)] @ J.T).item())
             red = max(1.0 - h, 0.0)
             r = float(r)
             rows.append({"label": pr.label, "residual": r * pr.sigma, "sigma": pr.sigma,
