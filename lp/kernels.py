@@ -90,16 +90,18 @@ def maybe_compile(f: ca.Function) -> ca.Function:
 class RowKernels:
     """The fused and blocks kernels of one observation type (one symbolic signature)."""
 
-    def __init__(self, obs, chunk: int = CHUNK):
+    def __init__(self, obs, active=None, chunk: int = CHUNK):
         gvars = obs.global_vars()
+        # variables held entirely fixed by the problem enter as constants: no Jacobian columns
+        self.active = tuple(active) if active is not None else (True,) * len(gvars)
         m = obs.latent_dim
         k = obs.data().shape[1]
         self.m, self.k, self.chunk = m, k, chunk
         self.gdims = [v.ambient_dim for v in gvars]
-        self.G = sum(v.tangent_dim for v in gvars)
+        self.G = sum(v.tangent_dim for v, a in zip(gvars, self.active) if a)
 
         gv = [ca.SX.sym(f"g{i}", v.ambient_dim) for i, v in enumerate(gvars)]
-        dg = [ca.SX.sym(f"dg{i}", v.tangent_dim) for i, v in enumerate(gvars)]
+        dg = [ca.SX.sym(f"dg{i}", v.tangent_dim if a else 0) for i, (v, a) in enumerate(zip(gvars, self.active))]
         lat = ca.SX.sym("lat", max(m, 1))
         dl = ca.SX.sym("dl", max(m, 1))
         data = ca.SX.sym("data", k)
@@ -107,7 +109,7 @@ class RowKernels:
         pad = ca.SX.sym("pad")
         L = ca.vertcat(ca.horzcat(Lf[0], Lf[1]), ca.horzcat(Lf[2], Lf[3]))
 
-        retracted = [v.retract_sym(x, d) for v, x, d in zip(gvars, gv, dg)]
+        retracted = [v.retract_sym(x, d) if a else x for v, x, d, a in zip(gvars, gv, dg, self.active)]
         res = obs.residual_sym(retracted, lat + dl if m else lat, data)
         r = L @ res
         dG = ca.vertcat(*dg)
@@ -116,11 +118,14 @@ class RowKernels:
         subs_from = dg + [dl]
         subs_to = [ca.SX.zeros(d.shape) for d in dg] + [ca.SX.zeros(dl.shape)]
         r0, Jg0, Jl0 = ca.substitute([r, Jg, Jl], subs_from, subs_to)
+        if self.G == 0:  # nothing of this batch is free: one zero column keeps the shapes non-empty
+            Jg0 = ca.SX.zeros(2, 1)
+        self.G_out = max(self.G, 1)
 
         ins = gv + [lat, data, Lf, pad]
         n_g = len(gv)
         shared = list(range(n_g))  # globals are the same for every row of a batch
-        name = "k_" + hashlib.sha1(repr(obs.signature).encode()).hexdigest()[:10]
+        name = "k_" + hashlib.sha1(repr((obs.signature, self.active)).encode()).hexdigest()[:10]
 
         blocks = ca.Function(name + "_blocks", ins, [r0, Jg0, Jl0])
         self.blocks = maybe_compile(blocks.map(name + "_blocks_map", "serial", chunk, shared, []))
@@ -137,7 +142,9 @@ class RowKernels:
                 s = bg - Ngl * (bl / Nll)
                 a = Ngl / Nll  # back substitution: dl = -(b + a . dg)
                 b = bl / Nll
-                outs = [S, s, cost, a, b]
+                # |J_t|: the effect of a unit step of t on the whitened residuals (convergence test)
+                c = ca.sqrt(ca.dot(Jl0, Jl0))
+                outs = [S, s, cost, a, b, c]
                 reduce_out = [0, 1, 2]
             else:
                 outs = [Ngg, bg, cost]
@@ -148,13 +155,15 @@ class RowKernels:
             self.fused = None
 
 
-def kernels_for(obs) -> RowKernels:
-    """The (memoised) kernels of an observation's signature."""
-    key = (obs.signature, obs.data().shape[1], CHUNK)
+def kernels_for(obs, active=None) -> RowKernels:
+    """The (memoised) kernels of an observation's signature; ``active[i]`` False drops the Jacobian
+    of global variable i (held fixed by the problem)."""
+    active = tuple(active) if active is not None else (True,) * len(obs.global_vars())
+    key = (obs.signature, obs.data().shape[1], CHUNK, active)
     with _LOCK:
         kern = _MEMO.get(key)
         if kern is None:
-            kern = RowKernels(obs)
+            kern = RowKernels(obs, active)
             _MEMO[key] = kern
     return kern
 
@@ -177,7 +186,7 @@ class BatchRunner:
         self.n_chunks = max(1, -(-n // ch))
         npad = self.n_chunks * ch
         m1 = max(kern.m, 1)
-        G = kern.G
+        G = kern.G_out
         self.g = [np.zeros(d) for d in kern.gdims]
         self.lat = np.zeros((npad, m1))
         self.data = np.zeros((npad, kern.k))
@@ -198,6 +207,7 @@ class BatchRunner:
             if kern.m == 1:
                 self.a = np.zeros((npad, G))
                 self.b = np.zeros((npad, 1))
+                self.c = np.zeros((npad, 1))
 
     def set_weights(self, w: np.ndarray):
         """Scale each row's sqrt information by sqrt(w) (robust reweighting); w = 1 restores it."""
@@ -234,7 +244,7 @@ class BatchRunner:
         """Evaluate the fused kernel: returns (S (G,G), s (G,), cost); per-row a, b stay in self."""
         if self._fused_bufs is None:
             if self.kern.m == 1:
-                outs = lambda c, sl: [self.S[c], self.s[c], self.cost[c], self.a[sl], self.b[sl]]
+                outs = lambda c, sl: [self.S[c], self.s[c], self.cost[c], self.a[sl], self.b[sl], self.c[sl]]
             else:
                 outs = lambda c, sl: [self.S[c], self.s[c], self.cost[c]]
             self._fused_bufs = self._bind(self.kern.fused, outs)
@@ -242,11 +252,12 @@ class BatchRunner:
             trig()
             if buf.ret() != 0:  # pragma: no cover
                 raise RuntimeError("kernel evaluation failed")
-        return self.S.sum(0), self.s.sum(0), float(self.cost.sum())
+        G = self.kern.G
+        return self.S.sum(0)[:G, :G], self.s.sum(0)[:G], float(self.cost.sum())
 
     def blocks(self):
         """Evaluate the blocks kernel: whitened r (n,2), Jg (n,2,G), Jl (n,2,m)."""
-        ch, G, m1 = self.kern.chunk, self.kern.G, max(self.kern.m, 1)
+        ch, G, m1 = self.kern.chunk, self.kern.G_out, max(self.kern.m, 1)
         npad = self.n_chunks * ch
         if self._blocks_bufs is None:
             self.r_out = np.zeros((npad, 2))
@@ -259,7 +270,7 @@ class BatchRunner:
         n = self.n
         return (
             self.r_out[:n].copy(),
-            np.swapaxes(self.Jg_out[:n], 1, 2).copy(),
+            np.swapaxes(self.Jg_out[:n, : self.kern.G], 1, 2).copy(),
             np.swapaxes(self.Jl_out[:n, : self.kern.m], 1, 2).copy(),
         )
 

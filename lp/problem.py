@@ -202,6 +202,15 @@ class AnalyzedProblem:
                 return v, i - o
         raise IndexError(i)  # pragma: no cover
 
+    def _kernel(self, part):
+        """Kernels of a batch with its entirely fixed variables as constants, and the full indices
+        of its Jacobian columns."""
+        gv = part.global_vars()
+        active = [bool(np.any(self.free_col[self.full_index(v)] >= 0)) for v in gv]
+        kern = kernels_for(part, active)
+        idx = [self.full_index(v) for v, a in zip(gv, active) if a]
+        return kern, (np.concatenate(idx) if idx else np.zeros(0, int))
+
     def _build_parts(self):
         self.parts = []  # (part, runner, gidx) for fused / row-latent batches
         self.ties = []
@@ -211,15 +220,13 @@ class AnalyzedProblem:
                 self.ties.append(obs)
                 lst = []
                 for part in obs.parts():
-                    kern = kernels_for(part)
-                    gidx = np.concatenate([self.full_index(v) for v in part.global_vars()])
+                    kern, gidx = self._kernel(part)
                     lst.append((part, BatchRunner(part, kern), gidx))
                 self.tie_parts[obs] = lst
             elif isinstance(obs, ImageObservations):
                 if obs.n == 0:
                     raise ProblemError(f"{obs.label}: no points")
-                kern = kernels_for(obs)
-                gidx = np.concatenate([self.full_index(v) for v in obs.global_vars()])
+                kern, gidx = self._kernel(obs)
                 self.parts.append((obs, BatchRunner(obs, kern), gidx))
             else:
                 raise ProblemError(f"unknown observation type {type(obs).__name__}")
@@ -412,15 +419,19 @@ class AnalyzedProblem:
             it += 1
             d = np.sqrt(np.diag(S_f))
             A = S_f / np.outer(d, d)
-            try:
-                cf = scipy.linalg.cho_factor(A + lam * np.eye(self.n_free))
-                y = -scipy.linalg.cho_solve(cf, s_f / d)
-            except np.linalg.LinAlgError:
-                und = self.undetermined(S_f, max(opt.rank_tol, 1e-10))
-                raise UndeterminedError(und or ["the normal matrix became singular during the iterations"]) from None
+            if self.n_free:
+                try:
+                    cf = scipy.linalg.cho_factor(A + lam * np.eye(self.n_free))
+                    y = -scipy.linalg.cho_solve(cf, s_f / d)
+                except np.linalg.LinAlgError:
+                    und = self.undetermined(S_f, max(opt.rank_tol, 1e-10))
+                    raise UndeterminedError(und or ["the normal matrix became singular during the iterations"]) from None
+            else:
+                y = np.zeros(0)
             step = y / d
-            step_norm = float(np.abs(y).max())  # effect on the whitened residuals
-            x_new, lat_new = self._apply(x, lat, step)
+            x_new, lat_new, lat_effect = self._apply(x, lat, step)
+            # the step's largest effect on the whitened residuals, globals and latents alike
+            step_norm = max(float(np.abs(y).max()) if y.size else 0.0, lat_effect)
             S_new, s_new, cost_new = self.linearize(x_new, lat_new)
             n_eval += 1
             if not np.isfinite(cost_new):
@@ -474,15 +485,21 @@ class AnalyzedProblem:
         for v in self.vars:
             x_new[v] = v.retract(x[v], full[self.full_index(v)])
         lat_new = {}
+        effect = 0.0
         for part, run, gidx in self.parts:
             if isinstance(part, CurvePoints):
                 n = part.n
-                dl = -(run.b[:n, 0] + run.a[:n] @ full[gidx])
+                dl = -(run.b[:n, 0] + run.a[:n, : gidx.size] @ full[gidx])
                 lat_new[part] = lat[part] + dl[:, None]
+                effect = max(effect, float(np.abs(dl * run.c[:n, 0]).max()))
         for tie in self.ties:
             Ninv, bl, B = self._tie_state[tie]
             rhs = bl.copy()
             for Bv, gv in B:
                 rhs += np.einsum("pai,a->pi", Bv, full[gv])
-            lat_new[tie] = lat[tie] - np.einsum("pij,pj->pi", Ninv, rhs)
-        return x_new, lat_new
+            dX = -np.einsum("pij,pj->pi", Ninv, rhs)
+            lat_new[tie] = lat[tie] + dX
+            # sqrt(dXᵀ N dX) per point: the step's effect on that point's whitened residuals
+            N = np.linalg.inv(Ninv)
+            effect = max(effect, float(np.sqrt(np.einsum("pi,pij,pj->p", dX, N, dX).max())))
+        return x_new, lat_new, effect
