@@ -627,8 +627,14 @@ class Report:
         L.append("[[Parameters]]")
         headers, align = self._param_columns()
         for g in self.groups:
+            members = [p for p in self.parameters if p.group == g]
+            if all(p.fixed for p in members):  # a wholly fixed block in one line
+                vals = ", ".join(f"{p.name} {_fmt_g(p.value)}" for p in members)
+                L.extend(textwrap.wrap(f"  {g} (fixed): {vals}", width=W, subsequent_indent=" " * 6,
+                                       break_long_words=False))
+                continue
             L.append(f"  {g}")
-            rows = [self._param_cells(p) for p in self.parameters if p.group == g]
+            rows = [self._param_cells(p) for p in members]
             L.extend(_text_table(headers, rows, align, indent=4))
 
         L.append(f"[[Strongly correlated (|r|>{_fmt_g(threshold, 3)})]]")

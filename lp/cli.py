@@ -1,0 +1,184 @@
+"""The ``lp`` command line.
+
+Subcommands are registered by ``_add_<name>(subparsers)`` functions that define their options and
+set ``func`` to a ``cmd_<name>(args) -> int`` function; :func:`main` dispatches and turns every
+:class:`lp.errors.LpError` into one line ``lp: error: <message>`` on stderr with exit code 2.
+
+Exit codes: 0 success; 1 the adjustment ran but did not converge (the report is still printed and
+written); 2 bad input or an ill-posed problem (usage errors too, as argparse does).
+"""
+from __future__ import annotations
+
+import argparse
+import re
+import sys
+from pathlib import Path
+
+from .errors import InputError, LpError
+
+PROG = "lp"
+
+EXIT_OK = 0
+EXIT_NOT_CONVERGED = 1
+EXIT_ERROR = 2
+
+DESCRIPTION = """\
+Photogrammetric least-squares adjustment of parts made of lines, circles and points seen in
+calibrated (or self-calibrated) cameras. A scene file (TOML or YAML, see docs/scene-format.md)
+describes cameras, curves, observations (CSV files or simulated) and options.
+"""
+
+EPILOG = """\
+exit codes:
+  0  success
+  1  the adjustment did not converge (report still printed / written)
+  2  bad input (file, key and problem named), an ill-posed problem (too few observations,
+     points behind a camera, undetermined parameters) or a usage error
+
+Run 'lp COMMAND --help' for the options of a command.
+"""
+
+ADJUST_DESCRIPTION = """\
+Load SCENE, analyze and solve the least-squares adjustment and print the precision report
+(summary with σ0, dof and χ² test; every parameter with σ, 95 % interval, and truth and err/σ when
+the scene knows the true values; strong correlations; per-image RMS; largest standardized
+residuals; priors).
+
+σ's are a posteriori (a priori σ × σ0) unless --apriori is given or the scene sets
+[report] scale_by_sigma0 = false.
+
+The scene file has the tables [cameras.NAME], [curves.NAME] (type "line" or "circle"),
+[points.NAME], [[observations]] (curve_points, control_points, tie_points, imaged_point; from CSV
+files or inline rows), [simulate] (curve points drawn from the true values), [[priors]] (value,
+distance), top-level fixed = [...] and equal = [[a, b], ...], [solver] and [report]; file names are
+relative to the scene file. Every key, type, default and unit: docs/scene-format.md.
+"""
+
+ADJUST_EPILOG = """\
+examples:
+  lp adjust fixtures/default.toml
+  lp adjust scene.yaml --json out/report.json --html out/report.html --quiet
+  lp adjust scene.toml --apriori
+
+errors are printed as one line 'lp: error: FILE: KEY: PROBLEM' and exit with code 2.
+"""
+
+
+def _one_line(text: str) -> str:
+    return re.sub(r"\s*\n\s*", " ", str(text)).strip()
+
+
+def error_message(exc: BaseException, scene_path=None) -> str:
+    """The one-line message printed for an error (``InputError`` already names its file; other
+    errors of a scene are prefixed with the scene path)."""
+    msg = _one_line(str(exc)) or type(exc).__name__
+    if scene_path is not None and not isinstance(exc, InputError):
+        msg = f"{scene_path}: {msg}"
+    return msg
+
+
+# ---------------------------------------------------------------------------------------------
+# adjust
+# ---------------------------------------------------------------------------------------------
+
+
+def _add_adjust(sub) -> None:
+    p = sub.add_parser("adjust", help="solve the adjustment of a scene file and print its report",
+                       description=ADJUST_DESCRIPTION, epilog=ADJUST_EPILOG,
+                       formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("scene", metavar="SCENE", help="scene file (.toml, .yaml or .yml)")
+    p.add_argument("--json", metavar="PATH", help="write the report as JSON (docs/report-json.md) to PATH")
+    p.add_argument("--html", metavar="PATH", help="write the report as a self-contained HTML page to PATH")
+    p.add_argument("--apriori", action="store_true",
+                   help="report a priori σ's (no scaling by σ0); 95%% intervals then use the normal quantile")
+    p.add_argument("--quiet", "-q", action="store_true", help="do not print the report text")
+    p.set_defaults(func=cmd_adjust)
+
+
+def _write(path: str, writer, what: str) -> None:
+    out = Path(path)
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        writer(out)
+    except OSError as exc:
+        raise InputError(out, None, f"cannot write the {what} ({exc.strerror or exc})") from None
+
+
+def cmd_adjust(args) -> int:
+    """``lp adjust SCENE``: load, analyze, solve, print the report, write JSON/HTML when asked."""
+    from .scene import load_scene
+
+    scene = load_scene(args.scene)
+    solution = scene.solve()
+    report = scene.report(solution, scale_by_sigma0=False if args.apriori else None)
+    n_res = scene.report_options.n_residuals
+    if not args.quiet:
+        sys.stdout.write(report.to_text(n_residuals=n_res))
+        sys.stdout.flush()
+    if args.json:
+        _write(args.json, lambda p: report.to_json(p, n_residuals=n_res), "JSON report")
+    if args.html:
+        _write(args.html, lambda p: report.to_html(p, n_residuals=n_res), "HTML report")
+    if not solution.converged:
+        print(f"{PROG}: warning: the adjustment did not converge: {solution.message}", file=sys.stderr)
+        return EXIT_NOT_CONVERGED
+    return EXIT_OK
+
+
+# ---------------------------------------------------------------------------------------------
+# entry point
+# ---------------------------------------------------------------------------------------------
+
+#: subcommand registrars, in --help order; later: simulate, reproduce, montecarlo, calibrate, measure.
+COMMANDS = (_add_adjust,)
+
+
+def _version() -> str:
+    try:
+        from importlib.metadata import version
+
+        return version("lp")
+    except Exception:  # not installed as a distribution
+        return "unknown"
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser with every subcommand."""
+    parser = argparse.ArgumentParser(prog=PROG, description=DESCRIPTION, epilog=EPILOG,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", title="commands")
+    for add in COMMANDS:
+        add(sub)
+    return parser
+
+
+def main(argv=None) -> int:
+    """Run the command line (``argv`` without the program name; default ``sys.argv[1:]``).
+
+    Returns the exit code when called as a function; ``sys.exit`` is done by the console script and
+    by ``python -m lp.cli``. Errors of the toolkit (:class:`lp.errors.LpError`) and a missing or
+    unreadable scene file print ``lp: error: <message>`` (one line) and give 2.
+    """
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if not getattr(args, "func", None):
+        parser.print_help(sys.stderr)
+        return EXIT_ERROR
+    scene_path = getattr(args, "scene", None)
+    try:
+        return args.func(args)
+    except LpError as exc:
+        print(f"{PROG}: error: {error_message(exc, scene_path)}", file=sys.stderr)
+        return EXIT_ERROR
+    except (FileNotFoundError, IsADirectoryError, PermissionError) as exc:
+        name = exc.filename if exc.filename is not None else scene_path
+        print(f"{PROG}: error: {name}: {exc.strerror or exc}", file=sys.stderr)
+        return EXIT_ERROR
+    except KeyboardInterrupt:
+        print(f"{PROG}: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())
