@@ -25,33 +25,52 @@ class Curve:
 
     vars: tuple = ()
     name: str = "curve"
+    #: True for outlines (apparent contours): the curve then depends on the projection centre of the
+    #: view it is seen in, and :meth:`point_sym` receives that centre as a third argument.
+    view_dependent: bool = False
 
     @property
     def signature(self):
-        """Hashable key of the symbolic form (class and variable types)."""
-        return (type(self).__name__,) + tuple(type(v).__name__ for v in self.vars)
+        """Hashable key of the symbolic form (class, variable types and :meth:`cache_key`)."""
+        return (type(self).__name__,) + tuple(type(v).__name__ for v in self.vars) + (self.cache_key(),)
 
-    def point_sym(self, values: list, t):
-        """The 3D point at parameter ``t`` (casadi SX 3-vector) from the variables' ambient values."""
+    def point_sym(self, values: list, t, center=None):
+        """The 3D point at parameter ``t`` (casadi SX 3-vector) from the variables' ambient values.
+
+        ``center`` is the viewing camera's projection centre (world), given only to view-dependent
+        curves (outlines).
+        """
         raise NotImplementedError
 
     def init_t(self, values: list, origin: np.ndarray, directions: np.ndarray) -> np.ndarray:
         """Closed-form starting t for each pixel ray (origin (3,), unit directions (N,3)); vectorised."""
         raise NotImplementedError
 
-    def points(self, values: list, t: np.ndarray) -> np.ndarray:
-        """Numeric points (N,3) at parameters t, evaluated through the same symbolic expression."""
-        key = ("points",) + self.signature
+    def points(self, values: list, t: np.ndarray, center=None) -> np.ndarray:
+        """Numeric points (N,3) at parameters t, evaluated through the same symbolic expression.
+
+        ``center`` (the camera's projection centre) is required for view-dependent curves.
+        """
+        key = ("points",) + self.signature + (self.cache_key(),)
         f = _POINT_FUNCS.get(key)
         if f is None:
             vs = [ca.SX.sym(f"v{i}", v.ambient_dim) for i, v in enumerate(self.vars)]
             ts = ca.SX.sym("t")
-            f = ca.Function("pts", vs + [ts], [self.point_sym(vs, ts)])
+            cs = ca.SX.sym("c", 3)
+            p = self.point_sym(vs, ts, cs) if self.view_dependent else self.point_sym(vs, ts)
+            f = ca.Function("pts", vs + [ts, cs], [p])
             _POINT_FUNCS[key] = f
+        if self.view_dependent and center is None:
+            raise ValueError(f"curve '{self.name}' is an outline: points() needs the camera centre")
         t = np.asarray(t, float).reshape(-1)
         F = f.map(t.size)
-        out = F(*[np.asarray(v, float) for v in values], t.reshape(1, -1))
+        c = np.zeros(3) if center is None else np.asarray(center, float).reshape(3)
+        out = F(*[np.asarray(v, float) for v in values], t.reshape(1, -1), c)
         return np.asarray(out).T
+
+    def cache_key(self):
+        """Constants that change the symbolic form beyond the signature (e.g. which rim); default none."""
+        return ()
 
 
 _POINT_FUNCS: dict = {}
@@ -66,7 +85,7 @@ class LineCurve(Curve):
         self.vars = (line,)
         self.name = name or line.name
 
-    def point_sym(self, values, t):
+    def point_sym(self, values, t, center=None):
         v = values[0]
         return v[9:12] + ca.vertcat(v[2], v[5], v[8]) * t
 
@@ -92,7 +111,7 @@ class CircleCurve(Curve):
         self.vars = (circle,)
         self.name = name or circle.name
 
-    def point_sym(self, values, t):
+    def point_sym(self, values, t, center=None):
         v = values[0]
         u = ca.vertcat(v[0], v[3], v[6])
         w = ca.vertcat(v[1], v[4], v[7])

@@ -199,7 +199,10 @@ class CurvePoints(ImageObservations):
 
     def residual_sym(self, gvals, latent, data):
         intr, pose = gvals[0], gvals[1]
-        p = self.curve.point_sym(list(gvals[2:]), latent[0])
+        if self.curve.view_dependent:
+            p = self.curve.point_sym(list(gvals[2:]), latent[0], pose[9:12])
+        else:
+            p = self.curve.point_sym(list(gvals[2:]), latent[0])
         return project_sym(intr, pose, p) - data[0:2]
 
     def init_latent(self, values, cameras) -> np.ndarray:

@@ -277,7 +277,7 @@ class AnalyzedProblem:
                 if not np.all(np.isfinite(t)):
                     raise ProblemError(f"{part.label}: no starting curve parameter for some points")
                 lat[part] = t
-                p = part.curve.points([values[v] for v in part.curve.vars], t[:, 0])
+                p = part.curve.points([values[v] for v in part.curve.vars], t[:, 0], cams[part.view].pose.C_world)
             elif hasattr(part, "p_world"):
                 p = part.p_world
             else:

@@ -34,7 +34,7 @@ def sample_curve(camera: Camera, curve: Curve, curve_values: list, n: int, sigma
     than n may come back. Returns (q (m,2), t_true (m,)).
     """
     t = rng.uniform(t_range[0], t_range[1], size=n)
-    p = curve.points(curve_values, t)
+    p = curve.points(curve_values, t, camera.pose.C_world)
     z = camera.pose.to_cam(p)[:, 2]
     q = camera.project(p)
     keep = z > 0
