@@ -9,6 +9,8 @@ two methods.
 """
 from __future__ import annotations
 
+import threading
+
 import casadi as ca
 import numpy as np
 
@@ -51,22 +53,28 @@ class Curve:
 
         ``center`` (the camera's projection centre) is required for view-dependent curves.
         """
-        key = ("points",) + self.signature + (self.cache_key(),)
-        f = _POINT_FUNCS.get(key)
-        if f is None:
-            vs = [ca.SX.sym(f"v{i}", v.ambient_dim) for i, v in enumerate(self.vars)]
-            ts = ca.SX.sym("t")
-            cs = ca.SX.sym("c", 3)
-            p = self.point_sym(vs, ts, cs) if self.view_dependent else self.point_sym(vs, ts)
-            f = ca.Function("pts", vs + [ts, cs], [p])
-            _POINT_FUNCS[key] = f
         if self.view_dependent and center is None:
             raise ValueError(f"curve '{self.name}' is an outline: points() needs the camera centre")
-        t = np.asarray(t, float).reshape(-1)
-        F = f.map(t.size)
         c = np.zeros(3) if center is None else np.asarray(center, float).reshape(3)
-        out = F(*[np.asarray(v, float) for v in values], t.reshape(1, -1), c)
-        return np.asarray(out).T
+        return self.points_kernel()(list(values) + [c], np.asarray(t, float).reshape(-1))
+
+    def points_kernel(self):
+        """The compiled point function of this curve's signature, mapped over chunks (memoised;
+        analyze() builds it). Called as ``f(values + [center], t)``."""
+        from .kernels import PointsKernel
+
+        key = ("points",) + self.signature + (self.cache_key(),)
+        with _POINT_LOCK:
+            f = _POINT_FUNCS.get(key)
+            if f is None:
+                vs = [ca.SX.sym(f"v{i}", v.ambient_dim) for i, v in enumerate(self.vars)]
+                ts = ca.SX.sym("t")
+                cs = ca.SX.sym("c", 3)
+                p = self.point_sym(vs, ts, cs) if self.view_dependent else self.point_sym(vs, ts)
+                # t last: the kernel maps it, the globals and the centre are shared by every row
+                f = PointsKernel(ca.Function("pts", vs + [cs, ts], [ca.densify(p)]), key)
+                _POINT_FUNCS[key] = f
+        return f
 
     def cache_key(self):
         """Constants that change the symbolic form beyond the signature (e.g. which rim); default none."""
@@ -74,6 +82,7 @@ class Curve:
 
 
 _POINT_FUNCS: dict = {}
+_POINT_LOCK = threading.Lock()
 
 
 class LineCurve(Curve):

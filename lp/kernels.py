@@ -59,7 +59,7 @@ def _compile(f: ca.Function) -> ca.Function:
         cg.add(f)
         cg.generate(tmp + os.sep)
         src = Path(tmp, f"{f.name()}.c").read_text()
-    digest = hashlib.sha1((src + ca.__version__).encode()).hexdigest()[:16]
+    digest = hashlib.sha1((src + ca.__version__ + " ".join(_cflags())).encode()).hexdigest()[:16]
     out = cache_dir() / f"{f.name()}_{digest}.so"
     if not out.exists():
         out.parent.mkdir(parents=True, exist_ok=True)
@@ -67,13 +67,18 @@ def _compile(f: ca.Function) -> ca.Function:
             c_file = Path(tmp, "k.c")
             c_file.write_text(src)
             so_tmp = Path(tmp, "k.so")
-            cmd = [os.environ.get("CC", "gcc"), "-O2", "-fPIC", "-shared", "-o", str(so_tmp), str(c_file), "-lm"]
+            cmd = [os.environ.get("CC", "gcc"), *_cflags(), "-fPIC", "-shared", "-o", str(so_tmp), str(c_file), "-lm"]
             res = subprocess.run(cmd, capture_output=True, text=True)
             if res.returncode != 0:
                 raise RuntimeError(f"compiling kernel {f.name()} failed: {res.stderr[:500]}")
             shutil.move(str(so_tmp), str(out) + ".tmp")
             os.replace(str(out) + ".tmp", out)
     return ca.external(f.name(), str(out))
+
+
+def _cflags() -> list:
+    """Optimisation flags for the kernels (LP_CFLAGS, default -O3)."""
+    return os.environ.get("LP_CFLAGS", "-O3").split()
 
 
 def maybe_compile(f: ca.Function) -> ca.Function:
@@ -127,7 +132,9 @@ class RowKernels:
         shared = list(range(n_g))  # globals are the same for every row of a batch
         name = "k_" + hashlib.sha1(repr((obs.signature, self.active)).encode()).hexdigest()[:10]
 
-        blocks = ca.Function(name + "_blocks", ins, [r0, Jg0, Jl0])
+        # dense outputs: BatchRunner binds them as dense arrays, and a structural zero (a curve that does
+        # not depend on some component of its variable) would otherwise make casadi return compressed data
+        blocks = ca.Function(name + "_blocks", ins, [ca.densify(r0), ca.densify(Jg0), ca.densify(Jl0)])
         self.blocks = maybe_compile(blocks.map(name + "_blocks_map", "serial", chunk, shared, []))
 
         if m <= 1:
@@ -149,7 +156,9 @@ class RowKernels:
             else:
                 outs = [Ngg, bg, cost]
                 reduce_out = [0, 1, 2]
-            fused = ca.Function(name + "_fused", ins, outs)
+            # S is symmetric: compute and sum only its upper triangle (column by column)
+            outs[0] = ca.vertcat(*[outs[0][i, j] for j in range(self.G_out) for i in range(j + 1)])
+            fused = ca.Function(name + "_fused", ins, [ca.densify(o) for o in outs])
             self.fused = maybe_compile(fused.map(name + "_fused_map", "serial", chunk, shared, reduce_out))
         else:
             self.fused = None
@@ -170,6 +179,71 @@ def kernels_for(obs, active=None) -> RowKernels:
 
 def _mv(a: np.ndarray):
     return memoryview(a.reshape(-1))
+
+
+def n_threads() -> int:
+    """Threads that evaluate kernel chunks (LP_THREADS, default the number of CPUs)."""
+    return max(1, int(os.environ.get("LP_THREADS", os.cpu_count() or 1)))
+
+
+MIN_CHUNKS_PER_THREAD = 4
+_POOL = None
+
+
+def _run_group(bufs):
+    for buf, trig, _ in bufs:
+        trig()
+        if buf.ret() != 0:  # pragma: no cover
+            raise RuntimeError("kernel evaluation failed")
+
+
+def run_buffers(bufs: list):
+    """Trigger bound kernel buffers, split over threads: casadi releases the GIL while a compiled
+    kernel runs, and every chunk reads and writes only its own memory."""
+    global _POOL
+    nt = min(n_threads(), len(bufs) // MIN_CHUNKS_PER_THREAD)
+    if nt <= 1:
+        _run_group(bufs)
+        return
+    with _LOCK:
+        if _POOL is None or _POOL._max_workers < nt - 1:
+            from concurrent.futures import ThreadPoolExecutor
+
+            _POOL = ThreadPoolExecutor(nt - 1, thread_name_prefix="lp-kernel")
+    k = -(-len(bufs) // nt)
+    futs = [_POOL.submit(_run_group, bufs[i * k:(i + 1) * k]) for i in range(1, nt)]
+    _run_group(bufs[:k])
+    for f in futs:
+        f.result()
+
+
+class PointsKernel:
+    """A per-row function (globals..., t) -> 3-vector mapped over chunks, compiled, called on numpy memory."""
+
+    def __init__(self, f: ca.Function, key, chunk: int = CHUNK):
+        self.chunk = chunk
+        self.n_g = f.n_in() - 1
+        name = "p_" + hashlib.sha1(repr(key).encode()).hexdigest()[:10]
+        self.f = maybe_compile(f.map(name + "_map", "serial", chunk, list(range(self.n_g)), []))
+
+    def __call__(self, values, t):
+        n, ch = t.size, self.chunk
+        n_chunks = max(1, -(-n // ch))
+        tp = np.zeros(n_chunks * ch)
+        tp[:n] = t
+        out = np.zeros((n_chunks * ch, 3))
+        g = [np.ascontiguousarray(v, dtype=float) for v in values]
+        keep = [_mv(a) for a in g]
+        buf, trig = self.f.buffer()
+        for i, mv in enumerate(keep):
+            buf.set_arg(i, mv)
+        for c in range(n_chunks):
+            sl = slice(c * ch, (c + 1) * ch)
+            mt, mo = _mv(tp[sl]), _mv(out[sl])
+            buf.set_arg(self.n_g, mt)
+            buf.set_res(0, mo)
+            trig()
+        return out[:n]
 
 
 class BatchRunner:
@@ -201,7 +275,9 @@ class BatchRunner:
         self._fused_bufs = None
         self._blocks_bufs = None
         if kern.fused is not None:
-            self.S = np.zeros((self.n_chunks, G, G))
+            self.S = np.zeros((self.n_chunks, G * (G + 1) // 2))
+            iu = [(i, j) for j in range(G) for i in range(j + 1)]  # the kernel's order
+            self._iu = (np.array([i for i, _ in iu], int), np.array([j for _, j in iu], int))
             self.s = np.zeros((self.n_chunks, G))
             self.cost = np.zeros((self.n_chunks, 1))
             if kern.m == 1:
@@ -242,18 +318,26 @@ class BatchRunner:
 
     def fused(self):
         """Evaluate the fused kernel: returns (S (G,G), s (G,), cost); per-row a, b stay in self."""
+        run_buffers(self.fused_buffers())
+        return self.fused_result()
+
+    def fused_buffers(self) -> list:
+        """The fused kernel's buffers bound to this batch's memory, one per chunk (see :func:`run_buffers`)."""
         if self._fused_bufs is None:
             if self.kern.m == 1:
                 outs = lambda c, sl: [self.S[c], self.s[c], self.cost[c], self.a[sl], self.b[sl], self.c[sl]]
             else:
                 outs = lambda c, sl: [self.S[c], self.s[c], self.cost[c]]
             self._fused_bufs = self._bind(self.kern.fused, outs)
-        for buf, trig, _ in self._fused_bufs:
-            trig()
-            if buf.ret() != 0:  # pragma: no cover
-                raise RuntimeError("kernel evaluation failed")
-        G = self.kern.G
-        return self.S.sum(0)[:G, :G], self.s.sum(0)[:G], float(self.cost.sum())
+        return self._fused_bufs
+
+    def fused_result(self):
+        """(S (G,G), s (G,), cost) summed over the chunks, once the buffers have run."""
+        G, Go = self.kern.G, self.kern.G_out
+        S = np.zeros((Go, Go))
+        S[self._iu] = self.S.sum(0)
+        S = S + np.triu(S, 1).T
+        return S[:G, :G], self.s.sum(0)[:G], float(self.cost.sum())
 
     def blocks(self):
         """Evaluate the blocks kernel: whitened r (n,2), Jg (n,2,G), Jl (n,2,m)."""

@@ -15,7 +15,7 @@ import numpy as np
 import scipy.linalg
 
 from .errors import ProblemError, UndeterminedError
-from .kernels import BatchRunner, kernels_for, prior_function
+from .kernels import BatchRunner, kernels_for, prior_function, run_buffers
 from .observations import CurvePoints, ImageObservations, Prior, TiePoints
 from .variables import IntrinsicsVar, PoseVar, Values, Var
 
@@ -33,7 +33,7 @@ class SolveOptions:
 
     method: str = "gn"
     max_iterations: int = 50
-    xtol: float = 1e-8
+    xtol: float = 1e-3
     ftol: float = 1e-14
     lm_lambda0: float = 1e-4
     rank_tol: float = 1e-12
@@ -228,6 +228,8 @@ class AnalyzedProblem:
                     raise ProblemError(f"{obs.label}: no points")
                 kern, gidx = self._kernel(obs)
                 self.parts.append((obs, BatchRunner(obs, kern), gidx))
+                if isinstance(obs, CurvePoints):
+                    obs.curve.points_kernel()  # compiled here rather than in the first solve
             else:
                 raise ProblemError(f"unknown observation type {type(obs).__name__}")
         self.prior_fns = [(pr, prior_function(pr), np.concatenate([self.full_index(v) for v in pr.vars]))
@@ -312,7 +314,9 @@ class AnalyzedProblem:
         cost = 0.0
         for part, run, gidx in self.parts:
             run.set_state([values[v] for v in part.global_vars()], latents.get(part))
-            S_l, s_l, c = run.fused()
+        run_buffers([b for _, run, _ in self.parts for b in run.fused_buffers()])  # every batch, all threads
+        for part, run, gidx in self.parts:
+            S_l, s_l, c = run.fused_result()
             S[np.ix_(gidx, gidx)] += S_l
             s[gidx] += s_l
             cost += c

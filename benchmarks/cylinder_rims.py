@@ -1,0 +1,416 @@
+"""Benchmark: a cylinder fitted to non-corresponding points on its two rim circles in two views.
+
+lp (compiled casadi kernels, Schur elimination of every point's curve parameter t) against
+scipy.optimize.least_squares(method="trf") with an analytic sparse Jacobian coded in numpy, on the
+same residuals (7 cylinder parameters + one latent t per image point) from the same start.
+
+It also shows lp's extension mechanism: a new global variable type (:class:`CylinderVar`) and a new
+curve on it (:class:`CylinderRim`), defined here, outside the package.
+
+    .venv/bin/python benchmarks/cylinder_rims.py --n 100,1000,10000,100000 --repeats 3
+
+The last line printed is JSON (see benchmarks/README.md).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+import scipy.optimize
+import scipy.sparse
+
+# the repository's lp unless another one comes first (PYTHONPATH=/a/copy benchmarks/cylinder_rims.py)
+sys.path.append(os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
+
+from lp.curves import Curve, circle_init_t  # noqa: E402
+from lp.observations import CurvePoints, View  # noqa: E402
+from lp.problem import Problem, SolveOptions  # noqa: E402
+import lp.solution  # noqa: E402,F401  (solve() imports it, and scipy.stats, on first use: keep that out of the timing)
+from lp.rotations import exp_so3  # noqa: E402
+from lp.simulate import stereo_cameras  # noqa: E402
+from lp.variables import (  # noqa: E402
+    IntrinsicsVar, PoseVar, Values, Var, _flat3, _mat3, _orthonormalize, _skew_sym, frame_from_axis,
+)
+
+# ------------------------------------------------------------------------------------------------
+# the extension: a cylinder variable and its rim curves
+# ------------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True, eq=False)
+class CylinderVar(Var):
+    """A finite right circular cylinder: base centre, unit axis, radius R and height H (7 dof).
+
+    Ambient (14): R_world_cyl row-major (the axis is its third column, the first two span the base
+    plane), base centre, R, H. Tangent (7): base centre shift (world), tilts of the axis about the
+    frame's u and v axes (R_world_cyl <- R_world_cyl Exp((tilt_u, tilt_v, 0))), R, H. The spin about
+    the axis is not a parameter: it only shifts every rim point's own angle t.
+    """
+
+    kind = "cylinder"
+    ambient_dim = 14
+    tangent_names = ("X", "Y", "Z", "tilt_u", "tilt_v", "R", "H")
+    tangent_units = ("mm", "mm", "mm", "rad", "rad", "mm", "mm")
+    additive = (9, 10, 11, None, None, 12, 13)
+    present_names = ("X", "Y", "Z", "ax", "ay", "az", "R", "H")
+    present_units = ("mm", "mm", "mm", "", "", "", "mm", "mm")
+
+    def describe(self, i):
+        if i < 3:
+            return f"the base centre {self.tangent_names[i]} of {self.label}"
+        if i < 5:
+            return f"the axis of {self.label} (tilt about its {'uv'[i - 3]} axis)"
+        return f"the {'radius' if i == 5 else 'height'} of {self.label}"
+
+    @staticmethod
+    def value_from(base, axis, radius, height) -> np.ndarray:
+        return np.concatenate([frame_from_axis(axis).reshape(9), np.asarray(base, float).reshape(3),
+                               [float(radius), float(height)]])
+
+    @staticmethod
+    def split(value):
+        """(base centre, unit axis, R, H, R_world_cyl) of an ambient value."""
+        value = np.asarray(value, float)
+        Rw = value[:9].reshape(3, 3)
+        return value[9:12], Rw[:, 2], value[12], value[13], Rw
+
+    def check_value(self, value):
+        v = super().check_value(value)
+        v[:9] = _orthonormalize(v[:9].reshape(3, 3)).reshape(9)
+        if v[12] <= 0 or v[13] <= 0:
+            raise ValueError(f"{self.label}: radius and height must be positive")
+        return v
+
+    def retract(self, value, delta):
+        Rw = value[:9].reshape(3, 3)
+        Rn = Rw @ exp_so3(np.array([delta[3], delta[4], 0.0]))
+        return np.concatenate([Rn.reshape(9), value[9:12] + delta[:3], [value[12] + delta[5], value[13] + delta[6]]])
+
+    def retract_sym(self, value, delta):
+        Rw = _mat3(value)
+        Rn = Rw @ (ca.SX.eye(3) + _skew_sym(ca.vertcat(delta[3], delta[4], 0)))
+        return ca.vertcat(_flat3(Rn), value[9:12] + delta[0:3], value[12] + delta[5], value[13] + delta[6])
+
+    def present_sym(self, value, chart=None):
+        Rw = _mat3(value)
+        return ca.vertcat(value[9], value[10], value[11], Rw[0, 2], Rw[1, 2], Rw[2, 2], value[12], value[13])
+
+    def point_sym(self, value):
+        """The base centre (for distance priors)."""
+        return value[9:12]
+
+
+class CylinderRim(Curve):
+    """Rim circle ``end`` (0 base, 1 top) of a :class:`CylinderVar`:
+    P(t) = base + end·H·axis + R (cos t · u + sin t · v)."""
+
+    def __init__(self, cyl: CylinderVar, end: int, name: str | None = None):
+        if end not in (0, 1):
+            raise ValueError("end must be 0 (base) or 1 (top)")
+        self.vars = (cyl,)
+        self.end = end
+        self.name = name or f"{cyl.name} rim {end}"
+
+    def cache_key(self):
+        # the two rims have different symbolic forms: the end must be part of the kernel cache key
+        return (self.end,)
+
+    def point_sym(self, values, t, center=None):
+        v = values[0]
+        u = ca.vertcat(v[0], v[3], v[6])
+        w = ca.vertcat(v[1], v[4], v[7])
+        n = ca.vertcat(v[2], v[5], v[8])
+        h = v[13] if self.end else 0  # the base rim does not depend on H (lp densifies kernel outputs)
+        return v[9:12] + h * n + v[12] * (ca.cos(t) * u + ca.sin(t) * w)
+
+    def init_t(self, values, origin, directions):
+        base, n, _, H, Rw = CylinderVar.split(values[0])
+        return circle_init_t(base + self.end * H * n, Rw, origin, directions)
+
+
+# ------------------------------------------------------------------------------------------------
+# scene
+# ------------------------------------------------------------------------------------------------
+
+F_PX, W_PX, H_PX = 1600.0, 1024, 1024
+SIGMA = 0.3
+R_TRUE, H_TRUE = 50.0, 80.0
+DISTANCE = 450.0
+
+
+def make_scene(n_total: int, rng: np.random.Generator):
+    base = np.array([0.0, 0.0, 0.0])
+    axis = np.array([0.05, -0.03, 1.0])
+    axis /= np.linalg.norm(axis)
+    cams = stereo_cameras(base + 0.5 * H_TRUE * axis, DISTANCE, 30.0, F_PX, W_PX, H_PX)
+    Rw = frame_from_axis(axis)
+    truth_cyl = np.concatenate([Rw.reshape(9), base, [R_TRUE, H_TRUE]])
+    counts = np.full(4, n_total // 4)
+    counts[: n_total - counts.sum()] += 1
+    blocks = []  # (camera, end, q, t_true)
+    k = 0
+    for cam in cams:
+        for end in (0, 1):
+            m = counts[k]
+            k += 1
+            ts, qs = [], []
+            got = 0
+            while got < m:
+                t = rng.uniform(0, 2 * np.pi, size=2 * (m - got) + 8)
+                radial = np.outer(np.cos(t), Rw[:, 0]) + np.outer(np.sin(t), Rw[:, 1])
+                p = base + end * H_TRUE * axis + R_TRUE * radial
+                keep = cam.pose.to_cam(p)[:, 2] > 0
+                if end == 0:  # the far half of the base rim is hidden by the cylinder itself
+                    keep &= np.einsum("ij,ij->i", radial, cam.pose.C_world - p) > 0
+                q = cam.project(p)
+                keep &= (q[:, 0] >= -0.5) & (q[:, 0] <= W_PX - 0.5) & (q[:, 1] >= -0.5) & (q[:, 1] <= H_PX - 0.5)
+                ts.append(t[keep])
+                qs.append(q[keep])
+                got += int(keep.sum())
+            t = np.concatenate(ts)[:m]
+            q = np.concatenate(qs)[:m] + rng.normal(0.0, SIGMA, size=(m, 2))
+            blocks.append((cam, end, q, t))
+    return cams, truth_cyl, blocks
+
+
+def perturbed_start(truth_cyl: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    Rw = truth_cyl[:9].reshape(3, 3)
+    ax = rng.normal(size=3)
+    ax /= np.linalg.norm(ax)
+    Rn = exp_so3(np.radians(2.0) * ax) @ Rw  # the axis turns by up to 2 degrees
+    d = rng.normal(size=3)
+    d /= np.linalg.norm(d)
+    base = truth_cyl[9:12] + 5.0 * d
+    return np.concatenate([Rn.reshape(9), base, [truth_cyl[12] * 1.02, truth_cyl[13] * 0.99]])
+
+
+# ------------------------------------------------------------------------------------------------
+# lp
+# ------------------------------------------------------------------------------------------------
+
+
+def build_lp(cams, blocks):
+    cyl = CylinderVar("cylinder")
+    rims = {0: CylinderRim(cyl, 0), 1: CylinderRim(cyl, 1)}
+    views, known = {}, Values()
+    for c in cams:
+        iv, pv = IntrinsicsVar(c.name), PoseVar(c.name)
+        known[iv] = IntrinsicsVar.value_from(c.intrinsics)
+        known[pv] = PoseVar.value_from_pose(c.pose)
+        views[c.name] = View(c.name, iv, pv, W_PX, H_PX)
+    obs = [CurvePoints(views[cam.name], rims[end], q, SIGMA) for cam, end, q, _ in blocks]
+    fixed = [v.intrinsics for v in views.values()] + [v.pose for v in views.values()]
+    return cyl, Problem(obs, fixed=fixed), known
+
+
+# ------------------------------------------------------------------------------------------------
+# scipy: the same residuals, x = (7 tangent increments of the cylinder about its start, t_1..t_N)
+# ------------------------------------------------------------------------------------------------
+
+
+def _right_jacobian_so3(w):
+    th = np.linalg.norm(w)
+    K = np.array([[0, -w[2], w[1]], [w[2], 0, -w[0]], [-w[1], w[0], 0]])
+    if th < 1e-8:
+        return np.eye(3) - 0.5 * K + K @ K / 6.0
+    return np.eye(3) - (1 - np.cos(th)) / th**2 * K + (th - np.sin(th)) / th**3 * (K @ K)
+
+
+class ScipyCylinder:
+    """Residuals r = (q_pred − q_obs)/σ (2N) and their analytic CSR Jacobian (2N × (7+N))."""
+
+    def __init__(self, cyl0: np.ndarray, blocks):
+        self.cyl0 = cyl0.copy()
+        self.R0 = cyl0[:9].reshape(3, 3)
+        self.blocks = []
+        start = 0
+        for cam, end, q, _ in blocks:
+            m = len(q)
+            fx, fy, cx, cy = cam.intrinsics.fx, cam.intrinsics.fy, cam.intrinsics.cx, cam.intrinsics.cy
+            self.blocks.append((slice(start, start + m), float(end), q, cam.pose.R_cam_world, cam.pose.C_world,
+                                fx, fy, cx, cy))
+            start += m
+        self.n = start
+        n = self.n
+        idx = np.empty((2 * n, 8), np.int64)
+        idx[:, :7] = np.arange(7)
+        idx[:, 7] = 7 + np.repeat(np.arange(n), 2)
+        self.indices = idx.reshape(-1)
+        self.indptr = np.arange(0, 16 * n + 1, 8, dtype=np.int64)
+
+    def cylinder(self, x):
+        Rw = self.R0 @ exp_so3(np.array([x[3], x[4], 0.0]))
+        return np.concatenate([Rw.reshape(9), self.cyl0[9:12] + x[:3], [self.cyl0[12] + x[5], self.cyl0[13] + x[6]]])
+
+    def init_t(self, cyl):
+        """Same closed form as lp: the rim plane hit by each pixel's ray (no distortion here)."""
+        base, n_ax, _, H, Rw = CylinderVar.split(cyl)
+        t = np.empty(self.n)
+        for sl, end, q, Rc, C, fx, fy, cx, cy in self.blocks:
+            d = np.column_stack([(q[:, 0] - cx) / fx, (q[:, 1] - cy) / fy, np.ones(len(q))])
+            d /= np.linalg.norm(d, axis=1, keepdims=True)
+            t[sl] = circle_init_t(base + end * H * n_ax, Rw, C, d @ Rc)
+        return t
+
+    def _geometry(self, x):
+        w = np.array([x[3], x[4], 0.0])
+        Rw = self.R0 @ exp_so3(w)
+        return w, Rw, self.cyl0[9:12] + x[:3], self.cyl0[12] + x[5], self.cyl0[13] + x[6], x[7:]
+
+    def fun(self, x):
+        _, Rw, base, rad, H, t = self._geometry(x)
+        u, v, ax = Rw[:, 0], Rw[:, 1], Rw[:, 2]
+        ct, st = np.cos(t), np.sin(t)
+        r = np.empty((self.n, 2))
+        for sl, end, q, Rc, C, fx, fy, cx, cy in self.blocks:
+            p = base + end * H * ax + rad * (np.outer(ct[sl], u) + np.outer(st[sl], v))
+            pc = (p - C) @ Rc.T
+            iz = 1.0 / pc[:, 2]
+            r[sl, 0] = (fx * pc[:, 0] * iz + cx - q[:, 0]) / SIGMA
+            r[sl, 1] = (fy * pc[:, 1] * iz + cy - q[:, 1]) / SIGMA
+        return r.reshape(-1)
+
+    def jac(self, x, *args):
+        w, Rw, base, rad, H, t = self._geometry(x)
+        u, v, ax = Rw[:, 0], Rw[:, 1], Rw[:, 2]
+        Jr = _right_jacobian_so3(w)[:, :2]  # d(rotation in the cylinder frame)/d(tilt_u, tilt_v)
+        ct, st = np.cos(t), np.sin(t)
+        J = np.empty((self.n, 2, 8))
+        for sl, end, q, Rc, C, fx, fy, cx, cy in self.blocks:
+            c, s = ct[sl], st[sl]
+            m = len(c)
+            radial = np.outer(c, u) + np.outer(s, v)
+            p = base + end * H * ax + rad * radial
+            pc = (p - C) @ Rc.T
+            iz = 1.0 / pc[:, 2]
+            xn, yn = pc[:, 0] * iz, pc[:, 1] * iz
+            # dq/dp_world / sigma (m, 2, 3)
+            A = np.empty((m, 2, 3))
+            A[:, 0, :] = (fx / SIGMA) * iz[:, None] * (Rc[0] - xn[:, None] * Rc[2])
+            A[:, 1, :] = (fy / SIGMA) * iz[:, None] * (Rc[1] - yn[:, None] * Rc[2])
+            # dp/d(X, Y, Z, tilt_u, tilt_v, R, H, t) (m, 3, 8)
+            D = np.empty((m, 3, 8))
+            D[:, :, 0:3] = np.eye(3)
+            mc = np.column_stack([rad * c, rad * s, np.full(m, end * H)])  # the point in the cylinder frame
+            for k in range(2):  # d p / d tilt_k = R_world_cyl (xi_k x m)
+                D[:, :, 3 + k] = np.cross(Jr[:, k], mc) @ Rw.T
+            D[:, :, 5] = radial
+            D[:, :, 6] = end * ax
+            D[:, :, 7] = rad * (np.outer(-s, u) + np.outer(c, v))
+            J[sl] = A @ D
+        n = self.n
+        return scipy.sparse.csr_matrix((J.reshape(-1), self.indices, self.indptr), shape=(2 * n, 7 + n))
+
+    def solve(self):
+        x0 = np.zeros(7 + self.n)
+        x0[7:] = self.init_t(self.cyl0)
+        # scipy's default tolerances (1e-8) already give R and H equal to lp's to ~1e-9 relative
+        res = scipy.optimize.least_squares(self.fun, x0, jac=self.jac, method="trf", x_scale="jac")
+        return res, self.cylinder(res.x)
+
+
+# ------------------------------------------------------------------------------------------------
+# comparison
+# ------------------------------------------------------------------------------------------------
+
+
+def errors(cyl, truth):
+    b, a, R, H, _ = CylinderVar.split(cyl)
+    bt, at, Rt, Ht, _ = CylinderVar.split(truth)
+    ang = np.degrees(np.arccos(min(1.0, abs(float(a @ at)))))
+    return {"dR": R - Rt, "dH": H - Ht, "dc": float(np.linalg.norm(b - bt)), "dax_deg": ang}
+
+
+def run_one(n, repeats, seed, lp_options):
+    rng = np.random.default_rng(seed)
+    cams, truth, blocks = make_scene(n, rng)
+    start = perturbed_start(truth, rng)
+    cyl, prob, known = build_lp(cams, blocks)
+    t0 = time.perf_counter()
+    an = prob.analyze()
+    t_analyze = time.perf_counter() - t0
+    init = known.copy()
+    init[cyl] = start
+    lp_times, sols = [], []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        sol = an.solve(init, lp_options)
+        lp_times.append(time.perf_counter() - t0)
+        sols.append(sol)
+    sol = sols[-1]
+    sp = ScipyCylinder(start, blocks)
+    sp_times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        res, sp_cyl = sp.solve()
+        sp_times.append(time.perf_counter() - t0)
+    lp_cyl = sol.values[cyl]
+    e_lp, e_sp = errors(lp_cyl, truth), errors(sp_cyl, truth)
+    cost_sp = 2.0 * res.cost  # scipy's cost is half the sum of squares
+    agree = abs(lp_cyl[12] - sp_cyl[12]) / lp_cyl[12]
+    return {
+        "n": n, "analyze_s": t_analyze,
+        "lp_s": float(np.median(lp_times)), "scipy_s": float(np.median(sp_times)),
+        "lp_times": lp_times, "scipy_times": sp_times,
+        "lp_it": sol.iterations, "lp_converged": sol.converged, "lp_msg": sol.message,
+        "sp_it": int(res.njev), "sp_nfev": int(res.nfev), "sp_status": int(res.status),
+        "e_lp": e_lp, "e_sp": e_sp, "cost_lp": sol.cost, "cost_sp": cost_sp,
+        "R_rel_diff": agree,
+        "H_rel_diff": abs(lp_cyl[13] - sp_cyl[13]) / lp_cyl[13],
+        "sigma_R": float(sol.sigma(cyl)[5]),
+    }
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--n", default="100,1000,10000,100000", help="comma-separated numbers of image points")
+    ap.add_argument("--repeats", type=int, default=3, help="timed solves per N (median reported)")
+    ap.add_argument("--seed", type=int, default=7)
+    ap.add_argument("--lp-xtol", type=float, default=None,
+                    help="lp's SolveOptions.xtol (step in σ units of the parameters); default: lp's default")
+    args = ap.parse_args(argv)
+    lp_options = SolveOptions() if args.lp_xtol is None else SolveOptions(xtol=args.lp_xtol)
+    ns = [int(float(s)) for s in args.n.split(",")]
+    rows = []
+    for n in ns:
+        rows.append(run_one(n, args.repeats, args.seed + n, lp_options))
+    hdr = (f"{'N':>7} {'lp s':>8} {'scipy s':>8} {'ratio':>6} {'it lp':>5} {'it sp':>5} "
+           f"{'dR lp':>9} {'dR sp':>9} {'dH lp':>9} {'dH sp':>9} {'dc lp':>8} {'dc sp':>8} "
+           f"{'ax° lp':>8} {'ax° sp':>8} {'|ΔR|/R':>8}")
+    print(hdr)
+    print("-" * len(hdr))
+    for r in rows:
+        a, b = r["e_lp"], r["e_sp"]
+        print(f"{r['n']:>7d} {r['lp_s']:8.4f} {r['scipy_s']:8.4f} {r['scipy_s'] / r['lp_s']:6.1f} "
+              f"{r['lp_it']:>5d} {r['sp_it']:>5d} {a['dR']:9.5f} {b['dR']:9.5f} {a['dH']:9.5f} {b['dH']:9.5f} "
+              f"{a['dc']:8.5f} {b['dc']:8.5f} {a['dax_deg']:8.5f} {b['dax_deg']:8.5f} {r['R_rel_diff']:8.1e}")
+    print("errors against the truth: dR, dH mm (signed), dc = |base centre error| mm, ax° = axis angle error;")
+    print("it sp = scipy Jacobian evaluations (its iterations), |ΔR|/R = relative lp - scipy difference of R")
+    for r in rows:
+        extra = f"  analyze {r['analyze_s']:.2f} s, lp times {['%.4f' % t for t in r['lp_times']]}, " \
+                f"scipy times {['%.3f' % t for t in r['scipy_times']]}, cost lp {r['cost_lp']:.6g} scipy {r['cost_sp']:.6g}, " \
+                f"sigma_R {r['sigma_R']:.2e} mm, scipy nfev {r['sp_nfev']} status {r['sp_status']}, lp: {r['lp_msg']}"
+        print(f"N={r['n']}:{extra}")
+        if not r["lp_converged"]:
+            print(f"WARNING: lp did not converge at N={r['n']}: {r['lp_msg']}")
+        if r["R_rel_diff"] > 1e-6 or r["H_rel_diff"] > 1e-6:
+            print(f"WARNING: lp and scipy disagree at N={r['n']}: R rel {r['R_rel_diff']:.2e}, H rel {r['H_rel_diff']:.2e}")
+    big = [r for r in rows if r["n"] in sorted(ns)[-3:]]
+    if len(big) >= 2:
+        slope = float(np.polyfit(np.log([r["n"] for r in big]), np.log([r["lp_s"] for r in big]), 1)[0])
+    else:
+        slope = float("nan")
+    last = max(rows, key=lambda r: r["n"])
+    print(json.dumps({"n": last["n"], "lp_s": round(last["lp_s"], 5), "scipy_s": round(last["scipy_s"], 5),
+                      "ratio": round(last["scipy_s"] / last["lp_s"], 2), "lp_iterations": last["lp_it"],
+                      "linear_fit_exponent": round(slope, 3) if np.isfinite(slope) else None}))
+
+
+if __name__ == "__main__":
+    main()
