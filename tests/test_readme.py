@@ -1,0 +1,25 @@
+"""The README's Python example runs and recovers the circle it simulates."""
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_readme_python_example_runs():
+    text = (ROOT / "README.md").read_text()
+    code = re.search(r"```python\n(.*?)```", text, re.S).group(1)
+    assert len([l for l in code.splitlines() if l.strip() and not l.startswith(("import", "from"))]) <= 10
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, timeout=300)
+    assert out.returncode == 0, out.stderr
+    assert "converged          = True" in out.stdout
+    assert "circle 'rim'" in out.stdout
+
+
+def test_readme_commands_name_the_default_fixture_and_the_ci_test_command():
+    text = (ROOT / "README.md").read_text()
+    assert ".venv/bin/lp adjust fixtures/default.toml" in text
+    ci = (ROOT / ".ci" / "run").read_text()
+    test_cmd = [l for l in ci.splitlines() if l.startswith("python3 -m venv")][0]
+    assert test_cmd in text
