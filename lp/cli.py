@@ -126,11 +126,55 @@ def cmd_adjust(args) -> int:
 
 
 # ---------------------------------------------------------------------------------------------
+# montecarlo
+# ---------------------------------------------------------------------------------------------
+
+MONTECARLO_DESCRIPTION = """\
+Re-simulate the noise of SCENE (it needs a [simulate] block) TRIALS times with consecutive seeds,
+adjust each trial from the scene's initial values, and compare, per free parameter, the empirical
+bias, RMSE and standard deviation with the predicted σ (the a priori σ of the adjustment, i.e. the
+Cramér-Rao bound of this Gaussian model). The ratio empirical std / predicted σ is given with its
+95 % band for the number of converged trials.
+"""
+
+
+def _add_montecarlo(sub) -> None:
+    p = sub.add_parser("montecarlo", help="Monte-Carlo study of a simulated scene: predicted σ vs scatter",
+                       description=MONTECARLO_DESCRIPTION, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("scene", metavar="SCENE", help="scene file with a [simulate] block")
+    p.add_argument("--trials", type=int, default=50, help="number of trials (default 50)")
+    p.add_argument("--sigma", type=float, metavar="PX", help="image noise σ in px (default: the scene's)")
+    p.add_argument("--seed", type=int, default=1000, help="seed of the first trial (default 1000)")
+    p.add_argument("--json", metavar="PATH", help="write the rows as JSON to PATH")
+    p.add_argument("--html", metavar="PATH", help="write an HTML page with histograms to PATH")
+    p.add_argument("--quiet", "-q", action="store_true", help="no table, no progress bar")
+    p.set_defaults(func=cmd_montecarlo)
+
+
+def cmd_montecarlo(args) -> int:
+    """``lp montecarlo SCENE --trials N [--sigma PX]``."""
+    from .montecarlo import run_montecarlo
+
+    if args.trials < 3:
+        raise InputError(None, "--trials", f"needs at least 3 trials, not {args.trials}")
+    if args.sigma is not None and not (args.sigma > 0 and args.sigma < float("inf")):
+        raise InputError(None, "--sigma", f"must be a positive number of pixels, not {args.sigma}")
+    res = run_montecarlo(args.scene, args.trials, args.sigma, args.seed, progress=not args.quiet)
+    if not args.quiet:
+        sys.stdout.write(res.to_text())
+    if args.json:
+        _write(args.json, res.to_json, "Monte-Carlo JSON")
+    if args.html:
+        _write(args.html, res.to_html, "Monte-Carlo HTML")
+    return EXIT_OK
+
+
+# ---------------------------------------------------------------------------------------------
 # entry point
 # ---------------------------------------------------------------------------------------------
 
 #: subcommand registrars, in --help order; later: simulate, reproduce, montecarlo, calibrate, measure.
-COMMANDS = (_add_adjust,)
+COMMANDS = (_add_adjust, _add_montecarlo)
 
 
 def _version() -> str:

@@ -1149,11 +1149,18 @@ def scene_from_dict(data: dict, path=None) -> Scene:
     )
 
 
-def load_scene(path) -> Scene:
+def load_scene(path, simulate_overrides: dict | None = None) -> Scene:
     """Load a scene file (``.toml`` with tomllib, ``.yaml``/``.yml`` with yaml.safe_load).
 
+    ``simulate_overrides`` replaces keys of the ``[simulate]`` block (e.g. ``{"seed": 7,
+    "sigma_px": 0.5}``), as Monte-Carlo runs do; it is an error for a scene without one.
     Raises :class:`lp.errors.InputError` (file, key path, problem) for any bad input; see
     docs/scene-format.md for the schema.
     """
     path = Path(path)
-    return scene_from_dict(_read_document(path), path)
+    data = _read_document(path)
+    if simulate_overrides:
+        if not isinstance(data.get("simulate"), dict):
+            raise InputError(path, "simulate", "the scene has no [simulate] block to re-simulate")
+        data["simulate"] = {**data["simulate"], **simulate_overrides}
+    return scene_from_dict(data, path)

@@ -1,0 +1,222 @@
+"""Monte-Carlo precision studies: re-simulate a scene's noise, re-adjust, compare the scatter of the
+estimates with the σ the adjustment predicts.
+
+For a Gaussian model with the correct a priori σ, the a priori covariance of a (locally linear)
+least-squares estimate is the Cramér-Rao bound, so the empirical standard deviation over N trials
+should match the predicted σ: their ratio follows sqrt(χ²(N−1)/(N−1)), whose 95 % band is reported.
+"""
+from __future__ import annotations
+
+import base64
+import html
+import io
+import json
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+from scipy import stats
+
+from .errors import LpError
+from .kernels import present_function
+
+
+@dataclass
+class MonteCarloRow:
+    """Statistics of one presented parameter over the converged trials."""
+
+    name: str
+    group: str
+    unit: str
+    true_value: float
+    predicted_sigma: float
+    empirical_std: float
+    rmse: float
+    bias: float
+    ratio: float
+    band: tuple
+
+    @property
+    def inside(self) -> bool:
+        """True when the ratio lies inside its 95 % band."""
+        return self.band[0] <= self.ratio <= self.band[1]
+
+
+@dataclass
+class MonteCarloResult:
+    """All rows, the per-trial estimates (trials × parameters) and the trial bookkeeping."""
+
+    scene: str
+    trials: int
+    converged: int
+    sigma_px: float
+    rows: list
+    estimates: np.ndarray
+    failures: list
+
+    def to_json(self, path=None) -> str:
+        """JSON list of {name, group, predicted_sigma, empirical_std, rmse, bias, ratio, band} (+ unit,
+        true_value); written to ``path`` when given."""
+        data = [{"name": r.name, "group": r.group, "unit": r.unit, "true_value": r.true_value,
+                 "predicted_sigma": r.predicted_sigma, "empirical_std": r.empirical_std, "rmse": r.rmse,
+                 "bias": r.bias, "ratio": r.ratio, "band": list(r.band)} for r in self.rows]
+        text = json.dumps(data, indent=2)
+        if path is not None:
+            Path(path).write_text(text)
+        return text
+
+    def to_text(self) -> str:
+        """A terminal table of the rows."""
+        lines = [f"Monte-Carlo: {self.scene}, {self.converged}/{self.trials} trials converged, "
+                 f"σ = {self.sigma_px:g} px; ratio = empirical std / predicted σ, 95% band "
+                 f"[{self.rows[0].band[0]:.3f}, {self.rows[0].band[1]:.3f}]" if self.rows else "no rows"]
+        head = f"{'group':<22} {'name':<12} {'truth':>12} {'bias':>11} {'rmse':>10} {'emp std':>10} {'pred σ':>10} {'ratio':>6}"
+        lines += [head, "-" * len(head)]
+        for r in self.rows:
+            flag = "" if r.inside else "  *"
+            lines.append(f"{r.group[:22]:<22} {r.name[:12]:<12} {r.true_value:>12.6g} {r.bias:>11.3g} "
+                         f"{r.rmse:>10.3g} {r.empirical_std:>10.3g} {r.predicted_sigma:>10.3g} {r.ratio:>6.3f}{flag}")
+        inside = sum(r.inside for r in self.rows)
+        lines.append(f"{inside}/{len(self.rows)} ratios inside the 95% band (* outside)")
+        for f in self.failures:
+            lines.append(f"trial failed: {f}")
+        return "\n".join(lines) + "\n"
+
+    def to_html(self, path) -> None:
+        """An HTML page: the table and, per parameter, the histogram of the estimates against the
+        normal density the adjustment predicts (centred on the truth)."""
+        import matplotlib
+
+        matplotlib.use("Agg")
+        from matplotlib.figure import Figure
+
+        n = len(self.rows)
+        cols = 4
+        nrows = max(1, -(-n // cols))
+        fig = Figure(figsize=(4 * cols, 2.8 * nrows))
+        for k, r in enumerate(self.rows):
+            ax = fig.add_subplot(nrows, cols, k + 1)
+            x = self.estimates[:, k]
+            ax.hist(x, bins=max(5, int(np.sqrt(len(x)))), density=True, color="#8fb3d9", edgecolor="white")
+            s = r.predicted_sigma
+            g = np.linspace(r.true_value - 4 * s, r.true_value + 4 * s, 200)
+            ax.plot(g, stats.norm.pdf(g, r.true_value, s), color="#c0392b", lw=1.5)
+            ax.set_title(f"{r.group} {r.name}\nratio {r.ratio:.2f}", fontsize=8)
+            ax.tick_params(labelsize=6)
+        fig.tight_layout()
+        buf = io.BytesIO()
+        fig.savefig(buf, format="png", dpi=90)
+        img = base64.b64encode(buf.getvalue()).decode()
+        red = ' style="color:#c0392b"'
+        rows = "".join(
+            f"<tr><td>{html.escape(r.group)}</td><td>{html.escape(r.name)}</td><td>{r.true_value:.6g}</td>"
+            f"<td>{r.bias:.3g}</td><td>{r.rmse:.3g}</td><td>{r.empirical_std:.3g}</td>"
+            f"<td>{r.predicted_sigma:.3g}</td><td{'' if r.inside else red}>{r.ratio:.3f}</td></tr>"
+            for r in self.rows)
+        page = f"""<!doctype html><html><head><meta charset="utf-8"><title>Monte-Carlo {html.escape(self.scene)}</title>
+<style>body{{font-family:sans-serif;margin:2em}}table{{border-collapse:collapse}}td,th{{padding:2px 8px;border-bottom:1px solid #ddd;text-align:right}}</style></head><body>
+<h1>Monte-Carlo precision study</h1><p>{html.escape(self.scene)}: {self.converged}/{self.trials} trials converged, σ = {self.sigma_px:g} px.
+ratio = empirical std / predicted σ (a priori, the Cramér-Rao bound); 95% band {self.rows[0].band if self.rows else ''}.</p>
+<table><tr><th>group</th><th>name</th><th>truth</th><th>bias</th><th>RMSE</th><th>empirical std</th><th>predicted σ</th><th>ratio</th></tr>{rows}</table>
+<h2>Estimates against the predicted normal</h2><img src="data:image/png;base64,{img}" alt="histograms"></body></html>"""
+        Path(path).write_text(page)
+
+
+def ratio_band(n_trials: int, level: float = 0.95) -> tuple:
+    """Central ``level`` band of std/σ for ``n_trials`` normal samples: sqrt(χ²(n−1)/(n−1)) quantiles."""
+    dof = n_trials - 1
+    a = (1 - level) / 2
+    return (float(np.sqrt(stats.chi2.ppf(a, dof) / dof)), float(np.sqrt(stats.chi2.ppf(1 - a, dof) / dof)))
+
+
+def run_montecarlo(scene_path, trials: int, sigma_px: float | None = None, seed: int = 1000,
+                   progress: bool = True) -> MonteCarloResult:
+    """Re-simulate ``scene_path`` (it must have a ``[simulate]`` block) ``trials`` times with seeds
+    ``seed``, ``seed + 1``, … (and noise ``sigma_px`` when given), adjust each from the scene's initial
+    values, and compare the scatter of every free presented parameter with its predicted σ."""
+    from .scene import load_scene
+
+    if trials < 3:
+        raise LpError("a Monte-Carlo study needs at least 3 trials")
+    overrides = {} if sigma_px is None else {"sigma_px": float(sigma_px)}
+    base = load_scene(scene_path, {**overrides, "seed": seed})
+    truth = base.truth()
+    if truth is None:
+        raise LpError(f"{scene_path}: the scene has no true values to compare with")
+    iterator = range(trials)
+    if progress:
+        from tqdm import tqdm
+
+        iterator = tqdm(iterator, desc="Monte-Carlo", unit="trial")
+    layout, est, pred, failures = None, [], [], []
+    for k in iterator:
+        scene = base if k == 0 else load_scene(scene_path, {**overrides, "seed": seed + k})
+        try:
+            sol = scene.solve()
+        except LpError as exc:
+            failures.append(f"seed {seed + k}: {exc}")
+            continue
+        if not sol.converged:
+            failures.append(f"seed {seed + k}: {sol.message}")
+            continue
+        if layout is None:
+            layout = _layout(sol, truth)
+        e, p = _estimates(sol, layout)
+        est.append(e)
+        pred.append(p)
+    if not est:
+        raise LpError(f"{scene_path}: no Monte-Carlo trial converged")
+    est, pred = np.array(est), np.array(pred)
+    n = len(est)
+    band = ratio_band(n)
+    rows = []
+    for j, (var, k, name, unit, chart, tv) in enumerate(layout):
+        err = est[:, j] - tv
+        ps = float(np.sqrt(np.mean(pred[:, j] ** 2)))
+        sd = float(est[:, j].std(ddof=1))
+        rows.append(MonteCarloRow(name=name, group=var.label, unit=unit, true_value=float(tv), predicted_sigma=ps,
+                                  empirical_std=sd, rmse=float(np.sqrt(np.mean(err ** 2))),
+                                  bias=float(err.mean()), ratio=sd / ps if ps > 0 else float("nan"), band=band))
+    sim = base.simulate
+    return MonteCarloResult(scene=str(scene_path), trials=trials, converged=n,
+                            sigma_px=float(sigma_px if sigma_px is not None else sim.sigma_px),
+                            rows=rows, estimates=est, failures=failures)
+
+
+def _layout(sol, truth):
+    """(var, index, name, unit, chart, true value) of every free presented quantity with a truth."""
+    out = []
+    an = sol.analyzed
+    for var in an.vars:
+        if var not in truth:
+            continue
+        idx = an.full_index(var)
+        free = an.free_col[idx] >= 0
+        if not free.any():
+            continue
+        chart = var.chart(truth[var])
+        names, units = var.present_names_for(chart)
+        tv, J = present_function(var, chart)(truth[var])
+        tv, J = np.asarray(tv).reshape(-1), np.asarray(J)
+        for k, name in enumerate(names):
+            if np.any((np.abs(J[k]) > 1e-15) & free):
+                out.append((var, k, name, units[k], chart, float(tv[k])))
+    return out
+
+
+def _estimates(sol, layout):
+    C = sol.covariance(scale_by_sigma0=False)
+    by_label = {v.label: v for v in sol.analyzed.vars}  # every trial loads its own variable keys
+    e, p = [], []
+    cache = {}
+    for var0, k, name, unit, chart, tv in layout:
+        var = by_label[var0.label]
+        if var not in cache:
+            val, J = present_function(var, chart)(sol.values[var])
+            idx = sol.analyzed.full_index(var)
+            J = np.asarray(J)
+            cache[var] = (np.asarray(val).reshape(-1), J @ C[np.ix_(idx, idx)] @ J.T)
+        val, cov = cache[var]
+        e.append(val[k])
+        p.append(np.sqrt(max(cov[k, k], 0.0)))
+    return np.array(e), np.array(p)

@@ -1,0 +1,40 @@
+"""Monte-Carlo study of the default fixture: predicted σ against the scatter of re-simulated trials."""
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from lp.montecarlo import ratio_band, run_montecarlo
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_ratio_band_matches_chi_distribution_by_simulation():
+    lo, hi = ratio_band(50)
+    rng = np.random.default_rng(0)
+    r = rng.normal(size=(20000, 50)).std(axis=1, ddof=1)
+    assert abs(np.mean((r >= lo) & (r <= hi)) - 0.95) < 0.01
+
+
+def test_predicted_sigma_matches_scatter_on_the_default_fixture(tmp_path):
+    res = run_montecarlo(ROOT / "fixtures" / "default.toml", trials=50, progress=False)
+    assert res.converged == 50
+    inside = np.mean([r.inside for r in res.rows])
+    lo, hi = ratio_band(res.converged, 0.999)
+    assert inside >= 0.85, res.to_text()
+    assert all(lo <= r.ratio <= hi for r in res.rows), res.to_text()
+    # no bias beyond what the scatter allows (|bias| < 4 std/sqrt(N))
+    assert all(abs(r.bias) < 4 * r.empirical_std / np.sqrt(res.converged) for r in res.rows), res.to_text()
+    rows = json.loads(res.to_json(tmp_path / "mc.json"))
+    assert {"name", "group", "predicted_sigma", "empirical_std", "rmse", "bias", "ratio", "band"} <= set(rows[0])
+    res.to_html(tmp_path / "mc.html")
+    assert "data:image/png;base64," in (tmp_path / "mc.html").read_text()
+
+
+def test_montecarlo_cli_rejects_too_few_trials():
+    out = subprocess.run([sys.executable, "-m", "lp.cli", "montecarlo", str(ROOT / "fixtures" / "default.toml"),
+                          "--trials", "2"], capture_output=True, text=True)
+    assert out.returncode == 2
+    assert "--trials" in out.stderr and "Traceback" not in out.stderr
