@@ -1,0 +1,549 @@
+"""The solids as :class:`lp.variables.Var` subclasses: pose + shape, minimal tangents, surfaces,
+their own B-rep edges and their outlines (docs/primitives.md).
+
+Ambient value of every solid: ``R_world_prim`` row-major (9; omitted for the sphere), then
+``t_world_prim`` (3), then the shape parameters. ``p_world = R_world_prim p_prim + t_world_prim``.
+
+Tangent spaces (minimal, no parameter for a symmetry):
+
+| solid     | tangent                                                          |
+| --------- | ---------------------------------------------------------------- |
+| box       | X0 Y0 Z0, rot_x rot_y rot_z, length width height                 |
+| cylinder  | X0 Y0 Z0, tilt_x tilt_y, radius height                           |
+| frustum   | X0 Y0 Z0, tilt_x tilt_y, down radius, up radius, height          |
+| sphere    | X0 Y0 Z0, radius                                                 |
+| ellipsoid | X0 Y0 Z0, rot_x rot_y rot_z, A B C                               |
+| spheroid  | X0 Y0 Z0, tilt_x tilt_y, A C                                     |
+| plane     | tilt_u tilt_v, offset (along the normal)                         |
+
+Rotations are updated as ``R_world_prim ← R_world_prim · Exp(δθ)`` with δθ in the primitive frame
+(rot_*: all three components; tilt_*: the x and y components only, the spin about the symmetry axis
+z being no parameter); translations are added in the world frame.
+
+Presentation (reports, priors): X0, Y0, Z0 and, for solids with a full rotation, seed 002's angles
+φ, ω, κ in degrees of ``R_world_prim = R_y(−φ) R_x(ω) R_z(κ)`` (Table 11; the same matrix as a
+camera's ``R_world_photo``, docs/conventions.md); for axis-symmetric solids the axis in a minimal
+chart (its two components across its dominant world axis, like :class:`lp.variables.CircleVar`),
+then the shape parameters under the seed's names.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import ClassVar
+
+import casadi as ca
+import numpy as np
+
+from lp.rotations import R_world_photo_from_phi_omega_kappa, exp_so3
+from lp.variables import Var, _flat3, _mat3, _orthonormalize, _skew_sym, frame_from_axis
+
+from .surfaces import Surface, col, vadd, vcomb, vec, vscale
+
+_DEG = 180.0 / np.pi
+
+
+def rotation_from_angles(phi_deg: float, omega_deg: float, kappa_deg: float) -> np.ndarray:
+    """``R_world_prim = R_y(−φ) R_x(ω) R_z(κ)`` from seed 002's angles in degrees (Table 11)."""
+    return R_world_photo_from_phi_omega_kappa(np.radians(phi_deg), np.radians(omega_deg), np.radians(kappa_deg))
+
+
+def angles_from_rotation(R) -> tuple:
+    """(φ, ω, κ) in degrees of ``R_world_prim`` (inverse of :func:`rotation_from_angles`, ω in [−90, 90])."""
+    R = np.asarray(R, float)
+    phi = np.arctan2(-R[0, 2], R[2, 2])
+    omega = np.arcsin(np.clip(-R[1, 2], -1, 1))
+    kappa = np.arctan2(R[1, 0], R[1, 1])
+    return float(phi * _DEG), float(omega * _DEG), float(kappa * _DEG)
+
+
+def _angles_sym(R):
+    return ca.vertcat(ca.atan2(-R[0, 2], R[2, 2]), ca.asin(-R[1, 2]), ca.atan2(R[1, 0], R[1, 1])) * _DEG
+
+
+def _chart_axes(k):
+    return [i for i in range(3) if i != k]
+
+
+@dataclass(frozen=True, eq=False)
+class _Solid(Var):
+    """Common machinery of the solids: ambient (R_world_prim, t_world_prim, shape), tangent
+    (translation, rotation or tilts, shape). Subclasses set ``rotation`` ("full", "axis", "none"),
+    ``shape_names`` and ``surface_spec``, and implement :meth:`surface_params`."""
+
+    kind = "solid"
+    rotation: ClassVar[str] = "full"
+    shape_names: ClassVar[tuple] = ()
+    positive_shapes: ClassVar[tuple] = ()  # indices of shape parameters that must be > 0 (default all)
+    surface_spec: ClassVar[tuple] = ()  # (kind, name) per surface
+    symmetric_axis_sign: ClassVar[bool] = False  # axis and its opposite are the same solid (spheroid)
+
+    def __init_subclass__(cls, **kw):
+        super().__init_subclass__(**kw)
+        rot = {"full": ("rot_x", "rot_y", "rot_z"), "axis": ("tilt_x", "tilt_y"), "none": ()}[cls.rotation]
+        cls.n_rot = len(rot)
+        cls.t_off = 0 if cls.rotation == "none" else 9
+        cls.s_off = cls.t_off + 3
+        cls.ambient_dim = cls.s_off + len(cls.shape_names)
+        cls.tangent_names = ("X0", "Y0", "Z0") + rot + tuple(cls.shape_names)
+        cls.tangent_units = ("mm",) * 3 + ("rad",) * len(rot) + ("mm",) * len(cls.shape_names)
+        cls.additive = (cls.t_off, cls.t_off + 1, cls.t_off + 2) + (None,) * len(rot) + tuple(
+            cls.s_off + i for i in range(len(cls.shape_names)))
+        if cls.rotation == "full":
+            cls.present_names = ("X0", "Y0", "Z0", "phi", "omega", "kappa") + tuple(cls.shape_names)
+            cls.present_units = ("mm",) * 3 + ("deg",) * 3 + ("mm",) * len(cls.shape_names)
+        elif cls.rotation == "axis":
+            cls.present_names = ("X0", "Y0", "Z0", "ax", "ay", "az") + tuple(cls.shape_names)
+            cls.present_units = ("mm",) * 3 + ("",) * 3 + ("mm",) * len(cls.shape_names)
+        else:
+            cls.present_names, cls.present_units = cls.tangent_names, cls.tangent_units
+        if not cls.positive_shapes:
+            cls.positive_shapes = tuple(range(len(cls.shape_names)))
+
+    # -- description ------------------------------------------------------------------------
+    def describe(self, i):
+        if i < 3:
+            return f"the position {self.tangent_names[i]} of {self.label}"
+        if i < 3 + self.n_rot:
+            j = i - 3
+            if self.rotation == "full":
+                return f"the rotation of {self.label} about its {'xyz'[j]} axis"
+            return f"the axis of {self.label} (tilt about its {'xy'[j]} axis)"
+        return f"the {self.tangent_names[i]} of {self.label}"
+
+    # -- values -----------------------------------------------------------------------------
+    def check_value(self, value):
+        v = super().check_value(value)
+        if self.rotation != "none":
+            v[:9] = _orthonormalize(v[:9].reshape(3, 3)).reshape(9)
+        for i in self.positive_shapes:
+            if v[self.s_off + i] <= 0:
+                raise ValueError(f"{self.label}: {self.shape_names[i]} must be positive")
+        return v
+
+    def retract(self, value, delta):
+        value = np.asarray(value, float)
+        delta = np.asarray(delta, float)
+        out = value.copy()
+        out[self.t_off:self.t_off + 3] += delta[:3]
+        nr = self.n_rot
+        out[self.s_off:] += delta[3 + nr:]
+        if nr:
+            w = np.zeros(3)
+            w[:nr] = delta[3:3 + nr]
+            out[:9] = (value[:9].reshape(3, 3) @ exp_so3(w)).reshape(9)
+        return out
+
+    def retract_sym(self, value, delta):
+        nr = self.n_rot
+        parts = []
+        if nr:
+            w = ca.vertcat(*[delta[3 + j] if j < nr else 0 for j in range(3)])
+            parts.append(_flat3(_mat3(value) @ (ca.SX.eye(3) + _skew_sym(w))))
+        parts.append(value[self.t_off:self.t_off + 3] + delta[0:3])
+        if self.shape_names:
+            parts.append(value[self.s_off:] + delta[3 + nr:])
+        return ca.vertcat(*parts)
+
+    # -- presentation -----------------------------------------------------------------------
+    def chart(self, value):
+        if self.rotation != "axis":
+            return None
+        return int(np.argmax(np.abs(np.asarray(value)[[2, 5, 8]])))
+
+    def present_names_for(self, chart=None):
+        if self.rotation != "axis" or chart is None:
+            return self.present_names, self.present_units
+        a, b = _chart_axes(chart)
+        names = ("X0", "Y0", "Z0", "a" + "xyz"[a], "a" + "xyz"[b]) + tuple(self.shape_names)
+        return names, ("mm",) * 3 + ("", "") + ("mm",) * len(self.shape_names)
+
+    def present_sym(self, value, chart=None):
+        t = value[self.t_off:self.t_off + 3]
+        shape = [value[self.s_off + i] for i in range(len(self.shape_names))]
+        if self.rotation == "none":
+            return ca.vertcat(t, *shape)
+        R = _mat3(value)
+        if self.rotation == "full":
+            return ca.vertcat(t, _angles_sym(R), *shape)
+        if chart is None:
+            return ca.vertcat(t, R[0, 2], R[1, 2], R[2, 2], *shape)
+        a, b = _chart_axes(chart)
+        sgn = ca.sign(R[chart, 2]) if self.symmetric_axis_sign else 1
+        return ca.vertcat(t, sgn * R[a, 2], sgn * R[b, 2], *shape)
+
+    def point_sym(self, value):
+        """The primitive frame's origin (for distance priors)."""
+        return value[self.t_off:self.t_off + 3]
+
+    # -- geometry helpers -------------------------------------------------------------------
+    def _frame(self, value):
+        """(columns of R_world_prim, t_world_prim) as 3-tuples (backend-agnostic)."""
+        t = vec(value, self.t_off)
+        if self.rotation == "none":
+            return ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0)), t
+        return (col(value, 0), col(value, 1), col(value, 2)), t
+
+    def _shape(self, value, name):
+        return value[self.s_off + self.shape_names.index(name)]
+
+    def _to_world(self, value, x):
+        cols, t = self._frame(value)
+        return vadd(t, vcomb((x[0], cols[0]), (x[1], cols[1]), (x[2], cols[2])))
+
+    def split(self, value):
+        """(R_world_prim (None for a sphere), t_world_prim, {shape name: value}) of an ambient value (numpy)."""
+        value = np.asarray(value, float)
+        R = None if self.rotation == "none" else value[:9].reshape(3, 3)
+        t = value[self.t_off:self.t_off + 3]
+        return R, t, {n: float(value[self.s_off + i]) for i, n in enumerate(self.shape_names)}
+
+    # -- surfaces, edges, outlines ----------------------------------------------------------
+    def surfaces(self) -> list:
+        """The solid's surfaces (:class:`primitives.surfaces.Surface`), in ``surface_spec`` order."""
+        return [Surface(self, i, kind, name) for i, (kind, name) in enumerate(self.surface_spec)]
+
+    def surface(self, name: str) -> Surface:
+        """The surface called ``name`` (e.g. "top", "+x", "side")."""
+        for s in self.surfaces():
+            if s.name == name:
+                return s
+        raise KeyError(f"{self.label} has no surface {name!r}; it has {', '.join(n for _, n in self.surface_spec)}")
+
+    def surface_params(self, index: int, value) -> dict:
+        raise NotImplementedError
+
+    def edges(self) -> list:
+        """The solid's own B-rep edges as curves (none for smooth solids)."""
+        return []
+
+    def outlines(self) -> list:
+        """The solid's apparent contours (view-dependent curves)."""
+        return []
+
+
+def _axis_value(center, axis, R_world_prim=None):
+    """R_world_prim (row-major) of an axis-symmetric solid from its axis (or a given full frame)."""
+    if R_world_prim is None:
+        R = frame_from_axis(axis)
+    else:
+        R = np.asarray(R_world_prim, float)
+        if axis is not None and np.asarray(axis, float) @ R[:, 2] <= 0.999999 * np.linalg.norm(axis):
+            raise ValueError("axis and R_world_prim disagree")
+    return np.concatenate([R.reshape(9), np.asarray(center, float).reshape(3)])
+
+
+def _plane(point, normal, u, v):
+    return {"point": point, "normal": normal, "u": u, "v": v}
+
+
+# ---------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True, eq=False)
+class BoxVar(_Solid):
+    """A box: x ∈ [−L/2, L/2], y ∈ [−W/2, W/2], z ∈ [0, H] in its frame; 9 parameters."""
+
+    kind = "box"
+    rotation = "full"
+    shape_names = ("length", "width", "height")
+    surface_spec = (("plane", "+x"), ("plane", "-x"), ("plane", "+y"), ("plane", "-y"),
+                    ("plane", "top"), ("plane", "bottom"))
+    #: per face: (prim axis of the normal, sign, in-plane u axis, v axis) with u × v = normal
+    _FACES: ClassVar[tuple] = ((0, 1, 1, 2), (0, -1, 2, 1), (1, 1, 2, 0), (1, -1, 0, 2), (2, 1, 0, 1), (2, -1, 1, 0))
+
+    @staticmethod
+    def value_from(R_world_prim, t_world_prim, length, width, height) -> np.ndarray:
+        """Ambient value from the pose (R_world_prim, t_world_prim = centre of the bottom face) and L, W, H."""
+        return np.concatenate([np.asarray(R_world_prim, float).reshape(9), np.asarray(t_world_prim, float).reshape(3),
+                               [float(length), float(width), float(height)]])
+
+    @staticmethod
+    def value_from_angles(t_world_prim, phi_deg, omega_deg, kappa_deg, length, width, height) -> np.ndarray:
+        """Ambient value from X0, Y0, Z0 and seed 002's φ, ω, κ (degrees), as in Table 11."""
+        return BoxVar.value_from(rotation_from_angles(phi_deg, omega_deg, kappa_deg), t_world_prim, length, width, height)
+
+    def surface_params(self, index, value):
+        cols, t = self._frame(value)
+        L, W, H = (self._shape(value, n) for n in self.shape_names)
+        ax, sg, iu, iv = self._FACES[index]
+        if ax == 2:
+            centre = (0.0, 0.0, H if sg > 0 else 0.0)
+        else:
+            centre = [0.0, 0.0, 0.5 * H]
+            centre[ax] = sg * 0.5 * (L, W)[ax]
+        p0 = vadd(t, vcomb((centre[0], cols[0]), (centre[1], cols[1]), (centre[2], cols[2])))
+        return _plane(p0, vscale(sg, cols[ax]), cols[iu], cols[iv])
+
+    def corners(self, value) -> np.ndarray:
+        """The 8 corners (8, 3) in the world, index bits (x, y, z) = (i & 1, i & 2, i & 4)."""
+        R, t, s = self.split(value)
+        out = []
+        for i in range(8):
+            x = np.array([(1 if i & 1 else -1) * s["length"] / 2, (1 if i & 2 else -1) * s["width"] / 2,
+                          s["height"] if i & 4 else 0.0])
+            out.append(t + R @ x)
+        return np.array(out)
+
+    def edges(self):
+        """The 12 edges, each the :class:`~primitives.curves.PlanePlaneLine` of its two faces, directed
+        along +x, +y or +z of the box frame and bounded by the two faces across it; t is the arc length
+        from the edge's midpoint."""
+        from .curves import PlanePlaneLine
+
+        S = self.surfaces()
+        out = []
+        for axis in range(3):
+            others = [i for i in range(3) if i != axis]
+            across = [k for k, f in enumerate(self._FACES) if f[0] == axis]
+            faces_a = [k for k, f in enumerate(self._FACES) if f[0] == others[0]]
+            faces_b = [k for k, f in enumerate(self._FACES) if f[0] == others[1]]
+            for ka in faces_a:
+                for kb in faces_b:
+                    na = np.eye(3)[self._FACES[ka][0]] * self._FACES[ka][1]
+                    nb = np.eye(3)[self._FACES[kb][0]] * self._FACES[kb][1]
+                    first, second = (ka, kb) if np.cross(na, nb)[axis] > 0 else (kb, ka)
+                    lim = sorted(across, key=lambda k: self._FACES[k][1])
+                    out.append(PlanePlaneLine(S[first], S[second], limits=(S[lim[0]], S[lim[1]]),
+                                              name=f"{self.name}:{S[first].name}/{S[second].name}"))
+        return out
+
+
+@dataclass(frozen=True, eq=False)
+class CylinderVar(_Solid):
+    """A circular cylinder: axis +z of its frame, base circle at z = 0, top at z = H; 7 parameters."""
+
+    kind = "cylinder"
+    rotation = "axis"
+    shape_names = ("radius", "height")
+    surface_spec = (("cylinder", "side"), ("plane", "top"), ("plane", "bottom"))
+
+    @staticmethod
+    def value_from(base_center, axis, radius, height, R_world_prim=None) -> np.ndarray:
+        """Ambient value from the centre of the base, the axis (base → top, any length), R and H."""
+        return np.concatenate([_axis_value(base_center, axis, R_world_prim), [float(radius), float(height)]])
+
+    def surface_params(self, index, value):
+        (u, v, a), c = self._frame(value)
+        R, H = self._shape(value, "radius"), self._shape(value, "height")
+        if index == 0:
+            return {"point": c, "axis": a, "radius": R, "u": u, "v": v}
+        if index == 1:
+            return _plane(vadd(c, vscale(H, a)), a, u, v)
+        return _plane(c, vscale(-1.0, a), v, u)
+
+    def edges(self):
+        """The two rims: bottom ∩ side and top ∩ side (:class:`~primitives.curves.PlaneCylinderCurve`)."""
+        from .curves import PlaneCylinderCurve
+
+        side, top, bottom = self.surfaces()
+        return [PlaneCylinderCurve(bottom, side, name=f"{self.name}:bottom rim"),
+                PlaneCylinderCurve(top, side, name=f"{self.name}:top rim")]
+
+    def outlines(self):
+        """The two contour generators of the side (:class:`~primitives.outlines.CylinderOutline`)."""
+        from .outlines import CylinderOutline
+
+        side, top, bottom = self.surfaces()
+        return [CylinderOutline(side, s, limits=(bottom, top), name=f"{self.name}:outline{'+' if s > 0 else '-'}")
+                for s in (1, -1)]
+
+
+@dataclass(frozen=True, eq=False)
+class FrustumVar(_Solid):
+    """A frustum of a cone: axis +z, down radius R1 at z = 0, up radius R2 at z = H; 8 parameters."""
+
+    kind = "frustum"
+    rotation = "axis"
+    shape_names = ("down radius", "up radius", "height")
+    surface_spec = (("cone", "side"), ("plane", "top"), ("plane", "bottom"))
+
+    @staticmethod
+    def value_from(base_center, axis, down_radius, up_radius, height, R_world_prim=None) -> np.ndarray:
+        """Ambient value from the centre of the base, the axis (base → top), R1 (base), R2 (top) and H."""
+        return np.concatenate([_axis_value(base_center, axis, R_world_prim),
+                               [float(down_radius), float(up_radius), float(height)]])
+
+    def surface_params(self, index, value):
+        (u, v, a), c = self._frame(value)
+        R1, R2, H = (self._shape(value, n) for n in self.shape_names)
+        if index == 0:
+            return {"point": c, "axis": a, "r0": R1, "slope": (R2 - R1) / H, "u": u, "v": v}
+        if index == 1:
+            return _plane(vadd(c, vscale(H, a)), a, u, v)
+        return _plane(c, vscale(-1.0, a), v, u)
+
+    def edges(self):
+        """The two rims: bottom ∩ side and top ∩ side (:class:`~primitives.curves.PlaneConeCurve`)."""
+        from .curves import PlaneConeCurve
+
+        side, top, bottom = self.surfaces()
+        return [PlaneConeCurve(bottom, side, name=f"{self.name}:bottom rim"),
+                PlaneConeCurve(top, side, name=f"{self.name}:top rim")]
+
+    def outlines(self):
+        """The two contour generators of the side (:class:`~primitives.outlines.ConeOutline`)."""
+        from .outlines import ConeOutline
+
+        side, top, bottom = self.surfaces()
+        return [ConeOutline(side, s, limits=(bottom, top), name=f"{self.name}:outline{'+' if s > 0 else '-'}")
+                for s in (1, -1)]
+
+
+@dataclass(frozen=True, eq=False)
+class SphereVar(_Solid):
+    """A sphere: centre and radius, 4 parameters (no rotation at all)."""
+
+    kind = "sphere"
+    rotation = "none"
+    shape_names = ("radius",)
+    surface_spec = (("sphere", "sphere"),)
+
+    @staticmethod
+    def value_from(center, radius) -> np.ndarray:
+        return np.concatenate([np.asarray(center, float).reshape(3), [float(radius)]])
+
+    def surface_params(self, index, value):
+        return {"center": vec(value, 0), "radius": value[3]}
+
+    def outlines(self):
+        from .outlines import SphereOutline
+
+        return [SphereOutline(self.surfaces()[0], name=f"{self.name}:outline")]
+
+
+@dataclass(frozen=True, eq=False)
+class EllipsoidVar(_Solid):
+    """A tri-axial ellipsoid: semi-axes A (x), B (y), C (z) of its frame, full rotation; 9 parameters.
+
+    With two equal semi-axes the spin about the third is not determined (use :class:`SpheroidVar`).
+    """
+
+    kind = "ellipsoid"
+    rotation = "full"
+    shape_names = ("A", "B", "C")
+    surface_spec = (("ellipsoid", "ellipsoid"),)
+
+    @staticmethod
+    def value_from(R_world_prim, center, A, B, C) -> np.ndarray:
+        return np.concatenate([np.asarray(R_world_prim, float).reshape(9), np.asarray(center, float).reshape(3),
+                               [float(A), float(B), float(C)]])
+
+    @staticmethod
+    def value_from_angles(center, phi_deg, omega_deg, kappa_deg, A, B, C) -> np.ndarray:
+        return EllipsoidVar.value_from(rotation_from_angles(phi_deg, omega_deg, kappa_deg), center, A, B, C)
+
+    def surface_params(self, index, value):
+        cols, c = self._frame(value)
+        return {"center": c, "R": cols, "semi": tuple(self._shape(value, n) for n in "ABC")}
+
+    def outlines(self):
+        from .outlines import EllipsoidOutline
+
+        return [EllipsoidOutline(self.surfaces()[0], name=f"{self.name}:outline")]
+
+
+@dataclass(frozen=True, eq=False)
+class SpheroidVar(_Solid):
+    """An ellipsoid of revolution: A = B (equatorial) and C (along the axis +z); 7 parameters."""
+
+    kind = "spheroid"
+    rotation = "axis"
+    shape_names = ("A", "C")
+    surface_spec = (("ellipsoid", "spheroid"),)
+    symmetric_axis_sign = True
+
+    @staticmethod
+    def value_from(center, axis, A, C, R_world_prim=None) -> np.ndarray:
+        return np.concatenate([_axis_value(center, axis, R_world_prim), [float(A), float(C)]])
+
+    def surface_params(self, index, value):
+        cols, c = self._frame(value)
+        A, C = self._shape(value, "A"), self._shape(value, "C")
+        return {"center": c, "R": cols, "semi": (A, A, C)}
+
+    def outlines(self):
+        from .outlines import EllipsoidOutline
+
+        return [EllipsoidOutline(self.surfaces()[0], name=f"{self.name}:outline")]
+
+
+# ---------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True, eq=False)
+class PlaneVar(Var):
+    """A free plane (a half-space boundary): 3 parameters.
+
+    Ambient: (R_world_plane row-major, a point p0 of the plane); the normal is the frame's third
+    column. Tangent: tilts of the normal about the frame's u and v axes (about p0) and the shift of
+    the plane along its normal. Presented in the explicit form of its dominant normal axis k,
+    ``p_k = A' p_a + B' p_b + D'`` (seed 002's A', B', D'), e.g. "dz/dx", "dz/dy", "z at x=y=0".
+    """
+
+    kind = "plane"
+    ambient_dim = 12
+    tangent_names = ("tilt_u", "tilt_v", "offset")
+    tangent_units = ("rad", "rad", "mm")
+    additive = (None, None, None)
+    present_names = ("nx", "ny", "nz", "distance")
+    present_units = ("", "", "", "mm")
+    surface_spec = (("plane", "plane"),)
+
+    def describe(self, i):
+        if i < 2:
+            return f"the orientation of {self.label} (tilt about its {'uv'[i]} axis)"
+        return f"the position of {self.label} along its normal"
+
+    @staticmethod
+    def value_from(point, normal) -> np.ndarray:
+        return np.concatenate([frame_from_axis(normal).reshape(9), np.asarray(point, float).reshape(3)])
+
+    def check_value(self, value):
+        v = super().check_value(value)
+        v[:9] = _orthonormalize(v[:9].reshape(3, 3)).reshape(9)
+        return v
+
+    def retract(self, value, delta):
+        value = np.asarray(value, float)
+        R = value[:9].reshape(3, 3)
+        p = value[9:12] + delta[2] * R[:, 2]
+        return np.concatenate([(R @ exp_so3(np.array([delta[0], delta[1], 0.0]))).reshape(9), p])
+
+    def retract_sym(self, value, delta):
+        R = _mat3(value)
+        Rn = R @ (ca.SX.eye(3) + _skew_sym(ca.vertcat(delta[0], delta[1], 0)))
+        return ca.vertcat(_flat3(Rn), value[9:12] + delta[2] * R[:, 2])
+
+    def chart(self, value):
+        return int(np.argmax(np.abs(np.asarray(value)[[2, 5, 8]])))
+
+    def present_names_for(self, chart=None):
+        if chart is None:
+            return self.present_names, self.present_units
+        k = "xyz"[chart]
+        a, b = ("xyz"[i] for i in _chart_axes(chart))
+        return (f"d{k}/d{a}", f"d{k}/d{b}", f"{k} at {a}={b}=0"), ("", "", "mm")
+
+    def present_sym(self, value, chart=None):
+        R = _mat3(value)
+        n = R[:, 2]
+        d = ca.dot(n, value[9:12])
+        if chart is None:
+            return ca.vertcat(n[0], n[1], n[2], d)
+        a, b = _chart_axes(chart)
+        return ca.vertcat(-n[a] / n[chart], -n[b] / n[chart], d / n[chart])
+
+    def surfaces(self):
+        return [Surface(self, 0, "plane", "plane")]
+
+    def surface(self, name="plane"):
+        return self.surfaces()[0]
+
+    def surface_params(self, index, value):
+        return _plane(vec(value, 9), col(value, 2), col(value, 0), col(value, 1))
+
+    @staticmethod
+    def split(value):
+        """(point, unit normal) (numpy)."""
+        value = np.asarray(value, float)
+        return value[9:12], value[:9].reshape(3, 3)[:, 2]
