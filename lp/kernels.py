@@ -286,9 +286,16 @@ class BatchRunner:
                 self.c = np.zeros((npad, 1))
 
     def set_weights(self, w: np.ndarray):
-        """Scale each row's sqrt information by sqrt(w) (robust reweighting); w = 1 restores it."""
-        self.weights = np.asarray(w, float).reshape(self.n)
-        self.L[: self.n] = self.obs.sqrt_info.reshape(self.n, 4) * np.sqrt(self.weights)[:, None]
+        """Scale each row's sqrt information by sqrt(w) (robust reweighting); w = 1 restores it.
+
+        A row of weight 0 is excluded: it is treated like a padding row (its latent is then inert).
+        """
+        w = np.asarray(w, float).reshape(self.n)
+        if np.any(~np.isfinite(w)) or np.any(w < 0):
+            raise ValueError("weights must be finite and non-negative")
+        self.weights = w
+        self.L[: self.n] = self.obs.sqrt_info.reshape(self.n, 4) * np.sqrt(w)[:, None]
+        self.pad[: self.n, 0] = (w == 0).astype(float)
 
     def set_state(self, gvals: list, latent: np.ndarray | None):
         """Copy the current global values and latents into the bound buffers."""

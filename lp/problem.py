@@ -126,6 +126,49 @@ class AnalyzedProblem:
         self.n_latent += sum(3 * t.n_points for t in self.ties)
         self.n_rows = 2 * sum(o.n for o in problem.observations) + len(problem.priors)
         self.dof = self.n_rows - self.n_free - self.n_latent
+        self._tie_active = {t: np.ones(t.n_points, bool) for t in self.ties}
+
+    # -- row weights (robust estimation, rejected observations) ------------------------------
+    def runners_of(self, obs) -> list:
+        """(runner, rows of obs) of every kernel batch that evaluates rows of an observation set."""
+        if isinstance(obs, TiePoints):
+            return [(run, part.rows) for part, run, _ in self.tie_parts[obs]]
+        return [(run, np.arange(obs.n)) for part, run, _ in self.parts if part is obs]
+
+    def weights(self, obs) -> np.ndarray:
+        """Current weight of each row of an observation set (1 = as given, 0 = rejected)."""
+        w = np.ones(obs.n)
+        for run, rows in self.runners_of(obs):
+            w[rows] = run.weights
+        return w
+
+    def set_weights(self, obs, w) -> None:
+        """Multiply the information of each row of ``obs`` by ``w`` (0 rejects the row).
+
+        For tie points, a point left with fewer than two rays of positive weight is rejected whole.
+        The redundancy (:meth:`effective_dof`) follows.
+        """
+        w = np.asarray(w, float).reshape(obs.n).copy()
+        if isinstance(obs, TiePoints):
+            active_rays = np.bincount(obs.point_index, weights=(w > 0).astype(float), minlength=obs.n_points)
+            active = active_rays >= 2
+            w[~active[obs.point_index]] = 0.0
+            self._tie_active[obs] = active
+        for run, rows in self.runners_of(obs):
+            run.set_weights(w[rows])
+
+    def effective_dof(self) -> int:
+        """Redundancy counting only rows of positive weight (and the latents they determine)."""
+        rows = len(self.problem.priors)
+        lat = 0
+        for part, run, _ in self.parts:
+            active = int(np.sum(run.weights > 0))
+            rows += 2 * active
+            lat += part.latent_dim * active
+        for tie in self.ties:
+            rows += 2 * int(sum(np.sum(run.weights > 0) for _, run, _ in self.tie_parts[tie]))
+            lat += 3 * int(self._tie_active[tie].sum())
+        return rows - self.n_free - lat
 
     def check_redundancy(self):
         """Raise ProblemError when there are fewer residuals than unknowns."""
@@ -351,6 +394,7 @@ class AnalyzedProblem:
             Bp = np.zeros((P, Jg.shape[2], 3))
             np.add.at(Bp, pid, np.einsum("nia,nib->nab", Jg, Jl))
             B.append((Bp, gidx))
+        Nll[~self._tie_active[tie]] += np.eye(3)  # rejected points: inert (no rays, no step)
         Ninv = np.linalg.inv(Nll)
         for Bv, gv in B:
             s[gv] -= np.einsum("pai,pi->a", Bv, np.einsum("pij,pj->pi", Ninv, bl))

@@ -299,6 +299,8 @@ class Report:
     prior_rows: list[dict] = field(default_factory=list)
     undetermined: list[str] = field(default_factory=list)
     alpha: float = 0.05
+    # observations rejected by robust estimation / data snooping: {"label", "w", "reason"}
+    rejected: list[dict] = field(default_factory=list)
 
     # ---------------------------------------------------------------- validation
     def __post_init__(self):
@@ -674,6 +676,12 @@ class Report:
             L.append("[[Undetermined]]")
             for s in self.undetermined:
                 L.extend(wrap("- " + s, indent=4, sub=6))
+        if self.rejected:
+            L.append(f"[[Rejected observations ({len(self.rejected)}; not in the adjustment, nor in dof)]]")
+            rows = [[r["label"], f"{r['w']:.2f}", r["reason"]] for r in self.rejected[:n_residuals]]
+            L.extend(_text_table(["label", "|w|", "why"], rows, "<><", indent=4))
+            if len(self.rejected) > n_residuals:
+                L.append(f"    ... and {len(self.rejected) - n_residuals} more (all in the JSON report)")
         return "\n".join(L) + "\n"
 
     # ---------------------------------------------------------------- JSON
@@ -737,6 +745,7 @@ class Report:
                 for r in self.prior_rows
             ],
             "undetermined": list(self.undetermined),
+            "rejected": [dict(r) for r in self.rejected],
         }
         if include_observations:
             d["observations"] = {
@@ -1006,6 +1015,10 @@ class Report:
         if self.undetermined:
             P.append("<h2>Undetermined</h2><ul>" +
                      "".join(f"<li>{e(s)}</li>" for s in self.undetermined) + "</ul>")
+        if self.rejected:
+            P.append(f"<h2>Rejected observations ({len(self.rejected)})</h2>")
+            P.append(table(["label", "|w|", "why"],
+                           [[r["label"], f"{r['w']:.2f}", r["reason"]] for r in self.rejected], "<><"))
 
         P.append("<h2>Residuals on the images</h2>")
         for i, im in enumerate(self.images):

@@ -28,7 +28,8 @@ class Solution:
         self.message = message
         self.log = log
         self.n_evaluations = n_evaluations
-        self.dof = analyzed.dof
+        self.dof = analyzed.effective_dof()
+        self.weights = {obs: analyzed.weights(obs) for obs in analyzed.problem.observations}
 
     @property
     def sigma0(self) -> float:
@@ -59,73 +60,109 @@ class Solution:
 
     # -- statistics ---------------------------------------------------------------------------
     def observation_statistics(self) -> dict:
-        """Per image row: pixel residual (pred − obs), redundancy numbers, w-test values.
+        """Per image row: pixel residual (pred − obs), redundancy numbers, w-test values, weight.
 
-        Redundancy numbers are the diagonal of I − H for the whitened rows, with the hat matrix H of
-        the full problem (latents included) assembled block by block from the Schur quantities.
+        Redundancy numbers are the diagonal of I − H for the whitened (and weighted) rows, with the
+        hat matrix H of the full problem (latents included) assembled block by block from the Schur
+        quantities. A rejected row (weight 0) has redundancy 0; its w is the test of the observation
+        against the adjustment without it (residual over the sqrt of 1 + its predicted variance), and
+        a rejected curve point first gets its own t refitted.
         """
         an = self.analyzed
         Cfull = an.P @ self.Q @ an.P.T
-        out = {k: [] for k in ("part", "view", "kind", "label", "q", "r_px", "redund", "w", "sigma")}
+        out = {k: [] for k in ("part", "view", "kind", "label", "q", "r_px", "redund", "w", "sigma", "weight")}
         for part, run, gidx in an.parts:
-            run.set_state([self.values[v] for v in part.global_vars()], self.latents.get(part))
-            r, Jg, Jl = run.blocks()
+            w = run.weights.copy()
+            lat = self.latents.get(part)
+            r, Jg, Jl = self._unweighted_blocks(part, run, lat)
+            if part.latent_dim == 1 and np.any(w == 0):
+                lat = lat.copy()
+                for _ in range(5):  # refit t of the rejected rows alone (Gauss-Newton, globals fixed)
+                    rej = w == 0
+                    dt = -np.einsum("ni,ni->n", Jl[:, :, 0], r) / np.einsum("ni,ni->n", Jl[:, :, 0], Jl[:, :, 0])
+                    lat[rej, 0] += dt[rej]
+                    r, Jg, Jl = self._unweighted_blocks(part, run, lat)
             Cl = Cfull[np.ix_(gidx, gidx)]
-            if isinstance(part, CurvePoints):
+            if part.latent_dim == 1:
                 Nll = np.einsum("nia,nia->n", Jl, Jl)
                 Ngl = np.einsum("nia,ni->na", Jg, Jl[:, :, 0])
                 Jt = Jg - Jl[:, :, :1] * (Ngl / Nll[:, None])[:, None, :]
-                h = Jl[:, :, 0] ** 2 / Nll[:, None] + np.einsum("nia,ab,nib->ni", Jt, Cl, Jt)
+                own = Jl[:, :, 0] ** 2 / Nll[:, None]
             else:
-                h = np.einsum("nia,ab,nib->ni", Jg, Cl, Jg)
-            self._collect(out, part, part.view, part.kind, part.row_labels(), part.q, part.sqrt_info, r, h)
+                Jt, own = Jg, np.zeros((part.n, 2))
+            g = np.einsum("nia,ab,nib->ni", Jt, Cl, Jt)
+            # t is refitted to a rejected point too, so its own term leaves the prediction variance
+            self._collect(out, part, part.kind, part.sqrt_info, r, own, -own, g, w)
         for tie in an.ties:
             X = self.latents[tie]
-            Ninv = None
-            # rebuild the per-point normal blocks at the solution
             parts = an.tie_parts[tie]
             blocks = []
             P = tie.n_points
             Nll = np.zeros((P, 3, 3))
             Bfull = np.zeros((P, an.n_full, 3))
             for part, run, gidx in parts:
-                run.set_state([self.values[v] for v in part.global_vars()], None)
-                run.lat[: part.n] = X[tie.point_index[part.rows]]
-                r, Jg, Jl = run.blocks()
+                r, Jg, Jl = self._unweighted_blocks(part, run, X[tie.point_index[part.rows]])
+                w = run.weights.copy()
                 pid = tie.point_index[part.rows]
-                np.add.at(Nll, pid, np.einsum("nia,nib->nab", Jl, Jl))
+                np.add.at(Nll, pid, w[:, None, None] * np.einsum("nia,nib->nab", Jl, Jl))
                 Bp = np.zeros((P, len(gidx), 3))
-                np.add.at(Bp, pid, np.einsum("nia,nib->nab", Jg, Jl))
+                np.add.at(Bp, pid, w[:, None, None] * np.einsum("nia,nib->nab", Jg, Jl))
                 Bfull[:, gidx, :] += Bp
-                blocks.append((part, gidx, r, Jg, Jl, pid))
+                blocks.append((part, gidx, r, Jg, Jl, pid, w))
+            active = an._tie_active[tie]
+            Nll[~active] += np.eye(3)
             Ninv = np.linalg.inv(Nll)
-            for part, gidx, r, Jg, Jl, pid in blocks:
+            for part, gidx, r, Jg, Jl, pid, w in blocks:
                 n = part.n
                 Jt = np.zeros((n, 2, an.n_full))
                 Jt[:, :, gidx] = Jg
-                # Jt = Jg − Jl Ninv Bᵀ   (the global part of the row after eliminating X)
+                # Jt = Jg − Jl Ninv Bᵀ   (the global part of the ray after eliminating its point)
                 Jt -= np.einsum("nij,njk,nak->nia", Jl, Ninv[pid], Bfull[pid])
-                h = np.einsum("nij,njk,nik->ni", Jl, Ninv[pid], Jl) + np.einsum("nia,ab,nib->ni", Jt, Cfull, Jt)
-                self._collect(out, part, part.view, "tie point", part.row_labels(), part.q, part.sqrt_info, r, h)
+                own = np.einsum("nij,njk,nik->ni", Jl, Ninv[pid], Jl)
+                g = np.einsum("nia,ab,nib->ni", Jt, Cfull, Jt)
+                own[~active[pid]] = np.nan  # a rejected point: nothing to test its rays against
+                # X is estimated without a rejected ray: its uncertainty adds to the prediction variance
+                self._collect(out, part, "tie point", part.sqrt_info, r, w[:, None] * own, own, g, w)
         return {k: (np.concatenate(v) if v and isinstance(v[0], np.ndarray) else v) for k, v in out.items()}
 
+    def _unweighted_blocks(self, part, run, latent):
+        """Whitened residuals and Jacobians of a batch at the solution with every row at weight 1."""
+        w = run.weights.copy()
+        run.set_weights(np.ones(part.n))
+        run.set_state([self.values[v] for v in part.global_vars()], latent if part.latent_dim == 1 else None)
+        if part.latent_dim == 3:
+            run.lat[: part.n] = latent
+        try:
+            return run.blocks()
+        finally:
+            run.set_weights(w)
+
     @staticmethod
-    def _collect(out, part, view, kind, labels, q, L, r_w, h):
-        n = len(q)
-        r_px = np.linalg.solve(L, r_w[:, :, None])[:, :, 0]
-        red = np.clip(1.0 - h, 0.0, 1.0)
+    def _collect(out, part, kind, L, r1, h_in, h_out, g, w):
+        """Append a batch's rows. ``r1``: whitened residuals at weight 1; ``g``: the hat-diagonal part
+        through the globals at weight 1; ``h_in``: the part through the row's own latent as adjusted;
+        ``h_out``: what the own latent adds to the prediction variance of a rejected row."""
+        n = len(r1)
+        r_px = np.linalg.solve(L, r1[:, :, None])[:, :, 0]
+        keep = (w > 0)[:, None]
         with np.errstate(divide="ignore", invalid="ignore"):
-            w = np.where(red > 1e-12, r_w / np.sqrt(red), 0.0)
+            red = np.where(keep, np.clip(1.0 - h_in - w[:, None] * g, 0.0, 1.0), 0.0)
+            w_in = np.where(red > 1e-12, np.sqrt(w)[:, None] * r1 / np.sqrt(np.where(red > 1e-12, red, 1.0)), 0.0)
+            pred = 1.0 + h_out + g
+            pred = np.where(np.isfinite(pred) & (pred > 1e-12), pred, np.nan)
+            w_out = r1 / np.sqrt(pred)
+        wtest = np.where(keep, w_in, np.nan_to_num(w_out, nan=0.0))
         Sigma = np.linalg.inv(np.einsum("nji,njk->nik", L, L))
         out["part"].append(np.array([id(part)] * n))
-        out["view"].append(np.array([view] * n, dtype=object))
+        out["view"].append(np.array([part.view] * n, dtype=object))
         out["kind"].append(np.array([kind] * n, dtype=object))
-        out["label"].append(np.asarray(labels, dtype=object))
-        out["q"].append(q)
+        out["label"].append(np.asarray(part.row_labels(), dtype=object))
+        out["q"].append(part.q)
         out["r_px"].append(r_px)
         out["redund"].append(red)
-        out["w"].append(w)
+        out["w"].append(wtest)
         out["sigma"].append(np.sqrt(0.5 * (Sigma[:, 0, 0] + Sigma[:, 1, 1])))
+        out["weight"].append(w)
 
     def prior_statistics(self) -> list:
         """Residual, σ and w-test of each prior."""
@@ -208,6 +245,7 @@ class Solution:
             obs_label=np.asarray(st["label"], dtype=object), q_obs=st["q"], residual_px=st["r_px"],
             redundancy=st["redund"], w_test=st["w"], sigma_px=st["sigma"],
             prior_rows=self.prior_statistics(), undetermined=und, alpha=alpha,
+            rejected=[{"label": r.label, "w": r.w, "reason": r.reason} for r in getattr(self, "rejected", [])],
         )
 
     def chi2_p_value(self) -> float:
