@@ -170,11 +170,29 @@ def cmd_montecarlo(args) -> int:
 
 
 # ---------------------------------------------------------------------------------------------
+# reproduce (issue 4; the experiments are registered in lp/experiments/__init__.py)
+# ---------------------------------------------------------------------------------------------
+
+
+def _add_reproduce(sub) -> None:
+    from .experiments import EXPERIMENTS
+
+    p = sub.add_parser("reproduce", help="reproduce a seed's published experiment: " + ", ".join(EXPERIMENTS),
+                       description="Reproduce a seed's published experiment and write its tables with the "
+                                   "paper's values side by side.")
+    rsub = p.add_subparsers(dest="experiment", metavar="EXPERIMENT", title="experiments", required=True)
+    for name, exp in EXPERIMENTS.items():
+        ep = rsub.add_parser(name, help=exp.help, description=exp.description)
+        exp.add_arguments(ep)
+        ep.set_defaults(func=exp.run)
+
+
+# ---------------------------------------------------------------------------------------------
 # entry point
 # ---------------------------------------------------------------------------------------------
 
 #: subcommand registrars, in --help order; later: simulate, reproduce, montecarlo, calibrate, measure.
-COMMANDS = (_add_adjust, _add_montecarlo)
+COMMANDS = (_add_adjust, _add_montecarlo, _add_reproduce)
 
 
 def _version() -> str:

@@ -1,0 +1,56 @@
+"""Reproductions of the seeds' published experiments (``lp reproduce NAME``).
+
+Each entry of :data:`EXPERIMENTS` is one ``lp reproduce`` choice: a help line, a function that adds
+its options to its own sub-parser, and a function ``run(args) -> exit code``. The heavy modules are
+imported only when the experiment runs, so ``lp --help`` stays fast. Adding ``lp reproduce zhou``
+is one more entry here.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable
+
+
+@dataclass(frozen=True)
+class Experiment:
+    """One ``lp reproduce`` choice."""
+
+    help: str
+    description: str
+    add_arguments: Callable
+    run: Callable
+
+
+def _breuers_arguments(p) -> None:
+    p.add_argument("--json", metavar="PATH", help="write the rows (one per table, object and variance) as JSON to PATH")
+    p.add_argument("--markdown", metavar="PATH", default="docs/experiments-breuers.md",
+                   help="where to write the Markdown page with Tables 5-7 (default docs/experiments-breuers.md); "
+                        "'-' writes nothing")
+    p.add_argument("--trials", type=int, default=25, help="noise trials per object and variance (default 25, as the seed)")
+    p.add_argument("--seed", type=int, default=2024, help="seed of the noise (default 2024)")
+    p.add_argument("--noise", choices=("variance", "std"), default="variance",
+                   help="read the tables' noise numbers as variances in px² (sigma = sqrt, default) or as "
+                        "standard deviations in px; the Markdown page shows both")
+    p.add_argument("--quiet", "-q", action="store_true", help="no table on stdout, no progress bar")
+
+
+def _breuers_run(args) -> int:
+    from .breuers import cmd_reproduce
+
+    return cmd_reproduce(args)
+
+
+EXPERIMENTS = {
+    "breuers": Experiment(
+        help="seed 000 §2.8: geometrical matching of a cube, a t-stiffener and a strut (Tables 5-7)",
+        description=(
+            "Seed 000 (Breuers, Eindhoven VSS) §2.8: line-segment images of a cube, a t-stiffener and a "
+            "strut (Tables 3-4, 512 x 512 px) with endpoint noise of variance 2, 1, 0.5 and 0.25 px², "
+            "TRIALS trials each; each trial fits the variable-dimension polyhedral model (dimensions + "
+            "pose on the ground plane) to the segment endpoints as points on the edge lines. Writes "
+            "Tables 5-7 with the paper's GM and GR values side by side (docs/experiments-breuers.md)."
+        ),
+        add_arguments=_breuers_arguments,
+        run=_breuers_run,
+    ),
+}
