@@ -1,0 +1,31 @@
+"""Camera calibration (issue 6): seed 002's line method and the reference methods, all returning the
+core's camera (lp.camera), all refinable by the core's bundle adjustment (docs/calibration.md).
+
+| module | what |
+| --- | --- |
+| :mod:`calibration.lines` | seed 002 §4.1: vanishing points of three orthogonal line families -> R, (u0, v0, f); eq. 13 translation; plumb-line K1, P1, P2 |
+| :mod:`calibration.dlt` | 11-parameter DLT, Hartley-normalised, RQ-decomposed |
+| :mod:`calibration.tsai` | Tsai's two-stage RAC method (coplanar / non-coplanar) and its nonlinear refinement |
+| :mod:`calibration.zhang` | Zhang's planar method: homographies, closed form, refinement |
+| :mod:`calibration.yakimovsky` | Yakimovsky-Cunningham linear CAHV calibration |
+| :mod:`calibration.refine` | refinement by lp.problem with σ's, correlations (known ones flagged), σ0, per-view RMS |
+| :mod:`calibration.compare` | every method on the same data, in the form of seed 002's Tables 1-3 |
+| :mod:`calibration.data` | CSV input (points, lines, known 3D lines) and OpenCV pattern detection |
+| :mod:`calibration.simulate` | the simulated cube of Table 1, random cameras, planar views, chessboard images |
+| :mod:`calibration.command` | ``lp calibrate`` |
+"""
+from .common import CalibrationError, CalibrationResult
+from .compare import METHODS, compare, run_method
+from .data import CalibrationData, Segment, ViewPoints
+from .dlt import calibrate_dlt
+from .lines import calibrate_lines
+from .refine import refine, refine_result
+from .tsai import calibrate_tsai
+from .yakimovsky import calibrate_yakimovsky
+from .zhang import calibrate_zhang
+
+__all__ = [
+    "CalibrationError", "CalibrationResult", "CalibrationData", "Segment", "ViewPoints",
+    "calibrate_lines", "calibrate_dlt", "calibrate_tsai", "calibrate_zhang", "calibrate_yakimovsky",
+    "refine", "refine_result", "compare", "run_method", "METHODS",
+]

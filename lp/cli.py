@@ -170,6 +170,28 @@ def cmd_montecarlo(args) -> int:
 
 
 # ---------------------------------------------------------------------------------------------
+# calibrate (issue 6; the work is done in calibration/command.py)
+# ---------------------------------------------------------------------------------------------
+
+
+def _add_calibrate(sub) -> None:
+    from calibration.command import DESCRIPTION as CAL_DESCRIPTION, EPILOG as CAL_EPILOG, add_arguments
+
+    p = sub.add_parser("calibrate", help="calibrate a camera: lines (seed 002), dlt, tsai, zhang, yakimovsky, compare",
+                       description=CAL_DESCRIPTION, epilog=CAL_EPILOG,
+                       formatter_class=argparse.RawDescriptionHelpFormatter)
+    add_arguments(p)
+    p.set_defaults(func=cmd_calibrate)
+
+
+def cmd_calibrate(args) -> int:
+    """``lp calibrate METHOD [INPUT] [options]`` (see calibration/command.py and docs/calibration.md)."""
+    from calibration.command import run
+
+    return run(args)
+
+
+# ---------------------------------------------------------------------------------------------
 # reproduce (issue 4; the experiments are registered in lp/experiments/__init__.py)
 # ---------------------------------------------------------------------------------------------
 
@@ -192,7 +214,7 @@ def _add_reproduce(sub) -> None:
 # ---------------------------------------------------------------------------------------------
 
 #: subcommand registrars, in --help order; later: simulate, reproduce, montecarlo, calibrate, measure.
-COMMANDS = (_add_adjust, _add_montecarlo, _add_reproduce)
+COMMANDS = (_add_adjust, _add_montecarlo, _add_calibrate, _add_reproduce)
 
 
 def _version() -> str:

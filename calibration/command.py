@@ -1,0 +1,287 @@
+"""``lp calibrate``: the command-line front end of the calibration package (registered in lp/cli.py).
+
+    lp calibrate METHOD [INPUT] [--points F] [--lines F] [--lines3d F] [--images GLOB --pattern P]
+                 [--size WxH] [--model TERMS] [--json PATH] [--yaml PATH] ...
+    lp calibrate compare INPUT [--json PATH] [--html PATH] [--model TERMS]
+
+``METHOD`` is ``lines``, ``dlt``, ``tsai``, ``zhang`` or ``yakimovsky``; ``compare`` runs them all.
+``INPUT`` is an optional TOML file naming the data (keys ``points``, ``lines``, ``lines3d``, ``truth``
+(an OpenCV camera YAML with rvec/tvec: the true camera of the first view), ``images``, ``pattern``,
+``size = [W, H]``, ``pixel_size_mm``, ``sigma_px``, ``model``, ``line_terms``; file names relative to
+the TOML file); options given on the command line override it.
+"""
+from __future__ import annotations
+
+import json
+import sys
+import tomllib
+from pathlib import Path
+
+import numpy as np
+
+from lp.errors import InputError
+
+from .data import CalibrationData, parse_pattern, parse_size, points_from_images, read_lines3d_csv, \
+    read_lines_csv, read_points_csv
+
+METHOD_CHOICES = ("lines", "dlt", "tsai", "zhang", "yakimovsky", "compare")
+
+DESCRIPTION = """\
+Calibrate a camera from control points (--points CSV view,X,Y,Z,u,v), image line segments (--lines CSV
+view,direction,u1,v1,u2,v2[,line], direction X, Y, Z or empty) or images of a planar pattern (--images
+GLOB --pattern chessboard:COLSxROWS:SIZE | circles:... | acircles:...), with one of the methods
+
+  lines       seed 002's linear method: vanishing points of three orthogonal line families give R and
+              (u0, v0, f); translation from one control point and one known length; plumb-line K1, P1, P2
+  dlt         11-parameter DLT (Hartley-normalised), decomposed into K, R, t
+  tsai        Tsai's two-stage RAC method (coplanar or not) with its nonlinear refinement (f, kappa1, Cx, Cy, sx)
+  zhang       Zhang's planar method: homographies, closed form, refinement with k1, k2 (or --model terms)
+  yakimovsky  Yakimovsky-Cunningham linear CAHV calibration
+  compare     all of them on INPUT, tabulated like seed 002's Tables 1-3 (true values and errors when the
+              input names the true camera)
+
+--model TERMS (e.g. k1,k2 or k1,k2,p1,p2) refines the result by the core's bundle adjustment with those
+distortion terms free (fx, fy, cx, cy and every pose always free) and prints σ's, σ0, per-view RMS, the
+strong correlations (known ones flagged) and the largest residuals. Docs: docs/calibration.md.
+"""
+
+EPILOG = """\
+examples:
+  lp calibrate lines --lines fixtures/calibration/cube_lines.csv --points fixtures/calibration/cube_points.csv --size 200x200
+  lp calibrate zhang --images 'shots/*.png' --pattern chessboard:9x6:25 --model k1,k2,p1,p2 --yaml cam.yaml
+  lp calibrate compare fixtures/calibration/table1.toml --json out/table1.json --html out/table1.html
+
+errors are printed as one line 'lp: error: FILE: line N, column C: PROBLEM' and exit with code 2.
+"""
+
+
+def add_arguments(p) -> None:
+    """The options of ``lp calibrate`` on an argparse parser."""
+    p.add_argument("method", metavar="METHOD", choices=METHOD_CHOICES,
+                   help="lines, dlt, tsai, zhang, yakimovsky or compare")
+    p.add_argument("input", metavar="INPUT", nargs="?", help="TOML file naming the data (required for compare "
+                   "unless --points/--lines/--images are given)")
+    p.add_argument("--points", metavar="FILE", help="control points CSV: view,X,Y,Z,u,v")
+    p.add_argument("--lines", metavar="FILE", help="line segments CSV: view,direction,u1,v1,u2,v2[,line]")
+    p.add_argument("--lines3d", metavar="FILE", help="known 3D lines CSV: line,X1,Y1,Z1,X2,Y2,Z2 (refinement)")
+    p.add_argument("--images", metavar="GLOB", help="images of a planar pattern (quote the glob)")
+    p.add_argument("--pattern", metavar="SPEC", help="chessboard:COLSxROWS:SIZE, circles:COLSxROWS:SIZE or acircles:...")
+    p.add_argument("--size", metavar="WxH", help="image size in pixels, e.g. 640x480")
+    p.add_argument("--pixel-size", metavar="MM", type=float, help="sensor pixel pitch in mm (Tsai's units)")
+    p.add_argument("--sigma-px", metavar="S", type=float, help="a priori σ of the image coordinates (px), default 1")
+    p.add_argument("--model", metavar="TERMS", help="refine with these terms free: k1,k2,k3,p1,p2,skew ('none': none)")
+    p.add_argument("--line-terms", metavar="TERMS", help="plumb-line terms of the line method (default k1,p1,p2)")
+    p.add_argument("--square-pixels", action="store_true", help="refine with fx = fy")
+    p.add_argument("--truth", metavar="YAML", help="true camera (OpenCV YAML with rvec/tvec) of the first view")
+    p.add_argument("--json", metavar="PATH", help="write the result (or the comparison) as JSON")
+    p.add_argument("--yaml", metavar="PATH", help="write the camera as an OpenCV FileStorage YAML")
+    p.add_argument("--html", metavar="PATH", help="compare: write the table as HTML")
+    p.add_argument("--report", action="store_true", help="print the full adjustment report of the refinement")
+    p.add_argument("--quiet", "-q", action="store_true", help="print nothing but errors and warnings")
+
+
+# ----------------------------------------------------------------------------------------------
+# input
+# ----------------------------------------------------------------------------------------------
+
+
+def _toml(path: Path) -> dict:
+    try:
+        text = path.read_text()
+    except FileNotFoundError:
+        raise InputError(path, None, "file not found") from None
+    except OSError as exc:
+        raise InputError(path, None, f"cannot read the file ({exc.strerror or exc})") from None
+    try:
+        doc = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise InputError(path, None, f"not valid TOML ({exc})") from None
+    allowed = {"points", "lines", "lines3d", "truth", "images", "pattern", "size", "pixel_size_mm", "sigma_px",
+               "model", "line_terms"}
+    for k in doc:
+        if k not in allowed:
+            raise InputError(path, k, f"unknown key; expected one of {', '.join(sorted(allowed))}")
+    for k in ("points", "lines", "lines3d", "truth", "images", "pattern", "model", "line_terms"):
+        if k in doc and not isinstance(doc[k], str):
+            raise InputError(path, k, "must be a string")
+    if "size" in doc:
+        s = doc["size"]
+        if not (isinstance(s, list) and len(s) == 2 and all(isinstance(x, int) and x > 0 for x in s)):
+            raise InputError(path, "size", "must be [width, height] in pixels (two positive integers)")
+    for k in ("pixel_size_mm", "sigma_px"):
+        if k in doc and not (isinstance(doc[k], (int, float)) and doc[k] > 0):
+            raise InputError(path, k, "must be a positive number")
+    base = path.parent
+    for k in ("points", "lines", "lines3d", "truth", "images"):
+        if k in doc:
+            doc[k] = str(base / doc[k])
+    return doc
+
+
+def load_data(args) -> tuple[CalibrationData, dict]:
+    """CalibrationData and the effective options (model, line_terms) from the arguments and INPUT."""
+    from lp.camera import Camera
+    from lp.opencv_io import read_camera_yaml
+
+    doc = _toml(Path(args.input)) if args.input else {}
+    opt = {k: getattr(args, k, None) for k in ("points", "lines", "lines3d", "truth", "images", "pattern")}
+    for k in opt:
+        if opt[k] is None:
+            opt[k] = doc.get(k)
+    size = parse_size(args.size) if args.size else (tuple(doc["size"]) if "size" in doc else None)
+    data = CalibrationData(size=size)
+    if opt["images"]:
+        if not opt["pattern"]:
+            raise InputError(None, "--pattern", "--images needs --pattern chessboard:COLSxROWS:SIZE (or circles:/acircles:)")
+        pts, isize, missed = points_from_images(opt["images"], parse_pattern(opt["pattern"]))
+        data.points.update(pts)
+        if size is None:
+            data.size = isize
+        if missed:
+            print(f"lp: warning: pattern not found in {len(missed)} image(s): {', '.join(missed)}", file=sys.stderr)
+    if opt["points"]:
+        for k, v in read_points_csv(opt["points"]).items():
+            if k in data.points:
+                raise InputError(opt["points"], None, f"view '{k}' also comes from the images")
+            data.points[k] = v
+    if opt["lines"]:
+        data.segments = read_lines_csv(opt["lines"])
+    if opt["lines3d"]:
+        data.known_lines = read_lines3d_csv(opt["lines3d"])
+    if not (data.points or data.segments):
+        raise InputError(args.input, None, "no data: give --points, --lines or --images (or an INPUT naming them)")
+    ps = args.pixel_size if args.pixel_size is not None else doc.get("pixel_size_mm")
+    if ps is not None and not ps > 0:
+        raise InputError(None, "--pixel-size", "must be positive")
+    data.pixel_size = ps
+    sp = args.sigma_px if args.sigma_px is not None else doc.get("sigma_px", 1.0)
+    if not sp > 0:
+        raise InputError(None, "--sigma-px", "must be positive")
+    data.sigma_px = float(sp)
+    if opt["truth"]:
+        cam = read_camera_yaml(opt["truth"])
+        if not isinstance(cam, Camera):
+            raise InputError(opt["truth"], "rvec", "the true camera needs rvec and tvec (a posed camera)")
+        data.truth = {data.views()[0]: cam}
+    model = args.model if args.model is not None else doc.get("model")
+    line_terms = args.line_terms if args.line_terms is not None else doc.get("line_terms")
+    return data, {"model": model, "line_terms": line_terms}
+
+
+# ----------------------------------------------------------------------------------------------
+# output
+# ----------------------------------------------------------------------------------------------
+
+
+def _jsonable(x):
+    if isinstance(x, dict):
+        return {str(k): _jsonable(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_jsonable(v) for v in x]
+    if isinstance(x, np.ndarray):
+        return _jsonable(x.tolist())
+    if isinstance(x, (np.floating, float)):
+        return float(x) if np.isfinite(x) else None
+    if isinstance(x, (np.integer,)):
+        return int(x)
+    if isinstance(x, (np.bool_,)):
+        return bool(x)
+    return x
+
+
+def result_text(res) -> str:
+    """The summary printed by ``lp calibrate METHOD``."""
+    i = res.intrinsics
+    s = res.sigma or {}
+    out = [f"[[Calibration: {res.method}]]"]
+    out.append("    " + "  ".join(f"{k:>10s}" for k in ("fx", "fy", "cx", "cy", "skew")))
+    out.append("    " + "  ".join(f"{getattr(i, k):10.4f}" for k in ("fx", "fy", "cx", "cy", "skew")))
+    if s:
+        out.append("  σ " + "  ".join(f"{s[k]:10.4f}" if s.get(k) is not None else f"{'fixed':>10s}"
+                                        for k in ("fx", "fy", "cx", "cy", "skew")))
+    out.append("    " + "  ".join(f"{k:>10s}" for k in ("k1", "k2", "k3", "p1", "p2")))
+    out.append("    " + "  ".join(f"{getattr(i, k):+10.6f}" for k in ("k1", "k2", "k3", "p1", "p2")))
+    if s:
+        out.append("  σ " + "  ".join(f"{s[k]:10.6f}" if s.get(k) is not None else f"{'fixed':>10s}"
+                                        for k in ("k1", "k2", "k3", "p1", "p2")))
+    if i.width:
+        out.append(f"    image {i.width} x {i.height} px")
+    out.append(f"    reprojection RMS = {res.rms_px:.4f} px" if res.rms_px is not None else "    reprojection RMS = n/a")
+    out.append("[[Views]]")
+    for cam in res.cameras():
+        phi, om, ka = np.degrees(cam.pose.phi_omega_kappa())
+        C = cam.pose.C_world
+        out.append(f"    {cam.name}: C = ({C[0]:.3f}, {C[1]:.3f}, {C[2]:.3f})  φ ω κ = ({phi:.4f}°, {om:.4f}°, {ka:.4f}°)"
+                   f"  rvec = [{', '.join(f'{x:.6f}' for x in cam.pose.rvec)}]")
+    rr = res.refinement
+    if rr is not None:
+        out.append("[[Refinement by the core's adjustment]]")
+        out.append(f"    model = {','.join(rr.model) or 'none'}   σ0 = {rr.sigma0:.4f}   dof = {rr.solution.dof}"
+                   f"   converged = {rr.converged}")
+        for n, r in rr.view_rms.items():
+            out.append(f"    view {n}: RMS {r:.4f} px")
+        out.append("  strong correlations (|r| > 0.9):" if rr.correlations else "  no strong correlations of the intrinsics")
+        for c in rr.correlations:
+            out.append(f"    C({c['a']}, {c['b']}) = {c['r']:+.4f}" + (f"   known: {c['known']}" if c["known"] else ""))
+        out.append("  largest standardized residuals:")
+        for item in rr.largest[:5]:
+            out.append(f"    {item['label']} ({item['image']}): du, dv = {item['residual_px'][0]:+.3f}, "
+                       f"{item['residual_px'][1]:+.3f} px  w = {item['w_max']:.2f}")
+    if res.method == "lines":
+        for v, d in res.details.get("views", {}).items():
+            used = ", ".join(f"{a}: {len(ix)}" for a, ix in d["segments_used"].items())
+            out.append(f"[[Lines {v}]] segments used {used}; unused {len(d['segments_unused'])}; "
+                       f"axis signs from {d['axis_signs_from']}; {d['iterations']} pass(es)")
+    if res.notes:
+        out.append("notes:")
+        out += [f"  - {n}" for n in res.notes]
+    return "\n".join(out) + "\n"
+
+
+def _write(path, writer, what):
+    out = Path(path)
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        writer(out)
+    except OSError as exc:
+        raise InputError(out, None, f"cannot write the {what} ({exc.strerror or exc})") from None
+
+
+def run(args) -> int:
+    """Execute ``lp calibrate``; returns the exit code (0, or 1 when a refinement did not converge)."""
+    from lp.opencv_io import write_camera_yaml
+
+    from .compare import METHODS, compare, run_method
+
+    if args.method == "compare" and not (args.input or args.points or args.lines or args.images):
+        raise InputError(None, "compare", "needs INPUT (a TOML file naming the data) or --points/--lines/--images")
+    if args.method == "compare" and args.yaml:
+        raise InputError(None, "--yaml", "compare writes no camera file; run one method with --yaml")
+    if args.method != "compare" and args.html:
+        raise InputError(None, "--html", "only compare writes HTML")
+    data, opt = load_data(args)
+    if args.method == "compare":
+        table = compare(data, METHODS, opt["model"], opt["line_terms"], args.square_pixels)
+        if not args.quiet:
+            sys.stdout.write(table.to_text())
+        if args.json:
+            _write(args.json, lambda p: table.to_json(p), "JSON comparison")
+        if args.html:
+            _write(args.html, lambda p: table.to_html(p), "HTML comparison")
+        return 0
+    res = run_method(args.method, data, opt["model"], args.square_pixels, opt["line_terms"])
+    if not args.quiet:
+        sys.stdout.write(result_text(res))
+        if args.report and res.refinement is not None:
+            sys.stdout.write(res.refinement.to_text())
+    if args.json:
+        doc = res.to_dict()
+        doc["details"] = _jsonable(res.details)
+        _write(args.json, lambda p: p.write_text(json.dumps(_jsonable(doc), indent=2) + "\n"), "JSON result")
+    if args.yaml:
+        obj = res.camera(0) if len(res.poses) == 1 else res.intrinsics
+        _write(args.yaml, lambda p: write_camera_yaml(p, obj), "camera YAML")
+    if res.refinement is not None and not res.refinement.converged:
+        print(f"lp: warning: the refinement did not converge: {res.refinement.solution.message}", file=sys.stderr)
+        return 1
+    return 0
