@@ -48,10 +48,15 @@ residuals; priors).
 [report] scale_by_sigma0 = false.
 
 The scene file has the tables [cameras.NAME], [curves.NAME] (type "line" or "circle"),
-[points.NAME], [[observations]] (curve_points, control_points, tie_points, imaged_point; from CSV
-files or inline rows), [simulate] (curve points drawn from the true values), [[priors]] (value,
-distance), top-level fixed = [...] and equal = [[a, b], ...], [solver] and [report]; file names are
-relative to the scene file. Every key, type, default and unit: docs/scene-format.md.
+[points.NAME], [parts.NAME] (CSG parts: csg = "(a | b) - c" over [parts.NAME.primitives.LEAF] of
+type box, cylinder, frustum, sphere or spheroid), [[observations]] (curve_points, control_points,
+tie_points, imaged_point; from CSV files or inline rows), [simulate] (curve points drawn from the
+true values; for parts, the visible edges and outlines after hidden-line removal), [[priors]]
+(value, distance), top-level fixed = [...] and equal = [[a, b], ...], [solver] and [report]; file
+names are relative to the scene file. Every key, type, default and unit: docs/scene-format.md.
+
+--step / --stl write the adjusted parts (cadquery) with the estimated primitive parameters; with
+several parts, PATH gets -NAME before its suffix.
 """
 
 ADJUST_EPILOG = """\
@@ -59,6 +64,7 @@ examples:
   lp adjust fixtures/default.toml
   lp adjust scene.yaml --json out/report.json --html out/report.html --quiet
   lp adjust scene.toml --apriori
+  lp adjust fixtures/table11.toml --json out/table11.json --step out/table11.step
 
 errors are printed as one line 'lp: error: FILE: KEY: PROBLEM' and exit with code 2.
 """
@@ -91,6 +97,8 @@ def _add_adjust(sub) -> None:
     p.add_argument("--html", metavar="PATH", help="write the report as a self-contained HTML page to PATH")
     p.add_argument("--apriori", action="store_true",
                    help="report a priori σ's (no scaling by σ0); 95%% intervals then use the normal quantile")
+    p.add_argument("--step", metavar="PATH", help="write the adjusted CSG part(s) as STEP to PATH")
+    p.add_argument("--stl", metavar="PATH", help="write the adjusted CSG part(s) as STL to PATH")
     p.add_argument("--quiet", "-q", action="store_true", help="do not print the report text")
     p.set_defaults(func=cmd_adjust)
 
@@ -109,6 +117,11 @@ def cmd_adjust(args) -> int:
     from .scene import load_scene
 
     scene = load_scene(args.scene)
+    step, stl = getattr(args, "step", None), getattr(args, "stl", None)
+    if (step or stl) and not scene.parts:
+        raise InputError(args.scene, None, f"{'--step' if step else '--stl'}: the scene has no [parts.NAME] to export")
+    for w in scene.warnings:
+        print(f"{PROG}: warning: {w}", file=sys.stderr)
     solution = scene.solve()
     report = scene.report(solution, scale_by_sigma0=False if args.apriori else None)
     n_res = scene.report_options.n_residuals
@@ -119,6 +132,11 @@ def cmd_adjust(args) -> int:
         _write(args.json, lambda p: report.to_json(p, n_residuals=n_res), "JSON report")
     if args.html:
         _write(args.html, lambda p: report.to_html(p, n_residuals=n_res), "HTML report")
+    if step or stl:
+        try:
+            scene.export_parts(solution, step=step, stl=stl)
+        except OSError as exc:
+            raise InputError(step or stl, None, f"cannot write the part ({exc.strerror or exc})") from None
     if not solution.converged:
         print(f"{PROG}: warning: the adjustment did not converge: {solution.message}", file=sys.stderr)
         return EXIT_NOT_CONVERGED
@@ -262,6 +280,8 @@ def main(argv=None) -> int:
     except KeyboardInterrupt:
         print(f"{PROG}: interrupted", file=sys.stderr)
         return 130
+
+
 
 
 if __name__ == "__main__":

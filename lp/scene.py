@@ -1,9 +1,10 @@
 """Scene files: one TOML or YAML document describing an adjustment (docs/scene-format.md).
 
 A scene names the cameras (intrinsics, pose, what is adjusted), the curves and points of the part
-(initial and, in simulations, true values), the observations (CSV files, inline rows, or simulated
-from the true values with :func:`lp.simulate.sample_curve`), priors, extra fixed/equal constraints,
-solver and report options. :func:`load_scene` turns it into a :class:`Scene`, whose
+(initial and, in simulations, true values) or CSG parts made of primitives (``[parts.NAME]``,
+:mod:`lp.parts`: their B-rep edges and outlines become the curves), the observations (CSV files,
+inline rows, or simulated from the true values with :func:`lp.simulate.sample_curve` and, for parts,
+OpenCascade's hidden-line removal), priors, extra fixed/equal constraints, solver and report options. :func:`load_scene` turns it into a :class:`Scene`, whose
 :meth:`Scene.problem`, :meth:`Scene.initial_values` and :meth:`Scene.truth` feed
 :class:`lp.problem.Problem` directly.
 
@@ -63,7 +64,7 @@ OBSERVATION_TYPES = ("control_points", "curve_points", "imaged_point", "tie_poin
 #: ``type`` values of ``[[priors]]``.
 PRIOR_TYPES = ("distance", "value")
 
-TOP_KEYS = ("title", "description", "units", "cameras", "curves", "points", "observations", "simulate",
+TOP_KEYS = ("title", "description", "units", "cameras", "curves", "points", "parts", "observations", "simulate",
             "priors", "fixed", "equal", "solver", "report")
 INTRINSIC_KEYS = ("f", "fx", "fy", "cx", "cy", "skew", "k1", "k2", "k3", "p1", "p2", "width", "height")
 POSE_KEYS = ("rvec", "tvec", "center", "phi_omega_kappa_deg", "look_at", "up")
@@ -86,14 +87,14 @@ CURVE_KEYS = {"line": ("type", "initial", "true", "fixed", "length", "t_range"),
 CSV_COLUMNS = {"curve_points": ("u", "v"), "control_points": ("X", "Y", "Z", "u", "v"),
                "tie_points": ("point", "camera", "u", "v")}
 OBS_KEYS = {
-    "curve_points": ("type", "camera", "curve", "file", "rows", "sigma", "label"),
+    "curve_points": ("type", "camera", "curve", "part", "edge", "file", "rows", "sigma", "label"),
     "control_points": ("type", "camera", "file", "rows", "sigma", "label"),
     "tie_points": ("type", "file", "rows", "sigma", "label"),
     "imaged_point": ("type", "camera", "point", "u", "v", "sigma", "label"),
 }
 PRIOR_KEYS = {"value": ("type", "variable", "name", "value", "sigma"),
               "distance": ("type", "a", "b", "distance", "sigma")}
-SIMULATE_KEYS = ("seed", "sigma_px", "points_per_curve", "cameras", "curves", "margin_px")
+SIMULATE_KEYS = ("seed", "sigma_px", "points_per_curve", "cameras", "curves", "parts", "spacing_px", "margin_px")
 SOLVER_KEYS = ("method", "max_iterations", "xtol", "ftol", "rank_tol")
 REPORT_KEYS = ("scale_by_sigma0", "alpha", "n_residuals")
 
@@ -125,6 +126,8 @@ class SimulateOptions:
     cameras: tuple = ()
     curves: tuple = ()
     margin_px: float = 0.0
+    parts: tuple = ()
+    spacing_px: float = 5.0
 
 
 @dataclass
@@ -170,8 +173,9 @@ class Scene:
     """A loaded scene: everything :class:`lp.problem.Problem` needs, plus initial and true values.
 
     ``views`` and ``cameras`` are keyed by camera name, ``curves`` and ``points`` by their names, in
-    file order. ``variables`` maps reference paths (``cameras.left.pose``, ``cameras.left.intrinsics``,
-    ``curves.rim``, ``points.P1``) to variables. ``fixed`` and ``equal`` are in the form
+    file order; ``parts`` (:class:`lp.parts.PartEntry`) by part name and ``primitives`` (their solid
+    variables) by leaf name. ``variables`` maps reference paths (``cameras.left.pose``,
+    ``cameras.left.intrinsics``, ``curves.rim``, ``points.P1``, ``parts.P.primitives.cube``) to variables. ``fixed`` and ``equal`` are in the form
     :class:`lp.problem.Problem` takes; :meth:`problem` drops the entries of variables that no
     observation or prior uses (an unobserved camera is simply left out).
     """
@@ -192,6 +196,11 @@ class Scene:
     report_options: ReportOptions
     simulate: SimulateOptions | None = None
     units: str = "mm"
+    #: ``[parts.NAME]`` (lp.parts.PartEntry) by name; their primitives' solid variables by leaf name
+    parts: dict = field(default_factory=dict)
+    primitives: dict = field(default_factory=dict)
+    #: things worth telling the user that are not errors (e.g. a primitive no view sees)
+    warnings: list = field(default_factory=list)
 
     @classmethod
     def load(cls, path) -> "Scene":
@@ -232,6 +241,21 @@ class Scene:
         ProblemError / UndeterminedError from the core propagate.
         """
         return self.problem().analyze().solve(self.initial_values(), self.solver)
+
+    def export_parts(self, solution, step=None, stl=None) -> list:
+        """Write the adjusted parts (solution values; primitives the problem left out keep their initial
+        value) as STEP and/or STL with cadquery; one part to the path given, several to
+        ``PATH-NAME.suffix``. Returns the paths written. InputError if the scene has no parts."""
+        from .parts import export_parts
+
+        if not self.parts:
+            raise InputError(self.path, None, "--step / --stl: the scene has no [parts.NAME] to export")
+        sources = (solution.values if solution is not None else None, self.initial)
+        out = []
+        for path, fmt in ((step, "step"), (stl, "stl")):
+            if path is not None:
+                out += export_parts(self.parts, sources, path, fmt)
+        return out
 
     def report(self, solution, scale_by_sigma0: bool | None = None):
         """The lp.report.Report of a solution with the scene's truth and report options
@@ -823,7 +847,26 @@ def _sigma(ctx: _Ctx, tab: dict, key: str, data: dict | None = None, where=None)
     return s
 
 
-def _parse_observations(ctx: _Ctx, data: dict, cameras: dict, curves: dict, points: dict) -> list:
+def _part_edge(ctx: _Ctx, tab: dict, key: str, parts: dict):
+    """(label, curve) of a ``curve_points`` set on a part's edge (``part`` and ``edge`` keys)."""
+    from .parts import part_curve
+
+    if "curve" in tab:
+        raise ctx.error(_join(key, "curve"), "give either curve or part and edge, not both")
+    pname, entry = _ref(ctx, tab, key, "part", parts, "part")
+    ekey = _join(key, "edge")
+    label = ctx.string(ctx.require(tab, key, "edge", f"the label of an edge or outline of part '{pname}'"), ekey)
+    try:
+        return label, part_curve(entry, label)
+    except KeyError:
+        close = difflib.get_close_matches(label, list(entry.edges), n=1)
+        hint = f" (did you mean '{close[0]}'?)" if close else ""
+        raise ctx.error(ekey, f"part '{pname}' has no edge or outline '{label}'{hint}; "
+                              f"known: {', '.join(entry.edges)}") from None
+
+
+def _parse_observations(ctx: _Ctx, data: dict, cameras: dict, curves: dict, points: dict,
+                        parts: dict | None = None) -> list:
     raw = data.get("observations", [])
     if not isinstance(raw, list):
         raise ctx.error("observations", f"must be an array of tables ([[observations]]), not {_type_name(raw)}")
@@ -839,10 +882,17 @@ def _parse_observations(ctx: _Ctx, data: dict, cameras: dict, curves: dict, poin
         try:
             if otype == "curve_points":
                 cname, view = _ref(ctx, tab, key, "camera", views, "camera")
-                kname, entry = _ref(ctx, tab, key, "curve", curves, "curve")
+                if "part" in tab or "edge" in tab:
+                    if "part" not in tab:
+                        raise ctx.error(_join(key, "part"), "missing (an edge belongs to a part)")
+                    elabel, curve = _part_edge(ctx, tab, key, parts or {})
+                    label = label or f"{tab['part']} {elabel} in {cname}"
+                else:
+                    kname, entry = _ref(ctx, tab, key, "curve", curves, "curve")
+                    curve = entry.curve
                 cols, where = _rows(ctx, tab, key, CSV_COLUMNS[otype])
                 q = np.column_stack([cols["u"], cols["v"]])
-                out.append(CurvePoints(view, entry.curve, q, _sigma(ctx, tab, key, cols, where), label=label))
+                out.append(CurvePoints(view, curve, q, _sigma(ctx, tab, key, cols, where), label=label))
             elif otype == "control_points":
                 cname, view = _ref(ctx, tab, key, "camera", views, "camera")
                 cols, where = _rows(ctx, tab, key, CSV_COLUMNS[otype])
@@ -886,20 +936,23 @@ def _parse_observations(ctx: _Ctx, data: dict, cameras: dict, curves: dict, poin
     return out
 
 
-def _parse_simulate(ctx: _Ctx, tab, cameras: dict, curves: dict, true: Values):
+def _parse_simulate(ctx: _Ctx, tab, cameras: dict, curves: dict, true: Values, parts: dict | None = None):
     key = "simulate"
+    parts = parts or {}
     tab = ctx.table(tab, key)
     ctx.keys(tab, key, SIMULATE_KEYS, "[simulate]")
     opt = SimulateOptions()
     if "seed" in tab:
         opt.seed = ctx.integer(tab["seed"], "simulate.seed", minimum=0)
-    if "sigma_px" in tab:
-        opt.sigma_px = ctx.number(tab["sigma_px"], "simulate.sigma_px", positive=True)
+    if "sigma_px" in tab:  # 0: noise-free points, weighted with σ = 1 px
+        opt.sigma_px = ctx.number(tab["sigma_px"], "simulate.sigma_px", nonnegative=True)
+    if "spacing_px" in tab:
+        opt.spacing_px = ctx.number(tab["spacing_px"], "simulate.spacing_px", positive=True)
     if "points_per_curve" in tab:
         opt.points_per_curve = ctx.integer(tab["points_per_curve"], "simulate.points_per_curve", minimum=1)
     if "margin_px" in tab:
         opt.margin_px = ctx.number(tab["margin_px"], "simulate.margin_px", nonnegative=True)
-    for name, pool in (("cameras", cameras), ("curves", curves)):
+    for name, pool in (("cameras", cameras), ("curves", curves), ("parts", parts)):
         if name in tab:
             sel = ctx.strings(tab[name], f"simulate.{name}")
             for j, s in enumerate(sel):
@@ -909,8 +962,9 @@ def _parse_simulate(ctx: _Ctx, tab, cameras: dict, curves: dict, true: Values):
             setattr(opt, name, tuple(sel))
         else:
             setattr(opt, name, tuple(pool))
-    if not opt.curves:
-        raise ctx.error("simulate", "there are no curves to simulate (add [curves.NAME] with true values)")
+    if not opt.curves and not opt.parts:
+        raise ctx.error("simulate", "there are no curves or parts to simulate (add [curves.NAME] with true "
+                                    "values or [parts.NAME])")
     rng = np.random.default_rng(opt.seed)
     obs = []
     for kname in opt.curves:
@@ -926,11 +980,16 @@ def _parse_simulate(ctx: _Ctx, tab, cameras: dict, curves: dict, true: Values):
             q, _ = sample_curve(cam, entry.curve, values, opt.points_per_curve, opt.sigma_px, rng,
                                 t_range=entry.t_range, margin_px=opt.margin_px)
             if len(q):
-                obs.append(CurvePoints(view, entry.curve, q, opt.sigma_px))
+                obs.append(CurvePoints(view, entry.curve, q, opt.sigma_px if opt.sigma_px > 0 else 1.0))
                 n_total += len(q)
         if n_total == 0:
             raise ctx.error(_join("curves", kname), "no simulated point of this curve falls in any image "
                                                     "(in front of the cameras and inside width x height)")
+    if opt.parts:
+        from .parts import simulate_parts
+
+        obs += simulate_parts(ctx, parts, opt.parts, cameras, opt.cameras, true, opt.spacing_px, opt.sigma_px,
+                              opt.margin_px, rng)
     return opt, obs
 
 
@@ -939,11 +998,15 @@ def _parse_simulate(ctx: _Ctx, tab, cameras: dict, curves: dict, true: Values):
 # ---------------------------------------------------------------------------------------------
 
 
-def _var_by_name(ctx: _Ctx, name: str, key: str, cameras, curves, points, quantity: str | None = None) -> Var:
+def _var_by_name(ctx: _Ctx, name: str, key: str, cameras, curves, points, quantity: str | None = None,
+                 primitives: dict | None = None) -> Var:
+    primitives = primitives or {}
     if name in curves:
         return curves[name].var
     if name in points:
         return points[name]
+    if name in primitives:
+        return primitives[name]
     if name in cameras:
         cam = cameras[name]
         if quantity is None:
@@ -955,11 +1018,11 @@ def _var_by_name(ctx: _Ctx, name: str, key: str, cameras, curves, points, quanti
         raise ctx.error(key.rsplit(".", 1)[0] + ".name",
                         f"camera '{name}' has no quantity '{quantity}'; it has "
                         f"{', '.join(PoseVar.present_names + IntrinsicsVar.present_names)}")
-    known = list(curves) + list(points) + (list(cameras) if quantity is not None else [])
+    known = list(curves) + list(points) + list(primitives) + (list(cameras) if quantity is not None else [])
     raise ctx.error(key, f"unknown variable '{name}'; known: {', '.join(known) or 'none'}")
 
 
-def _parse_priors(ctx: _Ctx, data: dict, cameras, curves, points) -> list:
+def _parse_priors(ctx: _Ctx, data: dict, cameras, curves, points, primitives: dict | None = None) -> list:
     raw = data.get("priors", [])
     if not isinstance(raw, list):
         raise ctx.error("priors", f"must be an array of tables ([[priors]]), not {_type_name(raw)}")
@@ -974,7 +1037,10 @@ def _parse_priors(ctx: _Ctx, data: dict, cameras, curves, points) -> list:
         if ptype == "value":
             qname = ctx.string(ctx.require(tab, key, "name"), _join(key, "name"))
             vname = ctx.string(ctx.require(tab, key, "variable"), _join(key, "variable"))
-            var = _var_by_name(ctx, vname, _join(key, "variable"), cameras, curves, points, quantity=qname)
+            var = _var_by_name(ctx, vname, _join(key, "variable"), cameras, curves, points, quantity=qname,
+                               primitives=primitives)
+            if vname in (primitives or {}) and qname not in var.present_names:
+                qname = qname.replace("_", " ")  # "down_radius" -> "down radius"
             value = ctx.number(ctx.require(tab, key, "value"), _join(key, "value"))
             try:
                 out.append(ValuePrior(var, qname, value, sigma))
@@ -982,9 +1048,9 @@ def _parse_priors(ctx: _Ctx, data: dict, cameras, curves, points) -> list:
                 raise ctx.error(_join(key, "name"), str(exc)) from None
         else:
             a = _var_by_name(ctx, ctx.string(ctx.require(tab, key, "a"), _join(key, "a")), _join(key, "a"),
-                             cameras, curves, points)
+                             cameras, curves, points, primitives=primitives)
             b = _var_by_name(ctx, ctx.string(ctx.require(tab, key, "b"), _join(key, "b")), _join(key, "b"),
-                             cameras, curves, points)
+                             cameras, curves, points, primitives=primitives)
             if a is b:
                 raise ctx.error(_join(key, "b"), "a distance needs two different variables")
             d = ctx.number(ctx.require(tab, key, "distance"), _join(key, "distance"), positive=True)
@@ -995,9 +1061,15 @@ def _parse_priors(ctx: _Ctx, data: dict, cameras, curves, points) -> list:
     return out
 
 
-def _components(ctx: _Ctx, ref: str, key: str, cameras, curves, points) -> list:
+def _components(ctx: _Ctx, ref: str, key: str, cameras, curves, points, primitives: dict | None = None) -> list:
     """``NAME`` or ``NAME.PARAM`` -> list of (var, set of tangent names)."""
+    primitives = primitives or {}
     name, _, comp = ref.partition(".")
+    if name in primitives:
+        from .parts import expand_components
+
+        v = primitives[name]
+        return [(v, expand_components(ctx, [comp or "all"], key, v) if comp else set(v.tangent_names))]
     if name in cameras:
         cam = cameras[name]
         if not comp:
@@ -1017,12 +1089,14 @@ def _components(ctx: _Ctx, ref: str, key: str, cameras, curves, points) -> list:
     if name in points:
         v = points[name]
         return [(v, _expand(ctx, [comp or "all"], key, "point", v.tangent_names))]
-    raise ctx.error(key, f"unknown name '{name}'; known: {', '.join(list(cameras) + list(curves) + list(points))}")
+    known = list(cameras) + list(curves) + list(points) + list(primitives)
+    raise ctx.error(key, f"unknown name '{name}'; known: {', '.join(known)}")
 
 
-def _parse_fixed_equal(ctx: _Ctx, data: dict, cameras, curves, points, fixed_sets: dict, equal: list):
+def _parse_fixed_equal(ctx: _Ctx, data: dict, cameras, curves, points, fixed_sets: dict, equal: list,
+                       primitives: dict | None = None):
     for i, ref in enumerate(ctx.strings(data.get("fixed", []), "fixed")):
-        for var, comps in _components(ctx, ref, _join("fixed", i), cameras, curves, points):
+        for var, comps in _components(ctx, ref, _join("fixed", i), cameras, curves, points, primitives):
             fixed_sets.setdefault(var, set()).update(comps)
     raw = data.get("equal", [])
     if not isinstance(raw, list):
@@ -1037,7 +1111,7 @@ def _parse_fixed_equal(ctx: _Ctx, data: dict, cameras, curves, points, fixed_set
             k = _join(key, j)
             if "." not in ref:
                 raise ctx.error(k, f"name a single parameter as NAME.PARAM (e.g. '{ref}.radius')")
-            comps = _components(ctx, ref, k, cameras, curves, points)
+            comps = _components(ctx, ref, k, cameras, curves, points, primitives)
             var, names = comps[0]
             if len(comps) != 1 or len(names) != 1:
                 raise ctx.error(k, f"'{ref}' names several parameters; name one")
@@ -1119,15 +1193,21 @@ def scene_from_dict(data: dict, path=None) -> Scene:
             if n in seen:
                 raise ctx.error(_join(group, n), f"the name '{n}' is already used in [{seen[n]}]; names must be unique")
             seen[n] = group
-    observations = _parse_observations(ctx, data, cameras, curves, points)
+    parts = {}
+    if "parts" in data:
+        from .parts import parse_parts
+
+        parts = parse_parts(ctx, data, initial, true, fixed_sets, seen)
+    primitives = {n: v for e in parts.values() for n, v in e.variables.items()}
+    observations = _parse_observations(ctx, data, cameras, curves, points, parts)
     sim = None
     if has_sim:
-        sim, sim_obs = _parse_simulate(ctx, data["simulate"], cameras, curves, true)
+        sim, sim_obs = _parse_simulate(ctx, data["simulate"], cameras, curves, true, parts)
         observations += sim_obs
-    priors = _parse_priors(ctx, data, cameras, curves, points)
+    priors = _parse_priors(ctx, data, cameras, curves, points, primitives)
     if not observations:
         raise ctx.error("observations", "the scene has no observations: add [[observations]] or a [simulate] block")
-    _parse_fixed_equal(ctx, data, cameras, curves, points, fixed_sets, equal)
+    _parse_fixed_equal(ctx, data, cameras, curves, points, fixed_sets, equal, primitives)
     solver = _parse_solver(ctx, data.get("solver", {}))
     report = _parse_report(ctx, data.get("report", {}))
     variables = {}
@@ -1138,15 +1218,31 @@ def scene_from_dict(data: dict, path=None) -> Scene:
         variables[f"curves.{n}"] = e.var
     for n, v in points.items():
         variables[f"points.{n}"] = v
+    for pn, e in parts.items():
+        for n, v in e.variables.items():
+            variables[f"parts.{pn}.primitives.{n}"] = v
+    prim_tables = [lt for pt in data.get("parts", {}).values() for lt in pt.get("primitives", {}).values()]
     any_truth = has_sim or any(
         "true" in t for t in list(data.get("curves", {}).values()) + list(data.get("points", {}).values())
+        + prim_tables
     ) or any("true_pose" in t or "true_intrinsics" in t for t in data["cameras"].values())
-    return Scene(
+    scene = Scene(
         path=ctx.path, title=title, cameras=cameras, curves=curves, points=points, variables=variables,
         initial=initial, true=true if any_truth else None, observations=observations, priors=priors,
         fixed=_to_problem_fixed(fixed_sets), equal=equal, solver=solver, report_options=report,
-        simulate=sim, units=units,
+        simulate=sim, units=units, parts=parts, primitives=primitives,
     )
+    if parts:
+        used = set(scene.used_variables())
+        for pn, e in parts.items():
+            for n, v in e.variables.items():
+                if v not in used:
+                    scene.warnings.append(f"primitive '{n}' of part '{pn}' is not observed in any image "
+                                          f"(no visible edge or outline, no observation): it is not adjusted")
+            if e.skipped:
+                scene.warnings.append(f"part '{pn}': {len(e.skipped)} unsupported edge(s) left out "
+                                      f"(skip_unsupported): {'; '.join(e.skipped)}")
+    return scene
 
 
 def load_scene(path, simulate_overrides: dict | None = None) -> Scene:

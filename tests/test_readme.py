@@ -1,4 +1,5 @@
-"""The README's Python example runs and recovers the circle it simulates."""
+"""The README's Python example runs and recovers the circle it simulates; its main job is the Table 11
+fixture (run end to end by tests/test_parts.py)."""
 import re
 import subprocess
 import sys
@@ -17,9 +18,14 @@ def test_readme_python_example_runs():
     assert "circle 'rim'" in out.stdout
 
 
-def test_readme_commands_name_the_default_fixture_and_the_ci_test_command():
+def test_readme_commands_name_the_table11_fixture_and_the_ci_test_command():
     text = (ROOT / "README.md").read_text()
-    assert ".venv/bin/lp adjust fixtures/default.toml" in text
+    main_job = ("python3 -m venv .venv && .venv/bin/pip install -q -e '.[test]' && .venv/bin/lp adjust "
+                "fixtures/table11.toml --json out/table11.json --html out/table11.html --step out/table11.step")
+    assert main_job in text
+    assert (ROOT / "fixtures" / "table11.toml").is_file() and (ROOT / "docs" / "table11.md").is_file()
+    assert main_job in (ROOT / "docs" / "table11.md").read_text()
+    assert ".venv/bin/lp adjust fixtures/default.toml" in text  # the smaller scene is still named
     ci = (ROOT / ".ci" / "run").read_text()
     test_cmd = [l for l in ci.splitlines() if l.startswith("python3 -m venv")][0]
     assert test_cmd in text
