@@ -40,6 +40,23 @@ def _breuers_run(args) -> int:
     return cmd_reproduce(args)
 
 
+def _zhou_arguments(p) -> None:
+    p.add_argument("--json", metavar="PATH", help="write the rows {table, object, parameter, design, paper, ours, ...} "
+                                                  "as JSON to PATH")
+    p.add_argument("--markdown", metavar="PATH", default="docs/experiments-zhou.md",
+                   help="where to write the Markdown page with Tables 4-11 (default docs/experiments-zhou.md); "
+                        "'-' writes nothing")
+    p.add_argument("--seed", type=int, default=2024, help="seed of the sampling and of the noise (default 2024)")
+    p.add_argument("--tables", metavar="LIST", help="only these tables, e.g. 4,8,11 (default all: 4-11)")
+    p.add_argument("--quiet", "-q", action="store_true", help="no table on stdout, no progress bar")
+
+
+def _zhou_run(args) -> int:
+    from .zhou import cmd_reproduce
+
+    return cmd_reproduce(args)
+
+
 EXPERIMENTS = {
     "breuers": Experiment(
         help="seed 000 §2.8: geometrical matching of a cube, a t-stiffener and a strut (Tables 5-7)",
@@ -52,5 +69,17 @@ EXPERIMENTS = {
         ),
         add_arguments=_breuers_arguments,
         run=_breuers_run,
+    ),
+    "zhou": Experiment(
+        help="seed 002 §4.2 C: CAD-based line photogrammetry of simulated stereo pairs (Tables 4-11)",
+        description=(
+            "Seed 002 (Zhou) §4.2 C: a cube, a sphere, a cylinder, a spheroid, plane ∩ cylinder, sphere ∩ "
+            "sphere, cylinder ∩ cylinder and a complex CSG object, each seen by a stereo pair of 200 x 200 px "
+            "cameras (50 um pixels, f = 320 px); their shape and pose adjusted from points on the visible edges, "
+            "intersection curves and outlines, noise-free, with pixel-quantised coordinates and with 0.3 px "
+            "noise. Writes Tables 4-11 with the paper's values side by side (docs/experiments-zhou.md)."
+        ),
+        add_arguments=_zhou_arguments,
+        run=_zhou_run,
     ),
 }
