@@ -19,6 +19,8 @@ from scipy import stats
 
 from .errors import LpError
 from .kernels import present_function
+from .observations import ControlPoints, CurvePoints, ImagedPoints, TiePoints
+from .problem import Problem
 
 
 @dataclass
@@ -131,18 +133,25 @@ def ratio_band(n_trials: int, level: float = 0.95) -> tuple:
 
 def run_montecarlo(scene_path, trials: int, sigma_px: float | None = None, seed: int = 1000,
                    progress: bool = True) -> MonteCarloResult:
-    """Re-simulate ``scene_path`` (it must have a ``[simulate]`` block) ``trials`` times with seeds
-    ``seed``, ``seed + 1``, … (and noise ``sigma_px`` when given), adjust each from the scene's initial
-    values, and compare the scatter of every free presented parameter with its predicted σ."""
+    """Monte-Carlo study of ``scene_path`` (it must have a ``[simulate]`` block).
+
+    The scene is simulated once without noise (same sample positions, so hidden-line removal and
+    edge identification run once); every trial adds fresh Gaussian noise of σ = ``sigma_px`` (default:
+    the scene's) to those points with seed ``seed + k``, adjusts from the scene's initial values, and
+    the scatter of every free presented parameter is compared with its predicted (a priori) σ.
+    """
     from .scene import load_scene
 
     if trials < 3:
         raise LpError("a Monte-Carlo study needs at least 3 trials")
-    overrides = {} if sigma_px is None else {"sigma_px": float(sigma_px)}
-    base = load_scene(scene_path, {**overrides, "seed": seed})
+    base = load_scene(scene_path, {"sigma_px": 0.0})
+    sigma = float(sigma_px) if sigma_px is not None else float(load_scene(scene_path).simulate.sigma_px)
+    if not sigma > 0:
+        raise LpError(f"{scene_path}: simulate.sigma_px must be positive for a Monte-Carlo study")
     truth = base.truth()
     if truth is None:
         raise LpError(f"{scene_path}: the scene has no true values to compare with")
+    problem0 = base.problem()
     iterator = range(trials)
     if progress:
         from tqdm import tqdm
@@ -150,9 +159,11 @@ def run_montecarlo(scene_path, trials: int, sigma_px: float | None = None, seed:
         iterator = tqdm(iterator, desc="Monte-Carlo", unit="trial")
     layout, est, pred, failures = None, [], [], []
     for k in iterator:
-        scene = base if k == 0 else load_scene(scene_path, {**overrides, "seed": seed + k})
+        rng = np.random.default_rng(seed + k)
+        obs = [_renoised(o, rng, sigma) for o in problem0.observations]
+        problem = Problem(obs, problem0.priors, fixed=problem0.fixed, equal=problem0.equal)
         try:
-            sol = scene.solve()
+            sol = problem.analyze().solve(base.initial_values(), base.solver)
         except LpError as exc:
             failures.append(f"seed {seed + k}: {exc}")
             continue
@@ -177,10 +188,22 @@ def run_montecarlo(scene_path, trials: int, sigma_px: float | None = None, seed:
         rows.append(MonteCarloRow(name=name, group=var.label, unit=unit, true_value=float(tv), predicted_sigma=ps,
                                   empirical_std=sd, rmse=float(np.sqrt(np.mean(err ** 2))),
                                   bias=float(err.mean()), ratio=sd / ps if ps > 0 else float("nan"), band=band))
-    sim = base.simulate
-    return MonteCarloResult(scene=str(scene_path), trials=trials, converged=n,
-                            sigma_px=float(sigma_px if sigma_px is not None else sim.sigma_px),
+    return MonteCarloResult(scene=str(scene_path), trials=trials, converged=n, sigma_px=sigma,
                             rows=rows, estimates=est, failures=failures)
+
+
+def _renoised(obs, rng, sigma):
+    """A copy of an image observation batch with Gaussian noise σ added to its (noise-free) pixels."""
+    q = obs.q + rng.normal(0.0, sigma, size=obs.q.shape)
+    if isinstance(obs, CurvePoints):
+        return CurvePoints(obs.view, obs.curve, q, sigma, label=obs.label)
+    if isinstance(obs, ImagedPoints):
+        return ImagedPoints(obs.view, obs.point, q, sigma, label=obs.label)
+    if isinstance(obs, ControlPoints):
+        return ControlPoints(obs.view, obs.p_world, q, sigma, label=obs.label)
+    if isinstance(obs, TiePoints):
+        return TiePoints(obs.views, obs.point_index, q, sigma, label=obs.label)
+    raise LpError(f"cannot re-simulate observations of type {type(obs).__name__}")
 
 
 def _layout(sol, truth):

@@ -986,10 +986,15 @@ def visible_samples(part_or_shape, features, camera: Camera, spacing_px: float =
     outline curve of :mod:`primitives.outlines` when it has one: :meth:`Visibility.outline_surfaces`
     says which surfaces show an outline in this view.
 
-    ``values``: the variables' values (default: those the features were identified with); a part is
+    ``values``: the variables' values (default: those the features were identified with; a
+    :class:`~lp.variables.Values` also contributes the primitives no edge feature uses, for their
+    outlines); a part is
     built with them, a shape is used as it is. The features' curves are assumed to lie on the shape.
     """
     owners = _owners_of(features, values)
+    if isinstance(values, Values):  # primitives without edge features (a lone sphere) still have outlines
+        seen = {id(v) for v, _ in owners}
+        owners += [(v, np.asarray(x, float)) for v, x in values.items() if id(v) not in seen]
     if isinstance(part_or_shape, csg.Node):
         shape = build_solid(part_or_shape, Values({v: x for v, x in owners}))
     else:

@@ -5,6 +5,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from lp.montecarlo import ratio_band, run_montecarlo
 
@@ -38,3 +39,14 @@ def test_montecarlo_cli_rejects_too_few_trials():
                           "--trials", "2"], capture_output=True, text=True)
     assert out.returncode == 2
     assert "--trials" in out.stderr and "Traceback" not in out.stderr
+
+
+@pytest.mark.parametrize("fixture, trials", [("cylinder.toml", 50), ("sphere.toml", 50), ("table11.toml", 30)])
+def test_predicted_sigma_matches_scatter_for_parts(fixture, trials):
+    """The cylinder (rims + outlines), the sphere (outline only) and the Table 11 complex object."""
+    res = run_montecarlo(ROOT / "fixtures" / fixture, trials=trials, progress=False)
+    assert res.converged == trials, res.failures
+    lo, hi = ratio_band(res.converged, 0.999)
+    outside = sum(not r.inside for r in res.rows)
+    assert outside <= max(1, int(0.15 * len(res.rows))), res.to_text()
+    assert all(lo <= r.ratio <= hi for r in res.rows), res.to_text()
