@@ -282,6 +282,28 @@ def main(argv=None) -> int:
         return 130
 
 
+# ---------------------------------------------------------------------------------------------
+# simulate (issue 4 §1; the work is done in lp/simulate_part.py)
+# ---------------------------------------------------------------------------------------------
+
+
+def _add_simulate(sub) -> None:
+    from .simulate_part import CLI_DESCRIPTION, CLI_EPILOG, CLI_HELP, add_arguments
+
+    p = sub.add_parser("simulate", help=CLI_HELP, description=CLI_DESCRIPTION, epilog=CLI_EPILOG,
+                       formatter_class=argparse.RawDescriptionHelpFormatter)
+    add_arguments(p)
+    p.set_defaults(func=cmd_simulate)
+
+
+def cmd_simulate(args) -> int:
+    """``lp simulate PART CAMERAS --out DIR [options]`` (lp/simulate_part.py, docs/simulation.md)."""
+    from .simulate_part import run_cli
+
+    return run_cli(args)
+
+
+COMMANDS = COMMANDS + (_add_simulate,)
 
 
 if __name__ == "__main__":

@@ -1,0 +1,1173 @@
+"""Simulated observations of CAD parts (docs/simulation.md): what ``lp simulate`` does, from Python.
+
+- :func:`sample_visible` samples the **visible** edges and outlines of a CSG part
+  (:mod:`primitives.csg`, B-rep through :mod:`primitives.cad`) in every camera, about ``spacing_px``
+  apart in the image, with OpenCascade's exact hidden-line removal
+  (:func:`primitives.cad.visible_samples`), then adds Gaussian noise σ (px), optional gross
+  outliers and, optionally, the visible corner vertices of the B-rep. The result holds, per (feature,
+  camera), the noisy and the exact pixels, the curve parameter of each sample, the outlier flags and
+  the curve (an :class:`lp.curves.Curve` of the part's solid variables), so it converts directly into
+  :class:`lp.observations.CurvePoints` / :class:`lp.observations.TiePoints`.
+- :func:`segments_with_endpoint_noise` gives the visible line segments of a polyhedral model
+  (:class:`primitives.polyhedra.PolyhedronVar`, seed 000) or of the straight edges of a CSG part,
+  with independent noise on both endpoints.
+- :func:`run_simulate` is ``lp simulate PART CAMERAS --out DIR``: it reads the parts and cameras from
+  scene files, writes ``DIR/observations/*.csv``, ``DIR/images/CAMERA.png`` (:mod:`lp.render`) and
+  ``DIR/scene.toml``, which ``lp adjust`` runs.
+
+Everything random comes from one ``numpy.random.Generator`` (or a seed), used in a fixed order:
+cameras in the order given, features in B-rep order then outlines, noise then outliers.
+"""
+from __future__ import annotations
+
+import csv
+import math
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .camera import Camera
+from .errors import InputError
+
+__all__ = [
+    "SampledSet", "SampledObservations", "Segment", "sample_visible", "segments_with_endpoint_noise",
+    "part_visibility", "corner_vertices", "feature_label", "run_simulate", "SimulateResult",
+    "IMAGE_MODES", "DEFAULT_OUTLIER_PX",
+]
+
+#: ``--images`` choices.
+IMAGE_MODES = ("shaded", "edges", "none")
+
+#: default size of a gross outlier (px): displacement length uniform in [0.5, 1] × this.
+DEFAULT_OUTLIER_PX = 20.0
+
+#: HLR / ray-test tolerance of a visible sample (px), as primitives.cad.visible_samples.
+VISIBILITY_TOL_PX = 0.5
+
+
+# ================================================================================================
+# Results
+# ================================================================================================
+
+
+@dataclass
+class SampledSet:
+    """The samples of one feature (edge or outline of a part) or the corner vertices, in one camera.
+
+    ``kind``: ``"edge"``, ``"outline"`` or ``"vertex"``; ``label``: the feature's label (edge label
+    ``owner:surface/owner:surface`` as in scene files, an outline's curve name such as
+    ``frustum:outline+``, or ``"vertices"``); ``q``: observed pixels (N, 2) with noise and outliers;
+    ``q_true``: exact pixels; ``p``: the world points sampled (N, 3); ``t``: curve parameters (NaN for
+    vertices); ``outlier``: (N,) True where a gross error was added; ``curve``: the
+    :class:`lp.curves.Curve` (None for vertices); ``names``: vertex names (vertices only).
+    """
+
+    part: str
+    label: str
+    camera: str
+    kind: str
+    q: np.ndarray
+    q_true: np.ndarray
+    p: np.ndarray
+    t: np.ndarray
+    outlier: np.ndarray
+    curve: object = None
+    sigma: float = 0.0
+    names: list = field(default_factory=list)
+    sources: list = field(default_factory=list, repr=False)
+
+    @property
+    def n(self) -> int:
+        return len(self.q)
+
+
+@dataclass
+class SampledObservations:
+    """What :func:`sample_visible` produced: ``sets`` (one :class:`SampledSet` per feature and camera
+    with at least one visible sample, vertices last per camera) and the settings used."""
+
+    sets: list
+    spacing_px: float
+    sigma: float
+    outlier_fraction: float
+    outlier_px: float
+    vertices: dict = field(default_factory=dict)  # vertex name -> world point (3,)
+
+    def __iter__(self):
+        return iter(self.sets)
+
+    def __len__(self):
+        return len(self.sets)
+
+    @property
+    def n_points(self) -> int:
+        return int(sum(s.n for s in self.sets))
+
+    @property
+    def n_outliers(self) -> int:
+        return int(sum(int(s.outlier.sum()) for s in self.sets))
+
+    def by_camera(self, name: str) -> list:
+        return [s for s in self.sets if s.camera == name]
+
+    def get(self, label: str, camera: str, part: str | None = None) -> SampledSet:
+        for s in self.sets:
+            if s.label == label and s.camera == camera and (part is None or s.part == part):
+                return s
+        raise KeyError(f"no samples of '{label}' in camera '{camera}'")
+
+    def observations(self, views: dict) -> list:
+        """``lp.observations`` of the sets: one CurvePoints per edge/outline set (σ as a priori σ,
+        1 px when σ = 0) and one TiePoints of the vertices seen in at least two cameras. ``views``:
+        camera name -> :class:`lp.observations.View`."""
+        from .observations import CurvePoints, TiePoints
+
+        out = []
+        weight = self.sigma if self.sigma > 0 else 1.0
+        for s in self.sets:
+            if s.kind != "vertex" and s.n:
+                out.append(CurvePoints(views[s.camera], s.curve, s.q, weight,
+                                       label=f"{s.part} {s.label} in {s.camera}".strip()))
+        rows = [(nm, s.camera, q) for s in self.sets if s.kind == "vertex" for nm, q in zip(s.names, s.q)]
+        counts = {}
+        for nm, _, _ in rows:
+            counts[nm] = counts.get(nm, 0) + 1
+        rows = [r for r in rows if counts[r[0]] >= 2]
+        if rows:
+            index = {}
+            pidx = [index.setdefault(nm, len(index)) for nm, _, _ in rows]
+            out.append(TiePoints([views[c] for _, c, _ in rows], pidx, np.array([q for _, _, q in rows]), weight,
+                                 label="vertices"))
+        return out
+
+
+# ================================================================================================
+# Features, labels, visibility
+# ================================================================================================
+
+
+def feature_label(curve) -> str:
+    """Label of an identified edge curve as scene files name it (``lp.parts.edge_label``):
+    ``owner:surface/owner:surface``, with ``(+)``/``(-)`` for a two-branch curve."""
+    from .parts import edge_label
+
+    return edge_label(curve)
+
+
+def _owners(part, values):
+    """(var, value) of every primitive of a CSG part (``values``: None, Values or {name: value})."""
+    from primitives import cad
+
+    return [(lf.var, lf.value) for lf in cad._resolve(part, values)]
+
+
+@dataclass
+class CurveSamples:
+    """The samples of one curve (an edge feature or an outline of a primitive) in one view:
+    ``t`` / ``q`` / ``p`` of the visible ones, ``t_hidden`` of the others (hidden, outside the
+    image or behind the camera), the curve's ``values``, ``closed`` for a closed loop, ``source``
+    the :class:`primitives.cad.EdgeFeature` of an edge (None for an outline)."""
+
+    label: str
+    kind: str
+    curve: object
+    values: list
+    t: np.ndarray
+    q: np.ndarray
+    p: np.ndarray
+    t_hidden: np.ndarray
+    closed: bool = False
+    source: object = None
+
+
+@dataclass
+class PartVisibility:
+    """What one camera sees of a part (:func:`part_visibility`): the samples of every edge and
+    outline curve, and OpenCascade's HLR result they were tested against."""
+
+    curves: list
+    hlr: object
+
+    @property
+    def edges(self) -> list:
+        return [c for c in self.curves if c.kind == "edge"]
+
+    @property
+    def outlines(self) -> list:
+        return [c for c in self.curves if c.kind == "outline"]
+
+
+#: points per curve used to measure its projected length before placing the samples.
+DENSE_SAMPLES = 400
+
+
+def _spaced_positions(L: float, spacing: float, closed: bool) -> np.ndarray:
+    """Arc-length positions of the samples on a projected curve of length L: open curves exactly
+    ``spacing`` apart, centred; closed ones n = round(L/spacing) equal steps (the last step must
+    close the loop)."""
+    if not L > 0:
+        return np.array([])
+    if closed:
+        n = max(1, int(round(L / spacing)))
+        return (np.arange(n) + 0.5) * (L / n)
+    n = int(np.floor(L / spacing)) + 1
+    if (n - 1) * spacing > L:
+        n -= 1
+    n = max(n, 1)
+    return 0.5 * (L - (n - 1) * spacing) + spacing * np.arange(n)
+
+
+def _curve_points_at(curve, values, t, center):
+    from primitives.cad import _curve_points
+    from primitives.curves import SurfaceCurve
+
+    with np.errstate(all="ignore"):
+        if getattr(curve, "view_dependent", False):
+            if isinstance(curve, SurfaceCurve):
+                return curve.points_np(values, t, center)
+            return curve.points(values, t, center)
+        return _curve_points(curve, values, t)
+
+
+#: a visible HLR polyline piece only counts for a sample when its direction is within this angle of
+#: the curve's tangent there (so a hidden edge's sample next to a visible corner is not taken).
+ALIGN_DEG = 10.0
+
+
+def _dist_to_aligned(p: np.ndarray, tangents: np.ndarray, polylines: list) -> np.ndarray:
+    """Distance of points p (N, 3) to the segments of ``polylines`` that run within ALIGN_DEG of the
+    points' tangent directions (inf if none)."""
+    T = tangents / np.maximum(np.linalg.norm(tangents, axis=1), 1e-300)[:, None]
+    cmin = np.cos(np.radians(ALIGN_DEG))
+    best = np.full(len(p), np.inf)
+    for pl in polylines:
+        if len(pl) < 2:
+            continue
+        a, b = pl[:-1], pl[1:]
+        ab = b - a
+        L2 = np.einsum("ij,ij->i", ab, ab)
+        ok = L2 > 0
+        a, ab, L2 = a[ok], ab[ok], L2[ok]
+        if not len(a):
+            continue
+        w = p[:, None, :] - a[None, :, :]
+        s = np.clip(np.einsum("nkj,kj->nk", w, ab) / L2, 0.0, 1.0)
+        d = np.linalg.norm(w - s[..., None] * ab[None], axis=-1)
+        cosang = np.abs(T @ (ab / np.sqrt(L2)[:, None]).T)
+        d = np.where(cosang >= cmin, d, np.inf)
+        best = np.minimum(best, d.min(axis=1))
+    return best
+
+
+def _sample_curve(curve, values, t_range, camera: Camera, spacing_px, polylines, rays, closed, margin_px=0.0):
+    """(t_visible, q, p, t_other) of a curve sampled ``spacing_px`` apart along its projection over
+    ``t_range``: a sample is visible when it is in front of the camera and inside the image, within
+    VISIBILITY_TOL_PX (measured in 3D at its depth) of a piece of OpenCascade's visible HLR polylines
+    running along the curve (within ALIGN_DEG of its tangent), and the exact ray test finds nothing
+    between it and the projection centre."""
+    C = camera.pose.C_world
+    t = np.linspace(t_range[0], t_range[1], DENSE_SAMPLES)
+    P = _curve_points_at(curve, values, t, C)
+    ok = np.all(np.isfinite(P), axis=1)
+    if ok.sum() < 2:
+        return np.array([]), np.zeros((0, 2)), np.zeros((0, 3)), np.array([])
+    t, P = t[ok], P[ok]
+    z = camera.pose.to_cam(P)[:, 2]
+    front = z > 0
+    if front.sum() < 2:
+        return np.array([]), np.zeros((0, 2)), np.zeros((0, 3)), t
+    t, P = t[front], P[front]
+    q = camera.project(P)
+    s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(q, axis=0), axis=1))])
+    pos = _spaced_positions(float(s[-1]), spacing_px, closed and front.all() and ok.all())
+    if not len(pos):
+        return np.array([]), np.zeros((0, 2)), np.zeros((0, 3)), t
+    ts = np.interp(pos, s, t)
+    Ps = _curve_points_at(curve, values, ts, C)
+    good = np.all(np.isfinite(Ps), axis=1)
+    zs = np.where(good, camera.pose.to_cam(np.where(good[:, None], Ps, 0.0))[:, 2], -1.0)
+    good &= zs > 0
+    qs = np.full((len(ts), 2), np.nan)
+    qs[good] = camera.project(Ps[good])
+    vis = good.copy()
+    vis[good] &= _inside(qs[good], camera, margin_px)
+    fmin = min(camera.intrinsics.fx, camera.intrinsics.fy)
+    if vis.any():
+        idx = np.flatnonzero(vis)
+        tol3 = VISIBILITY_TOL_PX * zs[idx] / fmin
+        h = 1e-6 * max(1.0, abs(t_range[1] - t_range[0]))
+        tang = _curve_points_at(curve, values, ts[idx] + h, C) - _curve_points_at(curve, values, ts[idx] - h, C)
+        near = _dist_to_aligned(Ps[idx], tang, polylines) <= tol3 if polylines else np.zeros(len(idx), bool)
+        vis[idx[~near]] = False
+        idx = idx[near]
+        if len(idx):
+            vis[idx[rays.occluded(C, Ps[idx], tol3[near])]] = False
+    return ts[vis], qs[vis], Ps[vis], ts[~vis]
+
+
+def _merged_ranges(labels, features):
+    """(label, feature, t_range, closed) per curve: features with the same label (one curve split into
+    several B-rep edges, e.g. a circle in two arcs) whose t-ranges touch (also across 2π) are sampled
+    as one range, so the spacing runs on across the joint."""
+    groups = {}
+    for lab, f in zip(labels, features):
+        groups.setdefault(lab, []).append(f)
+    out = []
+    for lab, fs in groups.items():
+        if len(fs) == 1:
+            out.append((lab, fs[0], tuple(fs[0].t_range), bool(fs[0].closed)))
+            continue
+        ranges = sorted((tuple(map(float, f.t_range)), f) for f in fs if not f.closed)
+        closed = [f for f in fs if f.closed]
+        merged = []
+        for (a, b), f in ranges:
+            if merged and abs(a - merged[-1][1]) <= 1e-9 * max(1.0, abs(a)):
+                merged[-1][1] = b
+            else:
+                merged.append([a, b, f])
+        if len(merged) > 1 and abs(merged[0][0] + 2 * np.pi - merged[-1][1]) <= 1e-9 * max(1.0, abs(merged[0][0])) \
+                and _is_angle(fs[0]):
+            first = merged.pop(0)
+            merged[-1][1] = first[1] + 2 * np.pi
+        for a, b, f in merged:
+            out.append((lab, f, (a, b), abs(b - a - 2 * np.pi) <= 1e-9 * max(1.0, abs(a)) and _is_angle(f)))
+        out += [(lab, f, tuple(f.t_range), True) for f in closed]
+    return out
+
+
+def _is_angle(feature) -> bool:
+    """Whether the feature's curve is periodic in t with period 2π (circles, conics, intersection loops)."""
+    from primitives.cad import _is_periodic
+
+    size = max(1.0, float(np.max(np.abs(feature.points(3)))))
+    return _is_periodic(feature.curve, feature.curve_values, size)
+
+
+def part_visibility(shape, camera: Camera, spacing_px: float, features=(), labels=None, owners=(),
+                    margin_px: float = 0.0) -> PartVisibility:
+    """Samples of the visible edges and outlines of a part in one camera.
+
+    Hidden-line removal is OpenCascade's (:func:`primitives.cad.hlr`, the perspective projector of
+    the camera) plus the exact ray test (:class:`primitives.cad.RayCaster`) on ``shape``, as in
+    :func:`primitives.cad.visible_samples`; the samples are placed here, ``spacing_px`` apart along
+    each projected curve (:func:`_spaced_positions`, exact for open curves). ``features``: the
+    part's :class:`primitives.cad.EdgeFeature`s (their ``t_range``), sampled with the values of
+    ``owners``; ``labels``: their labels (default :func:`feature_label`); ``owners``: (var, value) of
+    every primitive, whose curved surfaces' outline curves (``var.outlines()``: contour generators
+    seen from this camera, over their own t-ranges) are sampled against HLR's visible outlines.
+    """
+    from primitives import cad
+
+    features = list(features or [])
+    labels = list(labels) if labels is not None else [feature_label(f.curve) for f in features]
+    by_name = {v.name: np.asarray(x, float) for v, x in (owners or [])}
+    res = cad.hlr(shape, camera)
+    rays = cad.RayCaster(shape)
+    out = []
+    for lab, f, tr, closed in _merged_ranges(labels, features):
+        vals = [by_name.get(v.name, x) for v, x in zip(f.curve.vars, f.curve_values)]
+        t, q, p, th = _sample_curve(f.curve, vals, tr, camera, spacing_px, res.visible, rays, closed, margin_px)
+        out.append(CurveSamples(lab, "edge", f.curve, vals, t, q, p, th, closed, f))
+    if res.outline_visible:
+        C = camera.pose.C_world
+        for var, value in owners or []:
+            try:
+                curves = var.outlines()
+            except Exception:  # pragma: no cover - every solid has outlines()
+                continue
+            for c in curves:
+                vals = [by_name.get(v.name, value) for v in c.vars]
+                try:
+                    tr = c.t_range(vals, C)
+                except ValueError:
+                    continue
+                P0 = _curve_points_at(c, vals, np.array([tr[0], tr[1]]), C)
+                closed = abs(tr[1] - tr[0] - 2 * np.pi) < 1e-12 and np.allclose(P0[0], P0[1], atol=1e-9, rtol=0)
+                t, q, p, th = _sample_curve(c, vals, tr, camera, spacing_px, res.outline_visible, rays, closed,
+                                            margin_px)
+                out.append(CurveSamples(c.name, "outline", c, vals, t, q, p, th, closed, None))
+    return PartVisibility(out, res)
+
+
+def corner_vertices(shape) -> list:
+    """The corners of a B-rep: ``(index, point (3,))`` of every vertex (1-based, TopExp.MapShapes
+    order) where edges with different tangent directions meet. Seams, degenerated edges and vertices
+    that only split a smooth curve (a circle closing on itself) are not corners."""
+    from OCP.BRep import BRep_Tool
+    from OCP.BRepAdaptor import BRepAdaptor_Curve
+    from OCP.gp import gp_Pnt, gp_Vec
+    from OCP.TopAbs import TopAbs_EDGE, TopAbs_VERTEX
+    from OCP.TopExp import TopExp
+    from OCP.TopoDS import TopoDS
+    from OCP.TopTools import TopTools_IndexedDataMapOfShapeListOfShape
+
+    from primitives import cad
+
+    topo = cad._Topo(shape)
+    vmap = TopTools_IndexedDataMapOfShapeListOfShape()
+    TopExp.MapShapesAndAncestors_s(topo.shape, TopAbs_VERTEX, TopAbs_EDGE, vmap)
+    out = []
+    P, V = gp_Pnt(), gp_Vec()
+    for i in range(1, vmap.Extent() + 1):
+        vert = TopoDS.Vertex_s(vmap.FindKey(i))
+        tangents, seen = [], set()
+        for e in vmap.FindFromIndex(i):
+            edge = TopoDS.Edge_s(e)
+            j = topo.emap.FindIndex(edge)
+            if j in seen or j == 0 or topo.is_degenerated(j) or topo.is_seam(j):
+                continue
+            seen.add(j)
+            ad = BRepAdaptor_Curve(edge)
+            ad.D1(BRep_Tool.Parameter_s(vert, edge), P, V)
+            d = np.array(V.Coord())
+            n = np.linalg.norm(d)
+            if n > 0:
+                tangents.append(d / n)
+        corner = any(np.linalg.norm(np.cross(a, b)) > 1e-6 for k, a in enumerate(tangents) for b in tangents[k + 1:])
+        if corner:
+            out.append((i, np.array(BRep_Tool.Pnt_s(vert).Coord())))
+    return out
+
+
+def _inside(q, camera, margin=0.0):
+    W, H = camera.intrinsics.width, camera.intrinsics.height
+    if not (W and H):
+        return np.ones(len(q), bool)
+    return ((q[:, 0] >= -0.5 + margin) & (q[:, 0] <= W - 0.5 - margin)
+            & (q[:, 1] >= -0.5 + margin) & (q[:, 1] <= H - 0.5 - margin))
+
+
+def _visible_vertices(corners, camera: Camera, rays, margin_px: float = 0.0):
+    """Indices into ``corners`` of the vertices in front of the camera, inside its image and not
+    hidden (exact ray test, faces within VISIBILITY_TOL_PX of the vertex ignored)."""
+    if not corners:
+        return []
+    Pw = np.array([p for _, p in corners])
+    z = camera.pose.to_cam(Pw)[:, 2]
+    ok = z > 0
+    if ok.any():
+        q = camera.project(Pw[ok])
+        ok[np.flatnonzero(ok)] &= _inside(q, camera, margin_px)
+    if ok.any():
+        f = min(camera.intrinsics.fx, camera.intrinsics.fy)
+        idx = np.flatnonzero(ok)
+        occ = rays.occluded(camera.pose.C_world, Pw[idx], VISIBILITY_TOL_PX * z[idx] / f)
+        ok[idx[occ]] = False
+    return list(np.flatnonzero(ok))
+
+
+# ================================================================================================
+# Sampling
+# ================================================================================================
+
+
+def _rng(rng):
+    if isinstance(rng, np.random.Generator):
+        return rng
+    return np.random.default_rng(rng)
+
+
+def _check_settings(spacing_px, sigma, outlier_fraction, outlier_px):
+    if not (np.isfinite(spacing_px) and spacing_px > 0):
+        raise ValueError(f"spacing_px must be a positive number of pixels, not {spacing_px}")
+    if not (np.isfinite(sigma) and sigma >= 0):
+        raise ValueError(f"sigma must be a non-negative number of pixels, not {sigma}")
+    if not (np.isfinite(outlier_fraction) and 0 <= outlier_fraction <= 1):
+        raise ValueError(f"outlier_fraction must be between 0 and 1, not {outlier_fraction}")
+    if not (np.isfinite(outlier_px) and outlier_px > 0):
+        raise ValueError(f"outlier_px must be a positive number of pixels, not {outlier_px}")
+
+
+def _add_errors(sets, camera: Camera, sigma, outlier_fraction, outlier_px, rng):
+    """Gaussian noise on every sample of the camera's sets, then gross errors on round(fraction × N) of
+    them chosen without replacement (length uniform in [0.5, 1] × outlier_px, uniform direction; the
+    point is kept inside the image)."""
+    n = [s.n for s in sets]
+    N = int(sum(n))
+    if N == 0:
+        return
+    q = np.concatenate([s.q_true for s in sets])
+    if sigma > 0:
+        q = q + rng.normal(0.0, sigma, size=q.shape)
+    flag = np.zeros(N, bool)
+    k = int(round(outlier_fraction * N))
+    if k:
+        idx = rng.choice(N, size=k, replace=False)
+        ang = rng.uniform(0.0, 2 * np.pi, size=k)
+        length = outlier_px * rng.uniform(0.5, 1.0, size=k)
+        q[idx] += length[:, None] * np.stack([np.cos(ang), np.sin(ang)], axis=1)
+        W, H = camera.intrinsics.width, camera.intrinsics.height
+        if W and H:
+            q[idx, 0] = np.clip(q[idx, 0], -0.5, W - 0.5)
+            q[idx, 1] = np.clip(q[idx, 1], -0.5, H - 0.5)
+        flag[idx] = True
+    start = 0
+    for s, m in zip(sets, n):
+        s.q = q[start:start + m]
+        s.outlier = flag[start:start + m]
+        s.sigma = float(sigma)
+        start += m
+
+
+def sample_visible(part, values, cameras, spacing_px: float = 5.0, sigma: float = 0.0, rng=None,
+                   outlier_fraction: float = 0.0, outlier_px: float = DEFAULT_OUTLIER_PX, vertices: bool = False,
+                   *, features=None, labels=None, part_name: str = "", shape=None, occluders=None,
+                   margin_px: float = 0.0, progress: bool = False) -> SampledObservations:
+    """Observations of the visible edges and outlines of a CSG part in every camera.
+
+    ``part``: a :mod:`primitives.csg` tree; ``values``: the primitives' values (None: the design;
+    a :class:`lp.variables.Values` of solid variables matched by leaf name, or {leaf name: ambient
+    value}) — the part is built with them (:func:`primitives.cad.build_solid`); ``cameras``: list of
+    :class:`lp.camera.Camera` (with image sizes, so that samples stay inside the images).
+
+    Per camera (:func:`part_visibility`): exact hidden-line removal and ray test; every edge feature
+    (``features``, default :func:`primitives.cad.identify_edges` of the part with ``values``) and
+    every outline curve of the curved primitives is sampled ``spacing_px`` apart along its
+    projection, and the visible samples are kept. Their pixels are the exact projections of the
+    curve points, so noise-free samples lie on the projected curves to rounding. Samples closer than
+    ``margin_px`` to the image border are dropped. Then N(0, σ²) noise on u and v, and gross errors on
+    ``round(outlier_fraction × N)`` of the N samples of the camera (:func:`_add_errors`).
+    ``vertices``: also the visible corners of the B-rep (:func:`corner_vertices`), one ``"vertex"``
+    set per camera, with the same noise and outliers.
+
+    ``labels``: one label per feature (default :func:`feature_label`); features sharing a label (one
+    curve split into several B-rep edges) are merged. ``rng``: a Generator or a seed. ``shape``: the
+    part's built solid (default: built here); ``occluders``: the shape that hides things (default the
+    part itself; e.g. a compound of several parts, so that they hide each other); ``part_name``:
+    recorded in the sets and prefixed to vertex names. Returns :class:`SampledObservations`.
+    """
+    from primitives import cad
+
+    _check_settings(spacing_px, sigma, outlier_fraction, outlier_px)
+    if not (np.isfinite(margin_px) and margin_px >= 0):
+        raise ValueError(f"margin_px must be a non-negative number of pixels, not {margin_px}")
+    rng = _rng(rng)
+    cameras = list(cameras)
+    if shape is None:
+        shape = cad.build_solid(part, values)
+    if features is None:
+        features = cad.identify_edges(part, values, strict=False, shape=shape).features
+    features = list(features)
+    if labels is None:
+        labels = [feature_label(f.curve) for f in features]
+    owners = _owners(part, values)
+    seen_by = shape if occluders is None else occluders
+    corners = corner_vertices(shape) if vertices else []
+    rays = cad.RayCaster(seen_by) if corners else None
+    prefix = f"{part_name}_" if part_name else ""
+    out = []
+    it = cameras
+    if progress:
+        from tqdm import tqdm
+
+        it = tqdm(cameras, desc="simulate", unit="camera")
+    for cam in it:
+        vis = part_visibility(seen_by, cam, spacing_px, features, labels, owners, margin_px)
+        sets = {}
+        for cs in vis.curves:
+            if not len(cs.t):
+                continue
+            if cs.label in sets:  # one curve split into several B-rep edges
+                s = sets[cs.label]
+                s.p, s.q_true = np.concatenate([s.p, cs.p]), np.concatenate([s.q_true, cs.q])
+                s.t = np.concatenate([s.t, cs.t])
+                s.q, s.outlier = s.q_true.copy(), np.zeros(len(s.t), bool)
+                s.sources.append(cs)
+            else:
+                sets[cs.label] = SampledSet(part_name, cs.label, cam.name, cs.kind, cs.q.copy(), cs.q, cs.p, cs.t,
+                                            np.zeros(len(cs.t), bool), cs.curve, sources=[cs])
+        cam_sets = list(sets.values())
+        if corners:
+            idx = _visible_vertices(corners, cam, rays, margin_px)
+            if idx:
+                P = np.array([corners[k][1] for k in idx])
+                cam_sets.append(SampledSet(part_name, "vertices", cam.name, "vertex", cam.project(P), cam.project(P), P,
+                                           np.full(len(idx), np.nan), np.zeros(len(idx), bool), None,
+                                           names=[f"{prefix}vertex{corners[k][0]}" for k in idx]))
+        _add_errors(cam_sets, cam, sigma, outlier_fraction, outlier_px, rng)
+        out += cam_sets
+    return SampledObservations(out, float(spacing_px), float(sigma), float(outlier_fraction), float(outlier_px),
+                               {f"{prefix}vertex{i}": p for i, p in corners})
+
+
+# ================================================================================================
+# Line segments
+# ================================================================================================
+
+
+@dataclass
+class Segment:
+    """A visible line segment in one camera: ``edge`` (polyhedron edge index, or the edge label of a
+    CSG part), noisy endpoints ``q`` (2, 2) (rows: start, end), exact ``q_true`` and the edge
+    parameters ``t`` (2,) of the ends (polyhedra: fraction along the edge; CSG lines: arc length)."""
+
+    camera: str
+    edge: object
+    q: np.ndarray
+    q_true: np.ndarray
+    t: np.ndarray
+
+
+def segments_with_endpoint_noise(model, value, cameras, sigma: float, rng=None, *, margin_px: float = 1.0,
+                                 min_length_px: float = 5.0, spacing_px: float = 1.0, features=None,
+                                 labels=None, occluders=None) -> list:
+    """Visible line segments with N(0, σ²) noise on u and v of both endpoints.
+
+    ``model``: a :class:`primitives.polyhedra.PolyhedronVar` (``value``: its ambient value) — the
+    segments of :func:`primitives.polyhedra.visible_segments` (ray casting against the model's faces,
+    longest visible run per edge, ends refined by bisection); or a CSG part (``value``: its values as
+    for :func:`sample_visible`) — every straight edge (``GeomAbs_Line``) sampled ``spacing_px`` apart
+    with exact hidden-line removal, each visible run of at least ``min_length_px`` one segment from its
+    first to its last sample (``occluders``: the shape that hides, default the part). Endpoints closer
+    than ``margin_px`` to the border are not produced.
+    Returns a list of :class:`Segment` in camera order.
+    """
+    from primitives import polyhedra
+
+    if not (np.isfinite(sigma) and sigma >= 0):
+        raise ValueError(f"sigma must be a non-negative number of pixels, not {sigma}")
+    rng = _rng(rng)
+    out = []
+    if isinstance(model, polyhedra.PolyhedronVar):
+        for cam in cameras:
+            for k, t0, t1, q0, q1 in polyhedra.visible_segments(model, value, cam, margin_px=margin_px,
+                                                                min_length_px=min_length_px):
+                qt = np.array([q0, q1], float)
+                out.append(Segment(cam.name, int(k), qt + (rng.normal(0.0, sigma, (2, 2)) if sigma > 0 else 0.0),
+                                   qt, np.array([t0, t1])))
+        return out
+    from primitives import cad
+
+    shape = cad.build_solid(model, value)
+    if features is None:
+        features = cad.identify_edges(model, value, strict=False, shape=shape).features
+    if labels is None:
+        labels = [feature_label(f.curve) for f in features]
+    lines = [(lab, f) for lab, f in zip(labels, features) if f.edge_type == "GeomAbs_Line"]
+    if not lines:
+        return out
+    owners = _owners(model, value)
+    seen_by = shape if occluders is None else occluders
+    for cam in cameras:
+        vis = part_visibility(seen_by, cam, spacing_px, [f for _, f in lines], [lab for lab, _ in lines], owners,
+                              margin_px)
+        for cs in vis.edges:
+            if len(cs.t) < 2:
+                continue
+            t_all = np.concatenate([cs.t, cs.t_hidden])
+            seen = np.concatenate([np.ones(len(cs.t), bool), np.zeros(len(cs.t_hidden), bool)])
+            qa = np.concatenate([cs.q, np.zeros((len(cs.t_hidden), 2))])
+            o = np.argsort(t_all, kind="stable")
+            t_all, seen, qa = t_all[o], seen[o], qa[o]
+            runs, cur = [], []
+            for i in range(len(t_all)):  # runs of consecutive visible samples
+                if seen[i]:
+                    cur.append(i)
+                else:
+                    if len(cur) >= 2:
+                        runs.append(cur)
+                    cur = []
+            if len(cur) >= 2:
+                runs.append(cur)
+            for r in runs:
+                qt = qa[[r[0], r[-1]]]
+                if np.linalg.norm(qt[1] - qt[0]) < min_length_px:
+                    continue
+                noise = rng.normal(0.0, sigma, (2, 2)) if sigma > 0 else 0.0
+                out.append(Segment(cam.name, cs.label, qt + noise, qt, t_all[[r[0], r[-1]]]))
+    return out
+
+
+# ================================================================================================
+# lp simulate PART CAMERAS
+# ================================================================================================
+
+
+@dataclass
+class SimulateResult:
+    """What :func:`run_simulate` wrote: the scene file (or None), observation CSV files, images,
+    the :class:`SampledObservations` per part and the segments."""
+
+    scene: Path | None
+    observation_files: list
+    images: list
+    samples: dict
+    segments: list = field(default_factory=list)
+    warnings: list = field(default_factory=list)
+
+
+_SAFE = re.compile(r"[^A-Za-z0-9_.+-]+")
+
+
+def _file_stem(*parts) -> str:
+    """A file name stem from labels: ':' -> '.', '/' -> '__', brackets dropped, other unsafe characters -> '-'."""
+    def one(p):
+        p = str(p).replace(":", ".").replace("/", "__").replace("(", "").replace(")", "")
+        return _SAFE.sub("-", p)
+    s = "_".join(one(p) for p in parts if p != "")
+    return s or "set"
+
+
+def _load_inputs(part_path: Path, cameras_path: Path):
+    """(part document, parts {name: PartEntry}, cameras {name: CameraEntry}, initial, true) read with
+    the scene parser (lp.scene / lp.parts), each error naming its own file and key."""
+    from . import scene as sc
+    from .parts import parse_parts
+    from .variables import Values
+
+    part_doc = sc._read_document(part_path)
+    same = cameras_path.resolve() == part_path.resolve()
+    cam_doc = part_doc if same else sc._read_document(cameras_path)
+    initial, true = Values(), Values()
+    fixed_sets, equal = {}, []
+    cctx = sc._Ctx(cameras_path)
+    cam_doc = cctx.table(cam_doc, "")
+    if "cameras" not in cam_doc:
+        raise cctx.error("cameras", "missing (give [cameras.NAME] tables in the scene-file camera format)")
+    cameras = sc._parse_cameras(cctx, {"cameras": cam_doc["cameras"]}, initial, true, fixed_sets, equal)
+    pctx = sc._Ctx(part_path)
+    part_doc = pctx.table(part_doc, "")
+    if "parts" not in part_doc:
+        raise pctx.error("parts", "missing (give a [parts.NAME] table with csg and primitives)")
+    taken = {n: "cameras" for n in cameras}
+    parts = parse_parts(pctx, {"parts": part_doc["parts"]}, initial, true, {}, taken)
+    if not parts:
+        raise pctx.error("parts", "no part defined (add a [parts.NAME] table)")
+    return part_doc, parts, cameras, initial, true
+
+
+def _true_camera(entry, true) -> Camera:
+    from .camera import Intrinsics, Pose
+    from .variables import PoseVar
+
+    view = entry.view
+    intr = Intrinsics.from_vector(true[view.intrinsics], width=view.width, height=view.height)
+    R, C = PoseVar.split(true[view.pose])
+    return Camera(intr, Pose(R, C), name=entry.name)
+
+
+def run_simulate(part_file, cameras_file, out_dir, spacing_px: float = 5.0, sigma: float = 0.3,
+                 outlier_fraction: float = 0.0, outlier_px: float = DEFAULT_OUTLIER_PX, vertices: bool = False,
+                 images: str = "shaded", blur_px: float = 0.0, noise_gray: float = 0.0, clutter: int = 0,
+                 seed: int = 0, segments: bool = False, progress: bool = True, supersample: int = 4) -> SimulateResult:
+    """``lp simulate PART CAMERAS --out DIR``: simulate every ``[parts.NAME]`` of ``part_file`` in every
+    ``[cameras.NAME]`` of ``cameras_file`` (the same file is fine) from their **true** values.
+
+    Writes ``DIR/observations/CAMERA_PART_LABEL.csv`` (``u,v``), ``DIR/observations/index.csv`` (one
+    row per file: file, part, edge, camera, kind, n, n_outliers), ``DIR/observations/truth.csv`` (one
+    row per point: file, row, t, u_true, v_true, outlier), with ``vertices``
+    ``DIR/observations/vertices.csv`` (tie points ``point,camera,u,v``) and ``vertices_truth.csv``
+    (``point,X,Y,Z``), with ``segments`` ``DIR/observations/segments.csv``; ``DIR/images/CAMERA.png``
+    (``images`` "shaded" or "edges", :func:`lp.render.render`; "none": no images) and
+    ``DIR/scene.toml``, a scene with the cameras, the parts and one ``curve_points`` observation per
+    CSV file (and ``tie_points`` for vertices seen twice or more), which ``lp adjust`` runs.
+
+    Random streams: the points use ``default_rng(seed)`` (cameras in file order), camera i's image
+    ``seed = (seed, i)`` in :func:`lp.render.render`, the segments ``default_rng([seed, 7])``.
+    Bad input raises :class:`lp.errors.InputError`.
+    """
+    import cadquery as cq
+    from primitives import cad
+
+    from . import render as rd
+    from .variables import Values
+
+    part_path, cameras_path, out = Path(part_file), Path(cameras_file), Path(out_dir)
+    if images not in IMAGE_MODES:
+        raise InputError(None, "--images", f"unknown mode '{images}'; modes: {', '.join(IMAGE_MODES)}")
+    part_doc, parts, cam_entries, initial, true = _load_inputs(part_path, cameras_path)
+    cams = [_true_camera(e, true) for e in cam_entries.values()]
+    if images != "none":
+        for c in cams:
+            if not (c.intrinsics.width and c.intrinsics.height):
+                raise InputError(cameras_path, f"cameras.{c.name}.width",
+                                 "missing: images need width and height (or use --images none)")
+    obs_dir, img_dir = out / "observations", out / "images"
+    try:
+        obs_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise InputError(out, None, f"cannot create the output directory ({exc.strerror or exc})") from None
+    rng = np.random.default_rng(seed)
+    samples, shapes, files, warnings = {}, {}, [], []
+    for pname, entry in parts.items():
+        tvals = Values({v: true[v] for v in entry.variables.values()})
+        try:
+            shapes[pname] = (cad.build_solid(entry.node, tvals), tvals)
+        except ValueError as exc:
+            raise InputError(part_path, f"parts.{pname}", f"the true part cannot be built: {exc}") from None
+    # several parts hide each other: visibility and images use their compound
+    scene_shape = next(iter(shapes.values()))[0] if len(shapes) == 1 else \
+        cq.Compound.makeCompound([sh for sh, _ in shapes.values()])
+    for pname, entry in parts.items():
+        shape, tvals = shapes[pname]
+        samples[pname] = sample_visible(entry.node, tvals, cams, spacing_px, sigma, rng, outlier_fraction, outlier_px,
+                                        vertices, features=entry.features, labels=entry.labels, part_name=pname,
+                                        shape=shape, occluders=scene_shape, progress=progress)
+        if samples[pname].n_points == 0:
+            warnings.append(f"part '{pname}': no visible edge or outline falls in any image")
+    # ---- observation files
+    index_rows, truth_rows, vertex_rows, scene_obs = [], [], [], []
+    used = set()
+    for pname, so in samples.items():
+        for s in so.sets:
+            if s.kind == "vertex":
+                for nm, q, qt, o in zip(s.names, s.q, s.q_true, s.outlier):
+                    vertex_rows.append((nm, s.camera, q, qt, o))
+                continue
+            stem = _file_stem(s.camera, pname, s.label)
+            while stem in used:
+                stem += "_"
+            used.add(stem)
+            fname = f"{stem}.csv"
+            _write_csv(obs_dir / fname, ("u", "v"), [(_num(u), _num(v)) for u, v in s.q])
+            files.append(obs_dir / fname)
+            index_rows.append((fname, pname, s.label, s.camera, s.kind, s.n, int(s.outlier.sum())))
+            for r, (t, qt, o) in enumerate(zip(s.t, s.q_true, s.outlier)):
+                truth_rows.append((fname, r + 1, _num(t), _num(qt[0]), _num(qt[1]), int(o)))
+            if s.curve is not None and s.label in parts[pname].edges:
+                scene_obs.append({"type": "curve_points", "camera": s.camera, "part": pname, "edge": s.label,
+                                  "file": f"observations/{fname}", "sigma": sigma if sigma > 0 else 1.0})
+            else:
+                warnings.append(f"{fname}: '{s.label}' is not an edge or outline name of part '{pname}'; "
+                                f"written but not used in scene.toml")
+    _write_csv(obs_dir / "index.csv", ("file", "part", "edge", "camera", "kind", "n", "n_outliers"), index_rows)
+    _write_csv(obs_dir / "truth.csv", ("file", "row", "t", "u_true", "v_true", "outlier"), truth_rows)
+    if vertices:
+        _write_csv(obs_dir / "vertices.csv", ("point", "camera", "u", "v"),
+                   [(nm, c, _num(q[0]), _num(q[1])) for nm, c, q, _, _ in vertex_rows])
+        _write_csv(obs_dir / "vertices_truth.csv", ("point", "X", "Y", "Z", "camera", "u_true", "v_true", "outlier"),
+                   [(nm, *[_num(x) for x in _vertex_point(samples, nm)], c, _num(qt[0]), _num(qt[1]), int(o))
+                    for nm, c, _, qt, o in vertex_rows])
+        files += [obs_dir / "vertices.csv"]
+        counts = {}
+        for nm, *_ in vertex_rows:
+            counts[nm] = counts.get(nm, 0) + 1
+        tie = [(nm, c, q) for nm, c, q, _, _ in vertex_rows if counts[nm] >= 2]
+        if tie:
+            _write_csv(obs_dir / "vertex_ties.csv", ("point", "camera", "u", "v"),
+                       [(nm, c, _num(q[0]), _num(q[1])) for nm, c, q in tie])
+            scene_obs.append({"type": "tie_points", "file": "observations/vertex_ties.csv",
+                              "sigma": sigma if sigma > 0 else 1.0, "label": "vertices"})
+    segs = []
+    if segments:
+        srng = np.random.default_rng([seed, 7])
+        rows = []
+        for pname, entry in parts.items():
+            shape, tvals = shapes[pname]
+            ss = segments_with_endpoint_noise(entry.node, tvals, cams, sigma, srng, features=entry.features,
+                                              labels=entry.labels, occluders=scene_shape)
+            segs += ss
+            rows += [(pname, s.edge, s.camera, *[_num(x) for x in s.q.ravel()], *[_num(x) for x in s.q_true.ravel()])
+                     for s in ss]
+        _write_csv(obs_dir / "segments.csv", ("part", "edge", "camera", "u0", "v0", "u1", "v1",
+                                              "u0_true", "v0_true", "u1_true", "v1_true"), rows)
+        files.append(obs_dir / "segments.csv")
+    # ---- images
+    written = []
+    if images != "none":
+        it = list(enumerate(cams))
+        if progress:
+            from tqdm import tqdm
+
+            it = tqdm(it, desc="render", unit="camera")
+        mesh = None
+        for i, cam in it:
+            vis = None
+            if images == "shaded" and mesh is None:
+                mesh = rd.mesh_shape(scene_shape, rd.mesh_tolerance(scene_shape, cams))
+            if images == "edges":
+                vis = [part_visibility(scene_shape, cam, 1.0, entry.features, entry.labels,
+                                       _owners(entry.node, shapes[pname][1])) for pname, entry in parts.items()]
+            r = rd.render(scene_shape, cam, images, mesh=mesh, visibility=vis, blur_px=blur_px, noise_gray=noise_gray,
+                          clutter=clutter, seed=(seed, i), supersample=supersample)
+            written.append(rd.write_png(img_dir / f"{_file_stem(cam.name)}.png", r.image))
+    # ---- scene
+    scene_path = None
+    if scene_obs:
+        scene_path = out / "scene.toml"
+        _write_scene(scene_path, part_doc, parts, cam_entries, initial, true, scene_obs, part_path, cameras_path,
+                     dict(spacing_px=spacing_px, sigma=sigma, outlier_fraction=outlier_fraction, seed=seed))
+    else:
+        warnings.append("no observation falls in any image: scene.toml not written")
+    return SimulateResult(scene_path, files, written, samples, segs, warnings)
+
+
+def _vertex_point(samples, name):
+    for so in samples.values():
+        if name in so.vertices:
+            return so.vertices[name]
+    return (math.nan,) * 3
+
+
+def _num(x) -> str:
+    x = float(x)
+    return "nan" if not math.isfinite(x) else repr(x)
+
+
+def _write_csv(path: Path, header, rows) -> None:
+    try:
+        with open(path, "w", newline="") as fh:
+            w = csv.writer(fh)
+            w.writerow(header)
+            w.writerows(rows)
+    except OSError as exc:
+        raise InputError(path, None, f"cannot write ({exc.strerror or exc})") from None
+
+
+# ---------------------------------------------------------------------------------------------
+# scene.toml
+# ---------------------------------------------------------------------------------------------
+
+
+def _camera_table(entry, initial, true, entries) -> dict:
+    """A [cameras.NAME] table of the stated camera (inline intrinsics, rvec/tvec), its truth where it
+    differs, and its free list."""
+    from .camera import INTRINSIC_NAMES, Intrinsics
+    from .variables import PoseVar
+
+    from .camera import Pose
+
+    view = entry.view
+    tab = {}
+    if entry.intrinsics_owner != entry.name:
+        tab["shared_intrinsics"] = entry.intrinsics_owner
+    else:
+        I0 = Intrinsics.from_vector(initial[view.intrinsics], width=view.width, height=view.height)
+        It = Intrinsics.from_vector(true[view.intrinsics], width=view.width, height=view.height)
+
+        def intr_keys(I):
+            d = {}
+            if entry.single_f:
+                d["f"] = I.fx
+            else:
+                d["fx"], d["fy"] = I.fx, I.fy
+            for k in INTRINSIC_NAMES[2:]:
+                d[k] = getattr(I, k)
+            return d
+
+        tab.update(intr_keys(I0))
+        if I0.width:
+            tab["width"] = I0.width
+        if I0.height:
+            tab["height"] = I0.height
+        d0, dt = intr_keys(I0), intr_keys(It)
+        diff = {k: v for k, v in dt.items() if v != d0[k]}
+        if diff:
+            tab["true_intrinsics"] = diff
+    R0, C0 = PoseVar.split(initial[view.pose])
+    Rt, Ct = PoseVar.split(true[view.pose])
+    p0, pt = Pose(R0, C0), Pose(Rt, Ct)
+    tab["rvec"], tab["tvec"] = [float(x) for x in p0.rvec], [float(x) for x in p0.tvec]
+    if not (np.array_equal(R0, Rt) and np.array_equal(C0, Ct)):
+        tab["true_pose"] = {"rvec": [float(x) for x in pt.rvec], "tvec": [float(x) for x in pt.tvec]}
+    free = list(entry.free_pose) + list(entry.free_intrinsics)
+    if entry.single_f and "fx" in free:
+        free = [x for x in free if x not in ("fx", "fy")] + ["f"]
+    if free:
+        tab["free"] = free
+    return tab
+
+
+def _parts_with_truth(parts_tab: dict) -> dict:
+    """A copy of the [parts] tables where every primitive without ``true`` gets ``true`` = its design
+    (the values simulated from), so that ``lp adjust`` reports truth and err/σ."""
+    import copy
+
+    from .parts import POSE_KEYS, PRIMITIVE_TYPES
+
+    out = copy.deepcopy(parts_tab)
+    for ptab in out.values():
+        for ltab in (ptab.get("primitives") or {}).values():
+            if isinstance(ltab, dict) and "true" not in ltab:
+                keys = PRIMITIVE_TYPES.get(ltab.get("type"), ()) + POSE_KEYS
+                ltab["true"] = {k: ltab[k] for k in keys if k in ltab}
+    return out
+
+
+def _write_scene(path: Path, part_doc, parts, cam_entries, initial, true, observations, part_path, cameras_path,
+                 settings) -> None:
+    doc = {
+        "title": f"simulated: {', '.join(parts)} in {', '.join(cam_entries)}",
+        "description": (f"lp simulate {part_path} {cameras_path}: spacing {settings['spacing_px']:g} px, "
+                        f"sigma {settings['sigma']:g} px, outliers {settings['outlier_fraction']:g}, "
+                        f"seed {settings['seed']}"),
+        "units": part_doc.get("units", "mm") if isinstance(part_doc.get("units"), str) else "mm",
+        "cameras": {n: _camera_table(e, initial, true, cam_entries) for n, e in cam_entries.items()},
+        "parts": _parts_with_truth(part_doc["parts"]),
+        "observations": observations,
+    }
+    for k in ("solver", "report"):
+        if isinstance(part_doc.get(k), dict):
+            doc[k] = part_doc[k]
+    text = "# written by lp simulate (docs/simulation.md); run: lp adjust " + str(path.name) + "\n" + toml_dumps(doc)
+    try:
+        path.write_text(text, encoding="utf-8")
+    except OSError as exc:
+        raise InputError(path, None, f"cannot write ({exc.strerror or exc})") from None
+
+
+_BARE = re.compile(r"[A-Za-z0-9_-]+\Z")
+
+
+def _toml_key(k: str) -> str:
+    return k if _BARE.match(k) else _toml_str(k)
+
+
+def _toml_str(s: str) -> str:
+    out = s.replace("\\", "\\\\").replace('"', '\\"').replace("\n", "\\n").replace("\t", "\\t")
+    return f'"{out}"'
+
+
+def _toml_value(v) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, (int, np.integer)):
+        return str(int(v))
+    if isinstance(v, (float, np.floating)):
+        x = float(v)
+        if not math.isfinite(x):
+            raise ValueError("TOML cannot hold NaN or inf here")
+        r = repr(x)
+        return r if ("." in r or "e" in r or "n" in r) else r + ".0"
+    if isinstance(v, str):
+        return _toml_str(v)
+    if isinstance(v, (list, tuple, np.ndarray)):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    if isinstance(v, dict):
+        return "{ " + ", ".join(f"{_toml_key(k)} = {_toml_value(x)}" for k, x in v.items()) + " }"
+    raise TypeError(f"cannot write {type(v).__name__} as TOML")
+
+
+def toml_dumps(doc: dict) -> str:
+    """A small TOML writer for scene documents: scalars and arrays as ``key = value``; a dict as a
+    ``[table]`` at the first two levels (``[cameras.left]``) or when it holds a dict, else inline; a
+    list of dicts as ``[[array of tables]]``. Tables with only sub-tables get no header line."""
+    lines = []
+
+    def is_table_array(v):
+        return isinstance(v, list) and len(v) > 0 and all(isinstance(x, dict) for x in v)
+
+    def as_table(v, depth):
+        return isinstance(v, dict) and (depth <= 2 or any(isinstance(x, dict) for x in v.values()))
+
+    def emit(tab: dict, name: str, depth: int, header: str | None):
+        simple = [(k, v) for k, v in tab.items() if not as_table(v, depth + 1) and not is_table_array(v)]
+        if header is not None and (simple or not tab):
+            lines.append("")
+            lines.append(header)
+        for k, v in simple:
+            lines.append(f"{_toml_key(k)} = {_toml_value(v)}")
+        for k, v in tab.items():
+            sub = f"{name}.{_toml_key(k)}" if name else _toml_key(k)
+            if as_table(v, depth + 1):
+                emit(v, sub, depth + 1, f"[{sub}]")
+            elif is_table_array(v):
+                for item in v:
+                    lines.append("")
+                    lines.append(f"[[{sub}]]")
+                    emit(item, sub, depth + 1, None)
+
+    emit(doc, "", 0, None)
+    return "\n".join(lines).lstrip("\n") + "\n"
+
+
+def check_cli_numbers(args) -> None:
+    """InputError naming the option for out-of-range ``lp simulate`` options."""
+    def bad(opt, msg):
+        raise InputError(None, opt, msg)
+
+    if not (math.isfinite(args.spacing) and args.spacing > 0):
+        bad("--spacing", f"must be a positive number of pixels, not {args.spacing}")
+    if not (math.isfinite(args.sigma) and args.sigma >= 0):
+        bad("--sigma", f"must be a non-negative number of pixels, not {args.sigma}")
+    if not (math.isfinite(args.outliers) and 0 <= args.outliers <= 1):
+        bad("--outliers", f"must be a fraction between 0 and 1, not {args.outliers}")
+    if not (math.isfinite(args.outlier_px) and args.outlier_px > 0):
+        bad("--outlier-px", f"must be a positive number of pixels, not {args.outlier_px}")
+    if not (math.isfinite(args.blur) and args.blur >= 0):
+        bad("--blur", f"must be a non-negative number of pixels, not {args.blur}")
+    if not (math.isfinite(args.noise) and args.noise >= 0):
+        bad("--noise", f"must be a non-negative number of gray levels, not {args.noise}")
+    if args.clutter < 0:
+        bad("--clutter", f"must be a non-negative count, not {args.clutter}")
+    if args.seed < 0:
+        bad("--seed", f"must be a non-negative integer, not {args.seed}")
+
+
+# ---------------------------------------------------------------------------------------------
+# the command line (registered in lp/cli.py)
+# ---------------------------------------------------------------------------------------------
+
+CLI_HELP = "simulate observations and images of CAD parts seen by cameras"
+
+CLI_DESCRIPTION = """\
+Simulate what the cameras of CAMERAS see of the parts of PART (both scene-like TOML/YAML files:
+[cameras.NAME] tables in the scene-file camera format, [parts.NAME] tables with csg and
+primitives; one file may hold both), from their true values:
+
+  observations  the visible edges and outlines (exact hidden-line removal), a point every SPACING
+                px along each projected curve, Gaussian noise SIGMA px, optional gross outliers,
+                optional corner vertices (tie points) and line segments of the straight edges;
+  images        8-bit grayscale, antialiased: the part shaded or its edges, with optional blur,
+                noise and background clutter.
+
+Writes DIR/observations/*.csv (u,v per edge/outline and camera; index.csv and truth.csv give the
+labels, true pixels, curve parameters and outlier flags), DIR/images/CAMERA.png and
+DIR/scene.toml, which 'lp adjust DIR/scene.toml' runs. Deterministic from --seed.
+See docs/simulation.md.
+"""
+
+CLI_EPILOG = """\
+examples:
+  lp simulate fixtures/table11.toml fixtures/table11.toml --out out/sim
+  lp simulate part.toml cameras.yaml --out out/sim --sigma 0.5 --outliers 0.02 --vertices
+  lp simulate part.toml part.toml --out out/sim --images edges --blur 0.8 --noise 2 --clutter 20
+
+errors are printed as one line 'lp: error: FILE: KEY: PROBLEM' and exit with code 2.
+"""
+
+
+def add_arguments(p) -> None:
+    """The options of ``lp simulate``."""
+    p.add_argument("part", metavar="PART", help="file with [parts.NAME] tables (.toml, .yaml, .yml)")
+    p.add_argument("cameras", metavar="CAMERAS", help="file with [cameras.NAME] tables (may be PART itself)")
+    p.add_argument("--out", metavar="DIR", required=True, help="output directory")
+    p.add_argument("--spacing", type=float, default=5.0, metavar="PX",
+                   help="distance between samples along a projected edge (default 5 px)")
+    p.add_argument("--sigma", type=float, default=0.3, metavar="PX", help="image noise σ (default 0.3 px; 0: none)")
+    p.add_argument("--outliers", type=float, default=0.0, metavar="FRACTION",
+                   help="fraction of the points of each image given a gross error (default 0)")
+    p.add_argument("--outlier-px", type=float, default=DEFAULT_OUTLIER_PX, metavar="PX",
+                   help=f"size of a gross error: length uniform in [0.5, 1] × PX (default {DEFAULT_OUTLIER_PX:g})")
+    p.add_argument("--vertices", action="store_true", help="also the visible corner vertices (tie points)")
+    p.add_argument("--segments", action="store_true",
+                   help="also the visible segments of the straight edges, endpoints with noise σ (segments.csv)")
+    p.add_argument("--images", choices=IMAGE_MODES, default="shaded", help="images to render (default shaded)")
+    p.add_argument("--blur", type=float, default=0.0, metavar="PX", help="Gaussian blur σ of the images (px)")
+    p.add_argument("--noise", type=float, default=0.0, metavar="GRAY", help="image noise σ (gray levels)")
+    p.add_argument("--clutter", type=int, default=0, metavar="N", help="random background shapes per image")
+    p.add_argument("--seed", type=int, default=0, metavar="S", help="random seed (default 0)")
+    p.add_argument("--quiet", "-q", action="store_true", help="no progress bars and no summary")
+
+
+def run_cli(args) -> int:
+    """``lp simulate``: check the options, run :func:`run_simulate`, print a summary."""
+    import sys
+
+    check_cli_numbers(args)
+    res = run_simulate(args.part, args.cameras, args.out, spacing_px=args.spacing, sigma=args.sigma,
+                       outlier_fraction=args.outliers, outlier_px=args.outlier_px, vertices=args.vertices,
+                       images=args.images, blur_px=args.blur, noise_gray=args.noise, clutter=args.clutter,
+                       seed=args.seed, segments=args.segments, progress=not args.quiet)
+    for w in res.warnings:
+        print(f"lp: warning: {w}", file=sys.stderr)
+    if not args.quiet:
+        n = sum(so.n_points for so in res.samples.values())
+        k = sum(so.n_outliers for so in res.samples.values())
+        print(f"{n} points ({k} outliers) in {len(res.observation_files)} files, {len(res.images)} images"
+              + (f", {len(res.segments)} segments" if args.segments else "") + f" -> {args.out}")
+        if res.scene is not None:
+            print(f"run: lp adjust {res.scene}")
+    return 0
