@@ -308,8 +308,26 @@ class BoxVar(_Solid):
         return out
 
 
+class _SidedSolid:
+    """Edges and outlines shared by the cylinder and the frustum: surfaces (side, top, bottom);
+    ``_side_curves()`` names the rim-curve and outline classes of the side surface."""
+
+    def edges(self):
+        """The two rims: bottom ∩ side and top ∩ side."""
+        rim, _ = self._side_curves()
+        side, top, bottom = self.surfaces()
+        return [rim(bottom, side, name=f"{self.name}:bottom rim"), rim(top, side, name=f"{self.name}:top rim")]
+
+    def outlines(self):
+        """The two contour generators of the side, bounded by the bottom and top planes."""
+        _, outline = self._side_curves()
+        side, top, bottom = self.surfaces()
+        return [outline(side, s, limits=(bottom, top), name=f"{self.name}:outline{'+' if s > 0 else '-'}")
+                for s in (1, -1)]
+
+
 @dataclass(frozen=True, eq=False)
-class CylinderVar(_Solid):
+class CylinderVar(_SidedSolid, _Solid):
     """A circular cylinder: axis +z of its frame, base circle at z = 0, top at z = H; 7 parameters."""
 
     kind = "cylinder"
@@ -331,25 +349,15 @@ class CylinderVar(_Solid):
             return _plane(vadd(c, vscale(H, a)), a, u, v)
         return _plane(c, vscale(-1.0, a), v, u)
 
-    def edges(self):
-        """The two rims: bottom ∩ side and top ∩ side (:class:`~primitives.curves.PlaneCylinderCurve`)."""
+    def _side_curves(self):
         from .curves import PlaneCylinderCurve
-
-        side, top, bottom = self.surfaces()
-        return [PlaneCylinderCurve(bottom, side, name=f"{self.name}:bottom rim"),
-                PlaneCylinderCurve(top, side, name=f"{self.name}:top rim")]
-
-    def outlines(self):
-        """The two contour generators of the side (:class:`~primitives.outlines.CylinderOutline`)."""
         from .outlines import CylinderOutline
 
-        side, top, bottom = self.surfaces()
-        return [CylinderOutline(side, s, limits=(bottom, top), name=f"{self.name}:outline{'+' if s > 0 else '-'}")
-                for s in (1, -1)]
+        return PlaneCylinderCurve, CylinderOutline
 
 
 @dataclass(frozen=True, eq=False)
-class FrustumVar(_Solid):
+class FrustumVar(_SidedSolid, _Solid):
     """A frustum of a cone: axis +z, down radius R1 at z = 0, up radius R2 at z = H; 8 parameters."""
 
     kind = "frustum"
@@ -372,21 +380,11 @@ class FrustumVar(_Solid):
             return _plane(vadd(c, vscale(H, a)), a, u, v)
         return _plane(c, vscale(-1.0, a), v, u)
 
-    def edges(self):
-        """The two rims: bottom ∩ side and top ∩ side (:class:`~primitives.curves.PlaneConeCurve`)."""
+    def _side_curves(self):
         from .curves import PlaneConeCurve
-
-        side, top, bottom = self.surfaces()
-        return [PlaneConeCurve(bottom, side, name=f"{self.name}:bottom rim"),
-                PlaneConeCurve(top, side, name=f"{self.name}:top rim")]
-
-    def outlines(self):
-        """The two contour generators of the side (:class:`~primitives.outlines.ConeOutline`)."""
         from .outlines import ConeOutline
 
-        side, top, bottom = self.surfaces()
-        return [ConeOutline(side, s, limits=(bottom, top), name=f"{self.name}:outline{'+' if s > 0 else '-'}")
-                for s in (1, -1)]
+        return PlaneConeCurve, ConeOutline
 
 
 @dataclass(frozen=True, eq=False)
