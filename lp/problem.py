@@ -20,6 +20,11 @@ from .observations import CurvePoints, ImageObservations, Prior, TiePoints
 from .variables import IntrinsicsVar, PoseVar, Values, Var
 
 
+#: a diagonal element of the reduced normal matrix below this fraction of the largest one carries no
+#: information (the relative round-off of a sum of squares with ~1e8 dynamic range of parameter units)
+ZERO_INFORMATION = 1e-16
+
+
 @dataclass
 class SolveOptions:
     """Solver settings.
@@ -411,7 +416,8 @@ class AnalyzedProblem:
         """Sentences naming the undetermined free-parameter directions of a reduced normal matrix."""
         d = np.sqrt(np.clip(np.diag(S_f), 0, None))
         sentences = []
-        zero = d <= 1e-300 + 1e-14 * (d.max() if d.size else 0)
+        # no information at all, or none beyond round-off of the largest diagonal (ZERO_INFORMATION)
+        zero = d * d <= 1e-300 + ZERO_INFORMATION * (d.max() ** 2 if d.size else 0)
         for j in np.flatnonzero(zero):
             v, i = self.free_components[j]
             sentences.append(f"{v.describe(i)} is not determined by these observations (no observation depends on it)")
@@ -465,13 +471,14 @@ class AnalyzedProblem:
         n_eval = 1
         while it < opt.max_iterations:
             it += 1
+            self._check_normal_matrix(S_f, s_f, opt)
             d = np.sqrt(np.diag(S_f))
             A = S_f / np.outer(d, d)
             if self.n_free:
                 try:
                     cf = scipy.linalg.cho_factor(A + lam * np.eye(self.n_free))
                     y = -scipy.linalg.cho_solve(cf, s_f / d)
-                except np.linalg.LinAlgError:
+                except (np.linalg.LinAlgError, ValueError):
                     und = self.undetermined(S_f, max(opt.rank_tol, 1e-10))
                     raise UndeterminedError(und or ["the normal matrix became singular during the iterations"]) from None
             else:
@@ -525,6 +532,16 @@ class AnalyzedProblem:
         from .solution import Solution
 
         return Solution(self, x, lat, cost, Q, converged, it, message, log, n_evaluations=n_eval)
+
+    def _check_normal_matrix(self, S_f, s_f, opt):
+        """Raise a clear error, never NaN, when the reduced system cannot be solved as it stands."""
+        if not (np.all(np.isfinite(S_f)) and np.all(np.isfinite(s_f))):
+            raise ProblemError("the normal equations became non-finite during the iterations (a residual or "
+                               "Jacobian is NaN or inf: a point may have reached its camera's centre)")
+        dS = np.diag(S_f)
+        if np.any(dS <= 1e-300 + ZERO_INFORMATION * float(dS.max(initial=0.0))):
+            und = self.undetermined(S_f, max(opt.rank_tol, 1e-10))
+            raise UndeterminedError(und or ["a parameter lost every observation during the iterations"])
 
     def _apply(self, x: Values, lat: dict, step_free: np.ndarray):
         """Retract globals by a free step and back-substitute every latent."""
