@@ -306,5 +306,29 @@ def cmd_simulate(args) -> int:
 COMMANDS = COMMANDS + (_add_simulate,)
 
 
+# ---------------------------------------------------------------------------------------------
+# measure (issue 5; the work is done in lp/measure.py, docs/tutorial-measure.md)
+# ---------------------------------------------------------------------------------------------
+
+
+def _add_measure(sub) -> None:
+    from .measure import CLI_DESCRIPTION, CLI_EPILOG, CLI_HELP, add_arguments
+
+    p = sub.add_parser("measure", help=CLI_HELP, description=CLI_DESCRIPTION, epilog=CLI_EPILOG,
+                       formatter_class=argparse.RawDescriptionHelpFormatter)
+    add_arguments(p)
+    p.set_defaults(func=cmd_measure)
+
+
+def cmd_measure(args) -> int:
+    """``lp measure --part PART --cameras CAMS IMAGE... [--json] [--html] [--out DIR]`` (lp/measure.py)."""
+    from .measure import run_cli
+
+    return run_cli(args)
+
+
+COMMANDS = COMMANDS + (_add_measure,)
+
+
 if __name__ == "__main__":
     sys.exit(main())

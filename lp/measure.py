@@ -1,0 +1,879 @@
+"""From images to measurements: association and robust adjustment of a CAD part, coarse to fine.
+
+:func:`measure` takes a CSG part (:mod:`primitives.csg`) with its initial (design) values, calibrated
+and oriented cameras and one image per camera, and iterates
+
+1. **association** (:func:`lp.association.associate`): the visible edges and outlines of the part at
+   its current values are projected and searched for along their normals within the round's range;
+2. **adjustment** (:func:`lp.robust.solve_robust`): the found points become
+   :class:`lp.observations.CurvePoints` of the features' curves (their t started at the model
+   samples'), with the a priori σ propagated from the image noise; the part's solid variables are
+   adjusted with the cameras held; Tukey's biweight by IRLS in every round, Baarda's data snooping
+   in the rounds at the finest range;
+
+with the search range shrinking over ``ranges_px`` (coarse to fine) and then repeated at the finest
+until the adjustment moves the part by less than ``stable_sigma`` σ between the values it was
+associated with and its solution (the assignment is then stable: the next association would use
+the same model to a fraction of σ).
+
+The edge features are identified once, on the initial values (:func:`primitives.cad.identify_edges`),
+their open t-ranges extended a little (:func:`lp.association.extend_features`), and re-clipped by the
+hidden-line removal of the current shape in every round: independent leaves of a CSG part stop being
+exactly flush as soon as they are adjusted, and re-identifying the B-rep would then add sliver faces
+and edges that no image shows.
+
+Parameters that the visible edges do not determine (a cylinder whose bottom rim is hidden cannot give
+both its height and its axial position) are **held** at their initial values: the null space of the
+reduced normal matrix at the start, one leading parameter per direction (pivoted QR), is named in the
+report. ``MeasureOptions.hold`` holds more by hand.
+
+``MeasureOptions.synthesize`` (optional, for simulations and for images whose photometry is known)
+corrects the photometric bias of the edge locator by analysis by synthesis: an image of the model at
+its current values is synthesised, searched at the same samples, and the offsets found there (where
+the true edge is the model's) are subtracted from those found in the photograph. Shaded renderings
+lit from the camera need it: the intensity of a curved surface rises like √d from its outline, which
+pulls the gradient maximum 0.2-0.6 px inwards (docs/tutorial-measure.md gives the figures).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+
+import numpy as np
+
+from .association import (FOUND, AssociationOptions, ImageEvidence, associate, extend_features, search, visible)
+from .errors import LpError, ProblemError, UndeterminedError
+from .problem import Problem, SolveOptions
+from .variables import Values
+
+__all__ = ["MeasureOptions", "MeasureResult", "MeasureError", "Round", "measure", "held_components",
+           "perturb_part_values", "model_polylines", "draw_overlay"]
+
+
+class MeasureError(LpError):
+    """The images do not give a measurement (no edge found, nothing determined...)."""
+
+
+@dataclass
+class MeasureOptions:
+    """Settings of :func:`measure` (see the module docstring).
+
+    ``ranges_px``: the coarse-to-fine search ranges (the last one is repeated until stable);
+    ``max_rounds``; ``association``: the edge search settings (its ``range_px`` is set per round);
+    ``estimator``: "tukey", "huber" or None; ``snooping`` and ``alpha0``: data snooping at the finest
+    range; ``hold``: ``(leaf name, component)`` pairs or leaf names held at their initial values;
+    ``auto_hold``: hold what the visible edges do not determine; ``t_margin``: extension of the
+    features' t-ranges; ``stable_sigma``: the stopping criterion; ``patience``: finest rounds without a smaller change after
+    which the loop stops as not stable (the association cycling between near-equivalent choices);
+    ``freeze``: at the finest range, keep the samples and their accept/reject decisions of the
+    previous round (only the peak positions are searched again); ``held_at``: "initial" or "design" —
+    the value automatically held components keep (the design value of an additive component: what the
+    CAD model says where the images say nothing); ``synthesize``: ``f(camera,
+    values) -> image`` for the photometric bias correction; ``solve``: the solver's options.
+    """
+
+    ranges_px: tuple = (16.0, 8.0, 4.0)
+    max_rounds: int = 10
+    association: AssociationOptions = field(default_factory=AssociationOptions)
+    estimator: str | None = "tukey"
+    snooping: bool = True
+    alpha0: float = 0.001
+    hold: tuple = ()
+    auto_hold: bool = True
+    hold_rank_tol: float = 1e-9
+    t_margin: float = 0.1
+    stable_sigma: float = 0.5
+    held_at: str = "initial"
+    patience: int = 3
+    freeze: bool = False
+    synthesize: object = None
+    solve: SolveOptions = field(default_factory=lambda: SolveOptions(method="lm"))
+
+    def __post_init__(self):
+        if not self.ranges_px or any(not (r > 0) for r in self.ranges_px):
+            raise ValueError("ranges_px must be a non-empty sequence of positive ranges")
+        if self.estimator not in (None, "tukey", "huber"):
+            raise ValueError(f"estimator must be 'tukey', 'huber' or None, not {self.estimator!r}")
+
+
+@dataclass
+class Round:
+    """One association + adjustment round."""
+
+    index: int
+    range_px: float
+    n_samples: int
+    n_found: int
+    n_rejected: int
+    sigma0: float
+    change_sigma: float
+    counts: dict
+    held: list
+
+
+def _estimator(name):
+    from .robust import Huber, Tukey
+
+    return {None: None, "tukey": Tukey(), "huber": Huber()}[name]
+
+
+def held_components(analyzed, values, rank_tol: float = 1e-9) -> list:
+    """``(var, component name)`` of the free parameters to hold so that the problem is determined:
+    parameters no observation touches, and one leading parameter (pivoted QR) per direction of the
+    null space of the Jacobi-scaled reduced normal matrix (relative eigenvalue below ``rank_tol``)."""
+    import scipy.linalg
+
+    an = analyzed
+    x = an.check_values(values)
+    lat = an.initial_latents(x)
+    S, s, _ = an.linearize(x, lat)
+    S_f, _ = an._reduce(S, s)
+    d = np.sqrt(np.clip(np.diag(S_f), 0, None))
+    out = []
+    zero = d <= 1e-300 + 1e-14 * (d.max() if d.size else 0.0)
+    for j in np.flatnonzero(zero):
+        out.append(an.free_components[j])
+    keep = np.flatnonzero(~zero)
+    if keep.size:
+        A = S_f[np.ix_(keep, keep)] / np.outer(d[keep], d[keep])
+        w, V = np.linalg.eigh(A)
+        null = V[:, w < rank_tol * max(w.max(), 1e-300)]
+        if null.shape[1]:
+            _, _, piv = scipy.linalg.qr(null.T, pivoting=True)
+            for p in piv[: null.shape[1]]:
+                out.append(an.free_components[keep[p]])
+    return [(v, v.tangent_names[i]) for v, i in out]
+
+
+def _presented(var, value, chart):
+    from .kernels import present_function
+
+    p, _ = present_function(var, chart)(np.asarray(value, float))
+    return np.asarray(p, float).reshape(-1)
+
+
+def _change_sigma(sol, old: Values) -> float:
+    """Largest |presented(new) − presented(old)| / σ over the free presented quantities."""
+    worst = 0.0
+    an = sol.analyzed
+    for var in an.vars:
+        if var not in old or not np.any(an.free_col[an.full_index(var)] >= 0):
+            continue
+        names, units, p, C, _ = sol.presented(var, scale_by_sigma0=True)
+        q = _presented(var, old[var], var.chart(sol.values[var]))
+        sd = np.sqrt(np.clip(np.diag(C), 0, None))
+        ok = sd > 0
+        if ok.any():
+            worst = max(worst, float(np.max(np.abs(p - q)[ok] / sd[ok])))
+    return worst
+
+
+def _part_values(part, initial):
+    """(variables by leaf name, Values of every leaf) from the design and ``initial`` (Values, matched
+    by leaf name, or {leaf name: ambient value})."""
+    variables, design = part.variables()
+    vals = Values({v: design[v].copy() for v in design})
+    if initial is not None:
+        for k, x in initial.items():
+            name = getattr(k, "name", k)
+            if name not in variables:
+                raise MeasureError(f"initial values name '{name}', which is not a leaf of the part "
+                                   f"(leaves: {', '.join(variables)})")
+            v = variables[name]
+            if not isinstance(k, str) and type(k) is type(v):  # keep the caller's variable
+                del vals[v]
+                variables[name] = v = k
+            try:
+                vals[v] = v.check_value(np.asarray(x, float))
+            except ValueError as exc:
+                raise MeasureError(f"initial value of '{name}': {exc}") from None
+    return variables, vals
+
+
+def perturb_part_values(part, values, rng, angle_deg: float = 3.0, fraction: float = 0.03, center=None,
+                        rigid: bool = True):
+    """Starting values a given amount off: the whole part turned by ``angle_deg`` about a random axis
+    through ``center`` (default: the mean of the leaves' origins), moved by ``fraction`` × its size in a
+    random direction and scaled by 1 ± ``fraction`` — the same rigid motion and scale for every leaf
+    when ``rigid`` (flush faces stay flush, the B-rep keeps its topology), or independent per leaf.
+    Returns Values keyed by the same variables."""
+    from primitives import cad, csg
+    from .rotations import exp_so3
+
+    leaves = cad._resolve(part, values)
+    size = float(cad._Topo(cad.build_solid(part, values)).size())
+    origin = np.mean([lf.t for lf in leaves], axis=0) if center is None else np.asarray(center, float)
+
+    def motion():
+        axis = rng.normal(size=3)
+        axis /= np.linalg.norm(axis)
+        d = rng.normal(size=3)
+        d /= np.linalg.norm(d)
+        return exp_so3(np.radians(angle_deg) * axis), fraction * size * d, 1.0 + fraction * rng.choice([-1.0, 1.0])
+
+    Rg, dg, sg = motion()
+    out = Values()
+    for lf in leaves:
+        if not rigid:
+            Rg, dg, sg = motion()
+            origin_l = lf.t
+        else:
+            origin_l = origin
+        R = Rg @ lf.R
+        t = origin_l + sg * (Rg @ (lf.t - origin_l)) + dg
+        shape = {k: sg * v for k, v in lf.shape.items()}
+        pl = csg.PlacedLeaf(lf.placed.name, lf.kind, shape, R, t, lf.placed.subtracted, lf.placed.path, lf.placed.leaf)
+        cls = type(lf.var)
+        val = csg._value_from(cls, pl)
+        out[lf.var] = lf.var.check_value(val)
+    return out
+
+
+# ================================================================================================
+# Overlays
+# ================================================================================================
+
+
+def _chains(q, key, step):
+    o = np.argsort(key, kind="stable")
+    q = q[o]
+    if len(q) < 2:
+        return []
+    cut = np.flatnonzero(np.linalg.norm(np.diff(q, axis=0), axis=1) > step) + 1
+    return [c for c in np.split(q, cut) if len(c) >= 2]
+
+
+def model_polylines(part, features, camera, values, spacing_px: float = 2.0) -> dict:
+    """``{"edges": [...], "outlines": [...]}`` image polylines (K, 2) of the visible model."""
+    vis = visible(part, features, camera, spacing_px, values, check_rays=True)
+    edges, outl = [], []
+    for fs in vis.edges:
+        if len(fs.t) >= 2:
+            edges += _chains(np.asarray(fs.q), np.asarray(fs.t), 2.5 * spacing_px)
+    for o in vis.outlines:
+        if len(o.q) >= 2:
+            outl += _chains(np.asarray(o.q), np.arange(len(o.q)), 2.5 * spacing_px)
+    return {"edges": edges, "outlines": outl}
+
+
+def draw_overlay(image, polylines: dict, inliers=None, rejected=None, scale: int = 1):
+    """A BGR uint8 overlay: the image (gray), model edges in green, outlines in cyan, inlier points as
+    small blue dots and rejected points as red crosses (all with subpixel precision)."""
+    import cv2
+
+    img = np.asarray(image)
+    if img.dtype != np.uint8:
+        img = np.clip(np.rint(img), 0, 255).astype(np.uint8)
+    if img.ndim == 2:
+        img = cv2.cvtColor(img, cv2.COLOR_GRAY2BGR)
+    if scale != 1:
+        img = cv2.resize(img, None, fx=scale, fy=scale, interpolation=cv2.INTER_NEAREST)
+    sh = 4
+    F = 1 << sh
+
+    def fx(q):
+        return np.round(((np.asarray(q, float) + 0.5) * scale - 0.5) * F).astype(np.int32)
+
+    for key, color in (("edges", (60, 220, 60)), ("outlines", (230, 200, 40))):
+        pts = [fx(pl).reshape(-1, 1, 2) for pl in polylines.get(key, [])]
+        if pts:
+            cv2.polylines(img, pts, False, color, 1, cv2.LINE_AA, sh)
+    if inliers is not None:
+        for p in fx(inliers):
+            cv2.circle(img, (int(p[0]), int(p[1])), int(1.5 * F * max(1, scale) / 2), (255, 120, 0), -1, cv2.LINE_AA, sh)
+    if rejected is not None:
+        r = int(3 * F * max(1, scale) / 2)
+        for p in fx(rejected):
+            x, y = int(p[0]), int(p[1])
+            cv2.line(img, (x - r, y - r), (x + r, y + r), (0, 0, 255), 1, cv2.LINE_AA, sh)
+            cv2.line(img, (x - r, y + r), (x + r, y - r), (0, 0, 255), 1, cv2.LINE_AA, sh)
+    return img
+
+
+# ================================================================================================
+# The loop
+# ================================================================================================
+
+
+@dataclass
+class MeasureResult:
+    """What :func:`measure` found.
+
+    ``values``: the adjusted part (Values of every leaf's variable; leaves the images do not touch
+    keep their initial values); ``initial``; ``variables`` (leaf name → Var); ``solution`` (the
+    final :class:`lp.solution.Solution`, ``solution.rejected`` the rejected points); ``associations``
+    (per image, the last round's :class:`lp.association.ViewAssociation`); ``observations`` and
+    ``where`` (per observation the track and sample indices it came from); ``held``
+    (``(var, component)`` held at the initial value, and why); ``rounds``; ``converged``.
+    """
+
+    part: object
+    variables: dict
+    initial: Values
+    values: Values
+    solution: object
+    cameras: list
+    views: list
+    images: list
+    features: list
+    associations: list
+    observations: list
+    where: list
+    held: list
+    rounds: list
+    converged: bool
+    message: str
+    names: list
+
+    def held_sentences(self) -> list:
+        return [f"{comp} of {var.label} is held ({why})" for var, comp, why in self.held]
+
+    def report(self, truth: Values | None = None, scale_by_sigma0: bool = True):
+        """The precision report (:class:`lp.report.Report`); held parameters are listed as undetermined."""
+        rep = self.solution.report(truth=truth, scale_by_sigma0=scale_by_sigma0)
+        rep.undetermined = list(rep.undetermined) + self.held_sentences()
+        if not self.converged:
+            rep.message = f"{rep.message}; association: {self.message}"
+        return rep
+
+    def points(self, view_index: int):
+        """(inlier points, rejected points) (K, 2) of one image in the final adjustment."""
+        rejected = {(id(r.observation), r.row) for r in getattr(self.solution, "rejected", [])}
+        inl, rej = [], []
+        view = self.views[view_index]
+        for obs in self.observations:
+            if obs.view is not view:
+                continue
+            for i in range(obs.n):
+                (rej if (id(obs), i) in rejected else inl).append(obs.q[i])
+        return np.array(inl).reshape(-1, 2), np.array(rej).reshape(-1, 2)
+
+    def overlay(self, view_index: int, scale: int = 1):
+        """BGR overlay of the adjusted model on image ``view_index`` with the used and rejected points."""
+        pl = model_polylines(self.part, self.features, self.cameras[view_index], self.values)
+        inl, rej = self.points(view_index)
+        return draw_overlay(self.images[view_index], pl, inl, rej, scale)
+
+    def summary(self) -> dict:
+        """Rounds, association counts and held parameters as plain data (for JSON)."""
+        return {
+            "converged": self.converged,
+            "message": self.message,
+            "rounds": [{"round": r.index, "range_px": r.range_px, "samples": r.n_samples, "found": r.n_found,
+                        "rejected": r.n_rejected, "sigma0": r.sigma0, "change_sigma": r.change_sigma,
+                        "status": r.counts} for r in self.rounds],
+            "images": [{"name": n, "noise_gray": a.noise_gray, "status": a.counts(),
+                        "features": [{"feature": t.label, "kind": t.kind, **t.counts()} for t in a.tracks]}
+                       for n, a in zip(self.names, self.associations)],
+            "held": self.held_sentences(),
+            "rejected": len(getattr(self.solution, "rejected", [])),
+        }
+
+    def write(self, out_dir, stem: str = "part") -> dict:
+        """Write per image ``overlay_<name>.png``, the adjusted part ``<stem>.step`` and
+        ``measure.json`` (rounds, association, held) into ``out_dir``; returns the paths."""
+        import json
+
+        import cv2
+
+        from primitives.cad import export_step
+
+        out = Path(out_dir)
+        out.mkdir(parents=True, exist_ok=True)
+        paths = {}
+        for i, name in enumerate(self.names):
+            p = out / f"overlay_{name}.png"
+            if not cv2.imwrite(str(p), self.overlay(i)):
+                raise OSError(f"cannot write {p}")
+            paths[f"overlay {name}"] = p
+        p = out / f"{stem}.step"
+        export_step(self.part, self.values, p)
+        paths["step"] = p
+        p = out / "measure.json"
+        p.write_text(json.dumps(self.summary(), indent=2, default=float))
+        paths["summary"] = p
+        return paths
+
+
+def background_under(image, alpha, sigma_px: float = 3.0, free: float = 0.02):
+    """The background of an image extended under a foreground of coverage ``alpha`` (0..1):
+    normalised convolution (Gaussian of ``sigma_px``) of the pixels with alpha below ``free``."""
+    import cv2
+
+    m = (np.asarray(alpha, float) < free).astype(float)
+    num = cv2.GaussianBlur(np.asarray(image, float) * m, (0, 0), sigma_px, borderType=cv2.BORDER_REPLICATE)
+    den = cv2.GaussianBlur(m, (0, 0), sigma_px, borderType=cv2.BORDER_REPLICATE)
+    out = np.where(den > 1e-6, num / np.maximum(den, 1e-6), 0.0)
+    return np.where(m > 0, image, out)
+
+
+def _correct_by_synthesis(assoc, synthetic, observed: ImageEvidence, opt: AssociationOptions):
+    """Subtract the offsets found at the same samples in an image synthesised from the model.
+
+    ``synthetic``: an image, or ``(part_image, alpha)``: the part alone on black and its (blurred)
+    coverage, composited over the observed image (``part_image + (1 − alpha) · observed``) so that the
+    synthetic edges have the photograph's own background next to them."""
+    if isinstance(synthetic, tuple):
+        part_img, alpha = (np.asarray(x, float) for x in synthetic)
+        synthetic = part_img + (1.0 - alpha) * background_under(observed.gray, alpha)
+    ev = ImageEvidence(synthetic, opt.sigma, opt.edge_model, noise_gray=observed.noise_gray)
+    for tr in assoc.tracks:
+        ok = tr.found
+        if not ok.any():
+            continue
+        st, q, off, _, _ = search(ev, tr.q_model[ok], tr.normal[ok], options=opt)
+        idx = np.flatnonzero(ok)
+        good = st == FOUND
+        tr.q[idx[good]] -= off[good, None] * tr.normal[idx[good]]
+        tr.offset[idx[good]] -= off[good]
+        tr.status[idx[~good]] = st[~good]
+
+
+def _camera_variables(cameras, names):
+    from .observations import View
+    from .variables import IntrinsicsVar, PoseVar
+
+    views, vals = [], Values()
+    for cam, n in zip(cameras, names):
+        iv, pv = IntrinsicsVar(n), PoseVar(n)
+        vals[iv] = IntrinsicsVar.value_from(cam.intrinsics)
+        vals[pv] = PoseVar.value_from_pose(cam.pose)
+        views.append(View(n, iv, pv, cam.intrinsics.width, cam.intrinsics.height))
+    return views, vals
+
+
+def measure(part, cameras, images, initial=None, options: MeasureOptions | None = None, names=None,
+            progress: bool = False) -> MeasureResult:
+    """Measure a CSG ``part`` in ``images`` (one per camera of ``cameras``, lp Cameras, held fixed)
+    from ``initial`` values (default: the part's design). See the module docstring."""
+    from primitives import cad
+    from .robust import solve_robust
+
+    opt = options or MeasureOptions()
+    cameras = list(cameras)
+    images = list(images)
+    if len(cameras) != len(images):
+        raise MeasureError(f"{len(images)} images for {len(cameras)} cameras: give one camera per image")
+    if not images:
+        raise MeasureError("no images")
+    names = list(names) if names is not None else [c.name or f"image{i}" for i, c in enumerate(cameras)]
+    variables, vals = _part_values(part, initial)
+    initial_vals = vals.copy()
+    _, design0 = part.variables()
+    design = Values({variables[v.name]: x for v, x in design0.items()})
+    try:
+        feats = cad.identify_edges(part, vals, strict=False).features
+    except ValueError as exc:
+        raise MeasureError(f"the part cannot be built with its initial values: {exc}") from None
+    feats = extend_features(feats, opt.t_margin)
+    views, cam_vals = _camera_variables(cameras, names)
+    cam_fixed = [v.intrinsics for v in views] + [v.pose for v in views]
+    aopt0 = opt.association
+    evid = [ImageEvidence(im, aopt0.sigma, aopt0.edge_model, aopt0.noise_gray, name=n) for im, n in zip(images, names)]
+    requested = []
+    for item in opt.hold:
+        leaf, comps = (item, None) if isinstance(item, str) else (item[0], item[1])
+        if leaf not in variables:
+            raise MeasureError(f"hold: '{leaf}' is not a leaf of the part (leaves: {', '.join(variables)})")
+        var = variables[leaf]
+        for c in (var.tangent_names if comps is None else ([comps] if isinstance(comps, str) else comps)):
+            if c not in var.tangent_names:
+                raise MeasureError(f"hold: {var.label} has no parameter '{c}' (it has {', '.join(var.tangent_names)})")
+            requested.append((var, c, f"by request; {opt.held_at} value"))
+    rounds, sol, assocs, obs, where, fine_changes, held = [], None, [], [], [], [], []
+    converged, message = False, f"not stable after {opt.max_rounds} rounds"
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=opt.max_rounds, desc="measure", unit="round", leave=False)
+    try:
+        for k in range(opt.max_rounds):
+            R = float(opt.ranges_px[min(k, len(opt.ranges_px) - 1)])
+            finest = k >= len(opt.ranges_px) - 1
+            aopt = replace(aopt0, range_px=R)
+            prev = assocs
+            assocs = []
+            for j, (ev, cam, n) in enumerate(zip(evid, cameras, names)):
+                same = finest and prev and prev[j].range_px == R
+                anchors = prev[j].anchors() if same else None
+                statuses = prev[j].statuses() if (same and opt.freeze) else None
+                a = associate(ev, cam, part, vals, feats, aopt, name=n, anchors=anchors, statuses=statuses)
+                if opt.synthesize is not None and finest:
+                    _correct_by_synthesis(a, opt.synthesize(cam, vals), ev, aopt)
+                assocs.append(a)
+            obs, where = [], []
+            for a, view in zip(assocs, views):
+                o, w = a.observations(view)
+                obs += o
+                where += w
+            if not obs:
+                raise MeasureError(f"round {k + 1}: no edge of the part was found in any image within "
+                                   f"{R:g} px of its projection (are the cameras and initial values right?)")
+            allv = cam_vals.copy()
+            allv.update(vals)
+
+            present = {v for o in obs for v in o.global_vars()}
+
+            def analyzed():
+                fixed = cam_fixed + [(v, c) for v, c, _ in held if v in present]
+                return Problem(obs, fixed=fixed).analyze()
+
+            held = list(requested)
+            if opt.held_at == "design" and k == 0:
+                for v, c, _ in requested:
+                    j = v.additive[v.tangent_names.index(c)]
+                    if j is not None:
+                        vals[v] = vals[v].copy()
+                        vals[v][j] = design[v][j]
+                        allv[v] = vals[v]
+            an = analyzed()
+            if opt.auto_hold:
+                for _ in range(10):
+                    new = held_components(an, allv, opt.hold_rank_tol)
+                    if not new:
+                        break
+                    held += [(v, c, f"not determined by the visible edges and outlines; {opt.held_at} value")
+                             for v, c in new]
+                    if opt.held_at == "design":
+                        for v, c in new:
+                            j = v.additive[v.tangent_names.index(c)]
+                            if j is not None:
+                                vals[v] = vals[v].copy()
+                                vals[v][j] = design[v][j]
+                                allv[v] = vals[v]
+                    an = analyzed()
+            for attempt in range(5):
+                try:
+                    sol = solve_robust(an, allv, _estimator(opt.estimator), snooping=opt.snooping and finest,
+                                       alpha0=opt.alpha0, options=opt.solve)
+                    break
+                except UndeterminedError as exc:
+                    # the robust stage rejected every point of a feature: hold what that leaves undetermined
+                    new = held_components(an, allv, opt.hold_rank_tol) if attempt < 4 else []
+                    if not new:
+                        raise MeasureError(f"round {k + 1}: {exc}") from None
+                    held += [(v, c, "its points were all rejected as outliers; value of the previous round")
+                             for v, c in new]
+                    an = analyzed()
+                except ProblemError as exc:
+                    raise MeasureError(f"round {k + 1}: {exc}") from None
+            change = _change_sigma(sol, vals)
+            for v in an.vars:
+                if v in vals:
+                    vals[v] = sol.values[v]
+            counts = {}
+            for a in assocs:
+                for key, c in a.counts().items():
+                    counts[key] = counts.get(key, 0) + c
+            rounds.append(Round(k + 1, R, sum(len(t.t) for a in assocs for t in a.tracks), sum(o.n for o in obs),
+                                len(sol.rejected), sol.sigma0, change, counts, [f"{c} of {v.label}" for v, c, _ in held]))
+            if bar is not None:
+                bar.update(1)
+                bar.set_postfix(range=f"{R:g}px", points=rounds[-1].n_found, sigma0=f"{sol.sigma0:.2f}",
+                                change=f"{change:.2g}σ")
+            if finest and change < opt.stable_sigma:
+                converged, message = True, f"stable after {k + 1} rounds (last change {change:.2g} σ)"
+                break
+            if finest:
+                fine_changes.append(change)
+                if len(fine_changes) > opt.patience and min(fine_changes[-opt.patience:]) >= min(fine_changes[:-opt.patience]):
+                    message = (f"not stable: at the finest range the association keeps moving the part by "
+                               f"{min(fine_changes):.2g}-{max(fine_changes[1:]):.2g} σ per round; stopped after {k + 1} rounds")
+                    break
+    finally:
+        if bar is not None:
+            bar.close()
+    return MeasureResult(part, variables, initial_vals, vals, sol, cameras, views, images, feats, assocs, obs, where,
+                         held, rounds, converged, message, names)
+
+
+# ================================================================================================
+# The command line: lp measure --part PART --cameras CAMS IMAGE...
+# ================================================================================================
+
+CLI_HELP = "measure a CAD part in images: association of edges, robust adjustment, overlays, STEP"
+
+CLI_DESCRIPTION = """\
+Measure the part of PART (a scene file with [parts.NAME] tables: its CSG expression, design
+dimensions and, as `initial`, the starting values) in the IMAGEs taken by the calibrated and oriented
+cameras of CAMS (held fixed). Each round projects the visible edges and outlines of the part at its
+current values (hidden lines removed), searches each image along their normals within the round's
+range for the best edge response, and adjusts the part robustly (Tukey IRLS; Baarda data snooping
+at the finest range); the range shrinks coarse to fine (--ranges) until the assignment is stable.
+
+CAMS: a scene file with [cameras.NAME] tables (PART itself is fine), a directory of OpenCV camera
+YAML files (with rvec and tvec) named like the images, or a comma-separated list of such files in
+the order of the images. With a scene file each image goes to the camera named like its file stem,
+or, if no camera has that name, to the cameras in file order.
+
+Written to --out DIR (default ./measure): report.txt, overlay_CAMERA.png per image (adjusted model
+edges in green, outlines in cyan, points used in blue, rejected points as red crosses), PART.step
+(the adjusted part) and measure.json (rounds, association counts, held parameters). σ's are a
+posteriori unless --apriori; the a priori σ of each point comes from the image noise measured in
+its image. Parameters the images do not determine are held at their design values and listed.
+"""
+
+CLI_EPILOG = """\
+examples:
+  lp simulate fixtures/cylinder.toml fixtures/cylinder.toml --out sim --blur 1 --noise 3
+  lp measure --part fixtures/cylinder.toml --cameras fixtures/cylinder.toml sim/images/left.png sim/images/right.png
+  lp measure --part part.toml --cameras cams/ img/left.png img/right.png --json out/report.json --out out
+
+errors are printed as one line 'lp: error: FILE: KEY: PROBLEM' and exit with code 2.
+"""
+
+
+def add_arguments(p) -> None:
+    """The options of ``lp measure``."""
+    p.add_argument("images", nargs="+", metavar="IMAGE", help="one image per camera (PNG, JPEG, TIFF...)")
+    p.add_argument("--part", required=True, metavar="PART", help="scene file with [parts.NAME] (.toml, .yaml, .yml)")
+    p.add_argument("--name", metavar="NAME", help="which [parts.NAME] (needed when PART has several)")
+    p.add_argument("--cameras", required=True, metavar="CAMS",
+                   help="scene file with [cameras.NAME], a directory of OpenCV YAMLs, or a comma-separated list of them")
+    p.add_argument("--out", metavar="DIR", default="measure", help="output directory (default ./measure)")
+    p.add_argument("--json", metavar="PATH", help="write the report as JSON to PATH")
+    p.add_argument("--html", metavar="PATH", help="write the report as HTML to PATH")
+    p.add_argument("--ranges", default="16,8,4", metavar="PX,PX,...",
+                   help="coarse-to-fine search ranges along the normals (default 16,8,4 px)")
+    p.add_argument("--edges", choices=("step", "ridge"), default="step",
+                   help="edge model: step (photographs, shaded images; default) or ridge (line drawings)")
+    p.add_argument("--filter-sigma", type=float, default=1.0, metavar="PX", help="derivative filter scale (default 1 px)")
+    p.add_argument("--noise", type=float, metavar="GRAY", help="image noise σ in gray levels (default: measured)")
+    p.add_argument("--spacing", type=float, metavar="PX", help="sample spacing along the edges (default: 2 × filter support)")
+    p.add_argument("--estimator", choices=("tukey", "huber", "none"), default="tukey", help="M-estimator (default tukey)")
+    p.add_argument("--no-snooping", action="store_true", help="no Baarda data snooping")
+    p.add_argument("--alpha", type=float, default=0.001, help="level of the w-test of data snooping (default 0.001)")
+    p.add_argument("--hold", default="", metavar="LEAF.PARAM,...",
+                   help="parameters held at their design values, e.g. hole.tilt_x,hole.tilt_y (or a whole LEAF)")
+    p.add_argument("--max-rounds", type=int, default=10, metavar="N", help="most association rounds (default 10)")
+    p.add_argument("--synthesize", choices=("none", "shaded"), default="none",
+                   help="correct the edge locator's photometric bias by analysis by synthesis with lp.render's "
+                        "shaded model (images made by 'lp simulate --images shaded'; give their --blur)")
+    p.add_argument("--blur", type=float, default=0.0, metavar="PX", help="blur σ of the images, for --synthesize")
+    p.add_argument("--apriori", action="store_true", help="report a priori σ's (no scaling by σ0)")
+    p.add_argument("--quiet", "-q", action="store_true", help="no report text, no progress bar")
+
+
+def _read_image(path: Path):
+    import cv2
+
+    from .errors import InputError
+
+    if not path.is_file():
+        raise InputError(path, None, "file not found")
+    img = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+    if img is None:
+        raise InputError(path, None, "not a readable image (cv2.imread)")
+    return img
+
+
+def _cameras_from_scene(path: Path, images: list):
+    from . import scene as sc
+    from .camera import Camera, Intrinsics, Pose
+    from .errors import InputError
+    from .variables import PoseVar
+
+    doc = sc._read_document(path)
+    ctx = sc._Ctx(path)
+    doc = ctx.table(doc, "")
+    if "cameras" not in doc:
+        raise InputError(path, "cameras", "missing (give [cameras.NAME] tables, OpenCV YAML files or a directory of them)")
+    initial, true = Values(), Values()
+    entries = sc._parse_cameras(ctx, {"cameras": doc["cameras"]}, initial, true, {}, [])
+    cams = {}
+    for name, e in entries.items():
+        intr = Intrinsics.from_vector(initial[e.view.intrinsics], width=e.view.width, height=e.view.height)
+        R, C = PoseVar.split(initial[e.view.pose])
+        cams[name] = Camera(intr, Pose(R, C), name=name)
+    stems = [p.stem for p in images]
+    if all(s in cams for s in stems):
+        return [cams[s] for s in stems]
+    if len(cams) < len(images):
+        raise InputError(path, "cameras", f"{len(cams)} camera(s) ({', '.join(cams)}) for {len(images)} images")
+    missing = [s for s in stems if s not in cams]
+    if len(cams) != len(images):
+        raise InputError(path, "cameras", f"no camera named {missing[0]!r} (cameras: {', '.join(cams)}); name the "
+                                          "images like the cameras or give as many cameras as images")
+    return list(cams.values())
+
+
+def _cameras(spec: str, images: list):
+    """lp Cameras, one per image, from a scene file, a directory of OpenCV YAMLs or a list of them."""
+    from .errors import InputError
+    from .opencv_io import read_camera_yaml
+    from .camera import Camera
+
+    def yaml_camera(p: Path):
+        c = read_camera_yaml(p)
+        if not isinstance(c, Camera):
+            raise InputError(p, "rvec", "missing: the camera must be oriented (rvec and tvec) for lp measure")
+        return c
+
+    p = Path(spec)
+    if p.is_dir():
+        out = []
+        for im in images:
+            cands = [p / f"{im.stem}{ext}" for ext in (".yaml", ".yml", ".xml", ".json")]
+            found = [c for c in cands if c.is_file()]
+            if not found:
+                raise InputError(p, None, f"no camera file {im.stem}.yaml for image {im.name}")
+            out.append(yaml_camera(found[0]))
+        return out
+    if "," in spec:
+        files = [Path(s.strip()) for s in spec.split(",") if s.strip()]
+        if len(files) != len(images):
+            raise InputError(None, "--cameras", f"{len(files)} camera files for {len(images)} images")
+        return [yaml_camera(f) for f in files]
+    if not p.is_file():
+        raise InputError(p, None, "file not found")
+    head = p.read_text(errors="replace")[:64].lstrip()
+    if head.startswith("%YAML"):
+        if len(images) != 1:
+            raise InputError(p, None, f"one OpenCV camera for {len(images)} images (give a list or a directory)")
+        return [yaml_camera(p)]
+    return _cameras_from_scene(p, images)
+
+
+def _part_from_scene(path: Path, name: str | None):
+    """(part entry, initial Values of its primitives, true Values or None) of ``[parts.NAME]``."""
+    from . import scene as sc
+    from .errors import InputError
+    from .parts import parse_parts
+
+    doc = sc._read_document(path)
+    ctx = sc._Ctx(path)
+    doc = ctx.table(doc, "")
+    if "parts" not in doc:
+        raise InputError(path, "parts", "missing (give a [parts.NAME] table with csg and primitives)")
+    initial, true = Values(), Values()
+    parts = parse_parts(ctx, {"parts": doc["parts"]}, initial, true, {}, {})
+    if not parts:
+        raise InputError(path, "parts", "no part defined")
+    if name is None:
+        if len(parts) > 1:
+            raise InputError(path, "parts", f"has several parts ({', '.join(parts)}): choose one with --name")
+        name = next(iter(parts))
+    if name not in parts:
+        raise InputError(path, f"parts.{name}", f"no such part (parts: {', '.join(parts)})")
+    entry = parts[name]
+    vars_ = list(entry.variables.values())
+    init = Values({v: initial[v] for v in vars_ if v in initial})
+    tru = Values({v: true[v] for v in vars_ if v in true})
+    has_truth = any(not np.allclose(tru[v], entry.design[v]) for v in tru) if tru else False
+    return entry, init, (tru if has_truth else None)
+
+
+def _with_rotation_of(var, value, design):
+    """``value`` with the rotation (the non-additive part of the ambient value) of ``design``."""
+    out = np.asarray(design, float).copy()
+    for j in range(var.tangent_dim):
+        k = var.additive[j]
+        if k is not None:
+            out[k] = value[k]
+    return var.check_value(out)
+
+
+def _shaded_synthesizer(part, blur_px: float):
+    import cv2
+
+    from .render import render
+
+    def synth(camera, values):
+        r = render(part, camera, "shaded", values=values, blur_px=blur_px, background=0.0)
+        alpha = r.coverage
+        if blur_px > 0:
+            alpha = cv2.GaussianBlur(alpha, (0, 0), blur_px, borderType=cv2.BORDER_REPLICATE)
+        return r.image.astype(float), alpha
+
+    return synth
+
+
+def run_cli(args) -> int:
+    """``lp measure``: read the inputs, run :func:`measure`, write the report, overlays and STEP."""
+    import sys
+
+    from .errors import InputError
+
+    images = [Path(p) for p in args.images]
+    try:
+        ranges = tuple(float(x) for x in str(args.ranges).split(",") if x.strip())
+    except ValueError:
+        raise InputError(None, "--ranges", f"must be comma-separated numbers of pixels, not {args.ranges!r}") from None
+    if not ranges or any(not (r > 0 and np.isfinite(r)) for r in ranges):
+        raise InputError(None, "--ranges", f"must be positive numbers of pixels, not {args.ranges!r}")
+    for key, v in (("--filter-sigma", args.filter_sigma), ("--blur", args.blur)):
+        if not (np.isfinite(v) and v >= 0):
+            raise InputError(None, key, f"must be a non-negative number, not {v}")
+    if args.noise is not None and not (np.isfinite(args.noise) and args.noise > 0):
+        raise InputError(None, "--noise", f"must be a positive number of gray levels, not {args.noise}")
+    if args.spacing is not None and not (np.isfinite(args.spacing) and args.spacing > 0):
+        raise InputError(None, "--spacing", f"must be a positive number of pixels, not {args.spacing}")
+    if args.max_rounds < 1:
+        raise InputError(None, "--max-rounds", f"must be at least 1, not {args.max_rounds}")
+    if not (0 < args.alpha < 1):
+        raise InputError(None, "--alpha", f"must be in (0, 1), not {args.alpha}")
+    entry, initial, truth = _part_from_scene(Path(args.part), args.name)
+    cams = _cameras(args.cameras, images)
+    imgs = [_read_image(p) for p in images]
+    for p, im, cam in zip(images, imgs, cams):
+        W, H = cam.intrinsics.width, cam.intrinsics.height
+        if W and H and (im.shape[1], im.shape[0]) != (W, H):
+            raise InputError(p, None, f"is {im.shape[1]} x {im.shape[0]} px but camera '{cam.name}' has "
+                                      f"image_width {W} and image_height {H}")
+    aopt = AssociationOptions(sigma=args.filter_sigma, edge_model=args.edges, noise_gray=args.noise,
+                              spacing_px=args.spacing)
+    opt = MeasureOptions(ranges_px=ranges, max_rounds=args.max_rounds, association=aopt,
+                         estimator=None if args.estimator == "none" else args.estimator,
+                         snooping=not args.no_snooping, alpha0=args.alpha, held_at="design",
+                         synthesize=_shaded_synthesizer(entry.node, args.blur) if args.synthesize == "shaded" else None)
+    hold = []
+    for item in [x.strip() for x in str(args.hold).split(",") if x.strip()]:
+        leaf, _, comp = item.partition(".")
+        if leaf not in entry.variables:
+            raise InputError(None, "--hold", f"'{leaf}' is not a primitive of part '{entry.name}' "
+                                             f"(primitives: {', '.join(entry.variables)})")
+        var = entry.variables[leaf]
+        if comp and comp not in var.tangent_names:
+            raise InputError(None, "--hold", f"{var.label} has no parameter '{comp}' (it has {', '.join(var.tangent_names)})")
+        hold.append((leaf, comp) if comp else leaf)
+    opt.hold = tuple(hold)
+    if hold:  # the design value, not the start, for what is held by request
+        design = entry.design
+        for leaf_comp in hold:
+            leaf, comp = (leaf_comp, None) if isinstance(leaf_comp, str) else leaf_comp
+            var = entry.variables[leaf]
+            comps = var.tangent_names if comp is None else (comp,)
+            for c in comps:
+                j = var.additive[var.tangent_names.index(c)]
+                if j is None and var in initial and not np.allclose(initial[var], design[var]):
+                    initial[var] = _with_rotation_of(var, initial[var], design[var])
+    names = [c.name or p.stem for c, p in zip(cams, images)]
+    res = measure(entry.node, cams, imgs, initial, opt, names=names, progress=not args.quiet)
+    report = res.report(truth=truth, scale_by_sigma0=not args.apriori)
+    text = report.to_text()
+    if not args.quiet:
+        sys.stdout.write(text)
+        sys.stdout.write(f"association: {res.message}; {sum(o.n for o in res.observations)} points, "
+                         f"{len(res.solution.rejected)} rejected\n")
+    out = Path(args.out)
+    try:
+        paths = res.write(out, stem=entry.name)
+        (out / "report.txt").write_text(text)
+        if args.json:
+            Path(args.json).parent.mkdir(parents=True, exist_ok=True)
+            report.to_json(args.json)
+        if args.html:
+            Path(args.html).parent.mkdir(parents=True, exist_ok=True)
+            report.to_html(args.html)
+    except OSError as exc:
+        raise InputError(getattr(exc, "filename", None) or out, None, f"cannot write the results ({exc.strerror or exc})") from None
+    if not args.quiet:
+        for k, p in paths.items():
+            print(f"wrote {p}")
+    if not res.converged:
+        print(f"lp: warning: {res.message}", file=sys.stderr)
+    if not res.solution.converged:
+        print(f"lp: warning: the adjustment did not converge: {res.solution.message}", file=sys.stderr)
+        return 1
+    return 0

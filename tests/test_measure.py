@@ -1,0 +1,347 @@
+"""From images to measurements (lp.measure): the evidence of issue 5.
+
+Raster images of the fixtures' cylinder (fixtures/cylinder.toml) and sphere (fixtures/sphere.toml) in
+their two cameras (at half resolution, 512² px, f 800 px, to keep the tests fast) and of the Table 11
+complex object (the layout of docs/primitives.md, bore from below) in two 640 × 480 px cameras, are
+rendered with lp.render (shaded, Lambert light at the camera, 4 × 4 supersampling, background 40 gray)
+at several blur (σ 0.5-2 px), noise (σ 2-5 gray) and clutter (0-8 background shapes) levels. The
+measurement starts 3° and 3 % off the truth (the whole part turned by 3° about a random axis, moved by
+3 % of its size and scaled by 1 ± 3 %).
+
+How "σ0 consistent with the rendered noise" is judged: every point's a priori σ is propagated from
+the image noise that lp.features.estimate_noise *measures in the image* (checked here to be within
+5 % of the noise the renderer added); σ0 is then the ratio of the actual residuals to that
+prediction, and tests/test_association.py shows that the propagation matches the Monte Carlo scatter
+within a few per cent. Measured σ0: 1.0-1.1 without clutter, up to 1.4 with clutter (background edges
+within the filter's reach bias a few points without making them gross errors).
+
+Shaded renderings pull outline points inwards (a Lambert surface lit from the camera brightens like
+√d from its outline): lp.measure's analysis-by-synthesis correction (MeasureOptions.synthesize, here
+lp.render of the model composited over the photograph's own background) removes it; the last test
+documents the bias without it.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from lp.camera import Camera, Intrinsics, Pose
+from lp.kernels import present_function
+from lp.measure import MeasureOptions, _cameras_from_scene, _part_from_scene, measure, perturb_part_values
+from lp.observations import CurvePoints
+from lp.problem import Problem
+from lp.render import render
+from lp.robust import Tukey, solve_robust
+from primitives.csg import Box, Cylinder, Frustum
+
+FIXTURES = Path(__file__).resolve().parent.parent / "fixtures"
+BACKGROUND = 40.0
+
+
+def _scaled(cam, k):
+    I = cam.intrinsics
+    W, H = int(I.width * k), int(I.height * k)
+    return Camera(Intrinsics(fx=I.fx * k, fy=I.fy * k, cx=(W - 1) / 2, cy=(H - 1) / 2, width=W, height=H),
+                  cam.pose, name=cam.name)
+
+
+def fixture_scene(name):
+    entry, _, _ = _part_from_scene(FIXTURES / f"{name}.toml", None)
+    cams = [_scaled(c, 0.5) for c in _cameras_from_scene(FIXTURES / f"{name}.toml", [Path("left"), Path("right")])]
+    return entry.node, cams
+
+
+def table11_part():
+    cube = Box("cube", 600, 400, 200).translate((150, 150, 0))
+    cylinder1 = Cylinder("cylinder1", 200, 200).translate((0, 0, 0))
+    frustum = Frustum("frustum", 200, 100, 300).translate((0, 0, 200))
+    hole = Cylinder("hole", 100, 300).translate((0, 0, -50))
+    cylinder2 = Cylinder("cylinder2", 100, 200).translate((200, 200, -200))
+    return (cube | cylinder1 | frustum | cylinder2) - hole
+
+
+def ring_cameras(target, distance, azimuths_deg, elevation_deg, f, W, H):
+    out = []
+    for k, az in enumerate(azimuths_deg):
+        a, e = np.radians(az), np.radians(elevation_deg)
+        C = np.asarray(target, float) + distance * np.array([np.cos(e) * np.cos(a), np.cos(e) * np.sin(a), np.sin(e)])
+        intr = Intrinsics(fx=f, fy=f, cx=(W - 1) / 2, cy=(H - 1) / 2, width=W, height=H)
+        out.append(Camera(intr, Pose.look_at(C, target), name=f"cam{k}"))
+    return out
+
+
+def complex_scene():
+    return table11_part(), ring_cameras([150, 100, 50], 2900, [20, 65], 30, 1100, 640, 480)
+
+
+def shaded_synthesizer(part, blur):
+    """The model rendered alone (on black) and its blurred coverage: lp.measure composites it over
+    the photograph's own background."""
+    def synth(cam, values):
+        r = render(part, cam, "shaded", values=values, blur_px=blur, background=0.0)
+        a = cv2.GaussianBlur(r.coverage, (0, 0), blur, borderType=cv2.BORDER_REPLICATE) if blur > 0 else r.coverage
+        return r.image.astype(float), a
+    return synth
+
+
+def run_case(scene, blur, noise, clutter, seed, synthesize=True):
+    part, cams = scene
+    _, truth = part.variables()
+    imgs = [render(part, c, "shaded", values=truth, blur_px=blur, noise_gray=noise, clutter=clutter,
+                   background=BACKGROUND, seed=[seed, i]).image for i, c in enumerate(cams)]
+    start = perturb_part_values(part, truth, np.random.default_rng(seed), angle_deg=3.0, fraction=0.03)
+    opt = MeasureOptions(synthesize=shaded_synthesizer(part, blur) if synthesize else None, held_at="design",
+                         max_rounds=8)
+    return measure(part, cams, imgs, start, opt), truth
+
+
+def z_scores(res, truth):
+    """{var.param: (estimate − truth)/σ} of every free presented parameter (a posteriori σ)."""
+    sol = res.solution
+    out = {}
+    for v in sol.analyzed.vars:
+        if v not in truth:
+            continue
+        names, units, p, C, _ = sol.presented(v, scale_by_sigma0=True)
+        ref = np.asarray(present_function(v, v.chart(sol.values[v]))(truth[v])[0]).reshape(-1)
+        sd = np.sqrt(np.clip(np.diag(C), 0, None))
+        for n, a, b, s in zip(names, p, ref, sd):
+            if s > 0:
+                out[f"{v.name}.{n}"] = (a - b) / s
+    return out
+
+
+CASES = {
+    # name: (scene, blur px, noise gray, clutter shapes, seed)
+    "cylinder sharp": ("cylinder", 0.5, 2.0, 4, 11),
+    "cylinder": ("cylinder", 1.0, 3.0, 0, 12),
+    "cylinder blurred, cluttered": ("cylinder", 2.0, 5.0, 8, 13),
+    "sphere": ("sphere", 1.0, 3.0, 0, 14),
+    "sphere blurred, cluttered": ("sphere", 2.0, 5.0, 8, 15),
+    "complex": ("complex", 1.0, 3.0, 0, 16),
+    "complex cluttered": ("complex", 1.5, 4.0, 6, 18),
+}
+
+_SCENES = {}
+_RESULTS = {}
+
+
+def scene_of(name):
+    if name not in _SCENES:
+        _SCENES[name] = complex_scene() if name == "complex" else fixture_scene(name)
+    return _SCENES[name]
+
+
+def result(case):
+    if case not in _RESULTS:
+        sc, blur, noise, clutter, seed = CASES[case]
+        _RESULTS[case] = run_case(scene_of(sc), blur, noise, clutter, seed)
+    return _RESULTS[case]
+
+
+@pytest.mark.parametrize("case", list(CASES))
+def test_parameters_within_3_sigma_and_sigma0_consistent_with_the_noise(case):
+    res, truth = result(case)
+    sc, blur, noise, clutter, seed = CASES[case]
+    sol = res.solution
+    z = z_scores(res, truth)
+    assert len(z) >= (4 if sc == "sphere" else 7)
+    worst = max(z, key=lambda k: abs(z[k]))
+    assert abs(z[worst]) < 3.0, (case, worst, z[worst], res.message)
+    # the noise measured in the images is the rendered noise (quantisation included)
+    for a in res.associations:
+        assert a.noise_gray == pytest.approx(np.hypot(noise, 1 / np.sqrt(12)), rel=0.05)
+    # σ0: the residuals against the σ propagated from that noise
+    assert 0.85 < sol.sigma0 < (1.2 if clutter == 0 else 1.45), (case, sol.sigma0)
+    assert sol.converged
+    assert res.rounds[-1].range_px == 4.0 and len(res.rounds) <= 8
+
+
+def _inject(obs, sol, rng, fraction=0.10):
+    """Move ``fraction`` of the points (drawn among all) 5-20 px across their curve (as tests/test_robust.py)."""
+    cams = sol.analyzed.cameras(sol.values)
+    out, masks = [], []
+    n_all = sum(o.n for o in obs)
+    chosen = np.zeros(n_all, bool)
+    chosen[rng.choice(n_all, int(round(fraction * n_all)), replace=False)] = True  # exactly 10 %
+    start = np.cumsum([0] + [o.n for o in obs])
+    for k, o in enumerate(obs):
+        q = o.q.copy()
+        m = chosen[start[k]:start[k + 1]]
+        t = sol.latents[o][:, 0]
+        vals = [sol.values[v] for v in o.curve.vars]
+        cam = cams[o.view]
+        C = cam.pose.C_world
+        h = 1e-4 * max(1.0, float(np.ptp(t)))
+        tang = cam.project(o.curve.points(vals, t + h, C)) - cam.project(o.curve.points(vals, t - h, C))
+        nrm = np.c_[-tang[:, 1], tang[:, 0]] / np.linalg.norm(tang, axis=1)[:, None]
+        size = rng.uniform(5, 20, o.n) * rng.choice([-1, 1], o.n)
+        q[m] += size[m, None] * nrm[m]
+        out.append(CurvePoints(o.view, o.curve, q, 1.0 / o.sqrt_info[:, 0, 0], label=o.label, t0=o.t0))
+        masks.append(m)
+    return out, masks
+
+
+@pytest.mark.parametrize("case", ["cylinder", "complex"])
+def test_gross_outliers_are_found_and_do_not_move_the_solution(case):
+    """10 % of the measured points moved 5-20 px across their curve: the robust solution (Tukey IRLS +
+    Baarda data snooping, α0 = 0.1 %) stays within 2σ of the clean one; snooping flags ≥ 95 % of
+    the outliers; false alarms (flagged points that are neither injected nor rejected in the clean
+    solution) stay under 1 % of the inliers."""
+    res, truth = result(case)
+    obs = res.observations
+    held = [(v, c) for v, c, _ in res.held]
+    cams = [o.view.intrinsics for o in obs] + [o.view.pose for o in obs]
+    present = {v for o in obs for v in o.global_vars()}
+    fixed = list(dict.fromkeys(cams)) + [(v, c) for v, c in held if v in present]
+    values = res.solution.values
+    clean = solve_robust(Problem(obs, fixed=fixed).analyze(), values, Tukey(), snooping=True)
+    rng = np.random.default_rng(99)
+    dirty, masks = _inject(obs, clean, rng)
+    sol = solve_robust(Problem(dirty, fixed=fixed).analyze(), values, Tukey(), snooping=True)
+    index = {id(o): k for k, o in enumerate(dirty)}
+    flagged = {(index[id(r.observation)], r.row) for r in sol.rejected}
+    cindex = {id(o): k for k, o in enumerate(obs)}
+    clean_rej = {(cindex[id(r.observation)], r.row) for r in clean.rejected}
+    injected = {(k, int(i)) for k, m in enumerate(masks) for i in np.flatnonzero(m)}
+    n_all = sum(o.n for o in obs)
+    detected = len(flagged & injected) / len(injected)
+    false = len(flagged - injected - clean_rej) / (n_all - len(injected))
+    assert len(injected) == round(0.1 * n_all)
+    assert detected >= 0.95, detected
+    assert false < 0.01, false
+    for v in clean.analyzed.vars:
+        if v not in truth:
+            continue
+        n1, _, p1, C1, _ = clean.presented(v, scale_by_sigma0=True)
+        n2, _, p2, _, _ = sol.presented(v, scale_by_sigma0=True)
+        sd = np.sqrt(np.diag(C1))
+        ok = sd > 0
+        assert np.all(np.abs(p2 - p1)[ok] < 2 * sd[ok]), (v.label, (p2 - p1)[ok] / sd[ok])
+
+
+def test_without_the_synthesis_correction_shaded_outlines_shrink_the_sphere():
+    """Documents the photometric bias: the same sphere images without the correction give a radius
+    several σ too small (the outline points sit 0.2-0.3 px inside the true outline)."""
+    sc, blur, noise, clutter, seed = CASES["sphere"]
+    res, truth = run_case(scene_of("sphere"), blur, noise, clutter, seed, synthesize=False)
+    z = z_scores(res, truth)
+    assert z["s.radius"] < -3.0, z
+
+
+def test_overlays_step_and_summary(tmp_path):
+    res, truth = result("complex")
+    paths = res.write(tmp_path, stem="table11")
+    img = cv2.imread(str(paths["overlay cam0"]))
+    assert img.shape == (480, 640, 3)
+    # green model edges are drawn
+    g = (img[:, :, 1] > 180) & (img[:, :, 0] < 120) & (img[:, :, 2] < 120)
+    assert g.sum() > 500
+    import cadquery as cq
+
+    shape = cq.importers.importStep(str(paths["step"]))
+    assert shape.val().Volume() > 0
+    rep = res.report(truth=truth)
+    text = rep.to_text()
+    assert "is held (not determined" in text or not res.held
+    summary = res.summary()
+    assert summary["rounds"] and summary["images"][0]["features"]
+
+
+SMALL_SCENE = """\
+title = "small cylinder"
+units = "mm"
+
+[cameras.left]
+f = 700.0
+width = 400
+height = 320
+center = [-700.0, -2600.0, 1500.0]
+look_at = [0.0, 0.0, 150.0]
+
+[cameras.right]
+shared_intrinsics = "left"
+center = [700.0, -2600.0, 1500.0]
+look_at = [0.0, 0.0, 150.0]
+
+[parts.cyl]
+csg = "c"
+
+[parts.cyl.primitives.c]
+type = "cylinder"
+radius = 300.0
+height = 400.0
+initial = { radius = 309.0, height = 390.0, translate = [8.0, -6.0, 5.0], rotate_deg = [1.5, -1.0, 0.0] }
+"""
+
+
+@pytest.fixture(scope="module")
+def small_scene(tmp_path_factory):
+    d = tmp_path_factory.mktemp("measure_cli")
+    scene = d / "cyl.toml"
+    scene.write_text(SMALL_SCENE)
+    entry, _, _ = _part_from_scene(scene, None)
+    cams = _cameras_from_scene(scene, [Path("left"), Path("right")])
+    for i, c in enumerate(cams):
+        r = render(entry.node, c, "shaded", values=entry.design, blur_px=1.0, noise_gray=3.0, background=BACKGROUND,
+                   seed=[5, i])
+        r.write(d / f"{c.name}.png")
+    return d, scene
+
+
+def test_cli_measure_writes_report_overlays_and_step(small_scene, capsys):
+    from lp.cli import main
+
+    d, scene = small_scene
+    out = d / "out"
+    code = main(["measure", "--part", str(scene), "--cameras", str(scene), str(d / "left.png"), str(d / "right.png"),
+                 "--out", str(out), "--json", str(out / "report.json"), "--synthesize", "shaded", "--blur", "1",
+                 "--quiet"])
+    assert code == 0
+    for name in ("overlay_left.png", "overlay_right.png", "cyl.step", "measure.json", "report.txt", "report.json"):
+        assert (out / name).is_file(), name
+    import json
+
+    rep = json.loads((out / "report.json").read_text())
+    radius = [p for p in rep["parameters"] if p["name"] == "radius"][0]
+    assert abs(radius["value"] - 300.0) < 3 * radius["sigma"]
+
+
+@pytest.mark.parametrize("mutate,fragment", [
+    (lambda d, a: a.__setitem__(-1, str(d / "missing.png")), "missing.png: file not found"),
+    (lambda d, a: a.__setitem__(a.index("--cameras") + 1, str(d / "nothing.toml")), "nothing.toml: file not found"),
+    (lambda d, a: a.extend(["--ranges", "8,-1"]), "--ranges"),
+    (lambda d, a: a.extend(["--hold", "c.spin"]), "--hold"),
+])
+def test_cli_measure_bad_input_is_one_line_with_exit_2(small_scene, capsys, mutate, fragment):
+    from lp.cli import main
+
+    d, scene = small_scene
+    args = ["measure", "--part", str(scene), "--cameras", str(scene), "--out", str(d / "bad"), "--quiet",
+            str(d / "left.png"), str(d / "right.png")]
+    mutate(d, args)
+    assert main(args) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("lp: error:") and "\n" not in err and fragment in err, err
+
+
+def test_cli_measure_rejects_an_image_of_the_wrong_size(small_scene, capsys):
+    from lp.cli import main
+
+    d, scene = small_scene
+    cv2.imwrite(str(d / "small.png"), np.zeros((100, 120), np.uint8))
+    args = ["measure", "--part", str(scene), "--cameras", str(scene), "--quiet", "--out", str(d / "bad"),
+            str(d / "left.png"), str(d / "small.png")]
+    assert main(args) == 2
+    err = capsys.readouterr().err
+    assert "small.png" in err and "120 x 100" in err and "image_width 400" in err
+
+
+def test_complex_object_with_seed_17():
+    """Seed 17 once ended with the frustum's Y0 about 9.6 σ off (under a 10-round setting); kept as a case."""
+    res, truth = run_case(scene_of("complex"), 1.0, 3.0, 0, 17)
+    z = z_scores(res, truth)
+    assert max(abs(v) for v in z.values()) < 3.0
