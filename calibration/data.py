@@ -23,6 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
+from lp.csvlines import csv_lines
 from lp.errors import InputError
 
 POINT_COLUMNS = ("view", "X", "Y", "Z", "u", "v")
@@ -100,19 +101,7 @@ class CalibrationData:
 def _read_rows(path, columns, optional=()):
     """Header-checked rows of a CSV: list of (line number, {column: text})."""
     path = Path(path)
-    try:
-        text = path.read_bytes().decode("utf-8-sig")
-    except FileNotFoundError:
-        raise InputError(path, None, "file not found") from None
-    except IsADirectoryError:
-        raise InputError(path, None, "is a directory, not a CSV file") from None
-    except OSError as exc:
-        raise InputError(path, None, f"cannot read the file ({exc.strerror or exc})") from None
-    except UnicodeDecodeError as exc:
-        raise InputError(path, None, f"not UTF-8 text (byte {exc.start})") from None
-    lines = [(i + 1, ln) for i, ln in enumerate(text.splitlines()) if ln.strip() and not ln.lstrip().startswith("#")]
-    if not lines:
-        raise InputError(path, None, f"empty file; expected a header line {','.join(columns)}")
+    lines = csv_lines(path, columns)
     rows = list(csv.reader([ln for _, ln in lines], skipinitialspace=True))
     hline, header = lines[0][0], [h.strip() for h in rows[0]]
     for j, c in enumerate(header):

@@ -29,6 +29,7 @@ import yaml
 
 from .camera import INTRINSIC_NAMES, Camera, Intrinsics, Pose
 from .curves import CircleCurve, Curve, LineCurve
+from .csvlines import csv_lines
 from .errors import InputError
 from .observations import (ControlPoints, CurvePoints, DistancePrior, ImagedPoints, TiePoints,
                            ValuePrior, View)
@@ -470,19 +471,7 @@ def read_csv_table(path, columns: tuple, text_columns: tuple = (), optional: tup
     """
     path = Path(path)
     shown = display if display is not None else path
-    try:
-        text = path.read_bytes().decode("utf-8-sig")
-    except FileNotFoundError:
-        raise InputError(shown, None, "file not found") from None
-    except IsADirectoryError:
-        raise InputError(shown, None, "is a directory, not a CSV file") from None
-    except OSError as exc:
-        raise InputError(shown, None, f"cannot read the file ({exc.strerror or exc})") from None
-    except UnicodeDecodeError as exc:
-        raise InputError(shown, None, f"not UTF-8 text (byte {exc.start})") from None
-    lines = [(i + 1, ln) for i, ln in enumerate(text.splitlines()) if ln.strip() and not ln.lstrip().startswith("#")]
-    if not lines:
-        raise InputError(shown, None, f"empty file; expected a header line {','.join(columns)}")
+    lines = csv_lines(path, columns, shown)
     reader = csv.reader([ln for _, ln in lines], skipinitialspace=True)
     rows = list(reader)
     header_line, header = lines[0][0], [h.strip() for h in rows[0]]
