@@ -221,3 +221,23 @@ def planarity(X) -> float:
 
 #: below this :func:`planarity` a point set counts as coplanar.
 COPLANAR_TOL = 1e-6
+
+
+def projective_null_vector(src: np.ndarray, dst: np.ndarray, what: str) -> np.ndarray:
+    """The normalised-DLT solution of ``dst ~ M src`` (rows of ``M`` flattened), from homogeneous source
+    rows ``src`` (N, k) and 2D destination points ``dst`` (N, 2 or homogeneous 3): the right singular
+    vector of the stacked ``[src, 0, −x src; 0, src, −y src]`` system. Raises CalibrationError naming
+    ``what`` when the null space is not one-dimensional."""
+    dst = np.asarray(dst, float)
+    if dst.shape[1] == 3:
+        dst = dst[:, :2] / dst[:, 2:3]
+    n, k = src.shape
+    A = np.zeros((2 * n, 3 * k))
+    A[0::2, 0:k] = src
+    A[0::2, 2 * k:] = -dst[:, :1] * src
+    A[1::2, k:2 * k] = src
+    A[1::2, 2 * k:] = -dst[:, 1:2] * src
+    _, s, vt = np.linalg.svd(A)
+    if s[-2] <= 1e-12 * s[0]:
+        raise CalibrationError(what)
+    return vt[-1]

@@ -18,7 +18,7 @@ import numpy as np
 
 from lp.camera import Camera
 
-from .common import (COPLANAR_TOL, CalibrationError, CalibrationResult, check_points, decompose_projection,
+from .common import (projective_null_vector, COPLANAR_TOL, CalibrationError, CalibrationResult, check_points, decompose_projection,
                      hartley_normalization, homogeneous, median_intrinsics, planarity, with_size)
 from .data import CalibrationData
 
@@ -37,17 +37,8 @@ def dlt_matrix(X, q) -> np.ndarray:
     T3, T2 = hartley_normalization(X), hartley_normalization(q)
     Xn = homogeneous(X) @ T3.T
     qn = homogeneous(q) @ T2.T
-    qn = qn[:, :2] / qn[:, 2:3]
-    n = len(X)
-    A = np.zeros((2 * n, 12))
-    A[0::2, 0:4] = Xn
-    A[0::2, 8:12] = -qn[:, :1] * Xn
-    A[1::2, 4:8] = Xn
-    A[1::2, 8:12] = -qn[:, 1:2] * Xn
-    _, s, vt = np.linalg.svd(A)
-    if s[-2] <= 1e-12 * s[0]:
-        raise CalibrationError("DLT: the linear system has more than one solution (degenerate point configuration)")
-    Pn = vt[-1].reshape(3, 4)
+    Pn = projective_null_vector(Xn, qn, "DLT: the linear system has more than one solution "
+                                        "(degenerate point configuration)").reshape(3, 4)
     P = np.linalg.inv(T2) @ Pn @ T3
     P /= np.linalg.norm(P[2, :3])
     if np.linalg.det(P[:, :3]) < 0:

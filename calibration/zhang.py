@@ -27,7 +27,7 @@ import scipy.optimize
 
 from lp.camera import Camera, Intrinsics, Pose
 
-from .common import (COPLANAR_TOL, CalibrationError, CalibrationResult, hartley_normalization, homogeneous,
+from .common import (projective_null_vector, COPLANAR_TOL, CalibrationError, CalibrationResult, hartley_normalization, homogeneous,
                      nearest_rotation, planarity)
 from .data import CalibrationData, ViewPoints
 
@@ -41,16 +41,8 @@ def homography(xy, q, refine: bool = True) -> np.ndarray:
     T1, T2 = hartley_normalization(xy), hartley_normalization(q)
     a = homogeneous(xy) @ T1.T
     b = homogeneous(q) @ T2.T
-    n = len(a)
-    A = np.zeros((2 * n, 9))
-    A[0::2, 0:3] = a
-    A[0::2, 6:9] = -b[:, :1] * a
-    A[1::2, 3:6] = a
-    A[1::2, 6:9] = -b[:, 1:2] * a
-    _, s, vt = np.linalg.svd(A)
-    if s[-2] <= 1e-12 * s[0]:
-        raise CalibrationError("homography: degenerate points (three or more collinear?)")
-    H = np.linalg.inv(T2) @ vt[-1].reshape(3, 3) @ T1
+    h = projective_null_vector(a, b, "homography: degenerate points (three or more collinear?)")
+    H = np.linalg.inv(T2) @ h.reshape(3, 3) @ T1
     H /= H[2, 2]
     if refine:
         X = homogeneous(xy)

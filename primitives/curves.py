@@ -270,22 +270,9 @@ class PlaneConeCurve(SurfaceCurve):
         return (0.0, TWO_PI)
 
 
-class PlaneSphereCircle(SurfaceCurve):
-    """Plane ∩ sphere: the circle of centre c − δ n, δ = n·(c − p0), radius sqrt(R² − δ²), in the
-    plane's own (u, v): P(t) = centre + ρ (cos t u + sin t v)."""
-
-    kinds = ("plane", "sphere")
-
-    def __init__(self, plane: Surface, sphere: Surface, name=None):
-        super().__init__((plane, sphere), name)
-
-    def _circle(self, values):
-        P, S = self._sp(values, 0), self._sp(values, 1)
-        n = P["normal"]
-        delta = vdot(n, vsub(S["center"], P["point"]))
-        centre = vsub(S["center"], vscale(delta, n))
-        rho = _ops.sqrt(S["radius"] * S["radius"] - delta * delta)
-        return centre, rho, P["u"], P["v"], n
+class _SurfaceCircle(SurfaceCurve):
+    """A circle cut from two surfaces; subclasses give ``_circle(values) -> (centre, ρ, u, v, n)``.
+    P(t) = centre + ρ (cos t u + sin t v); t starts from the ray's intersection with the circle's plane."""
 
     def _point(self, values, t, center=None):
         centre, rho, u, v, _ = self._circle(values)
@@ -302,7 +289,27 @@ class PlaneSphereCircle(SurfaceCurve):
         return angle_in_frame(X, centre, u, v)
 
 
-class SphereSphereCircle(SurfaceCurve):
+class PlaneSphereCircle(_SurfaceCircle):
+    """Plane ∩ sphere: the circle of centre c − δ n, δ = n·(c − p0), radius sqrt(R² − δ²), in the
+    plane's own (u, v): P(t) = centre + ρ (cos t u + sin t v)."""
+
+    kinds = ("plane", "sphere")
+
+    def __init__(self, plane: Surface, sphere: Surface, name=None):
+        super().__init__((plane, sphere), name)
+
+    def _circle(self, values):
+        P, S = self._sp(values, 0), self._sp(values, 1)
+        n = P["normal"]
+        delta = vdot(n, vsub(S["center"], P["point"]))
+        centre = vsub(S["center"], vscale(delta, n))
+        rho = _ops.sqrt(S["radius"] * S["radius"] - delta * delta)
+        return centre, rho, P["u"], P["v"], n
+
+
+
+
+class SphereSphereCircle(_SurfaceCircle):
     """Sphere ∩ sphere: with m = (c2 − c1)/d, d = |c2 − c1|, the circle of centre c1 + λ d m,
     λ = (d² + R1² − R2²)/(2 d²), radius sqrt(R1² − λ² d²), normal m, and P(t) = centre + ρ(cos t u + sin t v)
     with u ∝ ref × m (``ref`` a fixed direction, default :data:`primitives.surfaces.REF_DIRECTION`)."""
@@ -327,21 +334,12 @@ class SphereSphereCircle(SurfaceCurve):
         u, v = frame_around(m, self.ref)
         return centre, rho, u, v, m
 
-    def _point(self, values, t, center=None):
-        centre, rho, u, v, _ = self._circle(values)
-        return vcomb((1.0, centre), (rho * _ops.cos(t), u), (rho * _ops.sin(t), v))
-
-    def circle(self, values):
-        """(centre, unit normal, radius) (numpy)."""
-        centre, rho, u, v, n = self._circle([np.asarray(x, float) for x in values])
-        return np.array(centre), np.array(n), float(rho)
 
     def init_t(self, values, origin, directions):
-        centre, rho, u, v, n = (np.array(x, float) for x in self._circle([np.asarray(x, float) for x in values]))
+        n = self.circle(values)[1]
         if np.linalg.norm(np.cross(self.ref, n)) < 1e-3:
             raise ValueError(f"{self.name}: the centre line is parallel to the reference direction; pass another ref")
-        X = ray_plane(origin, directions, centre, n, centre)
-        return angle_in_frame(X, centre, u, v)
+        return super().init_t(values, origin, directions)
 
 
 class CylinderCylinderCurve(SurfaceCurve):

@@ -24,6 +24,8 @@ from lp.problem import Problem
 from lp.scene import load_scene
 from lp.variables import Values
 
+from helpers import assert_one_line_error
+
 ROOT = Path(__file__).resolve().parents[1]
 DEFAULT = ROOT / "fixtures" / "default.toml"
 
@@ -76,15 +78,6 @@ def write(tmp_path, text, name="scene.toml"):
     return p
 
 
-def assert_one_line_error(code, err, *fragments):
-    assert code == 2, err
-    assert "Traceback" not in err
-    lines = err.strip().splitlines()
-    assert len(lines) == 1, err
-    assert lines[0].startswith("lp: error: "), err
-    for f in fragments:
-        assert str(f) in lines[0], (f, lines[0])
-    return lines[0]
 
 
 # ---------------------------------------------------------------------------------------------

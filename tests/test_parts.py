@@ -28,6 +28,8 @@ from lp.parts import parse_csg
 from lp.scene import load_scene, scene_from_dict
 from lp.variables import PoseVar
 
+from helpers import assert_one_line_error
+
 ROOT = Path(__file__).resolve().parents[1]
 TABLE11 = ROOT / "fixtures" / "table11.toml"
 PRIMITIVE_GROUPS = {"box 'cube'", "frustum 'frustum'", "cylinder 'hole'", "cylinder 'cylinder1'",
@@ -43,15 +45,6 @@ def run_main(argv, capsys):
     return code, out.out, out.err
 
 
-def assert_one_line_error(code, err, *fragments):
-    assert code == 2, err
-    assert "Traceback" not in err
-    lines = err.strip().splitlines()
-    assert len(lines) == 1, err
-    assert lines[0].startswith("lp: error: "), err
-    for f in fragments:
-        assert str(f) in lines[0], (f, lines[0])
-    return lines[0]
 
 
 # ---------------------------------------------------------------------------------------------

@@ -222,8 +222,6 @@ def test_line_seen_in_one_view_is_reported_undetermined():
     views, truth = camera_variables(cams)
     line = LineVar("edge")
     truth[line] = LineVar.value_from([0, 0, 0], [1, 0.2, 0.1])
-    obs = curve_observations(cams[:1], views[:1], [LineCurve(line)], truth, 50, 0.3, rng,
-                             {}) if False else None
     curve = LineCurve(line)
     obs = curve_observations(cams[:1], views[:1], [curve], truth, 50, 0.3, rng, {curve: (-40, 40)})
     with pytest.raises(UndeterminedError) as e:
@@ -302,7 +300,7 @@ def test_report_of_a_real_solution():
         assert k in d
     names = {(p["group"], p["name"]) for p in d["parameters"]}
     assert ("circle 'hole'", "radius") in names
-    assert [im["n"] for im in d["images"]] == [6 * 50, 6 * 50] or sum(im["n"] for im in d["images"]) > 500
+    assert sum(im["n"] for im in d["images"]) == sum(o.n for o in obs)
     assert 0.8 < d["sigma0"] < 1.2
     free = [p for p in d["parameters"] if p["sigma"] is not None]
     errs = np.array([p["error_over_sigma"] for p in free])

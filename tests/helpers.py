@@ -1,0 +1,13 @@
+"""Assertions shared by the CLI tests."""
+
+
+def assert_one_line_error(code, err, *fragments):
+    """Exit code 2 and exactly one line 'lp: error: ...' on stderr containing every fragment."""
+    assert code == 2, err
+    assert "Traceback" not in err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1, err
+    assert lines[0].startswith("lp: error: "), err
+    for f in fragments:
+        assert str(f) in lines[0], (f, lines[0])
+    return lines[0]
