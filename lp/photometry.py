@@ -1,0 +1,182 @@
+"""A photometric model of the part fitted to the photograph, for the edge locator's bias correction.
+
+Why: the moving-edge search (:mod:`lp.association`) puts an edge point at the gradient maximum of the
+image across the projected edge. For a step between two flat gray levels that maximum is the edge
+(to the locator's 0.03 px). A curved surface lit from near the camera is not flat near its outline:
+with a Lambert surface the brightness grows like √d with the distance d from the outline (|n·l| ∝ cos
+of the angle between the normal and the line of sight, which is 0 on the outline), so the blurred
+profile's steepest point moves 0.2-0.6 px into the part. :mod:`lp.measure` corrects that by analysis
+by synthesis: it synthesises an image of the model at its current values, searches it at the same
+samples and subtracts the offsets found there (where the true edge is the model's).
+
+The synthetic image needs the photograph's photometry. :class:`FittedShading` estimates it from the
+photograph itself instead of assuming it: for the model at its current values it rasterises, per
+image pixel, the part's coverage ``c`` (0..1, area of the pixel the part covers) and its summed
+Lambert factor ``S`` (the mean over the pixel's sub-samples of |n·l| on the part, 0 off it; l towards
+the projection centre, :func:`lp.render.rasterize`), and models the photograph as
+
+    I = G_σb * (a c + b S) + (1 − G_σb * c) · B,
+
+a Lambert surface of unknown offset ``a`` (ambient light times albedo) and gain ``b`` (direct light
+times albedo) in front of the photograph's own background ``B`` (extended under the part by
+:func:`lp.measure.background_under`), blurred by a Gaussian of unknown σ_b (the optics). Fitting:
+
+1. ``a``, ``b`` by linear least squares on the pixels well inside the part (coverage 1 after eroding
+   the silhouette by 2 px + 2σ_b, where the blur of the silhouette does not reach), with one round of
+   rejection of pixels beyond 3 robust σ (specular spots, occluders);
+2. σ_b by a bounded scalar minimisation of the squared misfit in a band of ±4 px around the
+   silhouette's boundary (where blur shows), with ``a`` and ``b`` refitted at the new σ_b; twice.
+
+What it assumes: a matte surface lit from near the camera with a uniform albedo, and a Gaussian blur
+— not the values of albedo, light, exposure or blur, which it estimates. It needs the model within
+about a pixel of the part in the image (lp.measure calls it at the finest search range only). The
+fitted values are kept per camera in :attr:`FittedShading.fits` for the report.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = ["ShadingFit", "FittedShading", "lambert_layers", "fit_shading"]
+
+
+@dataclass(frozen=True)
+class ShadingFit:
+    """The fitted photometry of one image: gray = ``offset`` + ``gain`` · |n·l| on the part, blurred by
+    ``blur_px``; ``rms`` the residual gray level of the interior fit, ``n_interior`` and ``n_band`` the
+    pixels used for the gain/offset and for the blur."""
+
+    offset: float
+    gain: float
+    blur_px: float
+    rms: float
+    n_interior: int
+    n_band: int
+
+
+def lambert_layers(part, camera, values=None, supersample: int = 4, tolerance_px: float = 0.05):
+    """``(coverage, S)`` of a CSG part (or cadquery shape) in ``camera``: per image pixel the covered
+    fraction and the mean over its sub-samples of the Lambert factor |n·l| on the part (0 off it)."""
+    from .render import _as_shape, _downsample, mesh_shape, mesh_tolerance, rasterize
+
+    shape = _as_shape(part, values)
+    mesh = mesh_shape(shape, mesh_tolerance(shape, camera, tolerance_px))
+    mask, shade, _ = rasterize(mesh, camera, int(supersample))
+    np.minimum(shade, 1.0, out=shade)
+    shade[~mask] = 0.0
+    return _downsample(mask, int(supersample)), _downsample(shade, int(supersample))
+
+
+def _blur(x, sigma):
+    import cv2
+
+    if sigma <= 1e-3:
+        return np.asarray(x, float)
+    return cv2.GaussianBlur(np.asarray(x, float), (0, 0), float(sigma), borderType=cv2.BORDER_REPLICATE)
+
+
+def _erode(mask, px: float):
+    import cv2
+
+    r = int(np.ceil(px))
+    if r <= 0:
+        return mask
+    k = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
+    return cv2.erode(mask.astype(np.uint8), k).astype(bool)
+
+
+def _gain_offset(observed, cover, S, sigma, interior_base):
+    """Linear LS of observed ≈ a·G*c + b·G*S on the interior pixels (one rejection round)."""
+    inner = _erode(interior_base, 2.0 + 2.0 * sigma)
+    if inner.sum() < 20:
+        inner = _erode(interior_base, 1.0)
+    if inner.sum() < 3:
+        raise ValueError("the part covers too few pixels to fit its shading (need some well inside it)")
+    c, s, y = _blur(cover, sigma)[inner], _blur(S, sigma)[inner], np.asarray(observed, float)[inner]
+    A = np.column_stack([c, s])
+    keep = np.ones(len(y), bool)
+    for _ in range(2):
+        coef, *_ = np.linalg.lstsq(A[keep], y[keep], rcond=None)
+        r = y - A @ coef
+        scale = 1.4826 * np.median(np.abs(r[keep] - np.median(r[keep]))) + 1e-9
+        keep = np.abs(r) < 3.0 * scale
+    rms = float(np.sqrt(np.mean(r[keep] ** 2)))
+    return float(coef[0]), float(coef[1]), rms, int(keep.sum())
+
+
+def fit_shading(observed, cover, S, blur_bounds=(0.0, 4.0), band_px: float = 4.0):
+    """Fit ``(a, b, σ_b)`` of the module's model to the gray image ``observed`` given the model's
+    ``cover`` and ``S`` layers (:func:`lambert_layers`); returns a :class:`ShadingFit`. The background
+    under the part is the photograph's own, from the pixels the blurred part does not reach."""
+    from scipy.optimize import minimize_scalar
+
+    observed = np.asarray(observed, float)
+    full = cover > 0.999
+    edge = (cover > 0.001) & (cover < 0.999)
+    band = _dilate(edge, band_px) if edge.any() else np.zeros_like(full)
+    if band.sum() < 10:
+        raise ValueError("the part's silhouette is too short to fit the blur")
+
+    def model(a, b, sig):
+        cb = _blur(cover, sig)
+        return _blur(a * cover + b * S, sig) + (1.0 - cb) * _smooth_background(observed, cb)
+
+    sig = 1.0
+    a, b, rms, n_in = _gain_offset(observed, cover, S, sig, full)
+    for _ in range(2):
+        res = minimize_scalar(lambda s_: float(np.sum((observed[band] - model(a, b, s_)[band]) ** 2)),
+                              bounds=blur_bounds, method="bounded", options={"xatol": 1e-3})
+        sig = float(res.x)
+        a, b, rms, n_in = _gain_offset(observed, cover, S, sig, full)
+    return ShadingFit(a, b, sig, rms, n_in, int(band.sum()))
+
+
+def _smooth_background(image, alpha, sigma_px: float = 3.0, free: float = 0.02):
+    """The background smoothed everywhere (normalised convolution of the pixels with ``alpha`` below
+    ``free``). Smoothed also where the raw pixels are free: with the raw pixels there, a blur that
+    frees more pixels would lower the misfit by their noise and bias σ_b low."""
+    import cv2
+
+    m = (np.asarray(alpha, float) < free).astype(float)
+    num = cv2.GaussianBlur(np.asarray(image, float) * m, (0, 0), sigma_px, borderType=cv2.BORDER_REPLICATE)
+    den = cv2.GaussianBlur(m, (0, 0), sigma_px, borderType=cv2.BORDER_REPLICATE)
+    return np.where(den > 1e-6, num / np.maximum(den, 1e-6), 0.0)
+
+
+def _dilate(edge, px):
+    """The pixels within ``px`` of an ``edge`` pixel (a dilation)."""
+    import cv2
+
+    r = int(np.ceil(px))
+    k = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
+    return cv2.dilate(edge.astype(np.uint8), k).astype(bool)
+
+
+class FittedShading:
+    """A synthesiser for :class:`lp.measure.MeasureOptions` ``synthesize``: ``f(camera, values)`` returns
+    ``(part_image, alpha)`` — the part alone with the photometry fitted to that camera's photograph
+    (see the module docstring) and its blurred coverage, which lp.measure composites over the
+    photograph's background.
+
+    ``part``: the CSG part; ``images``: ``{camera name: gray image}`` (the photographs, by the names of
+    the cameras passed to :func:`lp.measure.measure`); ``supersample``: rasteriser sub-samples per
+    pixel side; ``blur_bounds``: the search interval of σ_b (px).
+    """
+
+    def __init__(self, part, images: dict, supersample: int = 4, blur_bounds=(0.0, 4.0)):
+        self.part = part
+        self.images = {k: np.asarray(v, float) for k, v in images.items()}
+        self.supersample = int(supersample)
+        self.blur_bounds = tuple(float(x) for x in blur_bounds)
+        self.fits: dict = {}
+
+    def __call__(self, camera, values):
+        if camera.name not in self.images:
+            raise KeyError(f"FittedShading has no photograph for camera '{camera.name}' "
+                           f"(it has: {', '.join(self.images)})")
+        cover, S = lambert_layers(self.part, camera, values, self.supersample)
+        fit = fit_shading(self.images[camera.name], cover, S, self.blur_bounds)
+        self.fits[camera.name] = fit
+        part_img = _blur(fit.offset * cover + fit.gain * S, fit.blur_px)
+        return part_img, _blur(cover, fit.blur_px)

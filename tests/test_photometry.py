@@ -1,0 +1,118 @@
+"""The photometry fitted to the photograph (lp.photometry) and the bias correction it drives.
+
+The images are lp.render shadings with a photometry other than the renderer's defaults (albedo 0.6,
+ambient 0.1, background 70 gray: the outline is darker than the background, where the defaults make
+it brighter) and a blur the measurement is not told. FittedShading must find the gain, offset and
+blur from the image alone, and lp.measure with it must end within 3σ of the truth where the
+uncorrected locator is tens of σ off.
+"""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from lp.camera import Camera, Intrinsics, Pose
+from lp.kernels import present_function
+from lp.measure import MeasureOptions, measure, perturb_part_values
+from lp.photometry import FittedShading, fit_shading, lambert_layers
+from lp.render import render
+from primitives.csg import Cylinder, Sphere
+
+ALBEDO, AMBIENT, BACKGROUND = 0.6, 0.1, 70.0
+OFFSET, GAIN = 255 * ALBEDO * AMBIENT, 255 * ALBEDO * (1 - AMBIENT)
+
+
+def ring(target, distance, azimuths_deg, elevation_deg, f=800.0, W=512, H=512):
+    out = []
+    for k, az in enumerate(azimuths_deg):
+        a, e = np.radians(az), np.radians(elevation_deg)
+        C = np.asarray(target, float) + distance * np.array([np.cos(e) * np.cos(a), np.cos(e) * np.sin(a), np.sin(e)])
+        intr = Intrinsics(fx=f, fy=f, cx=(W - 1) / 2, cy=(H - 1) / 2, width=W, height=H)
+        out.append(Camera(intr, Pose.look_at(C, target), name=f"cam{k}"))
+    return out
+
+
+SCENES = {
+    "sphere": (lambda: Sphere("s", 800.0), ([0, 0, 0], 5000, [20, 60], 25)),
+    "cylinder": (lambda: Cylinder("c", 600.0, 800.0), ([0, 0, 400], 5500, [20, 60], 30)),
+}
+
+
+def scene(name):
+    make, cam_args = SCENES[name]
+    return make(), ring(*cam_args)
+
+
+def images(part, cams, truth, blur, noise, clutter=0, seed=7):
+    return [render(part, c, "shaded", values=truth, blur_px=blur, noise_gray=noise, clutter=clutter,
+                   background=BACKGROUND, albedo=ALBEDO, ambient=AMBIENT, seed=[seed, i]).image
+            for i, c in enumerate(cams)]
+
+
+def z_scores(res, truth):
+    sol = res.solution
+    out = {}
+    for v in sol.analyzed.vars:
+        if v not in truth:
+            continue
+        names, _, p, C, _ = sol.presented(v, scale_by_sigma0=True)
+        ref = np.asarray(present_function(v, v.chart(sol.values[v]))(truth[v])[0]).reshape(-1)
+        sd = np.sqrt(np.clip(np.diag(C), 0, None))
+        for n, a, b, s in zip(names, p, ref, sd):
+            if s > 0:
+                out[f"{v.name}.{n}"] = (a - b) / s
+    return out
+
+
+@pytest.mark.parametrize("blur", [0.6, 1.3, 2.0])
+def test_noise_free_fit_recovers_gain_offset_and_blur(blur):
+    part, cams = scene("sphere")
+    _, truth = part.variables()
+    img = images(part, cams[:1], truth, blur, 0.0)[0]
+    cover, S = lambert_layers(part, cams[0], truth)
+    fit = fit_shading(img, cover, S)
+    # uint8 rounding is the only error left
+    assert abs(fit.offset - OFFSET) < 0.4, fit
+    assert abs(fit.gain / GAIN - 1) < 0.005, fit
+    assert abs(fit.blur_px - blur) < 0.02, fit
+    assert fit.rms < 0.5, fit
+
+
+def test_fit_with_noise_is_unbiased_within_its_scatter():
+    """Five noisy images (σ 3 gray): the blur estimates scatter about the truth (a background estimate
+    that used the raw pixels where the part does not reach would bias it 0.15 px low, since more blur
+    frees more pixels of zero residual)."""
+    part, cams = scene("sphere")
+    _, truth = part.variables()
+    cover, S = lambert_layers(part, cams[0], truth)
+    fits = [fit_shading(images(part, cams[:1], truth, 1.3, 3.0, seed=s)[0], cover, S) for s in range(5)]
+    b = np.array([f.blur_px for f in fits])
+    assert abs(b.mean() - 1.3) < 0.05, b
+    assert np.all(np.abs([f.gain / GAIN - 1 for f in fits]) < 0.01)
+    assert np.all(np.abs([f.offset - OFFSET for f in fits]) < 0.6)
+    assert np.all(np.abs([f.rms / 3.0 - 1 for f in fits]) < 0.05)
+
+
+@pytest.mark.parametrize("name,blur,noise,clutter", [("sphere", 1.3, 3.0, 0), ("cylinder", 1.6, 4.0, 6)])
+def test_measure_with_fitted_shading_is_within_3_sigma(name, blur, noise, clutter):
+    part, cams = scene(name)
+    _, truth = part.variables()
+    imgs = images(part, cams, truth, blur, noise, clutter)
+    start = perturb_part_values(part, truth, np.random.default_rng(3), angle_deg=3.0, fraction=0.03)
+    raw = measure(part, cams, imgs, start, MeasureOptions(held_at="design", max_rounds=8))
+    z_raw = z_scores(raw, truth)
+    assert max(abs(v) for v in z_raw.values()) > 8, z_raw  # the bias the correction exists for
+    syn = FittedShading(part, {c.name: im for c, im in zip(cams, imgs)})
+    res = measure(part, cams, imgs, start, MeasureOptions(synthesize=syn, held_at="design", max_rounds=8))
+    z = z_scores(res, truth)
+    assert max(abs(v) for v in z.values()) < 3.0, z
+    assert 0.85 < res.solution.sigma0 < 1.35
+    for fit in syn.fits.values():
+        assert abs(fit.blur_px - blur) < 0.1 and abs(fit.gain / GAIN - 1) < 0.02, fit
+
+
+def test_unknown_camera_is_named():
+    part, cams = scene("sphere")
+    syn = FittedShading(part, {"left": np.zeros((512, 512))})
+    with pytest.raises(KeyError, match="no photograph for camera 'cam0'"):
+        syn(cams[0], part.variables()[1])
