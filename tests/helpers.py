@@ -1,4 +1,4 @@
-"""Assertions shared by the CLI tests."""
+"""Helpers shared by the tests: CLI error assertions, camera rings, z-scores of measurements."""
 
 
 def assert_one_line_error(code, err, *fragments):
@@ -11,3 +11,40 @@ def assert_one_line_error(code, err, *fragments):
     for f in fragments:
         assert str(f) in lines[0], (f, lines[0])
     return lines[0]
+
+
+def ring_cameras(target, distance, azimuths_deg, elevation_deg, f, W, H):
+    """Cameras named cam0, cam1, ... on a ring about ``target`` (mm): ``distance`` away, at the given
+    azimuths and elevation (degrees), looking at it; f px, W × H px, principal point at the centre."""
+    import numpy as np
+
+    from lp.camera import Camera, Intrinsics, Pose
+
+    out = []
+    for k, az in enumerate(azimuths_deg):
+        a, e = np.radians(az), np.radians(elevation_deg)
+        C = np.asarray(target, float) + distance * np.array([np.cos(e) * np.cos(a), np.cos(e) * np.sin(a), np.sin(e)])
+        intr = Intrinsics(fx=f, fy=f, cx=(W - 1) / 2, cy=(H - 1) / 2, width=W, height=H)
+        out.append(Camera(intr, Pose.look_at(C, target), name=f"cam{k}"))
+    return out
+
+
+def z_scores(res, truth):
+    """{var.param: (estimate − truth)/σ} of every free presented parameter of a measurement result
+    (``res.solution``; a posteriori σ, i.e. scaled by σ0) that has a truth."""
+    import numpy as np
+
+    from lp.kernels import present_function
+
+    sol = res.solution
+    out = {}
+    for v in sol.analyzed.vars:
+        if v not in truth:
+            continue
+        names, _, p, C, _ = sol.presented(v, scale_by_sigma0=True)
+        ref = np.asarray(present_function(v, v.chart(sol.values[v]))(truth[v])[0]).reshape(-1)
+        sd = np.sqrt(np.clip(np.diag(C), 0, None))
+        for n, a, b, s in zip(names, p, ref, sd):
+            if s > 0:
+                out[f"{v.name}.{n}"] = (a - b) / s
+    return out

@@ -11,25 +11,15 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from lp.camera import Camera, Intrinsics, Pose
-from lp.kernels import present_function
 from lp.measure import MeasureOptions, measure, perturb_part_values
 from lp.photometry import FittedShading, fit_shading, lambert_layers
 from lp.render import render
 from primitives.csg import Cylinder, Sphere
 
+from helpers import ring_cameras, z_scores
+
 ALBEDO, AMBIENT, BACKGROUND = 0.6, 0.1, 70.0
 OFFSET, GAIN = 255 * ALBEDO * AMBIENT, 255 * ALBEDO * (1 - AMBIENT)
-
-
-def ring(target, distance, azimuths_deg, elevation_deg, f=800.0, W=512, H=512):
-    out = []
-    for k, az in enumerate(azimuths_deg):
-        a, e = np.radians(az), np.radians(elevation_deg)
-        C = np.asarray(target, float) + distance * np.array([np.cos(e) * np.cos(a), np.cos(e) * np.sin(a), np.sin(e)])
-        intr = Intrinsics(fx=f, fy=f, cx=(W - 1) / 2, cy=(H - 1) / 2, width=W, height=H)
-        out.append(Camera(intr, Pose.look_at(C, target), name=f"cam{k}"))
-    return out
 
 
 SCENES = {
@@ -40,28 +30,13 @@ SCENES = {
 
 def scene(name):
     make, cam_args = SCENES[name]
-    return make(), ring(*cam_args)
+    return make(), ring_cameras(*cam_args, 800.0, 512, 512)
 
 
 def images(part, cams, truth, blur, noise, clutter=0, seed=7):
     return [render(part, c, "shaded", values=truth, blur_px=blur, noise_gray=noise, clutter=clutter,
                    background=BACKGROUND, albedo=ALBEDO, ambient=AMBIENT, seed=[seed, i]).image
             for i, c in enumerate(cams)]
-
-
-def z_scores(res, truth):
-    sol = res.solution
-    out = {}
-    for v in sol.analyzed.vars:
-        if v not in truth:
-            continue
-        names, _, p, C, _ = sol.presented(v, scale_by_sigma0=True)
-        ref = np.asarray(present_function(v, v.chart(sol.values[v]))(truth[v])[0]).reshape(-1)
-        sd = np.sqrt(np.clip(np.diag(C), 0, None))
-        for n, a, b, s in zip(names, p, ref, sd):
-            if s > 0:
-                out[f"{v.name}.{n}"] = (a - b) / s
-    return out
 
 
 @pytest.mark.parametrize("blur", [0.6, 1.3, 2.0])
