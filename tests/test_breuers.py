@@ -207,9 +207,12 @@ def test_cli_reproduce_writes_json_rows_and_page(tmp_path):
     rows = json.loads(js.read_text())
     assert len(rows) == 12
     keys = {"table", "object", "variance", "paper_gm_mean", "paper_gm_max", "paper_gr_mean", "paper_gr_max",
-            "ours_mean", "ours_max", "converged_fraction", "paper_gm_max_angle", "paper_gr_max_angle", "ours_max_angle"}
+            "ours_mean", "ours_max", "converged_fraction", "paper_gm_max_angle", "paper_gr_max_angle", "ours_max_angle",
+            "crb_mean", "crb_mean_lo", "crb_mean_hi", "crb_rms", "f_px_crb_equals_gm"}
     for r in rows:
         assert keys <= set(r), keys - set(r)
+        assert 0 < r["crb_mean_lo"] < r["crb_mean"] < r["crb_mean_hi"]
+        assert (r["f_px_crb_equals_gm"] is None) == (r["paper_gm_mean"] is None)
     strut = {r["variance"]: r for r in rows if r["object"] == "strut"}
     assert strut[2.0]["paper_gm_mean"] is None and strut[0.25]["paper_gm_mean"] == 2.3279
     stiff = [r for r in rows if r["table"] == 7]
@@ -217,7 +220,90 @@ def test_cli_reproduce_writes_json_rows_and_page(tmp_path):
     assert {r["table"] for r in rows} == {5, 6, 7}
     text = md.read_text()
     assert "Table 5" in text and "Table 6" in text and "Table 7" in text and "17.2303" in text
+    assert "CRB mean [mm]" in text and "## Targets" in text and "framing limit" in text
 
 
 def test_models_registry():
     assert set(MODELS) == set(OBJECTS)
+
+
+# ---------------------------------------------------------------- the Cramér-Rao analysis
+
+
+def test_crb_sampler_agrees_with_exact_rms_and_band():
+    """The sampled CRB prediction against closed forms: its RMS against trace(A C) (to the sampling
+    error of 100,000 draws), and the χ²-mixture band of the RMS ratio against brute-force groups of
+    N Gaussian trials."""
+    sc = B.make_scene("t-stiffener")
+    C, J = B.truth_covariance(sc, 1.0), B.vertex_jacobian(sc.poly, sc.truth)
+    pred = B.crb_prediction(C, J, trials=25)
+    assert pred.rms == pytest.approx(B.predicted_rms(C, J), rel=0.01)
+    assert pred.lo < pred.mean < pred.hi
+    n = 50
+    lo, hi = B.rms_ratio_band(C, J, n)
+    L = np.linalg.cholesky(C)
+    rng = np.random.default_rng(3)
+    dv = np.einsum("kij,sj->ski", J, rng.standard_normal((2000 * n, C.shape[0])) @ L.T)
+    ratio = np.sqrt((dv**2).sum(2).mean(1).reshape(2000, n).mean(1)) / B.predicted_rms(C, J)
+    q = np.quantile(ratio, [0.025, 0.975])
+    assert q[0] == pytest.approx(lo, abs=0.01) and q[1] == pytest.approx(hi, abs=0.01)
+
+
+def test_vertex_jacobian_against_finite_displacements():
+    """J δ predicts the vertex displacement of a small tangent step to second order."""
+    sc = B.make_scene("strut")
+    J = B.vertex_jacobian(sc.poly, sc.truth)
+    d = np.array([0.3, -0.2, 1e-3, 0.5, -0.4, 0.2])
+    dv = sc.poly.vertices(sc.poly.retract(sc.truth, d)) - sc.poly.vertices(sc.truth)
+    np.testing.assert_allclose(dv, J @ d, atol=1e-3)
+
+
+@pytest.mark.parametrize("obj", OBJECTS)
+def test_crb_scales_like_one_over_f(obj):
+    """At a fixed pose and pixel noise the predicted vertex error times f is the same for every f that
+    keeps the object in the image (the pixel Jacobian is proportional to f)."""
+    fm = B.crb_focal_scaling(obj, 1.0, (350.0, 500.0, 700.0))
+    prod = [f * m for f, m in fm]
+    np.testing.assert_allclose(prod, prod[-1], rtol=1e-6)
+    assert B.framing_limit_f_px("t-stiffener") == pytest.approx(774, abs=1)
+
+
+def test_f_for_gm_gives_the_gm_mean():
+    """The focal length a row quotes for "CRB = GM" does give the paper's GM mean when the CRB is
+    recomputed there (cube, variance 1: the f lies within the framing limit)."""
+    sc = B.make_scene("cube")
+    sigma = 1.0
+    row = B.summarize("cube", 1.0, [B.run_trial(sc, 1.0, B.trial_rng(1, "cube", 1.0, 0))], "variance",
+                      B.crb_prediction(B.truth_covariance(sc, sigma), B.vertex_jacobian(sc.poly, sc.truth)))
+    f = row.f_for_gm_px()
+    assert 300 < f < B.framing_limit_f_px("cube")
+    sc_f = B.make_scene("cube", f)
+    m = B.crb_prediction(B.truth_covariance(sc_f, sigma), B.vertex_jacobian(sc_f.poly, sc_f.truth)).mean
+    assert m == pytest.approx(B.PAPER["cube"][1.0][0], rel=1e-6)
+
+
+def test_our_means_lie_in_the_crb_ranges():
+    """The tables' run (25 trials, seed 2024, σ = sqrt(variance)): our 25-trial mean vertex error is
+    inside the 95 % range of an efficient estimator's 25-trial mean in nearly every row. For an
+    efficient estimator the count outside is Binomial(12, 0.05): 3 or more outside has probability
+    0.02, so at most 2 may be (a mis-weighted adjustment, every other endpoint weighted 10 times,
+    puts 7 rows outside)."""
+    rows = B.run_experiment(trials=25, seed=2024, progress=False)
+    assert len(rows) == 12 and all(r.crb is not None for r in rows)
+    out = B.outside_crb_range(rows)
+    assert len(out) <= 2, [(r.object, r.variance, r.ours_mean, r.crb.lo, r.crb.hi) for r in out]
+    # the bound grows like σ = sqrt(variance): the CRB means of one object are proportional to σ
+    for obj in OBJECTS:
+        m = {r.variance: r.crb.mean for r in rows if r.object == obj}
+        assert m[0.25] / m[1.0] == pytest.approx(0.5, rel=1e-6) and m[2.0] / m[1.0] == pytest.approx(np.sqrt(2), rel=1e-6)
+
+
+def test_monte_carlo_rms_matches_the_crb():
+    """200 trials of the cube at variance 1 (seed 7, not the tables' seed): the empirical RMS vertex
+    error over trials and vertices divided by the Cramér-Rao prediction lies in the 95 % band derived
+    for 200 trials (about 0.93-1.07; the mis-weighted adjustment above gives 1.23)."""
+    mc = B.efficiency_check("cube", 1.0, 200, seed=7)
+    assert mc["converged"] == 200
+    lo, hi = mc["band"]
+    assert 0.9 < lo < 1.0 < hi < 1.1
+    assert lo <= mc["ratio"] <= hi, mc

@@ -16,7 +16,11 @@ Setup (docs/experiments-breuers.md says why each choice was made):
   same rough start in every trial (:func:`initial_value`);
 - errors: per trial the distance of every model vertex to its true position (mm); the table row
   gives the mean and the max over vertices and converged trials, and for the t-stiffener the max over
-  trials of the angle between the estimated and the true direction of edge 4 (degrees).
+  trials of the angle between the estimated and the true direction of edge 4 (degrees);
+- the Cramér-Rao prediction of every row (:func:`crb_prediction`): the adjustment's covariance at the
+  truth propagated to the vertices, the expected mean vertex error of an efficient unbiased estimator
+  and the 95 % range of a 25-trial mean; :func:`efficiency_check` tests the adjustment against it by
+  Monte-Carlo, :meth:`Row.f_for_gm_px` gives the focal length at which it would equal GM's mean.
 """
 from __future__ import annotations
 
@@ -177,6 +181,8 @@ def make_scene(obj: str, f_px: float = F_PX, pose: str = "ground") -> Scene:
 
 @dataclass
 class TrialResult:
+    """One trial: convergence, iterations, and (when converged) the vertex and edge-4 angle errors."""
+
     converged: bool
     message: str
     iterations: int = 0
@@ -229,9 +235,131 @@ def trial_rng(seed: int, obj: str, variance: float, trial: int) -> np.random.Gen
     return np.random.default_rng([seed, oi, vi, trial])
 
 
+# ---------------------------------------------------------------------------------------------
+# the Cramér-Rao prediction: what an efficient unbiased estimator achieves on this setup
+# ---------------------------------------------------------------------------------------------
+
+#: Gaussian draws behind every Cramér-Rao prediction: at least CRB_GROUPS groups of ``trials`` draws
+#: (the spread of a ``trials``-trial mean) and at least CRB_DRAWS draws in all (the expected value);
+#: fixed seed, so the page is reproducible
+CRB_GROUPS = 4000
+CRB_DRAWS = 100000
+CRB_SEED = 20240
+#: the image half-width (px) a vertex may use: the image spans [−0.5, 511.5] and the visibility test
+#: keeps a 1 px margin, so |u − cx| ≤ 255 and |v − cy| ≤ 255
+_HALF_FRAME_PX = (WIDTH - 0.5 - 1.0) - (WIDTH - 1) / 2
+
+
+def vertex_jacobian(poly: PolyhedronVar, value, h: float = 1e-4) -> np.ndarray:
+    """∂(world vertices)/∂(tangent) of a polyhedron at ``value``: (n_vertices, 3, tangent_dim), by
+    central differences through the retraction (the vertices are at most quadratic in the tangent
+    components, so the step ``h`` is not critical)."""
+    n = poly.tangent_dim
+    J = np.zeros(poly.vertices(value).shape + (n,))
+    for i in range(n):
+        d = np.zeros(n)
+        d[i] = h
+        J[:, :, i] = (poly.vertices(poly.retract(value, d)) - poly.vertices(poly.retract(value, -d))) / (2 * h)
+    return J
+
+
+def truth_covariance(scene: Scene, sigma: float) -> np.ndarray:
+    """Covariance (tangent_dim × tangent_dim) of the polyhedron's dimensions and ground pose at the
+    truth: the a priori covariance of the adjustment of the noise-free segment endpoints with image σ
+    ``sigma`` (px). For Gaussian endpoint noise this is the Cramér-Rao bound of the experiment (the
+    latent position of each endpoint along its edge is a nuisance parameter, eliminated exactly)."""
+    e, q = noisy_segments(scene.segments, 0.0, None)
+    sol = fit(scene, e, q, sigma, start=scene.truth, options=SolveOptions(method="lm", xtol=1e-10, max_iterations=20))
+    idx = sol.analyzed.full_index(scene.poly)
+    return sol.covariance(scale_by_sigma0=False)[np.ix_(idx, idx)]
+
+
+@dataclass(frozen=True)
+class CrbPrediction:
+    """The predicted vertex errors of an efficient unbiased estimator (errors N(0, CRB)) in one row.
+
+    ``mean``: E[mean over the vertices of ‖δv‖] (mm), the statistic the tables report; ``lo``, ``hi``:
+    the central 95 % range of that mean over ``trials`` trials; ``rms``: sqrt(E[mean ‖δv‖²]) (mm);
+    ``draws``: the number of Gaussian draws behind them."""
+
+    mean: float
+    lo: float
+    hi: float
+    rms: float
+    trials: int
+    draws: int
+
+
+def _sqrt_cov(C: np.ndarray) -> np.ndarray:
+    """A square root L of a covariance, C = L Lᵀ (eigen-decomposition; tolerates rank deficiency)."""
+    w, U = np.linalg.eigh(0.5 * (C + C.T))
+    return U * np.sqrt(np.clip(w, 0.0, None))
+
+
+def crb_prediction(C: np.ndarray, J: np.ndarray, trials: int = TRIALS, groups: int = CRB_GROUPS,
+                   seed: int = CRB_SEED) -> CrbPrediction:
+    """:class:`CrbPrediction` of the parameter covariance ``C`` propagated to the vertices by ``J``
+    (:func:`vertex_jacobian`): ``groups × trials`` Gaussian draws of the parameter error (``groups``
+    raised so that there are at least :data:`CRB_DRAWS`), each giving the mean over the vertices of ‖J_k δ‖."""
+    groups = max(groups, -(-CRB_DRAWS // trials))
+    L = _sqrt_cov(C)
+    rng = np.random.default_rng(seed)
+    per_trial, sq = [], []
+    for start in range(0, groups * trials, 20000):
+        m = min(20000, groups * trials - start)
+        dv = np.einsum("kij,sj->ski", J, rng.standard_normal((m, C.shape[0])) @ L.T)
+        err = np.linalg.norm(dv, axis=2)
+        per_trial.append(err.mean(axis=1))
+        sq.append((err**2).mean(axis=1))
+    per_trial = np.concatenate(per_trial)
+    lo, hi = np.quantile(per_trial.reshape(groups, trials).mean(axis=1), [0.025, 0.975])
+    return CrbPrediction(float(per_trial.mean()), float(lo), float(hi), float(np.sqrt(np.concatenate(sq).mean())), trials,
+                         groups * trials)
+
+
+def predicted_rms(C: np.ndarray, J: np.ndarray) -> float:
+    """RMS vertex error sqrt(E[mean over vertices ‖δv‖²]) of errors N(0, C), exactly:
+    sqrt(trace(A C) / n_vertices) with A = Σ_k J_kᵀ J_k."""
+    A = np.einsum("kin,kim->nm", J, J)
+    return float(np.sqrt(np.trace(A @ C) / J.shape[0]))
+
+
+def rms_ratio_band(C: np.ndarray, J: np.ndarray, n_trials: int, level: float = 0.95, draws: int = 20000,
+                   seed: int = CRB_SEED) -> tuple:
+    """Central ``level`` range of (empirical RMS vertex error of ``n_trials`` trials) / :func:`predicted_rms`
+    when the errors are N(0, C). The sum of squared vertex errors of a trial is δᵀAδ = Σ λ_i z_i² with
+    λ the eigenvalues of Lᵀ A L (C = L Lᵀ), so the ``n_trials``-trial mean is Σ λ_i χ²(n_trials) / n_trials;
+    that distribution is sampled exactly."""
+    L = _sqrt_cov(C)
+    A = np.einsum("kin,kim->nm", J, J)
+    lam = np.clip(np.linalg.eigvalsh(L.T @ A @ L), 0.0, None)
+    rng = np.random.default_rng(seed)
+    s = rng.chisquare(n_trials, size=(draws, lam.size)) @ lam / n_trials
+    a = (1.0 - level) / 2
+    return tuple(float(x) for x in np.sqrt(np.quantile(s, [a, 1.0 - a]) / lam.sum()))
+
+
+def framing_limit_f_px(obj: str) -> float:
+    """The largest focal length (px) that keeps every vertex of an object inside the image (with the
+    visibility test's 1 px margin) from Table 4's camera, principal point at the centre."""
+    sc = make_scene(obj)
+    p = sc.camera.pose.to_cam(sc.poly.vertices(sc.truth))
+    return float(_HALF_FRAME_PX / np.abs(p[:, :2] / p[:, 2:3]).max())
+
+
+def crb_focal_scaling(obj: str, sigma: float = 1.0, f_values=(350.0, 500.0, 700.0, 775.0)) -> list:
+    """(f, CRB mean) of an object at image σ ``sigma`` for several focal lengths at the fixed Table 4
+    pose, to check that the predicted errors scale like 1/f (the product f · CRB mean is then constant)."""
+    out = []
+    for f in f_values:
+        sc = make_scene(obj, f)
+        out.append((float(f), crb_prediction(truth_covariance(sc, sigma), vertex_jacobian(sc.poly, sc.truth)).mean))
+    return out
+
+
 @dataclass
 class Row:
-    """One line of Tables 5-7: one object at one variance."""
+    """One line of Tables 5-7: one object at one variance, with its Cramér-Rao prediction ``crb``."""
 
     table: int
     object: str
@@ -245,19 +373,30 @@ class Row:
     failures: list = field(default_factory=list)
     noise: str = "variance"
     iterations: tuple = (0, 0)
+    crb: CrbPrediction | None = None
+    f_px: float = F_PX
 
     @property
     def converged_fraction(self) -> float:
+        """Converged trials / trials."""
         return self.converged / self.trials if self.trials else float("nan")
 
     def paper(self) -> dict:
+        """The paper's values of this row (``paper_gm_mean`` … ``paper_gr_max_angle``; None where it has none)."""
         p = PAPER[self.object].get(self.variance)
         keys = ("paper_gm_mean", "paper_gm_max", "paper_gr_mean", "paper_gr_max", "paper_gm_max_angle", "paper_gr_max_angle")
         vals = list(p) if p is not None else []
         vals += [None] * (len(keys) - len(vals))
         return dict(zip(keys, vals))
 
+    def f_for_gm_px(self) -> float | None:
+        """The focal length (px) at which the CRB mean of this row would equal the paper's GM mean
+        (the predicted errors scale like 1/f at a fixed pose and pixel noise); None without a GM value."""
+        gm = self.paper()["paper_gm_mean"]
+        return None if gm is None or self.crb is None else self.f_px * self.crb.mean / gm
+
     def to_dict(self) -> dict:
+        """The JSON row (keys listed on docs/experiments-breuers.md)."""
         d = {"table": self.table, "object": self.object, "variance": self.variance}
         p = self.paper()
         d.update({k: p[k] for k in ("paper_gm_mean", "paper_gm_max", "paper_gr_mean", "paper_gr_max")})
@@ -265,7 +404,10 @@ class Row:
         d.update({"paper_gm_max_angle": p["paper_gm_max_angle"], "paper_gr_max_angle": p["paper_gr_max_angle"],
                   "ours_max_angle": self.ours_max_angle, "ours_mean_angle": self.ours_mean_angle,
                   "sigma_px": sigma_px(self.variance, self.noise), "noise_reading": self.noise, "trials": self.trials,
-                  "focal_length_px": F_PX})
+                  "focal_length_px": self.f_px})
+        c = self.crb
+        d.update({"crb_mean": c and c.mean, "crb_mean_lo": c and c.lo, "crb_mean_hi": c and c.hi,
+                  "crb_rms": c and c.rms, "f_px_crb_equals_gm": self.f_for_gm_px()})
         return d
 
     def meets_targets(self) -> bool:
@@ -274,7 +416,9 @@ class Row:
         return self.converged == self.trials and (gm is None or (self.ours_mean is not None and self.ours_mean <= gm))
 
 
-def summarize(obj: str, variance: float, results: list, noise: str = "variance") -> Row:
+def summarize(obj: str, variance: float, results: list, noise: str = "variance", crb: CrbPrediction | None = None,
+              f_px: float = F_PX) -> Row:
+    """The :class:`Row` of one object and noise level from its trials (and its Cramér-Rao prediction)."""
     ok = [r for r in results if r.converged]
     its = [r.iterations for r in ok]
     errs = np.concatenate([r.vertex_errors for r in ok]) if ok else np.zeros(0)
@@ -285,14 +429,15 @@ def summarize(obj: str, variance: float, results: list, noise: str = "variance")
         ours_max_angle=float(max(angles)) if angles else None,
         ours_mean_angle=float(np.mean(angles)) if angles else None,
         failures=[r.message for r in results if not r.converged], noise=noise,
-        iterations=(min(its), max(its)) if its else (0, 0),
+        iterations=(min(its), max(its)) if its else (0, 0), crb=crb, f_px=f_px,
     )
 
 
 def run_experiment(trials: int = TRIALS, seed: int = 2024, variances=VARIANCES, objects=None,
                    progress: bool = True, f_px: float = F_PX, noise: str = "variance") -> list:
     """Every object at every noise level, ``trials`` trials each; returns the :class:`Row` list in
-    table order. ``noise`` says how the tables' numbers are read (:func:`sigma_px`)."""
+    table order, each with its Cramér-Rao prediction (:func:`crb_prediction`). ``noise`` says how the
+    tables' numbers are read (:func:`sigma_px`)."""
     objects = list(objects or sorted(OBJECTS, key=lambda o: OBJECTS[o].table))
     scenes = {o: make_scene(o, f_px) for o in objects}
     jobs = [(o, v, k) for o in objects for v in variances for k in range(trials)]
@@ -304,7 +449,10 @@ def run_experiment(trials: int = TRIALS, seed: int = 2024, variances=VARIANCES, 
     results: dict = {}
     for o, v, k in it:
         results.setdefault((o, v), []).append(run_trial(scenes[o], v, trial_rng(seed, o, v, k), noise=noise))
-    return [summarize(o, v, results[(o, v)], noise) for o in objects for v in variances]
+    jac = {o: vertex_jacobian(scenes[o].poly, scenes[o].truth) for o in objects}
+    crb = {(o, v): crb_prediction(truth_covariance(scenes[o], sigma_px(v, noise)), jac[o], trials=trials)
+           for o in objects for v in variances}
+    return [summarize(o, v, results[(o, v)], noise, crb[(o, v)], f_px) for o in objects for v in variances]
 
 
 # ---------------------------------------------------------------------------------------------
@@ -320,8 +468,18 @@ def _paper_f(x):
     return "*" if x is None else f"{x:.4f}"
 
 
+def _crb_cells(r) -> list:
+    """The Cramér-Rao cells of a table row: CRB mean, the 95 % range of a trials-trial mean, and
+    the focal length at which the CRB mean equals GM's."""
+    c = r.crb
+    if c is None:
+        return ["–", "–", "–"]
+    f = r.f_for_gm_px()
+    return [_f(c.mean), f"{c.lo:.2f}–{c.hi:.2f}", "–" if f is None else f"{f:.0f}"]
+
+
 def markdown_tables(rows: list) -> str:
-    """Tables 5-7 with the paper's GM and GR columns beside ours."""
+    """Tables 5-7 with the paper's GM and GR columns beside ours and the Cramér-Rao prediction."""
     out = []
     titles = {5: "Table 5 — errors in the vertex data of a cube",
               6: "Table 6 — errors in the vertex data of a strut",
@@ -330,27 +488,30 @@ def markdown_tables(rows: list) -> str:
         sel = [r for r in rows if r.table == table]
         if not sel:
             continue
+        crb_head = (f"CRB mean [mm] | CRB: 95 % of a {sel[0].trials}-trial mean [mm] | f for CRB = GM [px]")
         out.append(f"### {titles[table]}\n")
         if table == 7:
             out.append("| variance | σ [px] | GM mean [mm] | GM max [mm] | GM max angle e4 [°] | GR mean [mm] | GR max [mm] | "
-                       "GR max angle e4 [°] | **ours mean [mm]** | **ours max [mm]** | **ours max angle e4 [°]** | converged |")
-            out.append("| ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |")
+                       "GR max angle e4 [°] | **ours mean [mm]** | **ours max [mm]** | **ours max angle e4 [°]** | converged | "
+                       + crb_head + " |")
+            out.append("|" + " ---: |" * 15)
         else:
             out.append("| variance | σ [px] | GM mean [mm] | GM max [mm] | GR mean [mm] | GR max [mm] | "
-                       "**ours mean [mm]** | **ours max [mm]** | converged |")
-            out.append("| ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |")
+                       "**ours mean [mm]** | **ours max [mm]** | converged | " + crb_head + " |")
+            out.append("|" + " ---: |" * 12)
         for r in sel:
             p = r.paper()
             conv = f"{r.converged}/{r.trials}"
+            crb = " | ".join(_crb_cells(r))
             if table == 7:
                 out.append(f"| {r.variance:g} | {sigma_px(r.variance, r.noise):.3f} | {_paper_f(p['paper_gm_mean'])} | {_paper_f(p['paper_gm_max'])} | "
                            f"{_paper_f(p['paper_gm_max_angle'])} | {_paper_f(p['paper_gr_mean'])} | {_paper_f(p['paper_gr_max'])} | "
                            f"{_paper_f(p['paper_gr_max_angle'])} | **{_f(r.ours_mean)}** | **{_f(r.ours_max)}** | "
-                           f"**{_f(r.ours_max_angle, 3)}** | {conv} |")
+                           f"**{_f(r.ours_max_angle, 3)}** | {conv} | {crb} |")
             else:
                 out.append(f"| {r.variance:g} | {sigma_px(r.variance, r.noise):.3f} | {_paper_f(p['paper_gm_mean'])} | {_paper_f(p['paper_gm_max'])} | "
                            f"{_paper_f(p['paper_gr_mean'])} | {_paper_f(p['paper_gr_max'])} | **{_f(r.ours_mean)}** | "
-                           f"**{_f(r.ours_max)}** | {conv} |")
+                           f"**{_f(r.ours_max)}** | {conv} | {crb} |")
         out.append("")
     return "\n".join(out)
 
@@ -358,17 +519,19 @@ def markdown_tables(rows: list) -> str:
 def text_summary(rows: list) -> str:
     """A compact plain-text table for stdout."""
     lines = [f"{'table':>5} {'object':<12} {'var':>5} {'GM mean':>8} {'ours mean':>9} {'GM max':>8} {'ours max':>9} "
-             f"{'conv':>6} {'target':>6}"]
+             f"{'conv':>6} {'target':>6} {'CRB mean':>8} {'CRB 95 % of the mean':>20}"]
     for r in rows:
         p = r.paper()
         gm = "*" if p["paper_gm_mean"] is None else f"{p['paper_gm_mean']:.3f}"
         gmx = "*" if p["paper_gm_max"] is None else f"{p['paper_gm_max']:.3f}"
         lines.append(f"{r.table:>5} {r.object:<12} {r.variance:>5g} {gm:>8} {_f(r.ours_mean, 3):>9} {gmx:>8} "
-                     f"{_f(r.ours_max, 3):>9} {r.converged:>3}/{r.trials:<2} {'ok' if r.meets_targets() else 'MISS':>6}")
+                     f"{_f(r.ours_max, 3):>9} {r.converged:>3}/{r.trials:<2} {'ok' if r.meets_targets() else 'MISS':>6} "
+                     f"{_f(r.crb and r.crb.mean, 3):>8} {(f'{r.crb.lo:.2f}-{r.crb.hi:.2f}' if r.crb else '-'):>20}")
     return "\n".join(lines) + "\n"
 
 
 def write_json(rows: list, path) -> None:
+    """The rows (:meth:`Row.to_dict`) as a JSON list."""
     Path(path).write_text(json.dumps([r.to_dict() for r in rows], indent=2) + "\n")
 
 
@@ -451,8 +614,9 @@ def camera_reading_evidence() -> list:
     return rows
 
 
-def _evidence_table() -> str:
-    ev = camera_reading_evidence()
+def _evidence_table(ev: list | None = None) -> str:
+    """The camera-reading evidence (:func:`camera_reading_evidence`) as a Markdown table."""
+    ev = camera_reading_evidence() if ev is None else ev
     names = ev[0]["objects"]
     head = "| reading | " + " | ".join(f"{n}: centroid off axis [°] | {n}: cone for all vertices [°]" for n in names) + " |"
     out = [head, "| --- |" + " ---: | ---: |" * len(names)]
@@ -501,32 +665,252 @@ def _comparison_sentence(rows: list, reading: str) -> str:
             f"GM's in {c['ang_gm']} and GR's in {c['ang_gr']} of {c['ang_n']} rows.")
 
 
+# ---------------------------------------------------------------------------------------------
+# efficiency, the GM target and the focal length (docs/experiments-breuers.md, "Targets")
+# ---------------------------------------------------------------------------------------------
+
+#: the noise level and trial count of the Monte-Carlo efficiency check on the page
+MC_OBJECT, MC_VARIANCE, MC_TRIALS = "cube", 1.0, 200
+#: focal lengths (px) at which the 1/f scaling of the predicted errors is checked
+SCALING_F = (350.0, 500.0, 700.0)
+
+
+def efficiency_check(obj: str = MC_OBJECT, variance: float = MC_VARIANCE, n_trials: int = MC_TRIALS, seed: int = 2025,
+                     noise: str = "variance", f_px: float = F_PX) -> dict:
+    """Monte-Carlo check of the adjustment against its Cramér-Rao bound: ``n_trials`` noisy images of
+    one object at one noise level; the empirical RMS vertex error over trials and vertices against
+    :func:`predicted_rms`, with the 95 % band of their ratio for that many trials
+    (:func:`rms_ratio_band`). Keys: object, variance, sigma_px, trials, converged, empirical_rms,
+    predicted_rms, ratio, band."""
+    sc = make_scene(obj, f_px)
+    s = sigma_px(variance, noise)
+    C, J = truth_covariance(sc, s), vertex_jacobian(sc.poly, sc.truth)
+    res = [run_trial(sc, variance, trial_rng(seed, obj, variance, k), noise=noise) for k in range(n_trials)]
+    E = np.array([r.vertex_errors for r in res if r.converged])
+    emp, pred = float(np.sqrt((E**2).mean())), predicted_rms(C, J)
+    return {"object": obj, "variance": variance, "sigma_px": s, "trials": n_trials, "converged": len(E),
+            "empirical_rms": emp, "predicted_rms": pred, "ratio": emp / pred, "band": rms_ratio_band(C, J, len(E))}
+
+
+def outside_crb_range(rows: list) -> list:
+    """The rows whose 25-trial (``trials``-trial) mean vertex error is outside the 95 % range of an
+    efficient estimator's (:class:`CrbPrediction` ``lo``–``hi``)."""
+    return [r for r in rows if r.crb is not None and r.ours_mean is not None and not r.crb.lo <= r.ours_mean <= r.crb.hi]
+
+
+def _rname(r) -> str:
+    return f"{r.object} {r.variance:g}"
+
+
+def _names(rs) -> str:
+    return ", ".join(_rname(r) for r in rs) if rs else "none"
+
+
+def gm_analysis(rows: list) -> dict:
+    """The GM target against the Cramér-Rao bound for one reading: rows with a GM value, those where
+    ours is at or below it, those where the CRB mean is above it (no unbiased estimator meets it on
+    average), those where GM is below even the 95 % range of an efficient 25-trial mean, and the
+    focal lengths f at which the CRB mean would equal GM's mean."""
+    g = [r for r in rows if r.paper()["paper_gm_mean"] is not None and r.ours_mean is not None and r.crb is not None]
+    gm = {id(r): r.paper()["paper_gm_mean"] for r in g}
+    f = [(r, r.f_for_gm_px()) for r in g]
+    worst = max(f, key=lambda x: x[1]) if f else (None, None)
+    return {
+        "rows": g,
+        "met": [r for r in g if r.ours_mean <= gm[id(r)]],
+        "missed": [r for r in g if r.ours_mean > gm[id(r)]],
+        "crb_above": [r for r in g if r.crb.mean > gm[id(r)]],
+        "below_range": [r for r in g if gm[id(r)] < r.crb.lo],
+        "missed_by_scatter": [r for r in g if r.ours_mean > gm[id(r)] and r.crb.mean <= gm[id(r)]],
+        "f": f, "f_lo": min(x for _, x in f) if f else None, "f_hi": worst[1], "f_hi_row": worst[0],
+    }
+
+
+def _targets_section(rows, alt_rows, readings, mc, f_limit) -> str:
+    """The "Targets" section: convergence, the GM target, the Cramér-Rao bound, efficiency."""
+    from scipy.stats import binom
+
+    sets = [(readings[0], rows)] + ([(readings[1], alt_rows)] if alt_rows else [])
+    conv_all = all(r.converged == r.trials for _, rs in sets for r in rs)
+    out = ["## Targets", ""]
+    out.append(f"- **100 % convergence: {'met' if conv_all else 'NOT met'}** — "
+               + ("every trial of every row converged, in both readings" if conv_all else
+                  "not every trial converged (see the converged columns)")
+               + " (the paper's GM failed on the strut at variances 2 and 1).")
+    ga = [(name, rs, gm_analysis(rs)) for name, rs in sets]
+    all_met = all(not a["missed"] for _, _, a in ga)
+    out.append(f"- **Mean vertex error at or below the paper's GM at every noise level: "
+               f"{'met' if all_met else 'not met'}.** "
+               + " ".join(f"With {name}: at or below GM in {len(a['met'])} of the {len(a['rows'])} rows with a GM "
+                          f"value ({_names(a['met'])})." for name, _, a in ga)
+               + " The strut at variances 2 and 1 has no GM value (GM did not converge there).")
+    trials = rows[0].trials if rows else TRIALS
+    out.append(f"- **The bound.** *CRB mean* is the mean vertex error (the tables' statistic) of an efficient "
+               f"unbiased estimator on our setup: the adjustment's covariance of the dimensions and the ground pose "
+               f"at the truth (noise-free endpoints, the row's σ; the Cramér-Rao bound for Gaussian endpoint noise) "
+               f"propagated to the vertices and averaged over {rows[0].crb.draws} normal draws; the range is the "
+               f"central 95 % of a {trials}-trial mean, like the tables' means. The bound is on the covariance of "
+               f"any unbiased estimator; for normally distributed errors (an efficient estimator's, and ours, below) "
+               f"it bounds the expected mean vertex error too.")
+    for name, _, a in ga:
+        gm_of = {id(r): r.paper()["paper_gm_mean"] for r in a["rows"]}
+        above = ", ".join(f"{_rname(r)} ({r.crb.mean / gm_of[id(r)]:.2f} × GM)" for r in a["crb_above"])
+        lucky = [r for r in a["crb_above"] if r.ours_mean <= gm_of[id(r)]]
+        txt = f"- **The GM target against the bound, {name}.** "
+        if a["crb_above"]:
+            txt += (f"The CRB mean of our setup is above GM's mean in {len(a['crb_above'])} of the {len(a['rows'])} "
+                    f"rows ({above}): there no unbiased estimator with these data meets GM's number on average"
+                    + (f" (we are at or below it in {_names(lucky)} by the luck of the {trials} draws)" if lucky else ""))
+            txt += (f"; in {_names(a['below_range'])} GM's mean is below even the 95 % range of an efficient "
+                    f"{trials}-trial mean, so a lucky draw of noise does not explain it either. " if a["below_range"] else ". ")
+        else:
+            txt += "The CRB mean of our setup is at or below GM's mean in every row with a GM value. "
+        if a["missed_by_scatter"]:
+            txt += (f"Of our misses, {_names(a['missed_by_scatter'])} "
+                    f"{'has' if len(a['missed_by_scatter']) == 1 else 'have'} a CRB mean at or below GM's: there GM's "
+                    f"number is attainable and our miss is the scatter of a {trials}-trial mean.")
+        out.append(txt.rstrip())
+    eff = []
+    for name, rs in sets:
+        o = outside_crb_range(rs)
+        p = float(binom.sf(len(o) - 1, len(rs), 0.05)) if o else 1.0
+        eff.append(f"with {name}, in {len(rs) - len(o)} of {len(rs)} rows"
+                   + (f" (outside: " + ", ".join(f"{_rname(r)}: {r.ours_mean:.2f} against {r.crb.lo:.2f}–{r.crb.hi:.2f}"
+                                                  for r in o)
+                      + f"; {len(o)} or more of {len(rs)} rows outside their 95 % ranges has probability {p:.2f} "
+                        f"for an efficient estimator)" if o else ""))
+    out.append("- **Our adjustment is efficient.** Our mean lies inside the CRB's 95 % range " + "; ".join(eff)
+               + ". Variance 1 is the same row in both readings. Monte-Carlo: "
+               f"{mc['trials']} further trials of the {mc['object']} at variance {mc['variance']:g} "
+               f"(σ = {mc['sigma_px']:.3g} px, {mc['converged']} converged) give an RMS vertex error of "
+               f"{mc['empirical_rms']:.2f} mm against the predicted {mc['predicted_rms']:.2f} mm, ratio "
+               f"{mc['ratio']:.3f}; its 95 % band for {mc['converged']} trials (the sum of squared vertex errors of a "
+               f"trial is a weighted sum of χ²(1) variables) is {mc['band'][0]:.3f}–{mc['band'][1]:.3f}"
+               + (" — inside." if mc["band"][0] <= mc["ratio"] <= mc["band"][1] else " — OUTSIDE."))
+    return "\n".join(out)
+
+
+def _differences_section(rows, alt_rows, readings, noise, scaling, f_limit) -> str:
+    """The "Differences with the paper" section: convergence, ratios, the focal length, the noise reading."""
+    sets = [(readings[0], rows)] + ([(readings[1], alt_rows)] if alt_rows else [])
+    c = _comparison(rows)
+    conv_all = all(r.converged == r.trials for _, rs in sets for r in rs)
+    out = ["## Differences with the paper", ""]
+    out.append(("Our adjustment converges in every trial, the strut at variances 2 and 1 included, where the paper's "
+                "GM had \"no data available due to convergence problems\"" if conv_all else
+                "Not every trial of ours converged (see the converged columns); the paper's GM had \"no data "
+                "available due to convergence problems\" on the strut at variances 2 and 1")
+               + f"; the start is the same rough guess throughout and Levenberg-Marquardt needs {c['it_lo']}-{c['it_hi']} "
+               f"iterations. " + " ".join(_comparison_sentence(rs, name) for name, rs in sets))
+    out.append("")
+    dev = max(abs(f * m / (s[-1][0] * s[-1][1]) - 1.0) for s in scaling.values() for f, m in s)
+    ga = [(name, gm_analysis(rs)) for name, rs in sets]
+    fs = "; ".join(f"with {name}, {a['f_lo']:.0f}–{a['f_hi']:.0f} px (the largest for {_rname(a['f_hi_row'])})"
+                   for name, a in ga if a["f"])
+    need = max(a["f_hi"] for _, a in ga if a["f"])
+    need_min = min(a["f_hi"] for _, a in ga if a["f"])
+    spreads = ", ".join(f"{a['f_hi'] / a['f_lo']:.2f} ({name})" for name, a in ga if a["f"])
+    rel = [(r.crb.lo / r.crb.mean, r.crb.hi / r.crb.mean) for _, rs in sets for r in rs if r.crb]
+    lo_rel, hi_rel = min(a for a, _ in rel), max(b for _, b in rel)
+    single = need_min <= f_limit
+    limits = {o: framing_limit_f_px(o) for o in sorted(OBJECTS, key=lambda o: OBJECTS[o].table)}
+
+    def per_object(a):
+        return {o: max(f for r, f in a["f"] if r.object == o) for o in limits if any(r.object == o for r, _ in a["f"])}
+    out.append(
+        f"**Focal length.** The seed gives none; our f = {F_PX:g} px was chosen for the framing of Figs. 17-20, "
+        f"not for the errors. At a fixed pose and pixel noise the predicted errors scale like 1/f: f × CRB mean is "
+        f"the same at f = {', '.join(f'{f:g}' for f in SCALING_F)} px to {dev:.1e} (relative) for all three objects "
+        f"(σ = 1 px); beyond f = {f_limit:.0f} px the t-stiffener leaves the image and its edges are clipped. "
+        f"So the focal length at which the CRB mean would equal GM's mean is {F_PX:g} px × CRB mean / GM mean "
+        f"(the tables' last column): {fs}. An f making GM's means attainable on average in every row (CRB mean at "
+        f"or below GM's) must be at least the largest of these, "
+        + " and ".join(f"{a['f_hi']:.0f} px ({name})" for name, a in ga if a["f"])
+        + f", against the framing limit of {f_limit:.0f} px: "
+        + ("a single f within the limit does it in one reading." if single else
+           "**no single f within the framing limit makes the paper's GM numbers attainable in all rows, in either "
+           "reading of the noise.**")
+        + " With a focal length of its own for each object (each up to its own framing limit: "
+        + ", ".join(f"{o} {lim:.0f} px" for o, lim in limits.items()) + "), the smallest f that makes GM's means "
+        "attainable in all of an object's rows is " + "; ".join(
+            f"with {name}: " + ", ".join(
+                f"{o} {fo:.0f} px" + ("" if fo <= limits[o] else " (beyond its limit)") for o, fo in per_object(a).items())
+            for name, a in ga if a["f"])
+        + "."
+        + f" Nor does f alone reconcile the rows: if our setup differed from the paper's only in f and GM were "
+        f"efficient, the needed f would agree from row to row up to the scatter of the {rows[0].trials}-trial means "
+        f"(the 95 % ranges reach {lo_rel:.2f}–{hi_rel:.2f} times the CRB mean, so a factor of about "
+        f"{hi_rel / lo_rel:.2f} between rows); the largest needed f is {spreads} times the smallest.")
+    out.append("")
+    cube = [PAPER["cube"][v][0] for v in sorted(VARIANCES)]
+    steps = [b / a for a, b in zip(cube, cube[1:])]
+    out.append(
+        f"**Noise reading.** The paper's errors grow roughly in proportion to the table's number (the cube's GM mean: "
+        f"{', '.join(f'{x:.2f}' for x in cube)} mm for {', '.join(f'{v:g}' for v in sorted(VARIANCES))}, factors "
+        f"{', '.join(f'{s:.2f}' for s in steps)} per step), which is how the error of a least-squares estimate "
+        f"grows with the noise *standard deviation*; with σ = sqrt(variance) it would grow by √2 = {np.sqrt(2):.2f} per "
+        f"step, as ours and the CRB do in the main tables. The column unit is \"[pixel]\", not px². So the paper's "
+        f"\"variance\" is most likely σ in px; at variance 1 the two readings agree.")
+    out.append("")
+    out.append(
+        "**Endpoints.** We do not use the segment endpoints as vertex correspondences (the paper does not say what its "
+        "GM compares): the position of an endpoint along its edge carries no information for us, only its distance "
+        "from the edge's line; the CRB above is for that model. The paper's max columns are over its own 25 trials; "
+        f"maxima of {rows[0].trials} × 8 samples fluctuate much more than means.")
+    return "\n".join(out)
+
+
+def _image_vertical_deg(scene: Scene) -> float:
+    """Angle (degrees) between the image of a world vertical through the object's centroid and the
+    image's vertical (v) axis."""
+    c = scene.poly.vertices(scene.truth).mean(axis=0)
+    d = np.diff(scene.camera.project(np.array([c, c + [0.0, 0.0, 100.0]])), axis=0)[0]
+    return float(np.degrees(np.arctan2(abs(d[0]), abs(d[1]))))
+
+
+def _angle_figures(ev: list, scenes: list) -> dict:
+    """The figures the "Camera angles" prose quotes, from the evidence rows (their order is that of
+    :func:`camera_reading_evidence`: text, best of its family, printed matrix, φ-ω-κ, used, smallest)."""
+    cone = [dict(zip(r["objects"], r["cone_deg"])) for r in ev]
+    fam, used, best = cone[1], cone[4], cone[5]
+    worst = max(fam["cube"], fam["t-stiffener"])
+    fam_f = _HALF_FRAME_PX / np.tan(np.radians(worst))
+    vert = {sc.obj: _image_vertical_deg(sc) for sc in scenes}
+    return {"fam_cube": fam["cube"], "fam_tst": fam["t-stiffener"], "fam_f": fam_f, "fam_ratio": fam_f / F_PX,
+            "half_field": float(np.degrees(np.arctan(WIDTH / 2 / F_PX))),
+            "extra_cone": ", ".join(f"{used[o] - best[o]:.1f}° more than the smallest possible for the {o}"
+                                    for o in ev[0]["objects"]),
+            "vert_strut": vert["strut"], "vert_tst": vert["t-stiffener"]}
+
+
 def markdown_page(rows: list, trials: int, seed: int, alt_rows: list | None = None, noise: str = "variance") -> str:
     """The whole docs/experiments-breuers.md page: setup, conventions, the tables and the discussion.
 
     ``rows`` are the main tables (noise read as ``noise``); ``alt_rows``, if given, the same
-    experiment with the other reading of the tables' noise number."""
+    experiment with the other reading of the tables' noise number. The page also runs the
+    Monte-Carlo efficiency check (:func:`efficiency_check`, seed ``seed + 1``) and the 1/f scaling
+    check (:func:`crb_focal_scaling`)."""
     scenes = [make_scene(o) for o in sorted(OBJECTS, key=lambda o: OBJECTS[o].table)]
     reading = {"variance": "σ = sqrt(the table's number), i.e. the number is a variance in px² (the issue's reading)",
                "std": "σ = the table's number in px"}
+    short = {"variance": "σ = sqrt(number)", "std": "σ = number"}
     alt_noise = "std" if noise == "variance" else "variance"
-    met = [r for r in rows if r.meets_targets()]
-    conv_all = all(r.converged == r.trials for r in rows + list(alt_rows or []))
-    alt, alt_sentence = "", ""
+    alt = ""
     if alt_rows:
         alt = (f"\n## The same with the other reading: {reading[alt_noise]}\n\n"
                + markdown_tables(alt_rows).replace("### Table", "### (other reading) Table"))
-        alt_sentence = " " + _comparison_sentence(alt_rows, reading[alt_noise].split(",")[0])
-    c = _comparison(rows)
+    names = (short[noise], short[alt_noise])
+    f_limit = min(framing_limit_f_px(o) for o in OBJECTS)
+    mc = efficiency_check(seed=seed + 1, noise="variance")
+    scaling = {o: crb_focal_scaling(o, 1.0, SCALING_F) for o in OBJECTS}
+    ev = camera_reading_evidence()
     return PAGE.format(
-        trials=trials, seed=seed, f_px=F_PX, main_reading=reading[noise],
+        trials=trials, seed=seed, f_px=F_PX, main_reading=reading[noise], f_mm=F_PX * 6.0 / WIDTH,
+        f_limit=f_limit, f_limit_obj=min(OBJECTS, key=framing_limit_f_px),
         tables=markdown_tables(rows), alt=alt,
-        n_met=len(met), n_rows=len(rows),
-        conv=("every trial of every row converged, in both readings" if conv_all
-              else "NOT every trial converged (see the converged columns)"),
-        it_lo=c["it_lo"], it_hi=c["it_hi"],
-        main_sentence=_comparison_sentence(rows, reading[noise].split(",")[0]), alt_sentence=alt_sentence,
-        segments=_segments_table(scenes), evidence=_evidence_table(),
+        targets=_targets_section(rows, alt_rows, names, mc, f_limit),
+        differences=_differences_section(rows, alt_rows, names, noise, scaling, f_limit),
+        segments=_segments_table(scenes), evidence=_evidence_table(ev), width=WIDTH, **_angle_figures(ev, scenes),
         models="\n".join(f"- **{m.name}** — dimensions {', '.join(f'{n} = {v:g} mm' for n, v in zip(m.dim_names, m.design))}. "
                          f"{m.description}" for m in (CUBE, T_STIFFENER, STRUT)),
     )
@@ -545,7 +929,15 @@ This page is written by
 
     lp reproduce breuers [--json PATH] [--trials {trials}] [--seed {seed}]
 
-(the numbers below: `--trials {trials} --seed {seed}`; the run takes a few seconds). Code:
+(the numbers below: `--trials {trials} --seed {seed}`; the run takes well under a minute). Each row also
+gives the Cramér-Rao prediction (*CRB*) of our setup: what an efficient unbiased estimator achieves on
+the same data (see *Targets*). `--json PATH` writes one object per row of the main tables: `table`,
+`object`, `variance`, `sigma_px`, `noise_reading`, `trials`, `focal_length_px`, the paper's
+`paper_gm_mean`, `paper_gm_max`, `paper_gr_mean`, `paper_gr_max`, `paper_gm_max_angle`,
+`paper_gr_max_angle` (null where the paper has none), ours `ours_mean`, `ours_max`, `ours_max_angle`,
+`ours_mean_angle`, `converged_fraction`, and the bound: `crb_mean` (mm), `crb_mean_lo`, `crb_mean_hi`
+(the 95 % range of a `trials`-trial mean), `crb_rms` and `f_px_crb_equals_gm` (the focal length at which
+`crb_mean` would equal `paper_gm_mean`; null without a GM value). Code:
 `primitives/polyhedra.py` (models, edge curves, hidden lines), `lp/experiments/breuers.py`
 (setup, trials, this page); tests: `tests/test_breuers.py`.
 
@@ -573,8 +965,9 @@ t-stiffener 4 + 3, strut 3 + 3.
 centre; no distortion; **f = {f_px:g} px**. The seed gives no focal length. Figs. 17-20 are drawn on
 axes from −3 to 3 (mm on a 6 mm sensor, presumably); their OCR shows the cube about a third of the
 frame wide, just above the centre, the strut near the centre and the t-stiffener across most of the
-frame. f = {f_px:g} px (8.2 mm on a 6 mm / 512 px sensor) gives that framing and is about the
-largest focal length that keeps the whole t-stiffener in the image (the limit is 775 px). The same
+frame. f = {f_px:g} px ({f_mm:.1f} mm on a 6 mm / 512 px sensor) gives that framing and is about the
+largest focal length that keeps the whole t-stiffener in the image (the limit is {f_limit:.0f} px, set by
+the {f_limit_obj}). The same
 camera model serves all three objects. The angles are read as described in *Camera angles* below.
 
 **Images.** The visible part of every edge is a line segment: an edge point is visible when it is in
@@ -608,31 +1001,9 @@ flange edge on the camera's side). "converged" counts trials whose adjustment me
 
 {tables}{alt}
 
-## Targets
+{targets}
 
-- 100 % convergence: {conv} (the paper's GM failed on the strut at variances 2 and 1).
-- Mean vertex error at or below the paper's GM: met in {n_met} of {n_rows} rows of the main tables
-  (rows where the paper has no GM value count as met when every trial converged).
-
-## Differences with the paper
-
-Our adjustment converges in every trial, the strut at variances 2 and 1 included, where the
-paper's GM had "no data available due to convergence problems"; the start is the same rough guess
-throughout and Levenberg-Marquardt needs {it_lo}-{it_hi} iterations. {main_sentence}{alt_sentence}
-
-The paper's errors grow in proportion to the table's number (the cube's GM mean: 1.97, 3.36, 8.68,
-17.23 mm for 0.25, 0.5, 1, 2, i.e. doubling per step), which is how the error of a least-squares
-estimate grows with the noise *standard deviation*; with σ = sqrt(variance) it would grow by √2 per
-step, as ours does in the main tables. The column unit is "[pixel]", not px². So the paper's
-"variance" is most likely σ in px, and then our noise at 0.5 and 0.25 in the main tables is √2 and
-2 times the paper's (and at 2 it is 1/√2 of it): the main tables are harder than the paper's at low
-noise and easier at high noise; at 1 the two readings agree. Read as σ, the ratios of our means
-to GM's (above) scatter around 1. We do not use the segment endpoints as vertex correspondences (the paper
-does not say what its GM compares): the position of an endpoint along its edge carries no
-information for us, only its distance from the edge's line. The vertex errors scale with 1/f, and
-the seed gives no focal length, so our {f_px:g} px (chosen for the framing of Figs. 17-20, not for
-the errors) is a source of difference of unknown size. The paper's max columns are over 25 trials
-of its own noise; maxima of 25 × 8 samples fluctuate much more than means.
+{differences}
 
 ## Camera angles
 
@@ -642,12 +1013,12 @@ garbled by the OCR but is a z-x-z product (pan and swing enter only as rotations
 and the optical axis). `lp.rotations.R_cam_world_from_pan_tilt_swing` implements the text
 (`R_world_ccs = R_z(pan) R_x(tilt) R_y(swing)`, looking along +y of the CCS). With Table 4's numbers
 the text's reading puts every object behind the camera, and no member of its family (any signs of
-the three angles, any camera axis as the viewing direction) sees the cube and the t-stiffener
-within 34° of its axis, i.e. with less than a third of our focal length and the objects in the
-corners of the image, unlike Figs. 17-20. The table gives, for
+the three angles, any camera axis as the viewing direction) does better than cones of {fam_cube:.1f}° and
+{fam_tst:.1f}° about its axis for the cube and the t-stiffener, i.e. they would fit in the image only with
+f ≤ {fam_f:.0f} px ({fam_ratio:.2f} of ours), unlike Figs. 17-20. The table gives, for
 each reading, the angle between the optical axis and the direction to the object's centroid and the
-half-angle of the cone about the optical axis that contains every vertex (a 512 px image with f =
-700 px shows ±20° at its edges):
+half-angle of the cone about the optical axis that contains every vertex (a {width} px image with f =
+{f_px:g} px shows ±{half_field:.1f}° at the middle of its edges):
 
 {evidence}
 
@@ -659,11 +1030,10 @@ two turns fit almost equally well. We use
 
 — a camera looking straight down with image x along world X and image rows along −Y, turned about
 its x axis by swing, its new y axis by pan and its optical axis by tilt — because it needs the
-smallest cones (3.4° more than the smallest possible for the cube, 1.5° for the strut, 2.7° for the
-t-stiffener) and because it puts the cube in
+smallest cones ({extra_cone}) and because it puts the cube in
 the upper half of the image, the t-stiffener's long edges rising to the right and the strut near
 the centre, as the OCR of Figs. 17-20 shows them; with it the strut and the t-stiffener appear
-with their verticals within 13° and 5° of the image vertical. This reading lives in
+with a world vertical through their centroids within {vert_strut:.0f}° and {vert_tst:.0f}° of the image vertical. This reading lives in
 `lp.experiments.breuers.R_cam_world_table4`; `lp.rotations` and docs/conventions.md are unchanged,
 because the evidence fixes the looking direction but not the text's order of rotations, so the
 general pan/tilt/swing convention stays as written until a cleaner source settles it. The vertex
