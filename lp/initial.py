@@ -27,8 +27,12 @@ Lines:
 - :func:`line_from_planes`: the 3D line in which two or more such planes meet;
 - :func:`match_segments`: image segments to a model's projected edges (nearest in angle and distance,
   ambiguous ones rejected);
-- :func:`box_from_segments`: a box's rotation (orthogonal Procrustes on the 3D lines, refined on
-  every segment's plane), position and dimensions (linear least squares) from matched segments.
+- :func:`box_rotation_from_segments`: a box's rotation from segments assigned only to its three
+  axes (each segment's plane contains its axis), without knowing their edges;
+- :func:`box_position_search`: its position and size by a vote of the segments over a grid;
+- :func:`box_from_segments`: rotation (orthogonal Procrustes on the 3D lines, refined on every
+  segment's plane), position and dimensions (linear least squares) from segments matched to edges;
+- :func:`box_from_image_segments`: the three in sequence, re-matching with shrinking tolerances.
 
 :func:`initial_values` puts it together for a CSG part: improved Values for its cylinders, spheres and
 boxes, the other leaves unchanged, with a note per leaf saying what was done.
@@ -97,7 +101,7 @@ def fit_conic(q, iterations: int = 3) -> np.ndarray:
     T, qn = _hartley(q)
     A = _rows(qn)
     w = np.ones(len(qn))
-    for it in range(iterations + 1):
+    for _ in range(iterations + 1):
         _, _, Vt = np.linalg.svd(A * w[:, None], full_matrices=False)
         Cn = _sym(Vt[-1])
         x = np.c_[qn, np.ones(len(qn))]
@@ -569,9 +573,9 @@ def match_segments(segments: LineSegments, model_edges, max_angle_deg: float = 2
     return out
 
 
-#: the 12 box edges as (axis along the edge, (index of the first face, index of the second) into the
-#: faces of BoxVar._FACES, sign of the other two axes' offsets).
 def _box_edge_list():
+    """The 12 box edges as (a: the axis along the edge, b, sign of its offset, c, sign of its offset):
+    x edges first, then y, then z; offsets ∓ half the size across x and y, 0 or H across z."""
     out = []
     for a in range(3):
         b, c = [i for i in range(3) if i != a]
@@ -637,7 +641,7 @@ class BoxFit:
     determined: tuple
 
 
-def _procrustes(dirs, axes_world_prior):
+def _procrustes(dirs):
     """The rotation R maximising Σ dₖ · R e_{aₖ} (orthogonal Procrustes, SVD): ``dirs`` list of
     (axis index, unit direction in the world, weight)."""
     M = np.zeros((3, 3))
@@ -750,7 +754,7 @@ def box_from_segments(cameras, matches_per_view, R0, t0, dims0, prior_sigma: flo
         dirs.append((a, d, 1.0))
     R = np.asarray(R0, float).copy()
     if len({a for a, _, _ in dirs}) >= 2:
-        R = _procrustes(dirs, R0)
+        R = _procrustes(dirs)
     rows = [(p[0], _BOX_EDGES[e][0]) for e, pl in planes.items() for p in pl]
     if len({a for _, a in rows}) >= 2 and len(rows) >= 3:
         R = _refine_rotation(rows, R)
@@ -870,7 +874,7 @@ def _rotate_axis(R, new_axis):
     return exp_so3(v / s * ang) @ R
 
 
-def initial_values(part, cameras, images, start=None, *, max_score: float = 1.5, max_angle_deg: float = 25.0,
+def initial_values(part, cameras, images, start=None, *, max_score: float = 3.0, max_angle_deg: float = 25.0,
                    max_dist_frac: float = 0.15, box_rounds: int = 3, sigma: float = 1.0, arcs=None,
                    segments=None) -> InitialResult:
     """Improved initial values for the cylinders, spheres and boxes of a CSG ``part`` from ``images``
@@ -885,7 +889,8 @@ def initial_values(part, cameras, images, start=None, *, max_score: float = 1.5,
       circles' normal (weighted by the views' agreement), the radius the circles' mean, the base
       centre the bottom rim's (or the top rim's minus the height along the axis); the height is
       measured (along the axis between the rims' centres) only when both rims are found.
-    - **sphere**: its outline's ellipse matched likewise; the centre and radius from the cones
+    - **sphere**: its outline's ellipse matched likewise (of the ellipses near the prediction the one
+      with most points × coverage); the centre and radius from the cones
       (:func:`sphere_from_views`), with the start's radius when only one view shows it.
     - **box**: line segments (:func:`lp.features.line_segments`) matched to its projected edges
       (:func:`match_segments`, angle up to ``max_angle_deg``, distance up to ``max_dist_frac`` of the
@@ -943,26 +948,6 @@ def initial_values(part, cameras, images, start=None, *, max_score: float = 1.5,
             res.improved.append(pl.name)
         res.notes[pl.name] = note
     return res
-
-
-def _match_arcs(cams, arcs, preds, max_score):
-    """Per view, per prediction index: the best arc (or None), unambiguous."""
-    out = []
-    for i, cam in enumerate(cams):
-        row = []
-        used = {}
-        for j, pred in enumerate(preds[i]):
-            if pred is None:
-                row.append(None)
-                continue
-            sc = sorted(((_ellipse_score(a, pred), k) for k, a in enumerate(arcs[i])), key=lambda x: x[0])
-            sc = [s for s in sc if s[0] < max_score]
-            row.append(sc[0][1] if sc else None)
-        for j, k in enumerate(row):
-            if k is not None:
-                used.setdefault(k, []).append(j)
-        out.append(row)
-    return out
 
 
 def _init_cylinder(var, value, cams, arcs, max_score):
@@ -1036,10 +1021,13 @@ def _init_sphere(var, value, cams, arcs, max_score):
         pred = _sphere_outline(cam, c0, r0)
         if pred is None or not arcs[i]:
             continue
-        sc = sorted((_ellipse_score(a, pred), k) for k, a in enumerate(arcs[i]))
-        if sc[0][0] < max_score:
+        # of the ellipses near the predicted outline, the best supported: the outline is a strong,
+        # closed contour, while shading can leave weaker concentric arcs inside it
+        near = [a for a in arcs[i] if _ellipse_score(a, pred) < max_score]
+        if near:
+            best = max(near, key=lambda a: a.n * a.coverage)
             use_c.append(cam)
-            use_Q.append(camera_conic(cam, arcs[i][sc[0][1]].q))
+            use_Q.append(camera_conic(cam, best.q))
     if not use_c:
         return None, "sphere: no outline ellipse near the start's; start kept"
     center, radius, gap = sphere_from_views(use_c, use_Q, None if len(use_c) > 1 else r0)

@@ -653,6 +653,9 @@ def add_arguments(p) -> None:
     p.add_argument("--blur", type=float, default=0.0, metavar="PX", help="blur σ of the images, for --synthesize")
     p.add_argument("--apriori", action="store_true", help="report a priori σ's (no scaling by σ0)")
     p.add_argument("--quiet", "-q", action="store_true", help="no report text, no progress bar")
+    p.add_argument("--init", choices=("start", "detect"), default="start",
+                   help="initial values: the part file's (start; default) or improved from ellipses and line "
+                        "segments detected in the images for cylinders, spheres and boxes (detect; lp.initial)")
 
 
 def _read_image(path: Path):
@@ -827,6 +830,15 @@ def run_cli(args) -> int:
                          estimator=None if args.estimator == "none" else args.estimator,
                          snooping=not args.no_snooping, alpha0=args.alpha, held_at="design",
                          synthesize=_shaded_synthesizer(entry.node, args.blur) if args.synthesize == "shaded" else None)
+    if args.init == "detect":  # lp.initial: detected ellipses and segments give the start (docs/initial-values.md)
+        from .initial import initial_values
+
+        start = Values({v: initial[v] if v in initial else entry.design[v] for v in entry.variables.values()})
+        det = initial_values(entry.node, cams, imgs, start)
+        initial = Values({v: det.values[v] for v in start})
+        if not args.quiet:
+            for leaf, note in det.notes.items():
+                print(f"initial values of {leaf}: {note}")
     hold = []
     for item in [x.strip() for x in str(args.hold).split(",") if x.strip()]:
         leaf, _, comp = item.partition(".")

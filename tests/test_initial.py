@@ -14,7 +14,7 @@ import pytest
 from lp import initial as ini
 from lp.camera import Camera, Intrinsics, Pose
 from lp.features import LineSegments
-from lp.measure import MeasureError, MeasureOptions, measure, perturb_part_values
+from lp.measure import MeasureOptions, measure, perturb_part_values
 from lp.render import render
 from lp.variables import frame_from_axis
 from primitives.csg import Box, Cylinder, Sphere
@@ -120,7 +120,7 @@ def test_sphere_from_exact_outline_cones():
         p, r, gap = ini.sphere_from_views(CAMS, cones)
         assert rel(p, c) < 1e-6 and r == pytest.approx(R, rel=1e-6) and gap < 1e-6 * R
         p1, r1, _ = ini.sphere_from_views(CAMS[:1], cones[:1], radius=R)
-        assert rel(p1, c) < 1e-6
+        assert rel(p1, c) < 1e-6 and r1 == R
         # the cone of the projected outline: points where the viewing ray is tangent to the sphere
         cam = CAMS[0]
         C = cam.pose.C_world
@@ -202,7 +202,7 @@ def test_rim_ellipses_are_found_in_the_merged_edge_chain():
     (nearly all of it, within 1 px everywhere) and the visible half of the bottom rim (median 0.4 px, at
     most 2 px where it is seen, the worst near the outlines' ends; its hidden half extrapolated within
     5 px)."""
-    part, truth, imgs = scene("cylinder")
+    _, _, imgs = scene("cylinder")
     for cam, im in zip(CAMS, imgs):
         arcs = ini.ellipse_arcs(im)
         top = cam.project(circle_points(np.array([0, 0, 400.0]), np.array([0, 0, 1.0]), 300.0, 360))
@@ -239,10 +239,12 @@ def test_detection_recovers_the_cylinder(seed):
         assert s["height"] == pytest.approx(400.0, rel=0.02)
 
 
-def test_detection_recovers_the_sphere():
+@pytest.mark.parametrize("seed", [3, 10])
+def test_detection_recovers_the_sphere(seed):
+    """Seed 10 starts 15 % too small, nearer to a weak shading arc inside the outline than to the outline."""
     part, truth, imgs = scene("sphere")
     var = next(iter(truth))
-    start = perturb_part_values(part, truth, np.random.default_rng(3), angle_deg=15.0, fraction=0.15)
+    start = perturb_part_values(part, truth, np.random.default_rng(seed), angle_deg=15.0, fraction=0.15)
     res = ini.initial_values(part, CAMS, imgs, start)
     assert res.improved == ["s"], res.notes
     _, c, s = var.split(res.values[var])
@@ -271,17 +273,15 @@ def test_leaves_without_a_detector_are_left_alone():
     from primitives.csg import Frustum
 
     part = Cylinder("c", 300, 400) | Frustum("f", 100, 50, 100).translate((0, 0, 400))
-    variables, truth = part.variables()
+    _, truth = part.variables()
     imgs = [render(part, c, "shaded", values=truth, blur_px=1.0, noise_gray=3.0, background=40.0, seed=[2, i]).image
             for i, c in enumerate(CAMS)]
     start = perturb_part_values(part, truth, np.random.default_rng(3), angle_deg=10.0, fraction=0.1)
     res = ini.initial_values(part, CAMS, imgs, start)
-    f = variables["f"]
     fk = [k for k in start if k.name == "f"][0]
     assert np.array_equal(res.values[fk], start[fk]) and "f" not in res.improved
     assert "no detector" in res.notes["f"]
     assert set(res.notes) == {"c", "f"}
-    del f
 
 
 # ------------------------------------------------------------------------------------------------
@@ -315,22 +315,91 @@ def shaded_synthesizer(part, blur):
     return synth
 
 
-def test_measure_needs_the_detected_start_when_the_start_is_30_degrees_off():
-    """From 15° / 15 % off lp.measure converges on this cylinder by itself (measured while writing
-    this test); from 30° / 30 % (the same seed) it fails in the first round. The detected start
+@pytest.mark.parametrize("name,angle,fraction", [("cylinder", 30.0, 0.30), ("box", 25.0, 0.25)])
+def test_measure_needs_the_detected_start_when_the_start_is_far_off(name, angle, fraction):
+    """From 15° / 15 % off lp.measure converges on these parts by itself (measured while writing this
+    test: seeds 3 and 4, within 2.1 σ); from 30° / 30 % (cylinder) or 25° / 25 % (box) with seed 3 it
+    fails in the first round (no edge within 16 px, or a negative box length). The detected start
     puts it within 3 σ of the truth."""
-    part, truth, imgs = scene("cylinder")
-    start = perturb_part_values(part, truth, np.random.default_rng(3), angle_deg=30.0, fraction=0.30)
+    from lp.errors import LpError
+
+    part, truth, imgs = scene(name)
+    start = perturb_part_values(part, truth, np.random.default_rng(3), angle_deg=angle, fraction=fraction)
     opt = MeasureOptions(synthesize=shaded_synthesizer(part, 1.0), held_at="design", max_rounds=8)
     try:
         plain = measure(part, CAMS, imgs, start, opt)
         failed = (not plain.converged) or _z_max(plain, truth) > 10.0
-    except MeasureError:
+    except LpError:
         failed = True
     assert failed
     det = ini.initial_values(part, CAMS, imgs, start)
-    assert det.improved == ["c"]
+    assert det.improved == [next(iter(truth)).name]
     res = measure(part, CAMS, imgs, det.values, opt)
     assert res.converged and res.solution.converged
     assert _z_max(res, truth) < 3.0
     assert 0.8 < res.solution.sigma0 < 1.2
+
+
+CLI_SCENE = """\
+title = "cylinder, start about 35 degrees and 30 % off"
+units = "mm"
+
+[cameras.left]
+f = 900.0
+width = 512
+height = 512
+center = [1299.04, -2250.0, 1700.0]
+look_at = [0.0, 0.0, 200.0]
+
+[cameras.right]
+shared_intrinsics = "left"
+center = [2441.13, -888.49, 1700.0]
+look_at = [0.0, 0.0, 200.0]
+
+[parts.cyl]
+csg = "c"
+
+[parts.cyl.primitives.c]
+type = "cylinder"
+radius = 300.0
+height = 400.0
+initial = { radius = 400.0, height = 280.0, translate = [150.0, -120.0, 80.0], rotate_deg = [30.0, -25.0, 0.0] }
+"""
+
+
+def test_cli_init_detect(tmp_path, capsys):
+    """``lp measure --init detect``: a part file whose start is 30° and 25° (φ, ω) and a third off in
+    size: without the option the command fails (measured: exit 2, the association did not settle),
+    with it every parameter ends within 3 σ of the design (the truth of the images)."""
+    import json
+
+    from lp.cli import main
+    from lp.measure import _cameras_from_scene, _part_from_scene
+    from pathlib import Path
+
+    scene_path = tmp_path / "cyl.toml"
+    scene_path.write_text(CLI_SCENE)
+    entry, _, _ = _part_from_scene(scene_path, None)
+    cams = _cameras_from_scene(scene_path, [Path("left"), Path("right")])
+    for i, c in enumerate(cams):
+        render(entry.node, c, "shaded", values=entry.design, blur_px=1.0, noise_gray=3.0, background=40.0,
+               seed=[7, i]).write(tmp_path / f"{c.name}.png")
+    args = ["measure", "--part", str(scene_path), "--cameras", str(scene_path), str(tmp_path / "left.png"),
+            str(tmp_path / "right.png"), "--synthesize", "shaded", "--blur", "1", "--out", str(tmp_path / "out")]
+    assert main(args + ["--quiet"]) != 0
+    capsys.readouterr()
+    code = main(args + ["--init", "detect", "--json", str(tmp_path / "out" / "report.json")])
+    out = capsys.readouterr().out
+    assert code == 0
+    assert "initial values of c: cylinder:" in out
+    rep = json.loads((tmp_path / "out" / "report.json").read_text())
+    truth = {"X0": 0.0, "Y0": 0.0, "Z0": 0.0, "ax": 0.0, "ay": 0.0, "radius": 300.0, "height": 400.0}
+    got = {p["name"]: p for p in rep["parameters"] if p["sigma"]}
+    assert set(got) == set(truth)
+    for k, v in truth.items():
+        assert abs(got[k]["value"] - v) < 3 * got[k]["sigma"], (k, got[k])
+    with pytest.raises(SystemExit) as exc:  # argparse's choices
+        main(args + ["--quiet", "--init", "guess"])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()[-1]
+    assert "--init" in err and "guess" in err
