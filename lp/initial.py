@@ -926,8 +926,12 @@ def initial_values(part, cameras, images, start=None, *, max_score: float = 3.0,
     need_segs = any(pl.kind == "box" for pl in part.leaves())
     if need_arcs and arcs is None:
         arcs = [ellipse_arcs(im, sigma=sigma) for im in images]
+    no_lines = None
     if need_segs and segments is None:
-        segments = [line_segments(im, min_length=15.0) for im in images]
+        try:
+            segments = [line_segments(im, min_length=15.0) for im in images]
+        except RuntimeError as exc:  # an OpenCV build without FLD and LSD
+            no_lines = str(exc)
     for pl in part.leaves():
         var = keymap[pl.name]
         value = start_vals[var]
@@ -937,6 +941,8 @@ def initial_values(part, cameras, images, start=None, *, max_score: float = 3.0,
                 new, note = _init_cylinder(var, value, cams, arcs, max_score)
             elif pl.kind == "sphere":
                 new, note = _init_sphere(var, value, cams, arcs, max_score)
+            elif pl.kind == "box" and no_lines:
+                new, note = None, f"box: {no_lines}; start kept"
             elif pl.kind == "box":
                 new, note = _init_box(var, value, cams, segments, max_angle_deg, max_dist_frac, box_rounds)
             else:

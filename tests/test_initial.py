@@ -369,7 +369,7 @@ initial = { radius = 400.0, height = 280.0, translate = [150.0, -120.0, 80.0], r
 
 def test_cli_init_detect(tmp_path, capsys):
     """``lp measure --init detect``: a part file whose start is 30° and 25° (φ, ω) and a third off in
-    size: without the option the command fails (measured: exit 2, the association did not settle),
+    size: without the option the command fails (measured: exit 2, no edge within 16 px of the start),
     with it every parameter ends within 3 σ of the design (the truth of the images)."""
     import json
 
