@@ -4,15 +4,23 @@ For each fixtures/*.toml (not fixtures/calibration/, not Breuers scenes): exit c
 and no warning, the adjustment converged with σ0 near 1, and every free parameter that has a truth
 lies within 4σ of its estimate. The fixtures are simulated (seed-deterministic), so this is a fixed
 check, not a flaky one. See fixtures/README.md for what each scene is and what it holds fixed.
+
+The seed-002 fixtures' cameras are the paper's (200 × 200 px, f = 16 mm / 50 µm = 320 px): for Tables
+4-11 exactly the stereo pair of `lp reproduce zhou` (lp.experiments.zhou's scene builders), for Table 12
+the same construction (zhou.stereo_pair at zhou.framing_distance).
 """
 from __future__ import annotations
 
 import json
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from lp import cli
+from lp.camera import Intrinsics
+from lp.scene import load_scene
+from lp.variables import PoseVar
 
 ROOT = Path(__file__).resolve().parents[1]
 FIXTURES = sorted(p for p in (ROOT / "fixtures").glob("*.toml") if "breuers" not in p.name)
@@ -60,3 +68,67 @@ def test_a_parameter_that_loses_its_observations_is_named_not_nan(tmp_path, caps
     err = capsys.readouterr().err
     assert code == 2
     assert "the height of box 'slot' is not determined" in err and "Traceback" not in err
+
+
+# ---------------------------------------------------------------------------------------------
+# the cameras: the paper's 200 × 200 px, 50 µm pixels, f = 16 mm, as a stereo pair (issue 4 §2)
+# ---------------------------------------------------------------------------------------------
+
+#: fixture -> the Zhou table whose stereo pair `lp reproduce zhou` uses (docs/experiments-zhou.md)
+ZHOU_TABLE = {"cube": 4, "sphere": 5, "cylinder": 6, "spheroid": 7, "plane_cylinder": 8, "sphere_sphere": 9,
+              "cylinder_cylinder": 10, "table11": 11}
+#: Table 12 is not in the reproduction: its pair is stereo_pair(block centre, 3280 mm, azimuth 65°,
+#: elevation 40°), the distance that framing_distance gives (fixtures/table12.toml)
+TABLE12_PAIR = dict(target=(455.0, 772.5, 190.0), distance=3280.0, azimuth_deg=65.0, elevation_deg=40.0)
+
+
+def _fixture_cameras(stem):
+    """name -> (Intrinsics, R_cam_world, C_world) of a fixture's cameras, as the scene file states them."""
+    scene = load_scene(ROOT / "fixtures" / f"{stem}.toml", simulate_overrides={"sigma_px": 0})
+    true = scene.truth()
+    out = {}
+    for name, cam in scene.cameras.items():
+        intr = Intrinsics.from_vector(true[cam.view.intrinsics], width=cam.view.width, height=cam.view.height)
+        R, C = PoseVar.split(true[cam.view.pose])
+        out[name] = (intr, R, C)
+    return out
+
+
+def _assert_same_cameras(stem, expected):
+    """The fixture's cameras are the ``expected`` lp.camera.Camera pair and the paper's 200 px cameras."""
+    got = _fixture_cameras(stem)
+    assert sorted(got) == ["left", "right"], stem
+    for cam in expected:
+        intr, R, C = got[cam.name]
+        e = cam.intrinsics
+        assert (intr.width, intr.height) == (200, 200), stem
+        assert intr.fx == intr.fy == 320.0, stem  # 16 mm / 0.050 mm
+        assert (intr.cx, intr.cy) == (99.5, 99.5), stem
+        assert (e.width, e.height, e.fx, e.fy, e.cx, e.cy) == (200, 200, 320.0, 320.0, 99.5, 99.5)
+        assert not np.any(intr.vector()[5:]), stem  # no distortion
+        np.testing.assert_allclose(C, cam.pose.C_world, atol=1e-6, rtol=0, err_msg=f"{stem} {cam.name}")
+        np.testing.assert_allclose(R, cam.pose.R_cam_world, atol=1e-6, rtol=0, err_msg=f"{stem} {cam.name}")
+
+
+@pytest.mark.parametrize("stem", sorted(ZHOU_TABLE))
+def test_fixture_cameras_are_the_reproductions_stereo_pair(stem):
+    """Tables 4-11: each fixture's two cameras are `lp reproduce zhou`'s pair for its table (the same
+    centres and orientations to 1e-6 mm / 1e-6 rad), 200 × 200 px with f = 320 px."""
+    from lp.experiments import zhou
+
+    _assert_same_cameras(stem, zhou.SCENES[ZHOU_TABLE[stem]]().cameras)
+
+
+def test_table12_cameras_are_a_framed_stereo_pair():
+    """Table 12: the reproduction's kind of pair (±20° about azimuth 65°, 40° up, rolled 15°), at the
+    distance at which the part fills 90 % of the half-image in the fuller view."""
+    from lp.experiments import zhou
+    from primitives import cad
+
+    _assert_same_cameras("table12", zhou.stereo_pair(**TABLE12_PAIR))
+    shape = cad.build_solid(load_scene(ROOT / "fixtures" / "table12.toml").parts["table12"].node)
+    bb = shape.BoundingBox()
+    np.testing.assert_allclose([bb.center.x, bb.center.y, bb.center.z], TABLE12_PAIR["target"], atol=1e-6)
+    points = zhou.shape_points(shape)
+    t = TABLE12_PAIR
+    assert zhou.framing_distance(points, np.array(t["target"]), t["azimuth_deg"], t["elevation_deg"]) == t["distance"]

@@ -1,7 +1,7 @@
 """From images to measurements (lp.measure): the evidence of issue 5.
 
 Raster images of the fixtures' cylinder (fixtures/cylinder.toml) and sphere (fixtures/sphere.toml) in
-their two cameras (at half resolution, 512² px, f 800 px, to keep the tests fast) and of the Table 11
+their cameras (rendered at 512² px; fixtures/cameras/sphere.toml for the sphere) and of the Table 11
 complex object (the layout of docs/primitives.md, bore from below) in two 640 × 480 px cameras, are
 rendered with lp.render (shaded, Lambert light at the camera, 4 × 4 supersampling, background 40 gray)
 at several blur (σ 0.5-2 px), noise (σ 2-5 gray) and clutter (0-8 background shapes) levels. The
@@ -50,7 +50,11 @@ def _scaled(cam, k):
 
 def fixture_scene(name):
     entry, _, _ = _part_from_scene(FIXTURES / f"{name}.toml", None)
-    cams = [_scaled(c, 0.5) for c in _cameras_from_scene(FIXTURES / f"{name}.toml", [Path("left"), Path("right")])]
+    # the fixture's cameras (the cylinder: the paper's 200² px, f 320 px), or fixtures/cameras/NAME.toml
+    # where that file says why (the sphere), rendered at 512² px: the same poses, finer pixels
+    cam_file = FIXTURES / "cameras" / f"{name}.toml"
+    cam_file = cam_file if cam_file.exists() else FIXTURES / f"{name}.toml"
+    cams = [_scaled(c, 512 / c.intrinsics.width) for c in _cameras_from_scene(cam_file, [Path("left"), Path("right")])]
     return entry.node, cams
 
 

@@ -41,9 +41,13 @@ def test_montecarlo_cli_rejects_too_few_trials():
     assert "--trials" in out.stderr and "Traceback" not in out.stderr
 
 
-@pytest.mark.parametrize("fixture, trials", [("cylinder.toml", 50), ("sphere.toml", 50), ("table11.toml", 30)])
+@pytest.mark.parametrize("fixture, trials", [("cylinder.toml", 50), ("sphere.toml", 300), ("table11.toml", 30)])
 def test_predicted_sigma_matches_scatter_for_parts(fixture, trials):
-    """The cylinder (rims + outlines), the sphere (outline only) and the Table 11 complex object."""
+    """The cylinder (rims + outlines), the sphere (outline only) and the Table 11 complex object.
+
+    The sphere has 4 strongly correlated parameters, so a short run moves all its ratios together: its
+    first 50 trials (seeds 1000-1049) give X0's ratio 1.33, 400 trials from seeds 1000 / 5000 / 9000
+    give 1.07 / 0.93 / 1.01. It takes 300 trials (about 2 s), which narrows the band instead."""
     res = run_montecarlo(ROOT / "fixtures" / fixture, trials=trials, progress=False)
     assert res.converged == trials, res.failures
     lo, hi = ratio_band(res.converged, 0.999)

@@ -4,7 +4,7 @@
   every free parameter within 4σ of the truth, the STEP (and STL) of the adjusted part written and
   re-importable;
 - the same scene noise-free (``[simulate] sigma_px = 0``) recovers every free parameter to 1e-6;
-- the three fixed parameters of the fixture are exactly the ones the rank check names when freed;
+- the fixed heights and the bore's base Z0 are exactly what the rank check names when freed;
 - edge observations from a scene file (``part`` + ``edge`` labels, outlines included);
 - bad part scenes give exit code 2 and one line naming the file and the key.
 """
@@ -78,7 +78,8 @@ def test_table11_fixture_runs_and_reports_every_primitive(table11_run):
     assert {("box 'cube'", n) for n in ("length", "width", "height", "phi", "omega", "kappa")} <= names
     fixed = {(p["group"], p["name"]) for p in doc["parameters"] if p["fixed"] and p["group"] in PRIMITIVE_GROUPS}
     assert fixed == {("cylinder 'cylinder1'", "height"), ("cylinder 'cylinder2'", "height"),
-                     ("cylinder 'hole'", "height")}
+                     ("cylinder 'hole'", "Z0"), ("cylinder 'hole'", "height"), ("cylinder 'hole'", "ax"),
+                     ("cylinder 'hole'", "ay")}
     assert [im["name"] for im in doc["images"]] == ["left", "right"]
     assert all(im["n"] > 400 for im in doc["images"])
 
@@ -92,7 +93,8 @@ def test_table11_truth_within_4_sigma(table11_run):
             assert p["true_value"] is not None and p["sigma"] > 0, p
             assert abs(p["value"] - p["true_value"]) <= 4 * p["sigma"], p
             n += 1
-    assert n == 9 + 8 + 3 * 6  # box 9, frustum 8, three cylinders with their height fixed
+    # box 9, frustum 8, the two cylinders with their height fixed 6 each, the bore 3 (X0, Y0, radius)
+    assert n == 9 + 8 + 2 * 6 + 3
 
 
 def test_table11_step_and_stl_written_and_reimportable(table11_run):
@@ -126,18 +128,35 @@ def test_table11_noise_free_recovers_every_free_parameter():
             floor = 1000.0 if p.unit == "mm" else 1.0  # lengths relative to the object size
             assert abs(p.value - p.true_value) <= 1e-6 * max(abs(p.true_value), floor), (p.group, p.name)
             n += 1
-    assert n == 35
+    assert n == 32
 
 
-@pytest.mark.parametrize("leaf", ["cylinder1", "cylinder2", "hole"])
-def test_table11_fixed_parameters_are_the_undetermined_ones(leaf):
+@pytest.mark.parametrize("leaf, freed", [("cylinder1", ["height"]), ("cylinder2", ["height"]),
+                                         ("hole", ["Z0", "height"])])
+def test_table11_fixed_parameters_are_the_undetermined_ones(leaf, freed):
     data = tomllib.loads(TABLE11.read_text(encoding="utf-8"))
-    data["parts"]["table11"]["primitives"][leaf]["fixed"] = []
+    prim = data["parts"]["table11"]["primitives"][leaf]
+    assert set(freed) <= set(prim["fixed"])
+    prim["fixed"] = [n for n in prim["fixed"] if n not in freed]
     scene = scene_from_dict(data, TABLE11)
     with pytest.raises(UndeterminedError) as exc:
         scene.solve()
-    assert exc.value.sentences == [f"the height of cylinder '{leaf}' is not determined by these observations "
-                                   f"(no observation depends on it)"]
+    words = {"height": "the height", "Z0": "the position Z0"}
+    assert exc.value.sentences == [f"{words[n]} of cylinder '{leaf}' is not determined by these observations "
+                                   f"(no observation depends on it)" for n in freed]
+
+
+def test_table11_bore_tilts_freed_pass_the_rank_check_but_miss_the_truth():
+    """Why the bore's tilts are held although the rank check passes them: only its opening rim is seen,
+    which a tilt changes to second order, so freed they end far outside their σ."""
+    data = tomllib.loads(TABLE11.read_text(encoding="utf-8"))
+    data["parts"]["table11"]["primitives"]["hole"]["fixed"] = ["Z0", "height"]
+    scene = scene_from_dict(data, TABLE11)
+    sol = scene.solve()
+    assert sol.converged, sol.message
+    worst = max((abs(p.value - p.true_value) / p.sigma, p.name) for p in scene.report(sol).parameters
+                if p.group == "cylinder 'hole'" and not p.fixed)
+    assert worst[0] > 4.0, worst
 
 
 def test_table11_yaml_is_the_same_scene(tmp_path):
