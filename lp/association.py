@@ -59,6 +59,9 @@ class AssociationOptions:
     projected curves (default: twice the filter's support, so that neighbouring points have
     independent noise); ``sigma``: filter scale (px); ``edge_model``: "step" or "ridge";
     ``min_separation_px``; ``ambiguity_ratio``; ``max_angle_deg``; ``threshold`` (× response noise σ);
+    ``keep_threshold``: the fraction of ``threshold`` down to which a point found in an earlier round
+    (``accept`` of :func:`search`) is kept (hysteresis: a peak at the threshold does not come and go
+    with the model's small moves), and with the orientation test widened to ``keep_angle_deg``;
     ``noise_gray``: image noise σ (default: measured); ``sigma_floor_px``: added in quadrature to every
     point's σ (model errors: rendering, shading); ``min_points``: fewest found points for a feature to
     become an observation in a view; ``check_rays``: the second visibility test of visible_samples.
@@ -72,6 +75,8 @@ class AssociationOptions:
     ambiguity_ratio: float = 0.7
     max_angle_deg: float = 30.0
     threshold: float = 6.0
+    keep_threshold: float = 0.75
+    keep_angle_deg: float = 45.0
     noise_gray: float | None = None
     sigma_floor_px: float = 0.0
     min_points: int = 4
@@ -181,7 +186,9 @@ class FeatureTrack:
 
     ``t``, ``q_model``, ``normal``: the samples' curve parameters, projected positions and unit
     normals; ``status`` per sample (:data:`STATUS`); ``q`` found points (NaN where none), ``offset``
-    along the normal (px), ``strength`` (|response|), ``sigma_px`` a priori σ of the found points.
+    along the normal (px), ``strength`` (|response|), ``sigma_px`` a priori σ of the found points;
+    ``q_image`` the found points as the search gave them (``q`` may be corrected afterwards, e.g. by
+    :mod:`lp.measure`'s synthesis correction).
     """
 
     key: str
@@ -196,6 +203,7 @@ class FeatureTrack:
     offset: np.ndarray = None
     strength: np.ndarray = None
     sigma_px: np.ndarray = None
+    q_image: np.ndarray = None
 
     @property
     def found(self) -> np.ndarray:
@@ -231,6 +239,11 @@ class ViewAssociation:
     def statuses(self) -> dict:
         """{track key: status per sample} (to keep the decisions in the next round)."""
         return {tr.key: tr.status.copy() for tr in self.tracks}
+
+    def positions(self) -> dict:
+        """{track key: found image point per sample (NaN where none)} (to track the same edges in the
+        next round)."""
+        return {tr.key: (tr.q_image if tr.q_image is not None else tr.q).copy() for tr in self.tracks}
 
     @property
     def n_found(self) -> int:
@@ -349,11 +362,17 @@ def _tracks_from_visibility(vis, camera, values):
 
 
 def search(ev: ImageEvidence, q0, n, lo=None, hi=None, options: AssociationOptions | None = None, crowded=None,
-           accept=None):
+           accept=None, near=None):
     """The 1-D edge search at points ``q0`` (M, 2) along unit normals ``n`` (M, 2), within the offsets
     [lo, hi] (px; default ± range_px). Returns ``(status, q, offset, strength, sigma_px)`` per point
     (NaN where nothing was found); ``crowded`` (M,) bool marks points rejected beforehand; ``accept``
-    (M,) bool: points whose best peak is taken even when ambiguous or crowded (decided earlier)."""
+    (M,) bool: points whose best peak is taken even when ambiguous or crowded (decided earlier);
+    ``near`` (M,) offsets (px, NaN for none): take the candidate peak nearest to it instead of the
+    strongest (the edge a point was found on in an earlier round: it keeps tracking the same edge);
+    with ``accept`` too, such a point is searched at least 1 px either side of ``near`` even where
+    another feature cuts the window, and kept down to ``keep_threshold`` × the threshold and up to
+    ``keep_angle_deg`` off the normal.
+    """
     opt = options or AssociationOptions()
     q0 = np.asarray(q0, float).reshape(-1, 2)
     n = np.asarray(n, float).reshape(-1, 2)
@@ -362,6 +381,11 @@ def search(ev: ImageEvidence, q0, n, lo=None, hi=None, options: AssociationOptio
     lo = np.full(M, -R) if lo is None else np.maximum(np.asarray(lo, float), -R)
     hi = np.full(M, R) if hi is None else np.minimum(np.asarray(hi, float), R)
     crowded = np.zeros(M, bool) if crowded is None else np.asarray(crowded, bool)
+    if near is not None and accept is not None:  # a tracked point keeps its edge: ±1 px of it stays in the window
+        nr = np.asarray(near, float)
+        tracked = np.asarray(accept, bool) & np.isfinite(nr)
+        lo = np.where(tracked, np.maximum(np.minimum(lo, nr - 1.0), -R), lo)
+        hi = np.where(tracked, np.minimum(np.maximum(hi, nr + 1.0), R), hi)
     status = np.full(M, NO_EDGE)
     margin = ev.filter.radius + 2
     cos_min = np.cos(np.radians(opt.max_angle_deg))
@@ -379,9 +403,19 @@ def search(ev: ImageEvidence, q0, n, lo=None, hi=None, options: AssociationOptio
     window = (steps[None, :] >= lo[:, None] - 1e-9) & (steps[None, :] <= hi[:, None] + 1e-9) & inside
     peak = np.zeros_like(window)
     peak[:, 1:-1] = (a[:, 1:-1] > a[:, :-2]) & (a[:, 1:-1] >= a[:, 2:]) & window[:, 1:-1]
+    if accept is not None:  # hysteresis: a point found before is kept down to keep_threshold × thr
+        acc = np.asarray(accept, bool)
+        thr = np.where(acc, opt.keep_threshold * thr, thr)[:, None]
+        cos_min = np.where(acc, np.cos(np.radians(opt.keep_angle_deg)), cos_min)[:, None]
     peak &= (a >= thr) & (cosang >= cos_min)
     cand = np.where(peak, a, -np.inf)
     best = np.argmax(cand, axis=1)
+    if near is not None:
+        near = np.asarray(near, float)
+        track = np.isfinite(near) & np.isfinite(cand).any(axis=1)
+        if track.any():
+            dist = np.where(np.isfinite(cand[track]), np.abs(steps[None, :] - near[track, None]), np.inf)
+            best[track] = np.argmin(dist, axis=1)
     bval = cand[np.arange(M), best]
     has = np.isfinite(bval)
     second = cand.copy()
@@ -413,10 +447,10 @@ def search(ev: ImageEvidence, q0, n, lo=None, hi=None, options: AssociationOptio
         am, a0, ap = a[i, b - 1], a[i, b], a[i, b + 1]
         delta, _ = parabola_peak(am, a0, ap)
         s = steps[b] + delta
+        sign = np.sign(r[i, b])
+        x_peak = q0[i] + steps[b][:, None] * n[i]
         off[i] = s
         q[i] = q0[i] + s[:, None] * n[i]
-        x_peak = q0[i] + steps[b][:, None] * n[i]
-        sign = np.sign(r[i, b])
         sig[i] = np.sqrt(ev.offset_sigma(x_peak, n[i], sign, am, a0, ap) ** 2 + opt.sigma_floor_px**2)
         bad = ~np.isfinite(sig[i]) | (sig[i] <= 0)
         status[i[bad]] = NO_EDGE
@@ -483,7 +517,7 @@ def _anchored(tr: FeatureTrack, t_anchor, camera, values, spacing):
 
 def associate(image, camera, part, values, features, options: AssociationOptions | None = None,
               name: str | None = None, visibility=None, anchors: dict | None = None,
-              statuses: dict | None = None) -> ViewAssociation:
+              statuses: dict | None = None, positions: dict | None = None) -> ViewAssociation:
     """Search the image for the visible edges and outlines of ``part`` at ``values`` seen by ``camera``.
 
     ``image``: an array or an :class:`ImageEvidence` (reuse it across rounds); ``features``: edge
@@ -495,7 +529,10 @@ def associate(image, camera, part, values, features, options: AssociationOptions
     model converges (and on the same image noise), as long as they are still visible;
     ``statuses``: {track key: status per anchor} (:meth:`ViewAssociation.statuses`): with anchors, the
     earlier decisions stand (a sample rejected as crowded or ambiguous stays rejected, one found is
-    kept whenever it has a peak), so that the association cannot cycle between near-equivalent choices.
+    kept whenever it has a peak), so that the association cannot cycle between near-equivalent choices;
+    ``positions``: {track key: found point per anchor} (:meth:`ViewAssociation.positions`): with
+    anchors, a sample found before takes the candidate peak nearest to where it was found (it keeps
+    tracking the same image edge instead of jumping between two of similar strength).
     """
     opt = options or AssociationOptions()
     ev = image if isinstance(image, ImageEvidence) else ImageEvidence(image, opt.sigma, opt.edge_model, opt.noise_gray)
@@ -508,12 +545,17 @@ def associate(image, camera, part, values, features, options: AssociationOptions
     if anchors:
         tracks = [_anchored(tr, anchors.get(tr.key), camera, values, spacing) for tr in tracks]
         tracks = [tr for tr in tracks if len(tr.t)]
-    prev = {}
-    if anchors and statuses:
+    prev, prev_q = {}, {}
+    if anchors and (statuses or positions):
         for tr in tracks:
-            st = statuses.get(tr.key)
-            if st is not None and getattr(tr, "_anchor_index", None) is not None:
+            if getattr(tr, "_anchor_index", None) is None:
+                continue
+            st = (statuses or {}).get(tr.key)
+            if st is not None:
                 prev[tr.key] = np.asarray(st)[tr._anchor_index]
+            pq = (positions or {}).get(tr.key)
+            if pq is not None:
+                prev_q[tr.key] = np.asarray(pq, float).reshape(-1, 2)[tr._anchor_index]
     dense = [_densify(tr.q_model, tr.t, spacing) for tr in tracks]
     owner = np.concatenate([np.full(len(d), k) for k, d in enumerate(dense)]) if dense else np.zeros(0, int)
     dense_all = np.concatenate(dense) if dense else np.zeros((0, 2))
@@ -541,9 +583,13 @@ def associate(image, camera, part, values, features, options: AssociationOptions
                 lo[sl] = np.maximum(lo[sl], 0.5 * neg)
         before = prev.get(tr.key)
         accept = None if before is None else before == FOUND
-        status, q, off, strength, sig = search(ev, q0, n, lo, hi, opt, crowded, accept)
+        near = None
+        if tr.key in prev_q:
+            near = np.einsum("nk,nk->n", prev_q[tr.key] - q0, n)  # NaN where it was not found
+        status, q, off, strength, sig = search(ev, q0, n, lo, hi, opt, crowded, accept, near)
         if before is not None:  # decisions of the previous round stand: rejected samples stay rejected
             status = np.where(before == FOUND, status, before)
             q[status != FOUND] = np.nan
         tr.status, tr.q, tr.offset, tr.strength, tr.sigma_px = status, q, off, strength, sig
+        tr.q_image = q.copy()
     return ViewAssociation(name or getattr(camera, "name", "view"), camera, tracks, ev.noise_gray, R, opt)

@@ -12,9 +12,39 @@ and oriented cameras and one image per camera, and iterates
    in the rounds at the finest range;
 
 with the search range shrinking over ``ranges_px`` (coarse to fine) and then repeated at the finest
-until the adjustment moves the part by less than ``stable_sigma`` σ between the values it was
-associated with and its solution (the assignment is then stable: the next association would use
-the same model to a fraction of σ).
+range on the same samples (the same curve parameters, re-projected) until the assignment is
+**stable**: in two consecutive rounds the same points are used (at most ``stable_fraction``, 1 %,
+added, dropped or moved across their feature by more than ``moved_px``) and the adjustment moves
+the part by less than ``stable_sigma`` (0.5) σ between the values it was associated with and its
+solution. :class:`Round` logs per round the points added, dropped (and why) and moved, the change
+in σ (and which parameter), σ0; :attr:`MeasureResult.message` says stable or not, after how many
+rounds and how many points changed in the last one.
+
+Why the loop cycled, and what settles it (measured on the rendered cases of tests/test_measure.py).
+Decisions taken afresh each round flip for points at a threshold, and each flip moves the part by
+about a σ, which flips them back: a point at Tukey's or the w-test's limit rejected and readmitted
+in alternate rounds (the cluttered Table 11 object, 1.4 σ per round), samples crossing the crowding
+distance, the ambiguity ratio, the image border or the fewest points of a feature, and the
+automatic holds: the pivoted QR chose a different parameter of the same null space from round to
+round (a barely visible cylinder), so the part moved along an undetermined direction. Hence:
+
+- **holds** keep the parameters held in the previous round when they still span the null space
+  (:func:`held_components` ``prefer``); a held rotation component takes the design's orientation
+  (with ``held_at="design"``) rather than the start's, which is 3° off and biases what stays free;
+- **freezing**: at the finest range, once a round moved the part by less than ``freeze_sigma``
+  (5) σ, the association keeps the previous round's accept/reject decisions (samples rejected as
+  crowded, ambiguous or without an edge stay rejected; found ones stay found while they have a peak
+  and track the peak nearest to where they were found), the robust stage keeps its rejections
+  (no reweighting; data snooping may still reject a point that now fails its w-test) and the holds
+  stand; where the synthesised image shows no edge, the previous correction is kept;
+- what remains iterating is the peak positions and the adjustment, a fixed-point iteration. It is
+  not contracting everywhere: the subpixel parabola and the propagated σ depend on where the 1 px
+  samples along the normal fall, and a peak crossing a midpoint between samples changes σ by up
+  to 50 % and the position by 0.07 px (the boss of the Table 11 object alternated by 1 σ between two
+  states with no point changing). In the frozen rounds each point (and its σ) is therefore the mean
+  of its searches since the freeze (``average_frozen``): the same pixels, so no noise is averaged
+  away and the σ is kept, only the dependence on the sampling phase; the change then shrinks like
+  1/rounds.
 
 The edge features are identified once, on the initial values (:func:`primitives.cad.identify_edges`),
 their open t-ranges extended a little (:func:`lp.association.extend_features`), and re-clipped by the
@@ -63,12 +93,18 @@ class MeasureOptions:
     ``estimator``: "tukey", "huber" or None; ``snooping`` and ``alpha0``: data snooping at the finest
     range; ``hold``: ``(leaf name, component)`` pairs or leaf names held at their initial values;
     ``auto_hold``: hold what the visible edges do not determine; ``t_margin``: extension of the
-    features' t-ranges; ``stable_sigma``: the stopping criterion; ``patience``: finest rounds without a smaller change after
-    which the loop stops as not stable (the association cycling between near-equivalent choices);
-    ``freeze``: at the finest range, keep the samples and their accept/reject decisions of the
-    previous round (only the peak positions are searched again); ``held_at``: "initial" or "design" —
-    the value automatically held components keep (the design value of an additive component: what the
-    CAD model says where the images say nothing); ``synthesize``: ``f(camera,
+    features' t-ranges; ``stable_sigma`` and ``stable_fraction``: the stopping criterion (stable: two
+    consecutive rounds at the finest range on the same samples, at most ``stable_fraction`` of the
+    used points changed — added, dropped, or moved across their feature by more than ``moved_px`` —
+    and the part moved by less than ``stable_sigma`` σ); ``freeze_sigma``: at the finest range, once
+    a round moved the part by less than this many σ, the accept/reject decisions are frozen (module
+    docstring); ``freeze``: freeze at the first repeated finest round whatever the change;
+    ``average_frozen``: in the frozen rounds each point is the mean of its searches since the freeze;
+    ``patience``: finest rounds without a smaller change after which the loop stops as not stable;
+    ``held_at``: "initial" or "design" —
+    the value automatically held components keep (the design value of an additive component, the
+    design's orientation for a rotation component: what the CAD model says where the images say
+    nothing); ``synthesize``: ``f(camera,
     values) -> image`` for the photometric bias correction; ``solve``: the solver's options.
     """
 
@@ -86,6 +122,10 @@ class MeasureOptions:
     held_at: str = "initial"
     patience: int = 3
     freeze: bool = False
+    freeze_sigma: float = 5.0
+    average_frozen: bool = True
+    stable_fraction: float = 0.01
+    moved_px: float = 1.0
     synthesize: object = None
     solve: SolveOptions = field(default_factory=lambda: SolveOptions(method="lm"))
 
@@ -98,7 +138,20 @@ class MeasureOptions:
 
 @dataclass
 class Round:
-    """One association + adjustment round."""
+    """One association + adjustment round.
+
+    ``n_found``: points found by the search (observations of the adjustment); ``n_rejected``: of those,
+    rejected by the robust stage; ``change_sigma``: the largest move of a free parameter, in its σ,
+    between the values the round associated with and its solution; ``n_used``: points used (found and
+    not rejected); ``n_added``, ``n_dropped``, ``n_moved``: points used in this round and not in the
+    previous one, used in the previous one and not in this one, and used in both but more than
+    ``MeasureOptions.moved_px`` apart (the search latched onto another edge); a point is a sample of
+    a feature in an image at one curve parameter, so these counts are only meaningful between rounds
+    that reuse the samples (at the finest range); ``dropped_why``: why the dropped points were
+    dropped (an association status, "rejected" by the robust stage, or "not visible"); ``frozen``:
+    the accept/reject decisions of the previous round were kept; ``moved_most``: the parameter
+    (``leaf.parameter``) that moved by ``change_sigma``.
+    """
 
     index: int
     range_px: float
@@ -109,6 +162,18 @@ class Round:
     change_sigma: float
     counts: dict
     held: list
+    n_used: int = 0
+    n_added: int = 0
+    n_dropped: int = 0
+    n_moved: int = 0
+    dropped_why: dict = field(default_factory=dict)
+    frozen: bool = False
+    moved_most: str = ""
+
+    @property
+    def n_changed(self) -> int:
+        """Points whose assignment changed since the previous round (added, dropped or moved)."""
+        return self.n_added + self.n_dropped + self.n_moved
 
 
 def _estimator(name):
@@ -117,10 +182,14 @@ def _estimator(name):
     return {None: None, "tukey": Tukey(), "huber": Huber()}[name]
 
 
-def held_components(analyzed, values, rank_tol: float = 1e-9) -> list:
+def held_components(analyzed, values, rank_tol: float = 1e-9, prefer=()) -> list:
     """``(var, component name)`` of the free parameters to hold so that the problem is determined:
     parameters no observation touches, and one leading parameter (pivoted QR) per direction of the
-    null space of the Jacobi-scaled reduced normal matrix (relative eigenvalue below ``rank_tol``)."""
+    null space of the Jacobi-scaled reduced normal matrix (relative eigenvalue below ``rank_tol``).
+
+    ``prefer``: ``(var, component name)`` pairs taken first, in their order, as long as each removes
+    one more direction of the null space (:func:`measure` passes the components held in the previous
+    round, so that the same null space is not held by a different choice of parameters each round)."""
     import scipy.linalg
 
     an = analyzed
@@ -139,9 +208,23 @@ def held_components(analyzed, values, rank_tol: float = 1e-9) -> list:
         w, V = np.linalg.eigh(A)
         null = V[:, w < rank_tol * max(w.max(), 1e-300)]
         if null.shape[1]:
-            _, _, piv = scipy.linalg.qr(null.T, pivoting=True)
-            for p in piv[: null.shape[1]]:
-                out.append(an.free_components[keep[p]])
+            names = {(v, v.tangent_names[i]): r for r, (v, i) in enumerate(an.free_components[j] for j in keep)}
+            chosen = []
+            for key in prefer:
+                r = names.get(tuple(key))
+                if r is None or r in chosen or len(chosen) == null.shape[1]:
+                    continue
+                if np.linalg.matrix_rank(null[chosen + [r], :], tol=1e-6) > len(chosen):
+                    chosen.append(r)
+            rest = null
+            if chosen:  # the directions the chosen parameters leave free
+                _, sv, Vt = np.linalg.svd(null[chosen, :])
+                rest = null @ Vt[len(chosen):].T
+            if rest.shape[1]:
+                _, _, piv = scipy.linalg.qr(rest.T, pivoting=True)
+                chosen += [int(p) for p in piv if p not in chosen][: rest.shape[1]]
+            for r in chosen:
+                out.append(an.free_components[keep[r]])
     return [(v, v.tangent_names[i]) for v, i in out]
 
 
@@ -152,9 +235,10 @@ def _presented(var, value, chart):
     return np.asarray(p, float).reshape(-1)
 
 
-def _change_sigma(sol, old: Values) -> float:
-    """Largest |presented(new) − presented(old)| / σ over the free presented quantities."""
-    worst = 0.0
+def _change_sigma(sol, old: Values, which: bool = False):
+    """Largest |presented(new) − presented(old)| / σ over the free presented quantities (with
+    ``which``: and the name ``"leaf.parameter"`` of that quantity)."""
+    worst, name = 0.0, ""
     an = sol.analyzed
     for var in an.vars:
         if var not in old or not np.any(an.free_col[an.full_index(var)] >= 0):
@@ -164,8 +248,11 @@ def _change_sigma(sol, old: Values) -> float:
         sd = np.sqrt(np.clip(np.diag(C), 0, None))
         ok = sd > 0
         if ok.any():
-            worst = max(worst, float(np.max(np.abs(p - q)[ok] / sd[ok])))
-    return worst
+            z = np.where(ok, np.abs(p - q) / np.where(ok, sd, 1.0), 0.0)
+            j = int(np.argmax(z))
+            if z[j] > worst:
+                worst, name = float(z[j]), f"{var.name}.{names[j]}"
+    return (worst, name) if which else worst
 
 
 def _part_values(part, initial):
@@ -304,7 +391,9 @@ class MeasureResult:
     final :class:`lp.solution.Solution`, ``solution.rejected`` the rejected points); ``associations``
     (per image, the last round's :class:`lp.association.ViewAssociation`); ``observations`` and
     ``where`` (per observation the track and sample indices it came from); ``held``
-    (``(var, component)`` held at the initial value, and why); ``rounds``; ``converged``.
+    (``(var, component)`` held at the initial value, and why); ``rounds`` (:class:`Round`);
+    ``converged``: the loop ended stable (:attr:`stable`); ``message`` says so, in how many rounds,
+    how many points changed in the last round and how far it moved the part.
     """
 
     part: object
@@ -325,15 +414,30 @@ class MeasureResult:
     message: str
     names: list
 
+    @property
+    def stable(self) -> bool:
+        """The association and adjustment ended stable (see :class:`MeasureOptions`)."""
+        return bool(self.converged)
+
+    @property
+    def n_rounds(self) -> int:
+        """Rounds run."""
+        return len(self.rounds)
+
+    @property
+    def last_changed(self) -> int:
+        """Points whose assignment changed in the last round (added, dropped or moved)."""
+        return self.rounds[-1].n_changed if self.rounds else 0
+
     def held_sentences(self) -> list:
+        """One sentence per held parameter: which, of which leaf, and why."""
         return [f"{comp} of {var.label} is held ({why})" for var, comp, why in self.held]
 
     def report(self, truth: Values | None = None, scale_by_sigma0: bool = True):
         """The precision report (:class:`lp.report.Report`); held parameters are listed as undetermined."""
         rep = self.solution.report(truth=truth, scale_by_sigma0=scale_by_sigma0)
         rep.undetermined = list(rep.undetermined) + self.held_sentences()
-        if not self.converged:
-            rep.message = f"{rep.message}; association: {self.message}"
+        rep.message = f"{rep.message}; association: {self.message}"
         return rep
 
     def points(self, view_index: int):
@@ -358,9 +462,14 @@ class MeasureResult:
         """Rounds, association counts and held parameters as plain data (for JSON)."""
         return {
             "converged": self.converged,
+            "stable": self.stable,
+            "n_rounds": self.n_rounds,
+            "last_changed": self.last_changed,
             "message": self.message,
             "rounds": [{"round": r.index, "range_px": r.range_px, "samples": r.n_samples, "found": r.n_found,
-                        "rejected": r.n_rejected, "sigma0": r.sigma0, "change_sigma": r.change_sigma,
+                        "rejected": r.n_rejected, "used": r.n_used, "added": r.n_added, "dropped": r.n_dropped,
+                        "moved": r.n_moved, "dropped_why": r.dropped_why, "frozen": r.frozen,
+                        "sigma0": r.sigma0, "change_sigma": r.change_sigma, "moved_most": r.moved_most,
                         "status": r.counts} for r in self.rounds],
             "images": [{"name": n, "noise_gray": a.noise_gray, "status": a.counts(),
                         "features": [{"feature": t.label, "kind": t.kind, **t.counts()} for t in a.tracks]}
@@ -407,12 +516,16 @@ def background_under(image, alpha, sigma_px: float = 3.0, free: float = 0.02):
     return np.where(m > 0, image, out)
 
 
-def _correct_by_synthesis(assoc, synthetic, observed: ImageEvidence, opt: AssociationOptions):
+def _correct_by_synthesis(assoc, synthetic, observed: ImageEvidence, opt: AssociationOptions, fallback=None):
     """Subtract the offsets found at the same samples in an image synthesised from the model.
 
     ``synthetic``: an image, or ``(part_image, alpha)``: the part alone on black and its (blurred)
     coverage, composited over the observed image (``part_image + (1 − alpha) · observed``) so that the
-    synthetic edges have the photograph's own background next to them."""
+    synthetic edges have the photograph's own background next to them. ``fallback``: {(track key,
+    t): offset} of an earlier round, used where the synthetic image shows no edge (otherwise such a
+    sample is rejected with the synthetic status). Returns {(track key, t): offset} as applied."""
+    fallback = fallback or {}
+    applied = {}
     if isinstance(synthetic, tuple):
         part_img, alpha = (np.asarray(x, float) for x in synthetic)
         synthetic = part_img + (1.0 - alpha) * background_under(observed.gray, alpha)
@@ -423,10 +536,17 @@ def _correct_by_synthesis(assoc, synthetic, observed: ImageEvidence, opt: Associ
             continue
         st, q, off, _, _ = search(ev, tr.q_model[ok], tr.normal[ok], options=opt)
         idx = np.flatnonzero(ok)
+        for m, i in enumerate(idx):
+            key = (tr.key, float(tr.t[i]))
+            if st[m] != FOUND and key in fallback:
+                st[m], off[m] = FOUND, fallback[key]
+            if st[m] == FOUND:
+                applied[key] = float(off[m])
         good = st == FOUND
         tr.q[idx[good]] -= off[good, None] * tr.normal[idx[good]]
         tr.offset[idx[good]] -= off[good]
         tr.status[idx[~good]] = st[~good]
+    return applied
 
 
 def _camera_variables(cameras, names):
@@ -440,6 +560,88 @@ def _camera_variables(cameras, names):
         vals[pv] = PoseVar.value_from_pose(cam.pose)
         views.append(View(n, iv, pv, cam.intrinsics.width, cam.intrinsics.height))
     return views, vals
+
+
+def _used_points(obs, ids, where, sol):
+    """({point key: (found position, search normal)} of the points the solution used, {keys of the
+    rejected points})."""
+    rej = {(id(r.observation), r.row) for r in getattr(sol, "rejected", [])}
+    used, rejected = {}, set()
+    for o, keys, (tr, idx) in zip(obs, ids, where):
+        for i, key in enumerate(keys):
+            if (id(o), i) in rej:
+                rejected.add(key)
+            else:
+                used[key] = (np.asarray(o.q[i], float), np.asarray(tr.normal[idx[i]], float))
+    return used, rejected
+
+
+def _sample_status(assocs) -> dict:
+    """{point key: association status name} of every sample of every track."""
+    from .association import STATUS
+
+    out = {}
+    for j, a in enumerate(assocs):
+        for tr in a.tracks:
+            for t, st in zip(tr.t, tr.status):
+                out[(j, tr.key, float(t))] = STATUS[int(st)]
+    return out
+
+
+def _average_frozen(assoc, j: int, history: dict) -> None:
+    """In the frozen rounds, each found point (and its σ) becomes the mean of what the searches of
+    the frozen rounds so far found for it (``history``: {point key: [Σ q, Σ σ, count]}, updated)."""
+    for tr in assoc.tracks:
+        for i in np.flatnonzero(tr.found):
+            key = (j, tr.key, float(tr.t[i]))
+            h = history.setdefault(key, [np.zeros(2), 0.0, 0])
+            h[0] = h[0] + tr.q[i]
+            h[1] += float(tr.sigma_px[i])
+            h[2] += 1
+            q = h[0] / h[2]
+            tr.offset[i] += float(np.dot(q - tr.q[i], tr.normal[i]))
+            tr.q[i] = q
+            tr.sigma_px[i] = h[1] / h[2]
+
+
+def _solve_frozen(an, values, obs, ids, rejected_keys, snooping: bool, alpha0: float, options):
+    """The adjustment of a frozen round: the points rejected in the previous round (``rejected_keys``)
+    stay rejected (weight 0), the others start accepted (weight 1; no reweighting, so the decisions
+    cannot flip back), and data snooping may still reject a point whose w-test now fails. Returns the
+    Solution with ``rejected`` as :func:`lp.robust.solve_robust` gives it."""
+    from .robust import Rejection, _row_statistics, baarda_critical
+
+    weights = {}
+    for o, keys in zip(obs, ids):
+        weights[o] = np.array([0.0 if key in rejected_keys else 1.0 for key in keys])
+        an.set_weights(o, weights[o])
+    sol = an.solve(values, options)
+    crit = baarda_critical(alpha0)
+    new = []
+    limit = sum(o.n for o in obs) // 2
+    while snooping and len(new) + sum(int((w == 0).sum()) for w in weights.values()) < limit:
+        owners, rows, w, labels = _row_statistics(sol)
+        kept = np.array([weights[o][r] > 0 for o, r in zip(owners, rows)], bool)
+        wk = np.where(kept, w, -np.inf)
+        j = int(np.argmax(wk)) if len(wk) else 0
+        if not len(wk) or wk[j] <= crit:
+            break
+        o, i = owners[j], int(rows[j])
+        weights[o][i] = 0.0
+        an.set_weights(o, weights[o])
+        new.append(Rejection(o, i, str(labels[j]), float(w[j]), f"|w| = {w[j]:.2f} > {crit:.2f}"))
+        sol = an.solve(sol.values, options, latents=sol.latents)
+    owners, rows, w, labels = _row_statistics(sol)
+    stat = {(id(o), int(r)): (float(x), str(lb)) for o, r, x, lb in zip(owners, rows, w, labels)}
+    kept = []
+    for o in obs:
+        for i in np.flatnonzero(weights[o] == 0):
+            if any(r.observation is o and r.row == i for r in new):
+                continue
+            x, lb = stat.get((id(o), int(i)), (float("nan"), o.label))
+            kept.append(Rejection(o, int(i), lb, x, "rejected in the previous round (decision kept)"))
+    sol.rejected = kept + new
+    return sol
 
 
 def measure(part, cameras, images, initial=None, options: MeasureOptions | None = None, names=None,
@@ -482,6 +684,8 @@ def measure(part, cameras, images, initial=None, options: MeasureOptions | None 
             requested.append((var, c, f"by request; {opt.held_at} value"))
     rounds, sol, assocs, obs, where, fine_changes, held = [], None, [], [], [], [], []
     converged, message = False, f"not stable after {opt.max_rounds} rounds"
+    frozen, frozen_from, prev_used, prev_rejected = False, None, {}, set()
+    corrections, history = [None] * len(images), {}
     bar = None
     if progress:
         from tqdm import tqdm
@@ -494,19 +698,27 @@ def measure(part, cameras, images, initial=None, options: MeasureOptions | None 
             aopt = replace(aopt0, range_px=R)
             prev = assocs
             assocs = []
+            same_samples = bool(finest and prev and all(a.range_px == R for a in prev))
+            if same_samples and not frozen and (opt.freeze or rounds[-1].change_sigma < opt.freeze_sigma):
+                frozen, frozen_from = True, k + 1
             for j, (ev, cam, n) in enumerate(zip(evid, cameras, names)):
-                same = finest and prev and prev[j].range_px == R
-                anchors = prev[j].anchors() if same else None
-                statuses = prev[j].statuses() if (same and opt.freeze) else None
-                a = associate(ev, cam, part, vals, feats, aopt, name=n, anchors=anchors, statuses=statuses)
+                anchors = prev[j].anchors() if same_samples else None
+                statuses = prev[j].statuses() if frozen else None
+                positions = prev[j].positions() if frozen else None
+                a = associate(ev, cam, part, vals, feats, aopt, name=n, anchors=anchors, statuses=statuses,
+                              positions=positions)
                 if opt.synthesize is not None and finest:
-                    _correct_by_synthesis(a, opt.synthesize(cam, vals), ev, aopt)
+                    fallback = corrections[j] if frozen else None
+                    corrections[j] = _correct_by_synthesis(a, opt.synthesize(cam, vals), ev, aopt, fallback)
+                if frozen and opt.average_frozen:
+                    _average_frozen(a, j, history)
                 assocs.append(a)
-            obs, where = [], []
-            for a, view in zip(assocs, views):
+            obs, where, ids = [], [], []
+            for j, (a, view) in enumerate(zip(assocs, views)):
                 o, w = a.observations(view)
                 obs += o
                 where += w
+                ids += [[(j, tr.key, float(t)) for t in tr.t[idx]] for tr, idx in w]
             if not obs:
                 raise MeasureError(f"round {k + 1}: no edge of the part was found in any image within "
                                    f"{R:g} px of its projection (are the cameras and initial values right?)")
@@ -519,7 +731,10 @@ def measure(part, cameras, images, initial=None, options: MeasureOptions | None 
                 fixed = cam_fixed + [(v, c) for v, c, _ in held if v in present]
                 return Problem(obs, fixed=fixed).analyze()
 
+            auto_before = [(v, c) for v, c, why in held if why.startswith("not determined")]
             held = list(requested)
+            if frozen:  # the holds of the previous round stand
+                held += [(v, c, why) for v, c, why in rounds_held if (v, c, why) not in held]
             if opt.held_at == "design" and k == 0:
                 for v, c, _ in requested:
                     j = v.additive[v.tangent_names.index(c)]
@@ -530,7 +745,7 @@ def measure(part, cameras, images, initial=None, options: MeasureOptions | None 
             an = analyzed()
             if opt.auto_hold:
                 for _ in range(10):
-                    new = held_components(an, allv, opt.hold_rank_tol)
+                    new = held_components(an, allv, opt.hold_rank_tol, prefer=auto_before)
                     if not new:
                         break
                     held += [(v, c, f"not determined by the visible edges and outlines; {opt.held_at} value")
@@ -541,9 +756,17 @@ def measure(part, cameras, images, initial=None, options: MeasureOptions | None 
                             if j is not None:
                                 vals[v] = vals[v].copy()
                                 vals[v][j] = design[v][j]
-                                allv[v] = vals[v]
+                            elif (v, c) not in auto_before:  # a rotation component: the design's orientation
+                                vals[v] = _with_rotation_of(v, vals[v], design[v])
+                            allv[v] = vals[v]
                     an = analyzed()
-            for attempt in range(5):
+            sol = None
+            if frozen:
+                try:
+                    sol = _solve_frozen(an, allv, obs, ids, prev_rejected, opt.snooping, opt.alpha0, opt.solve)
+                except UndeterminedError:
+                    sol = None  # a feature lost its last used point: judge this round afresh
+            for attempt in range(0 if sol is not None else 5):
                 try:
                     sol = solve_robust(an, allv, _estimator(opt.estimator), snooping=opt.snooping and finest,
                                        alpha0=opt.alpha0, options=opt.solve)
@@ -558,7 +781,7 @@ def measure(part, cameras, images, initial=None, options: MeasureOptions | None 
                     an = analyzed()
                 except ProblemError as exc:
                     raise MeasureError(f"round {k + 1}: {exc}") from None
-            change = _change_sigma(sol, vals)
+            change, moved_most = _change_sigma(sol, vals, which=True)
             for v in an.vars:
                 if v in vals:
                     vals[v] = sol.values[v]
@@ -566,20 +789,45 @@ def measure(part, cameras, images, initial=None, options: MeasureOptions | None 
             for a in assocs:
                 for key, c in a.counts().items():
                     counts[key] = counts.get(key, 0) + c
+            rounds_held = list(held)
+            used, rejected_ids = _used_points(obs, ids, where, sol)
+            if same_samples:
+                added = [key for key in used if key not in prev_used]
+                dropped = [key for key in prev_used if key not in used]
+                # another edge: the point moved across its feature (along it, its sample slides with the model)
+                moved = sum(1 for key, (q, nrm) in used.items()
+                            if key in prev_used and abs(float(np.dot(q - prev_used[key][0], nrm))) > opt.moved_px)
+            else:  # new samples: every point is new
+                added, dropped, moved = list(used), list(prev_used), 0
+            why = {}
+            if same_samples:
+                status = _sample_status(assocs)
+                for key in dropped:
+                    r = ("rejected" if key in rejected_ids else
+                         "too few points on its feature" if status.get(key) == "found" else
+                         status.get(key, "not visible"))
+                    why[r] = why.get(r, 0) + 1
             rounds.append(Round(k + 1, R, sum(len(t.t) for a in assocs for t in a.tracks), sum(o.n for o in obs),
-                                len(sol.rejected), sol.sigma0, change, counts, [f"{c} of {v.label}" for v, c, _ in held]))
+                                len(sol.rejected), sol.sigma0, change, counts, [f"{c} of {v.label}" for v, c, _ in held],
+                                n_used=len(used), n_added=len(added), n_dropped=len(dropped), n_moved=moved,
+                                dropped_why=why, frozen=frozen, moved_most=moved_most))
+            prev_used, prev_rejected = used, rejected_ids
+            last = rounds[-1]
             if bar is not None:
                 bar.update(1)
                 bar.set_postfix(range=f"{R:g}px", points=rounds[-1].n_found, sigma0=f"{sol.sigma0:.2f}",
                                 change=f"{change:.2g}σ")
-            if finest and change < opt.stable_sigma:
-                converged, message = True, f"stable after {k + 1} rounds (last change {change:.2g} σ)"
+            in_words = (f"{last.n_changed} of {last.n_used} points changed in the last round, which moved the part "
+                        f"by {change:.2g} σ" + (f"; decisions frozen from round {frozen_from}" if frozen else ""))
+            if same_samples and change < opt.stable_sigma and last.n_changed <= opt.stable_fraction * last.n_used:
+                converged, message = True, f"stable after {k + 1} rounds: {in_words}"
                 break
+            message = f"not stable after {k + 1} rounds: {in_words}"
             if finest:
                 fine_changes.append(change)
                 if len(fine_changes) > opt.patience and min(fine_changes[-opt.patience:]) >= min(fine_changes[:-opt.patience]):
-                    message = (f"not stable: at the finest range the association keeps moving the part by "
-                               f"{min(fine_changes):.2g}-{max(fine_changes[1:]):.2g} σ per round; stopped after {k + 1} rounds")
+                    message = (f"not stable after {k + 1} rounds (no smaller change in the last {opt.patience}): "
+                               f"{in_words}")
                     break
     finally:
         if bar is not None:

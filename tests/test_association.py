@@ -74,6 +74,31 @@ def test_two_comparable_edges_in_the_range_are_ambiguous():
     assert np.all(st == A.FOUND) and np.allclose(q[:, 0], 36.2, atol=0.05)
 
 
+def test_a_point_found_before_keeps_tracking_its_edge():
+    """Two parallel edges 6 px apart, the second of half the contrast (not ambiguous): the search takes
+    the stronger, unless told where the point was found before (``near``), then the nearer one (which
+    the stronger makes ambiguous unless accepted earlier, as lp.measure's frozen rounds do); the σ
+    follows the weaker contrast (about twice as large)."""
+    W = H = 64
+    v, u = np.mgrid[0:H, 0:W].astype(float)
+    step = lambda x0: np.clip(u + 0.5 - x0, 0, 1)  # antialiased step up at u = x0
+    img = cv2.GaussianBlur(60.0 + 80.0 * step(30.3) + 40.0 * step(36.3), (0, 0), 1.0)
+    ev = A.ImageEvidence(img, 1.0, "step", noise_gray=1.0)
+    q0 = np.array([[33.0, y] for y in range(20, 44, 6)])
+    n = np.tile([1.0, 0.0], (len(q0), 1))
+    opt = A.AssociationOptions(range_px=5, ambiguity_ratio=0.7)
+    st, q, _, _, s1 = A.search(ev, q0, n, options=opt)
+    assert np.all(st == A.FOUND) and np.allclose(q[:, 0], 30.3, atol=0.05)
+    st, *_ = A.search(ev, q0, n, options=opt, near=np.full(len(q0), 3.1))
+    assert np.all(st == A.AMBIGUOUS)
+    st, q, _, _, s2 = A.search(ev, q0, n, options=opt, near=np.full(len(q0), 3.1), accept=np.ones(len(q0), bool))
+    assert np.all(st == A.FOUND) and np.allclose(q[:, 0], 36.3, atol=0.05)
+    assert np.all(s2 > 1.6 * s1)
+    # NaN: no earlier position, the strongest again
+    st, q, *_ = A.search(ev, q0, n, options=opt, near=np.full(len(q0), np.nan))
+    assert np.allclose(q[:, 0], 30.3, atol=0.05)
+
+
 @pytest.fixture(scope="module")
 def rendered_cylinder():
     cams = stereo_cameras([0, 0, 150], 1500, 30, 1000, 480, 400)
@@ -123,6 +148,30 @@ def test_anchored_samples_stay_on_their_curve_parameters(rendered_cylinder):
     for t1, t2 in zip(a1.tracks, a2.tracks):
         assert t1.key == t2.key and np.allclose(t1.t, t2.t)
         assert np.allclose(t1.q[t1.found & t2.found], t2.q[t1.found & t2.found])
+
+
+def test_frozen_association_keeps_its_decisions_and_edges(rendered_cylinder):
+    """With anchors, statuses and positions of an earlier round (lp.measure's frozen rounds) and the
+    model moved by 0.3 px, the same samples are found or rejected as before (a found point is kept
+    down to 0.75 × the threshold, 45° off the normal, and with ±1 px of its edge in its window), and
+    every found point stays on the image edge it was found on: within 0.25 px across it (measured
+    0.15), the median within 0.05 px (measured 0.01 on the rims, 0.04 on the shaded outlines)."""
+    cam, part, values, feats, img = rendered_cylinder
+    opt = A.AssociationOptions(range_px=4)
+    a1 = A.associate(img, cam, part, values, feats, opt)
+    moved = values.copy()
+    v = next(iter(moved))
+    moved[v] = moved[v].copy()
+    moved[v][v.additive[v.tangent_names.index("X0")]] += 0.3 * 1500 / 1000  # 0.3 px at 1.5 m, f 1000 px
+    a2 = A.associate(img, cam, part, moved, feats, opt, anchors=a1.anchors(), statuses=a1.statuses(),
+                     positions=a1.positions())
+    for t1, t2 in zip(a1.tracks, a2.tracks):
+        assert t1.key == t2.key and np.allclose(t1.t, t2.t)
+        assert np.array_equal(t1.status, t2.status), t1.label
+        f = t1.found
+        across = np.einsum("nk,nk->n", t2.q[f] - t1.q[f], t1.normal[f])
+        # the locator's dependence on where the 1 px samples fall (lp.measure averages it in its frozen rounds)
+        assert np.all(np.abs(across) < 0.25) and np.median(np.abs(across)) < 0.05, (t1.label, across)
 
 
 def test_a_sphere_alone_shows_its_outline():

@@ -162,6 +162,38 @@ def test_parameters_within_3_sigma_and_sigma0_consistent_with_the_noise(case):
     assert 0.85 < sol.sigma0 < (1.2 if clutter == 0 else 1.45), (case, sol.sigma0)
     assert sol.converged
     assert res.rounds[-1].range_px == 4.0 and len(res.rounds) <= 8
+    # the loop ended stable: the last two rounds searched the same samples at the finest range, used
+    # the same points (at most 1 % changed) and the last one moved the part by less than 0.5 σ
+    assert res.stable, (case, res.message)
+    last, before = res.rounds[-1], res.rounds[-2]
+    assert before.range_px == 4.0 and last.n_used > 50
+    assert last.n_changed <= 0.01 * last.n_used and last.change_sigma < 0.5, (case, res.message)
+    assert f"stable after {len(res.rounds)} rounds" in res.report().message
+
+
+@pytest.mark.parametrize("case", ["complex", "complex cluttered"])
+def test_held_parameters_of_the_complex_object_are_its_rank_deficiency(case):
+    """On the Table 11 object every held parameter is held by the rank check, none by hand, and each
+    is needed: with the final observations, releasing any one of them leaves the reduced normal
+    matrix singular again (held_components names a parameter to hold), while with all of them held it
+    is regular. Among them: the boss's height (its top is inside the box) and most of cylinder 1,
+    of which only a sliver of outline is visible. The bore (from below) shows no edge in these views
+    and is not in the adjustment, so its tilt needs no hold."""
+    from lp.measure import held_components
+
+    res, truth = result(case)
+    obs = res.observations
+    present = {v for o in obs for v in o.global_vars()}
+    held = [(v, c) for v, c, why in res.held if v in present]
+    assert all(why.startswith("not determined") for v, c, why in res.held)
+    assert ("cylinder2", "height") in {(v.name, c) for v, c in held}
+    assert "hole" not in {v.name for v in present}
+    cams = list(dict.fromkeys([o.view.intrinsics for o in obs] + [o.view.pose for o in obs]))
+    values = res.solution.values
+    assert held_components(Problem(obs, fixed=cams + held).analyze(), values) == []
+    for h in held:
+        released = held_components(Problem(obs, fixed=cams + [x for x in held if x != h]).analyze(), values)
+        assert len(released) == 1, (h, released)
 
 
 def _inject(obs, sol, rng, fraction=0.10):
@@ -253,6 +285,9 @@ def test_overlays_step_and_summary(tmp_path):
     assert "is held (not determined" in text or not res.held
     summary = res.summary()
     assert summary["rounds"] and summary["images"][0]["features"]
+    assert summary["stable"] and summary["n_rounds"] == len(res.rounds)
+    assert summary["last_changed"] == summary["rounds"][-1]["added"] + summary["rounds"][-1]["dropped"] + \
+        summary["rounds"][-1]["moved"]
 
 
 SMALL_SCENE = """\
