@@ -563,14 +563,14 @@ def _camera_variables(cameras, names):
 
 
 def _used_points(obs, ids, where, sol):
-    """({point key: (found position, search normal)} of the points the solution used, {keys of the
-    rejected points})."""
-    rej = {(id(r.observation), r.row) for r in getattr(sol, "rejected", [])}
-    used, rejected = {}, set()
+    """({point key: (found position, search normal)} of the points the solution used, {key: reason}
+    of the rejected points)."""
+    rej = {(id(r.observation), r.row): r.reason for r in getattr(sol, "rejected", [])}
+    used, rejected = {}, {}
     for o, keys, (tr, idx) in zip(obs, ids, where):
         for i, key in enumerate(keys):
             if (id(o), i) in rej:
-                rejected.add(key)
+                rejected[key] = rej[(id(o), i)]
             else:
                 used[key] = (np.asarray(o.q[i], float), np.asarray(tr.normal[idx[i]], float))
     return used, rejected
@@ -605,8 +605,8 @@ def _average_frozen(assoc, j: int, history: dict) -> None:
 
 
 def _solve_frozen(an, values, obs, ids, rejected_keys, snooping: bool, alpha0: float, options):
-    """The adjustment of a frozen round: the points rejected in the previous round (``rejected_keys``)
-    stay rejected (weight 0), the others start accepted (weight 1; no reweighting, so the decisions
+    """The adjustment of a frozen round: the points rejected in the previous round (``rejected_keys``,
+    {key: reason}) stay rejected (weight 0), the others start accepted (weight 1; no reweighting, so the decisions
     cannot flip back), and data snooping may still reject a point whose w-test now fails. Returns the
     Solution with ``rejected`` as :func:`lp.robust.solve_robust` gives it."""
     from .robust import Rejection, _row_statistics, baarda_critical
@@ -634,12 +634,13 @@ def _solve_frozen(an, values, obs, ids, rejected_keys, snooping: bool, alpha0: f
     owners, rows, w, labels = _row_statistics(sol)
     stat = {(id(o), int(r)): (float(x), str(lb)) for o, r, x, lb in zip(owners, rows, w, labels)}
     kept = []
-    for o in obs:
+    for o, keys in zip(obs, ids):
         for i in np.flatnonzero(weights[o] == 0):
             if any(r.observation is o and r.row == i for r in new):
                 continue
             x, lb = stat.get((id(o), int(i)), (float("nan"), o.label))
-            kept.append(Rejection(o, int(i), lb, x, "rejected in the previous round (decision kept)"))
+            why = rejected_keys[keys[i]]
+            kept.append(Rejection(o, int(i), lb, x, why if why.endswith("(decision kept)") else f"{why} (decision kept)"))
     sol.rejected = kept + new
     return sol
 
@@ -684,7 +685,7 @@ def measure(part, cameras, images, initial=None, options: MeasureOptions | None 
             requested.append((var, c, f"by request; {opt.held_at} value"))
     rounds, sol, assocs, obs, where, fine_changes, held = [], None, [], [], [], [], []
     converged, message = False, f"not stable after {opt.max_rounds} rounds"
-    frozen, frozen_from, prev_used, prev_rejected = False, None, {}, set()
+    frozen, frozen_from, prev_used, prev_rejected = False, None, {}, {}
     corrections, history = [None] * len(images), {}
     bar = None
     if progress:
