@@ -90,6 +90,7 @@ class AssociationOptions:
 
     @property
     def spacing(self) -> float:
+        """The sample spacing (px) along the projected curves: ``spacing_px`` or its default."""
         if self.spacing_px is not None:
             return float(self.spacing_px)
         return float(max(4.0, 2 * GradientFilter(self.sigma).radius + 2))
@@ -207,9 +208,11 @@ class FeatureTrack:
 
     @property
     def found(self) -> np.ndarray:
+        """Per sample: an edge point was found."""
         return self.status == FOUND
 
     def counts(self) -> dict:
+        """{status name: number of samples} of this track."""
         return {STATUS[k]: int(np.sum(self.status == k)) for k in STATUS}
 
 
@@ -226,6 +229,7 @@ class ViewAssociation:
     options: AssociationOptions = field(repr=False, default=None)
 
     def counts(self) -> dict:
+        """{status name: number of samples} over all tracks of this view."""
         out = {v: 0 for v in STATUS.values()}
         for tr in self.tracks:
             for k, n in tr.counts().items():
@@ -247,6 +251,7 @@ class ViewAssociation:
 
     @property
     def n_found(self) -> int:
+        """Found points over all tracks."""
         return int(sum(tr.found.sum() for tr in self.tracks))
 
     def observations(self, view, min_points: int | None = None):

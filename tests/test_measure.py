@@ -91,14 +91,14 @@ def shaded_synthesizer(part, blur):
     return synth
 
 
-def run_case(scene, blur, noise, clutter, seed, synthesize=True):
+def run_case(scene, blur, noise, clutter, seed, synthesize=True, **options):
     part, cams = scene
     _, truth = part.variables()
     imgs = [render(part, c, "shaded", values=truth, blur_px=blur, noise_gray=noise, clutter=clutter,
                    background=BACKGROUND, seed=[seed, i]).image for i, c in enumerate(cams)]
     start = perturb_part_values(part, truth, np.random.default_rng(seed), angle_deg=3.0, fraction=0.03)
     opt = MeasureOptions(synthesize=shaded_synthesizer(part, blur) if synthesize else None, held_at="design",
-                         max_rounds=8)
+                         **{"max_rounds": 8, **options})
     return measure(part, cams, imgs, start, opt), truth
 
 
@@ -194,6 +194,19 @@ def test_held_parameters_of_the_complex_object_are_its_rank_deficiency(case):
     for h in held:
         released = held_components(Problem(obs, fixed=cams + [x for x in held if x != h]).analyze(), values)
         assert len(released) == 1, (h, released)
+
+
+def test_without_freezing_the_cluttered_cylinder_does_not_settle():
+    """The contrast to the stability asserted above: with decisions taken afresh in every round
+    (freeze_sigma=0: never frozen), points at the thresholds of the cluttered cylinder keep flipping
+    (measured: 6-13 of 350 per round, 1-2.7 σ) and the loop ends not stable, saying so."""
+    sc, blur, noise, clutter, seed = CASES["cylinder blurred, cluttered"]
+    res, truth = run_case(scene_of(sc), blur, noise, clutter, seed, freeze_sigma=0.0, patience=10)
+    assert not res.stable and res.message.startswith("not stable after 8 rounds")
+    fine = [r for r in res.rounds[3:] if r.range_px == 4.0]
+    assert not any(r.frozen for r in res.rounds)
+    assert all(r.n_changed > 0.01 * r.n_used or r.change_sigma >= 0.5 for r in fine)
+    assert "not stable" in res.report().message
 
 
 def _inject(obs, sol, rng, fraction=0.10):
