@@ -395,5 +395,6 @@ def test_cli_measure_rejects_an_image_of_the_wrong_size(small_scene, capsys):
 def test_complex_object_with_seed_17():
     """Seed 17 once ended with the frustum's Y0 about 9.6 σ off (under a 10-round setting); kept as a case."""
     res, truth = run_case(scene_of("complex"), 1.0, 3.0, 0, 17)
+    assert res.stable, res.message
     z = z_scores(res, truth)
     assert max(abs(v) for v in z.values()) < 3.0
