@@ -57,12 +57,14 @@ both its height and its axial position) are **held** at their initial values: th
 reduced normal matrix at the start, one leading parameter per direction (pivoted QR), is named in the
 report. ``MeasureOptions.hold`` holds more by hand.
 
-``MeasureOptions.synthesize`` (optional, for simulations and for images whose photometry is known)
-corrects the photometric bias of the edge locator by analysis by synthesis: an image of the model at
+``MeasureOptions.synthesize`` (optional; :class:`lp.photometry.FittedShading` fits the photometry to
+the photographs, docs/photometry.md) corrects the photometric bias of the edge locator by analysis by
+synthesis: an image of the model at
 its current values is synthesised, searched at the same samples, and the offsets found there (where
 the true edge is the model's) are subtracted from those found in the photograph. Shaded renderings
 lit from the camera need it: the intensity of a curved surface rises like √d from its outline, which
-pulls the gradient maximum 0.2-0.6 px inwards (docs/tutorial-measure.md gives the figures).
+moves the gradient maximum by 0.2-0.6 px (inwards when the outline is brighter than the background,
+outwards when darker; docs/photometry.md).
 """
 from __future__ import annotations
 
@@ -896,10 +898,12 @@ def add_arguments(p) -> None:
     p.add_argument("--hold", default="", metavar="LEAF.PARAM,...",
                    help="parameters held at their design values, e.g. hole.tilt_x,hole.tilt_y (or a whole LEAF)")
     p.add_argument("--max-rounds", type=int, default=10, metavar="N", help="most association rounds (default 10)")
-    p.add_argument("--synthesize", choices=("none", "shaded"), default="none",
-                   help="correct the edge locator's photometric bias by analysis by synthesis with lp.render's "
-                        "shaded model (images made by 'lp simulate --images shaded'; give their --blur)")
-    p.add_argument("--blur", type=float, default=0.0, metavar="PX", help="blur σ of the images, for --synthesize")
+    p.add_argument("--synthesize", choices=("none", "fitted", "shaded"), default="none",
+                   help="correct the edge locator's photometric bias of shaded outlines by analysis by synthesis: "
+                        "'fitted' fits a Lambert model's gain, offset and blur to each photograph (lp.photometry, "
+                        "docs/photometry.md); 'shaded' uses lp.render's default photometry and --blur")
+    p.add_argument("--blur", type=float, default=0.0, metavar="PX",
+                   help="blur σ of the images, for --synthesize shaded")
     p.add_argument("--apriori", action="store_true", help="report a priori σ's (no scaling by σ0)")
     p.add_argument("--quiet", "-q", action="store_true", help="no report text, no progress bar")
     p.add_argument("--init", choices=("start", "detect"), default="start",
@@ -1026,6 +1030,17 @@ def _with_rotation_of(var, value, design):
     return var.check_value(out)
 
 
+def _synthesizer(kind: str, part, cams, imgs, blur_px: float):
+    """The ``synthesize`` of :class:`MeasureOptions` for ``lp measure --synthesize KIND``."""
+    if kind == "fitted":
+        from .photometry import FittedShading
+
+        return FittedShading(part, {c.name: im for c, im in zip(cams, imgs)})
+    if kind == "shaded":
+        return _shaded_synthesizer(part, blur_px)
+    return None
+
+
 def _shaded_synthesizer(part, blur_px: float):
     import cv2
 
@@ -1078,7 +1093,7 @@ def run_cli(args) -> int:
     opt = MeasureOptions(ranges_px=ranges, max_rounds=args.max_rounds, association=aopt,
                          estimator=None if args.estimator == "none" else args.estimator,
                          snooping=not args.no_snooping, alpha0=args.alpha, held_at="design",
-                         synthesize=_shaded_synthesizer(entry.node, args.blur) if args.synthesize == "shaded" else None)
+                         synthesize=_synthesizer(args.synthesize, entry.node, cams, imgs, args.blur))
     if args.init == "detect":  # lp.initial: detected ellipses and segments give the start (docs/initial-values.md)
         from .initial import initial_values
 

@@ -12,22 +12,14 @@ import numpy as np
 import pytest
 
 from lp import initial as ini
-from lp.camera import Camera, Intrinsics, Pose
 from lp.features import LineSegments
 from lp.measure import MeasureOptions, measure, perturb_part_values
+from lp.photometry import FittedShading
 from lp.render import render
 from lp.variables import frame_from_axis
 from primitives.csg import Box, Cylinder, Sphere
 
-
-def ring_cameras(target, distance, azimuths_deg, elevation_deg, f, W, H):
-    out = []
-    for k, az in enumerate(azimuths_deg):
-        a, e = np.radians(az), np.radians(elevation_deg)
-        C = np.asarray(target, float) + distance * np.array([np.cos(e) * np.cos(a), np.cos(e) * np.sin(a), np.sin(e)])
-        intr = Intrinsics(fx=f, fy=f, cx=(W - 1) / 2, cy=(H - 1) / 2, width=W, height=H)
-        out.append(Camera(intr, Pose.look_at(C, target), name=f"cam{k}"))
-    return out
+from helpers import ring_cameras, z_scores
 
 
 CAMS = ring_cameras([0, 0, 200], 3000, [-60, -20], 30, 900, 512, 512)
@@ -290,29 +282,8 @@ def test_leaves_without_a_detector_are_left_alone():
 
 
 def _z_max(res, truth):
-    from lp.kernels import present_function
-
-    sol = res.solution
-    worst = 0.0
-    for v in sol.analyzed.vars:
-        if v not in truth:
-            continue
-        names, _, p, C, _ = sol.presented(v, scale_by_sigma0=True)
-        ref = np.asarray(present_function(v, v.chart(sol.values[v]))(truth[v])[0]).reshape(-1)
-        sd = np.sqrt(np.clip(np.diag(C), 0, None))
-        ok = sd > 0
-        worst = max(worst, float(np.max(np.abs(p - ref)[ok] / sd[ok])))
-    return worst
-
-
-def shaded_synthesizer(part, blur):
-    """The model rendered alone and its blurred coverage, for lp.measure's bias correction."""
-    import cv2
-
-    def synth(cam, values):
-        r = render(part, cam, "shaded", values=values, blur_px=blur, background=0.0)
-        return r.image.astype(float), cv2.GaussianBlur(r.coverage, (0, 0), blur, borderType=cv2.BORDER_REPLICATE)
-    return synth
+    """The largest |estimate − truth| / σ of the measured part's free parameters."""
+    return max(abs(z) for z in z_scores(res, truth).values())
 
 
 @pytest.mark.parametrize("name,angle,fraction", [("cylinder", 30.0, 0.30), ("box", 25.0, 0.25)])
@@ -325,7 +296,8 @@ def test_measure_needs_the_detected_start_when_the_start_is_far_off(name, angle,
 
     part, truth, imgs = scene(name)
     start = perturb_part_values(part, truth, np.random.default_rng(3), angle_deg=angle, fraction=fraction)
-    opt = MeasureOptions(synthesize=shaded_synthesizer(part, 1.0), held_at="design", max_rounds=8)
+    opt = MeasureOptions(synthesize=FittedShading(part, {c.name: im for c, im in zip(CAMS, imgs)}),
+                         held_at="design", max_rounds=8)
     try:
         plain = measure(part, CAMS, imgs, start, opt)
         failed = (not plain.converged) or _z_max(plain, truth) > 10.0

@@ -16,9 +16,9 @@ within a few per cent. Measured σ0: 1.0-1.1 without clutter, up to 1.4 with clu
 within the filter's reach bias a few points without making them gross errors).
 
 Shaded renderings pull outline points inwards (a Lambert surface lit from the camera brightens like
-√d from its outline): lp.measure's analysis-by-synthesis correction (MeasureOptions.synthesize, here
-lp.render of the model composited over the photograph's own background) removes it; the last test
-documents the bias without it.
+√d from its outline): lp.measure's analysis-by-synthesis correction (MeasureOptions.synthesize) removes it. Here it is
+lp.photometry.FittedShading: the gain, offset and blur of a Lambert model fitted to each photograph,
+none of them told (docs/photometry.md). The test without the correction documents the bias.
 """
 from __future__ import annotations
 
@@ -28,14 +28,16 @@ import cv2
 import numpy as np
 import pytest
 
-from lp.camera import Camera, Intrinsics, Pose
-from lp.kernels import present_function
+from lp.camera import Camera, Intrinsics
 from lp.measure import MeasureOptions, _cameras_from_scene, _part_from_scene, measure, perturb_part_values
 from lp.observations import CurvePoints
+from lp.photometry import FittedShading
 from lp.problem import Problem
 from lp.render import render
 from lp.robust import Tukey, solve_robust
 from primitives.csg import Box, Cylinder, Frustum
+
+from helpers import ring_cameras, z_scores
 
 FIXTURES = Path(__file__).resolve().parent.parent / "fixtures"
 BACKGROUND = 40.0
@@ -67,28 +69,8 @@ def table11_part():
     return (cube | cylinder1 | frustum | cylinder2) - hole
 
 
-def ring_cameras(target, distance, azimuths_deg, elevation_deg, f, W, H):
-    out = []
-    for k, az in enumerate(azimuths_deg):
-        a, e = np.radians(az), np.radians(elevation_deg)
-        C = np.asarray(target, float) + distance * np.array([np.cos(e) * np.cos(a), np.cos(e) * np.sin(a), np.sin(e)])
-        intr = Intrinsics(fx=f, fy=f, cx=(W - 1) / 2, cy=(H - 1) / 2, width=W, height=H)
-        out.append(Camera(intr, Pose.look_at(C, target), name=f"cam{k}"))
-    return out
-
-
 def complex_scene():
     return table11_part(), ring_cameras([150, 100, 50], 2900, [20, 65], 30, 1100, 640, 480)
-
-
-def shaded_synthesizer(part, blur):
-    """The model rendered alone (on black) and its blurred coverage: lp.measure composites it over
-    the photograph's own background."""
-    def synth(cam, values):
-        r = render(part, cam, "shaded", values=values, blur_px=blur, background=0.0)
-        a = cv2.GaussianBlur(r.coverage, (0, 0), blur, borderType=cv2.BORDER_REPLICATE) if blur > 0 else r.coverage
-        return r.image.astype(float), a
-    return synth
 
 
 def run_case(scene, blur, noise, clutter, seed, synthesize=True, **options):
@@ -97,25 +79,11 @@ def run_case(scene, blur, noise, clutter, seed, synthesize=True, **options):
     imgs = [render(part, c, "shaded", values=truth, blur_px=blur, noise_gray=noise, clutter=clutter,
                    background=BACKGROUND, seed=[seed, i]).image for i, c in enumerate(cams)]
     start = perturb_part_values(part, truth, np.random.default_rng(seed), angle_deg=3.0, fraction=0.03)
-    opt = MeasureOptions(synthesize=shaded_synthesizer(part, blur) if synthesize else None, held_at="design",
+    # the photometry fitted to the photographs (lp.photometry): neither albedo, light nor blur is told
+    synth = FittedShading(part, {c.name: im for c, im in zip(cams, imgs)}) if synthesize else None
+    opt = MeasureOptions(synthesize=synth, held_at="design",
                          **{"max_rounds": 8, **options})
     return measure(part, cams, imgs, start, opt), truth
-
-
-def z_scores(res, truth):
-    """{var.param: (estimate − truth)/σ} of every free presented parameter (a posteriori σ)."""
-    sol = res.solution
-    out = {}
-    for v in sol.analyzed.vars:
-        if v not in truth:
-            continue
-        names, units, p, C, _ = sol.presented(v, scale_by_sigma0=True)
-        ref = np.asarray(present_function(v, v.chart(sol.values[v]))(truth[v])[0]).reshape(-1)
-        sd = np.sqrt(np.clip(np.diag(C), 0, None))
-        for n, a, b, s in zip(names, p, ref, sd):
-            if s > 0:
-                out[f"{v.name}.{n}"] = (a - b) / s
-    return out
 
 
 CASES = {
@@ -344,14 +312,14 @@ def small_scene(tmp_path_factory):
     return d, scene
 
 
-def test_cli_measure_writes_report_overlays_and_step(small_scene, capsys):
+@pytest.mark.parametrize("synth", [["--synthesize", "shaded", "--blur", "1"], ["--synthesize", "fitted"]])
+def test_cli_measure_writes_report_overlays_and_step(small_scene, capsys, synth):
     from lp.cli import main
 
     d, scene = small_scene
-    out = d / "out"
+    out = d / ("out_" + synth[1])
     code = main(["measure", "--part", str(scene), "--cameras", str(scene), str(d / "left.png"), str(d / "right.png"),
-                 "--out", str(out), "--json", str(out / "report.json"), "--synthesize", "shaded", "--blur", "1",
-                 "--quiet"])
+                 "--out", str(out), "--json", str(out / "report.json"), *synth, "--quiet"])
     assert code == 0
     for name in ("overlay_left.png", "overlay_right.png", "cyl.step", "measure.json", "report.txt", "report.json"):
         assert (out / name).is_file(), name
