@@ -28,9 +28,11 @@ class UndeterminedError(ProblemError):
     """Some parameters cannot be determined from the observations (rank or datum defect).
 
     ``sentences`` holds one plain-language sentence per null-space direction, e.g.
-    "the X0 of camera 'left' is not determined by these observations".
+    "the X0 of camera 'left' is not determined by these observations"; ``components`` the
+    ``(variable, component name)`` that leads each direction (empty when not known).
     """
 
-    def __init__(self, sentences):
+    def __init__(self, sentences, components=()):
         self.sentences = list(sentences)
+        self.components = list(components)
         super().__init__("undetermined parameters: " + "; ".join(self.sentences))

@@ -777,6 +777,8 @@ def measure(part, cameras, images, initial=None, options: MeasureOptions | None 
                 except UndeterminedError as exc:
                     # the robust stage rejected every point of a feature: hold what that leaves undetermined
                     new = held_components(an, allv, opt.hold_rank_tol) if attempt < 4 else []
+                    if not new and attempt < 4:  # undetermined only with the robust weights
+                        new = [c for c in exc.components if all(c != (v, n) for v, n, _ in held)]
                     if not new:
                         raise MeasureError(f"round {k + 1}: {exc}") from None
                     held += [(v, c, "its points were all rejected as outliers; value of the previous round")

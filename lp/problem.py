@@ -414,13 +414,28 @@ class AnalyzedProblem:
 
     def undetermined(self, S_f: np.ndarray, rank_tol: float) -> list:
         """Sentences naming the undetermined free-parameter directions of a reduced normal matrix."""
+        return [text for text, _ in self.undetermined_components(S_f, rank_tol)]
+
+    def undetermined_error(self, S_f: np.ndarray, rank_tol: float, fallback=()):
+        """An :class:`UndeterminedError` for the undetermined directions (None when there are none and
+        no ``fallback`` sentences are given)."""
+        und = self.undetermined_components(S_f, rank_tol)
+        if not und and not fallback:
+            return None
+        return UndeterminedError([t for t, _ in und] or list(fallback), [c for _, c in und])
+
+    def undetermined_components(self, S_f: np.ndarray, rank_tol: float) -> list:
+        """``(sentence, (var, component name))`` per undetermined direction of a reduced normal matrix:
+        the component is the parameter that leads the direction (the only one for a parameter no
+        observation touches)."""
         d = np.sqrt(np.clip(np.diag(S_f), 0, None))
         sentences = []
         # no information at all, or none beyond round-off of the largest diagonal (ZERO_INFORMATION)
         zero = d * d <= 1e-300 + ZERO_INFORMATION * (d.max() ** 2 if d.size else 0)
         for j in np.flatnonzero(zero):
             v, i = self.free_components[j]
-            sentences.append(f"{v.describe(i)} is not determined by these observations (no observation depends on it)")
+            sentences.append((f"{v.describe(i)} is not determined by these observations (no observation depends on it)",
+                              (v, v.tangent_names[i])))
         keep = np.flatnonzero(~zero)
         if keep.size:
             A = S_f[np.ix_(keep, keep)] / np.outer(d[keep], d[keep])
@@ -437,19 +452,19 @@ class AnalyzedProblem:
                     big = np.flatnonzero(np.abs(vec) > 0.05)
                     big = big[np.argsort(-np.abs(vec[big]))]
                     names = [self.free_components[keep[j]] for j in big]
+                    lead = (names[0][0], names[0][0].tangent_names[names[0][1]])
                     if len(big) == 1:
                         v, i = names[0]
-                        sentences.append(f"{v.describe(i)} is not determined by these observations")
+                        sentences.append((f"{v.describe(i)} is not determined by these observations", lead))
                     else:
                         terms = " ".join(
                             f"{'+' if vec[j] > 0 else '-'}{abs(vec[j]):.2g}·[{v.describe(i)}]"
                             for j, (v, i) in zip(big[:6], names[:6])
                         )
                         more = f" and {len(big) - 6} more" if len(big) > 6 else ""
-                        sentences.append(
+                        sentences.append((
                             f"{names[0][0].describe(names[0][1])} is not determined by these observations: "
-                            f"it trades off with the others along the direction {terms}{more}"
-                        )
+                            f"it trades off with the others along the direction {terms}{more}", lead))
         return sentences
 
     def solve(self, values: Values, options: SolveOptions | None = None, latents: dict | None = None) -> "Solution":
@@ -461,9 +476,9 @@ class AnalyzedProblem:
         lat = {k: np.array(v, float) for k, v in lat.items()}
         S, s, cost = self.linearize(x, lat)
         S_f, s_f = self._reduce(S, s)
-        und = self.undetermined(S_f, opt.rank_tol)
-        if und:
-            raise UndeterminedError(und)
+        err = self.undetermined_error(S_f, opt.rank_tol)
+        if err is not None:
+            raise err
         log = [IterationLog(0, cost, 0.0, 0.0)]
         lam = opt.lm_lambda0 if opt.method == "lm" else 0.0
         converged, message = False, "maximum number of iterations reached"
@@ -479,8 +494,8 @@ class AnalyzedProblem:
                     cf = scipy.linalg.cho_factor(A + lam * np.eye(self.n_free))
                     y = -scipy.linalg.cho_solve(cf, s_f / d)
                 except (np.linalg.LinAlgError, ValueError):
-                    und = self.undetermined(S_f, max(opt.rank_tol, 1e-10))
-                    raise UndeterminedError(und or ["the normal matrix became singular during the iterations"]) from None
+                    raise self.undetermined_error(S_f, max(opt.rank_tol, 1e-10),
+                                                  ["the normal matrix became singular during the iterations"]) from None
             else:
                 y = np.zeros(0)
             step = y / d
@@ -523,9 +538,9 @@ class AnalyzedProblem:
                 if lam >= 1e12:
                     message = "damping reached its limit without a decrease of the cost"
                     break
-        und = self.undetermined(S_f, opt.rank_tol)
-        if und:
-            raise UndeterminedError(und)
+        err = self.undetermined_error(S_f, opt.rank_tol)
+        if err is not None:
+            raise err
         d = np.sqrt(np.diag(S_f))
         Q = np.linalg.inv(S_f / np.outer(d, d)) / np.outer(d, d)
         Q = 0.5 * (Q + Q.T)
@@ -540,8 +555,8 @@ class AnalyzedProblem:
                                "Jacobian is NaN or inf: a point may have reached its camera's centre)")
         dS = np.diag(S_f)
         if np.any(dS <= 1e-300 + ZERO_INFORMATION * float(dS.max(initial=0.0))):
-            und = self.undetermined(S_f, max(opt.rank_tol, 1e-10))
-            raise UndeterminedError(und or ["a parameter lost every observation during the iterations"])
+            raise self.undetermined_error(S_f, max(opt.rank_tol, 1e-10),
+                                          ["a parameter lost every observation during the iterations"])
 
     def _apply(self, x: Values, lat: dict, step_free: np.ndarray):
         """Retract globals by a free step and back-substitute every latent."""

@@ -267,19 +267,36 @@ def _resolve(part: csg.Node, values=None) -> list:
     return out
 
 
-def _build(node, leaf_shapes):
+#: fuzzy tolerance (model units) of the booleans retried when the exact ones fail: adjusted leaves
+#: whose faces were flush in the design are flush only to a fraction of a σ, and OCC's exact booleans
+#: can fail on such near-coincident faces.
+FUZZY_TOLERANCE = 1e-3
+
+
+def _boolean(node, a, b, tol=None):
+    if isinstance(node, csg.Union):
+        return a.fuse(b, tol=tol)
+    if isinstance(node, csg.Difference):
+        return a.cut(b, tol=tol)
+    return a.intersect(b, tol=tol)
+
+
+def _build(node, leaf_shapes, tol=None):
     if isinstance(node, csg.Leaf):
         return leaf_shapes[node.name]
     if isinstance(node, csg.Transform):
-        return _build(node.node, leaf_shapes)  # the leaves already carry their world poses
-    a, b = _build(node.a, leaf_shapes), _build(node.b, leaf_shapes)
-    if isinstance(node, csg.Union):
-        r = a.fuse(b)
-    elif isinstance(node, csg.Difference):
-        r = a.cut(b)
-    else:
-        r = a.intersect(b)
-    r = r.clean()
+        return _build(node.node, leaf_shapes, tol)  # the leaves already carry their world poses
+    a, b = _build(node.a, leaf_shapes, tol), _build(node.b, leaf_shapes, tol)
+    r = _boolean(node, a, b, tol)
+    try:
+        r = r.clean()  # merge the faces a boolean split (ShapeUpgrade_UnifySameDomain)
+    except Exception:  # OCC fails on some near-coincident faces (Standard_OutOfRange)
+        if tol is None:
+            r = _boolean(node, a, b, FUZZY_TOLERANCE)
+            try:
+                r = r.clean()
+            except Exception:
+                pass
     if not r.Solids():
         raise ValueError(f"the boolean {type(node).__name__} of {node.a!r} and {node.b!r} is empty")
     return r
@@ -293,13 +310,17 @@ def build_solid(part: csg.Node, values=None) -> cq.Shape:
     and pose of the leaves — used to export the adjusted part; leaves it does not name keep their
     design. Every boolean is followed by
     cadquery's ``clean()`` (ShapeUpgrade_UnifySameDomain), which merges coplanar and co-cylindrical
-    faces. Raises ValueError for an empty result or an invalid B-rep (``BRepCheck_Analyzer``).
+    faces. When OCC's exact booleans fail on near-coincident faces (``clean()`` raising, or an invalid
+    result), they are redone as fuzzy booleans with ``FUZZY_TOLERANCE``. Raises ValueError for an
+    empty result or a B-rep that is invalid (``BRepCheck_Analyzer``) either way.
     """
     leaves = _resolve(part, values)
     shapes = {lf.placed.leaf.name: cq.Shape.cast(_leaf_shape(lf.kind, lf.shape, lf.R, lf.t)) for lf in leaves}
     shape = _build(part, shapes)
-    if not BRepCheck_Analyzer(shape.wrapped).IsValid():
-        raise ValueError("the CSG part does not give a valid B-rep (BRepCheck_Analyzer)")
+    if not BRepCheck_Analyzer(shape.wrapped).IsValid():  # retry with fuzzy booleans
+        shape = _build(part, shapes, FUZZY_TOLERANCE)
+        if not BRepCheck_Analyzer(shape.wrapped).IsValid():
+            raise ValueError("the CSG part does not give a valid B-rep (BRepCheck_Analyzer)")
     return shape
 
 
