@@ -611,7 +611,7 @@ def _solve_frozen(an, values, obs, ids, rejected_keys, snooping: bool, alpha0: f
     {key: reason}) stay rejected (weight 0), the others start accepted (weight 1; no reweighting, so the decisions
     cannot flip back), and data snooping may still reject a point whose w-test now fails. Returns the
     Solution with ``rejected`` as :func:`lp.robust.solve_robust` gives it."""
-    from .robust import Rejection, _row_statistics, baarda_critical
+    from .robust import Rejection, _row_statistics, baarda_critical, snoop
 
     weights = {}
     for o, keys in zip(obs, ids):
@@ -620,19 +620,9 @@ def _solve_frozen(an, values, obs, ids, rejected_keys, snooping: bool, alpha0: f
     sol = an.solve(values, options)
     crit = baarda_critical(alpha0)
     new = []
-    limit = sum(o.n for o in obs) // 2
-    while snooping and len(new) + sum(int((w == 0).sum()) for w in weights.values()) < limit:
-        owners, rows, w, labels = _row_statistics(sol)
-        kept = np.array([weights[o][r] > 0 for o, r in zip(owners, rows)], bool)
-        wk = np.where(kept, w, -np.inf)
-        j = int(np.argmax(wk)) if len(wk) else 0
-        if not len(wk) or wk[j] <= crit:
-            break
-        o, i = owners[j], int(rows[j])
-        weights[o][i] = 0.0
-        an.set_weights(o, weights[o])
-        new.append(Rejection(o, i, str(labels[j]), float(w[j]), f"|w| = {w[j]:.2f} > {crit:.2f}"))
-        sol = an.solve(sol.values, options, latents=sol.latents)
+    if snooping:
+        limit = sum(o.n for o in obs) // 2 - sum(int((w == 0).sum()) for w in weights.values())
+        sol, new = snoop(an, sol, weights, crit, limit, options)
     owners, rows, w, labels = _row_statistics(sol)
     stat = {(id(o), int(r)): (float(x), str(lb)) for o, r, x, lb in zip(owners, rows, w, labels)}
     kept = []

@@ -134,19 +134,29 @@ def solve_robust(analyzed, values, estimator=None, snooping: bool = True, alpha0
         sol = an.solve(sol.values, opt, latents=sol.latents)
     if snooping:
         limit = max_rejections if max_rejections is not None else sum(o.n for o in obs_list) // 2
-        while len(rejected) < limit:
-            owners, rows, w, labels = _row_statistics(sol)
-            kept = np.array([weights[o][r] > 0 for o, r in zip(owners, rows)], bool)
-            if not kept.any():
-                break
-            wk = np.where(kept, w, -np.inf)
-            j = int(np.argmax(wk))
-            if wk[j] <= crit:
-                break
-            o, i = owners[j], int(rows[j])
-            weights[o][i] = 0.0
-            an.set_weights(o, weights[o])
-            rejected.append(Rejection(o, i, str(labels[j]), float(w[j]), f"|w| = {w[j]:.2f} > {crit:.2f}"))
-            sol = an.solve(sol.values, opt, latents=sol.latents)
+        sol, more = snoop(an, sol, weights, crit, limit - len(rejected), opt)
+        rejected += more
     sol.rejected = rejected
     return sol
+
+
+def snoop(an, sol, weights: dict, crit: float, limit: int, options=None):
+    """Baarda's data snooping: while the largest |w| of the rows still weighted (``weights``:
+    {observation batch: row weights}, changed in place) exceeds ``crit``, give that row weight 0 and
+    re-solve ``an`` from ``sol``; at most ``limit`` rows. Returns ``(solution, [Rejection])``."""
+    new = []
+    while len(new) < limit:
+        owners, rows, w, labels = _row_statistics(sol)
+        kept = np.array([weights[o][r] > 0 for o, r in zip(owners, rows)], bool)
+        if not kept.any():
+            break
+        wk = np.where(kept, w, -np.inf)
+        j = int(np.argmax(wk))
+        if wk[j] <= crit:
+            break
+        o, i = owners[j], int(rows[j])
+        weights[o][i] = 0.0
+        an.set_weights(o, weights[o])
+        new.append(Rejection(o, i, str(labels[j]), float(w[j]), f"|w| = {w[j]:.2f} > {crit:.2f}"))
+        sol = an.solve(sol.values, options, latents=sol.latents)
+    return sol, new
