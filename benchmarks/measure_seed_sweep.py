@@ -1,0 +1,59 @@
+"""Accuracy sweep of lp measure over seeds: the table of docs/tutorial-measure.md, "Limits".
+
+The tests (tests/test_measure.py) run one seed per rendered case; this script runs a case over a range
+of seeds and prints, per seed, whether the loop ended stable, σ0 and the worst |estimate − truth| / σ of
+the free parameters, then the share of seeds with every parameter within 3 σ.
+
+    .venv/bin/python benchmarks/measure_seed_sweep.py "cylinder" 30 40
+    .venv/bin/python benchmarks/measure_seed_sweep.py "complex cluttered" 18 24
+
+Cases: the keys of tests/test_measure.py's CASES (scene, blur, noise, clutter); the photometry is
+fitted to each image (lp.photometry.FittedShading), the start is 3° / 3 % off. About 5 s a seed for
+the cylinder and the sphere, 20 s for the complex object.
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import numpy as np
+
+TESTS = Path(__file__).resolve().parent.parent / "tests"
+sys.path.insert(0, str(TESTS))
+
+import test_measure as tm  # noqa: E402  (the rendered scenes of the tests)
+from helpers import z_scores  # noqa: E402
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("case", choices=sorted(tm.CASES), help="a rendered case of tests/test_measure.py")
+    p.add_argument("first", type=int, help="first seed")
+    p.add_argument("stop", type=int, help="one past the last seed")
+    args = p.parse_args(argv)
+    scene, blur, noise, clutter, _ = tm.CASES[args.case]
+    worst, stable, s0 = [], 0, []
+    for seed in range(args.first, args.stop):
+        try:
+            res, truth = tm.run_case(tm.scene_of(scene), blur, noise, clutter, seed)
+        except Exception as exc:  # a failed measurement is a result of the sweep, not its end
+            print(f"seed {seed}: failed: {exc}", flush=True)
+            worst.append(np.inf)
+            continue
+        z = z_scores(res, truth)
+        k = max(z, key=lambda key: abs(z[key]))
+        worst.append(abs(z[k]))
+        stable += bool(res.stable)
+        s0.append(res.solution.sigma0)
+        print(f"seed {seed}: {'stable' if res.stable else 'not stable'}, σ0 {res.solution.sigma0:.3f}, "
+              f"{len(z)} free, worst {k} {z[k]:+.2f} σ", flush=True)
+    n = len(worst)
+    ok = sum(w < 3.0 for w in worst)
+    print(f"{args.case}: seeds {args.first}-{args.stop - 1}: all within 3 σ in {ok}/{n}, stable {stable}/{n}, "
+          f"worst |z| {min(worst):.1f}-{max(worst):.1f}, σ0 {min(s0, default=np.nan):.2f}-{max(s0, default=np.nan):.2f}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
