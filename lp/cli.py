@@ -312,7 +312,7 @@ COMMANDS = COMMANDS + (_add_simulate,)
 
 
 def _add_measure(sub) -> None:
-    from .measure import CLI_DESCRIPTION, CLI_EPILOG, CLI_HELP, add_arguments
+    from .measure_cli import CLI_DESCRIPTION, CLI_EPILOG, CLI_HELP, add_arguments
 
     p = sub.add_parser("measure", help=CLI_HELP, description=CLI_DESCRIPTION, epilog=CLI_EPILOG,
                        formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -322,7 +322,7 @@ def _add_measure(sub) -> None:
 
 def cmd_measure(args) -> int:
     """``lp measure --part PART --cameras CAMS IMAGE... [--json] [--html] [--out DIR]`` (lp/measure.py)."""
-    from .measure import run_cli
+    from .measure_cli import run_cli
 
     return run_cli(args)
 

@@ -346,7 +346,7 @@ def test_cli_init_detect(tmp_path, capsys):
     import json
 
     from lp.cli import main
-    from lp.measure import _cameras_from_scene, _part_from_scene
+    from lp.measure_cli import _cameras_from_scene, _part_from_scene
     from pathlib import Path
 
     scene_path = tmp_path / "cyl.toml"

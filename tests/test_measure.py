@@ -29,7 +29,8 @@ import numpy as np
 import pytest
 
 from lp.camera import Camera, Intrinsics
-from lp.measure import MeasureOptions, _cameras_from_scene, _part_from_scene, measure, perturb_part_values
+from lp.measure import MeasureOptions, measure, perturb_part_values
+from lp.measure_cli import _cameras_from_scene, _part_from_scene
 from lp.observations import CurvePoints
 from lp.photometry import FittedShading
 from lp.problem import Problem

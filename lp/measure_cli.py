@@ -1,0 +1,316 @@
+"""``lp measure``: the command line of :mod:`lp.measure` (reading the part, cameras and images, writing
+the report, overlays and STEP). The measurement itself is :func:`lp.measure.measure`."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from .measure import MeasureOptions, _with_rotation_of, measure
+from .association import AssociationOptions
+from .variables import Values
+
+# ================================================================================================
+# The command line: lp measure --part PART --cameras CAMS IMAGE...
+# ================================================================================================
+
+CLI_HELP = "measure a CAD part in images: association of edges, robust adjustment, overlays, STEP"
+
+CLI_DESCRIPTION = """\
+Measure the part of PART (a scene file with [parts.NAME] tables: its CSG expression, design
+dimensions and, as `initial`, the starting values) in the IMAGEs taken by the calibrated and oriented
+cameras of CAMS (held fixed). Each round projects the visible edges and outlines of the part at its
+current values (hidden lines removed), searches each image along their normals within the round's
+range for the best edge response, and adjusts the part robustly (Tukey IRLS; Baarda data snooping
+at the finest range); the range shrinks coarse to fine (--ranges) until the assignment is stable.
+
+CAMS: a scene file with [cameras.NAME] tables (PART itself is fine), a directory of OpenCV camera
+YAML files (with rvec and tvec) named like the images, or a comma-separated list of such files in
+the order of the images. With a scene file each image goes to the camera named like its file stem,
+or, if no camera has that name, to the cameras in file order.
+
+Written to --out DIR (default ./measure): report.txt, overlay_CAMERA.png per image (adjusted model
+edges in green, outlines in cyan, points used in blue, rejected points as red crosses), PART.step
+(the adjusted part) and measure.json (rounds, association counts, held parameters). σ's are a
+posteriori unless --apriori; the a priori σ of each point comes from the image noise measured in
+its image. Parameters the images do not determine are held at their design values and listed.
+"""
+
+CLI_EPILOG = """\
+examples:
+  lp simulate fixtures/cylinder.toml fixtures/cylinder.toml --out sim --blur 1 --noise 3
+  lp measure --part fixtures/cylinder.toml --cameras fixtures/cylinder.toml sim/images/left.png sim/images/right.png
+  lp measure --part part.toml --cameras cams/ img/left.png img/right.png --json out/report.json --out out
+
+errors are printed as one line 'lp: error: FILE: KEY: PROBLEM' and exit with code 2.
+"""
+
+
+def add_arguments(p) -> None:
+    """The options of ``lp measure``."""
+    p.add_argument("images", nargs="+", metavar="IMAGE", help="one image per camera (PNG, JPEG, TIFF...)")
+    p.add_argument("--part", required=True, metavar="PART", help="scene file with [parts.NAME] (.toml, .yaml, .yml)")
+    p.add_argument("--name", metavar="NAME", help="which [parts.NAME] (needed when PART has several)")
+    p.add_argument("--cameras", required=True, metavar="CAMS",
+                   help="scene file with [cameras.NAME], a directory of OpenCV YAMLs, or a comma-separated list of them")
+    p.add_argument("--out", metavar="DIR", default="measure", help="output directory (default ./measure)")
+    p.add_argument("--json", metavar="PATH", help="write the report as JSON to PATH")
+    p.add_argument("--html", metavar="PATH", help="write the report as HTML to PATH")
+    p.add_argument("--ranges", default="16,8,4", metavar="PX,PX,...",
+                   help="coarse-to-fine search ranges along the normals (default 16,8,4 px)")
+    p.add_argument("--edges", choices=("step", "ridge"), default="step",
+                   help="edge model: step (photographs, shaded images; default) or ridge (line drawings)")
+    p.add_argument("--filter-sigma", type=float, default=1.0, metavar="PX", help="derivative filter scale (default 1 px)")
+    p.add_argument("--noise", type=float, metavar="GRAY", help="image noise σ in gray levels (default: measured)")
+    p.add_argument("--spacing", type=float, metavar="PX", help="sample spacing along the edges (default: 2 × filter support)")
+    p.add_argument("--estimator", choices=("tukey", "huber", "none"), default="tukey", help="M-estimator (default tukey)")
+    p.add_argument("--no-snooping", action="store_true", help="no Baarda data snooping")
+    p.add_argument("--alpha", type=float, default=0.001, help="level of the w-test of data snooping (default 0.001)")
+    p.add_argument("--hold", default="", metavar="LEAF.PARAM,...",
+                   help="parameters held at their design values, e.g. hole.tilt_x,hole.tilt_y (or a whole LEAF)")
+    p.add_argument("--max-rounds", type=int, default=10, metavar="N", help="most association rounds (default 10)")
+    p.add_argument("--synthesize", choices=("none", "fitted", "shaded"), default="none",
+                   help="correct the edge locator's photometric bias of shaded outlines by analysis by synthesis: "
+                        "'fitted' fits a Lambert model's gain, offset and blur to each photograph (lp.photometry, "
+                        "docs/photometry.md); 'shaded' uses lp.render's default photometry and --blur")
+    p.add_argument("--blur", type=float, default=0.0, metavar="PX",
+                   help="blur σ of the images, for --synthesize shaded")
+    p.add_argument("--apriori", action="store_true", help="report a priori σ's (no scaling by σ0)")
+    p.add_argument("--quiet", "-q", action="store_true", help="no report text, no progress bar")
+    p.add_argument("--init", choices=("start", "detect"), default="start",
+                   help="initial values: the part file's (start; default) or improved from ellipses and line "
+                        "segments detected in the images for cylinders, spheres and boxes (detect; lp.initial)")
+
+
+def _read_image(path: Path):
+    import cv2
+
+    from .errors import InputError
+
+    if not path.is_file():
+        raise InputError(path, None, "file not found")
+    img = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+    if img is None:
+        raise InputError(path, None, "not a readable image (cv2.imread)")
+    return img
+
+
+def _cameras_from_scene(path: Path, images: list):
+    from . import scene as sc
+    from .camera import Camera, Intrinsics, Pose
+    from .errors import InputError
+    from .variables import PoseVar
+
+    doc = sc._read_document(path)
+    ctx = sc._Ctx(path)
+    doc = ctx.table(doc, "")
+    if "cameras" not in doc:
+        raise InputError(path, "cameras", "missing (give [cameras.NAME] tables, OpenCV YAML files or a directory of them)")
+    initial, true = Values(), Values()
+    entries = sc._parse_cameras(ctx, {"cameras": doc["cameras"]}, initial, true, {}, [])
+    cams = {}
+    for name, e in entries.items():
+        intr = Intrinsics.from_vector(initial[e.view.intrinsics], width=e.view.width, height=e.view.height)
+        R, C = PoseVar.split(initial[e.view.pose])
+        cams[name] = Camera(intr, Pose(R, C), name=name)
+    stems = [p.stem for p in images]
+    if all(s in cams for s in stems):
+        return [cams[s] for s in stems]
+    if len(cams) < len(images):
+        raise InputError(path, "cameras", f"{len(cams)} camera(s) ({', '.join(cams)}) for {len(images)} images")
+    missing = [s for s in stems if s not in cams]
+    if len(cams) != len(images):
+        raise InputError(path, "cameras", f"no camera named {missing[0]!r} (cameras: {', '.join(cams)}); name the "
+                                          "images like the cameras or give as many cameras as images")
+    return list(cams.values())
+
+
+def _cameras(spec: str, images: list):
+    """lp Cameras, one per image, from a scene file, a directory of OpenCV YAMLs or a list of them."""
+    from .errors import InputError
+    from .opencv_io import read_camera_yaml
+    from .camera import Camera
+
+    def yaml_camera(p: Path):
+        c = read_camera_yaml(p)
+        if not isinstance(c, Camera):
+            raise InputError(p, "rvec", "missing: the camera must be oriented (rvec and tvec) for lp measure")
+        return c
+
+    p = Path(spec)
+    if p.is_dir():
+        out = []
+        for im in images:
+            cands = [p / f"{im.stem}{ext}" for ext in (".yaml", ".yml", ".xml", ".json")]
+            found = [c for c in cands if c.is_file()]
+            if not found:
+                raise InputError(p, None, f"no camera file {im.stem}.yaml for image {im.name}")
+            out.append(yaml_camera(found[0]))
+        return out
+    if "," in spec:
+        files = [Path(s.strip()) for s in spec.split(",") if s.strip()]
+        if len(files) != len(images):
+            raise InputError(None, "--cameras", f"{len(files)} camera files for {len(images)} images")
+        return [yaml_camera(f) for f in files]
+    if not p.is_file():
+        raise InputError(p, None, "file not found")
+    head = p.read_text(errors="replace")[:64].lstrip()
+    if head.startswith("%YAML"):
+        if len(images) != 1:
+            raise InputError(p, None, f"one OpenCV camera for {len(images)} images (give a list or a directory)")
+        return [yaml_camera(p)]
+    return _cameras_from_scene(p, images)
+
+
+def _part_from_scene(path: Path, name: str | None):
+    """(part entry, initial Values of its primitives, true Values or None) of ``[parts.NAME]``."""
+    from . import scene as sc
+    from .errors import InputError
+    from .parts import parse_parts
+
+    doc = sc._read_document(path)
+    ctx = sc._Ctx(path)
+    doc = ctx.table(doc, "")
+    if "parts" not in doc:
+        raise InputError(path, "parts", "missing (give a [parts.NAME] table with csg and primitives)")
+    initial, true = Values(), Values()
+    parts = parse_parts(ctx, {"parts": doc["parts"]}, initial, true, {}, {})
+    if not parts:
+        raise InputError(path, "parts", "no part defined")
+    if name is None:
+        if len(parts) > 1:
+            raise InputError(path, "parts", f"has several parts ({', '.join(parts)}): choose one with --name")
+        name = next(iter(parts))
+    if name not in parts:
+        raise InputError(path, f"parts.{name}", f"no such part (parts: {', '.join(parts)})")
+    entry = parts[name]
+    vars_ = list(entry.variables.values())
+    init = Values({v: initial[v] for v in vars_ if v in initial})
+    tru = Values({v: true[v] for v in vars_ if v in true})
+    has_truth = any(not np.allclose(tru[v], entry.design[v]) for v in tru) if tru else False
+    return entry, init, (tru if has_truth else None)
+
+
+def _synthesizer(kind: str, part, cams, imgs, blur_px: float):
+    """The ``synthesize`` of :class:`MeasureOptions` for ``lp measure --synthesize KIND``."""
+    if kind == "fitted":
+        from .photometry import FittedShading
+
+        return FittedShading(part, {c.name: im for c, im in zip(cams, imgs)})
+    if kind == "shaded":
+        return _shaded_synthesizer(part, blur_px)
+    return None
+
+
+def _shaded_synthesizer(part, blur_px: float):
+    import cv2
+
+    from .render import render
+
+    def synth(camera, values):
+        r = render(part, camera, "shaded", values=values, blur_px=blur_px, background=0.0)
+        alpha = r.coverage
+        if blur_px > 0:
+            alpha = cv2.GaussianBlur(alpha, (0, 0), blur_px, borderType=cv2.BORDER_REPLICATE)
+        return r.image.astype(float), alpha
+
+    return synth
+
+
+def run_cli(args) -> int:
+    """``lp measure``: read the inputs, run :func:`measure`, write the report, overlays and STEP."""
+    import sys
+
+    from .errors import InputError
+
+    images = [Path(p) for p in args.images]
+    try:
+        ranges = tuple(float(x) for x in str(args.ranges).split(",") if x.strip())
+    except ValueError:
+        raise InputError(None, "--ranges", f"must be comma-separated numbers of pixels, not {args.ranges!r}") from None
+    if not ranges or any(not (r > 0 and np.isfinite(r)) for r in ranges):
+        raise InputError(None, "--ranges", f"must be positive numbers of pixels, not {args.ranges!r}")
+    for key, v in (("--filter-sigma", args.filter_sigma), ("--blur", args.blur)):
+        if not (np.isfinite(v) and v >= 0):
+            raise InputError(None, key, f"must be a non-negative number, not {v}")
+    if args.noise is not None and not (np.isfinite(args.noise) and args.noise > 0):
+        raise InputError(None, "--noise", f"must be a positive number of gray levels, not {args.noise}")
+    if args.spacing is not None and not (np.isfinite(args.spacing) and args.spacing > 0):
+        raise InputError(None, "--spacing", f"must be a positive number of pixels, not {args.spacing}")
+    if args.max_rounds < 1:
+        raise InputError(None, "--max-rounds", f"must be at least 1, not {args.max_rounds}")
+    if not (0 < args.alpha < 1):
+        raise InputError(None, "--alpha", f"must be in (0, 1), not {args.alpha}")
+    entry, initial, truth = _part_from_scene(Path(args.part), args.name)
+    cams = _cameras(args.cameras, images)
+    imgs = [_read_image(p) for p in images]
+    for p, im, cam in zip(images, imgs, cams):
+        W, H = cam.intrinsics.width, cam.intrinsics.height
+        if W and H and (im.shape[1], im.shape[0]) != (W, H):
+            raise InputError(p, None, f"is {im.shape[1]} x {im.shape[0]} px but camera '{cam.name}' has "
+                                      f"image_width {W} and image_height {H}")
+    aopt = AssociationOptions(sigma=args.filter_sigma, edge_model=args.edges, noise_gray=args.noise,
+                              spacing_px=args.spacing)
+    opt = MeasureOptions(ranges_px=ranges, max_rounds=args.max_rounds, association=aopt,
+                         estimator=None if args.estimator == "none" else args.estimator,
+                         snooping=not args.no_snooping, alpha0=args.alpha, held_at="design",
+                         synthesize=_synthesizer(args.synthesize, entry.node, cams, imgs, args.blur))
+    if args.init == "detect":  # lp.initial: detected ellipses and segments give the start (docs/initial-values.md)
+        from .initial import initial_values
+
+        start = Values({v: initial[v] if v in initial else entry.design[v] for v in entry.variables.values()})
+        det = initial_values(entry.node, cams, imgs, start)
+        initial = Values({v: det.values[v] for v in start})
+        if not args.quiet:
+            for leaf, note in det.notes.items():
+                print(f"initial values of {leaf}: {note}")
+    hold = []
+    for item in [x.strip() for x in str(args.hold).split(",") if x.strip()]:
+        leaf, _, comp = item.partition(".")
+        if leaf not in entry.variables:
+            raise InputError(None, "--hold", f"'{leaf}' is not a primitive of part '{entry.name}' "
+                                             f"(primitives: {', '.join(entry.variables)})")
+        var = entry.variables[leaf]
+        if comp and comp not in var.tangent_names:
+            raise InputError(None, "--hold", f"{var.label} has no parameter '{comp}' (it has {', '.join(var.tangent_names)})")
+        hold.append((leaf, comp) if comp else leaf)
+    opt.hold = tuple(hold)
+    if hold:  # the design value, not the start, for what is held by request
+        design = entry.design
+        for leaf_comp in hold:
+            leaf, comp = (leaf_comp, None) if isinstance(leaf_comp, str) else leaf_comp
+            var = entry.variables[leaf]
+            comps = var.tangent_names if comp is None else (comp,)
+            for c in comps:
+                j = var.additive[var.tangent_names.index(c)]
+                if j is None and var in initial and not np.allclose(initial[var], design[var]):
+                    initial[var] = _with_rotation_of(var, initial[var], design[var])
+    names = [c.name or p.stem for c, p in zip(cams, images)]
+    res = measure(entry.node, cams, imgs, initial, opt, names=names, progress=not args.quiet)
+    report = res.report(truth=truth, scale_by_sigma0=not args.apriori)
+    text = report.to_text()
+    if not args.quiet:
+        sys.stdout.write(text)
+        sys.stdout.write(f"association: {res.message}; {sum(o.n for o in res.observations)} points, "
+                         f"{len(res.solution.rejected)} rejected\n")
+    out = Path(args.out)
+    try:
+        paths = res.write(out, stem=entry.name)
+        (out / "report.txt").write_text(text)
+        if args.json:
+            Path(args.json).parent.mkdir(parents=True, exist_ok=True)
+            report.to_json(args.json)
+        if args.html:
+            Path(args.html).parent.mkdir(parents=True, exist_ok=True)
+            report.to_html(args.html)
+    except OSError as exc:
+        raise InputError(getattr(exc, "filename", None) or out, None, f"cannot write the results ({exc.strerror or exc})") from None
+    if not args.quiet:
+        for k, p in paths.items():
+            print(f"wrote {p}")
+    if not res.converged:
+        print(f"lp: warning: {res.message}", file=sys.stderr)
+    if not res.solution.converged:
+        print(f"lp: warning: the adjustment did not converge: {res.solution.message}", file=sys.stderr)
+        return 1
+    return 0
