@@ -39,7 +39,8 @@ its image. Parameters the images do not determine are held at their design value
 CLI_EPILOG = """\
 examples:
   lp simulate fixtures/cylinder.toml fixtures/cylinder.toml --out sim --blur 1 --noise 3
-  lp measure --part fixtures/cylinder.toml --cameras fixtures/cylinder.toml sim/images/left.png sim/images/right.png
+  lp measure --part fixtures/cylinder.toml --cameras fixtures/cylinder.toml --synthesize fitted \\
+      sim/images/left.png sim/images/right.png
   lp measure --part part.toml --cameras cams/ img/left.png img/right.png --json out/report.json --out out
 
 errors are printed as one line 'lp: error: FILE: KEY: PROBLEM' and exit with code 2.
