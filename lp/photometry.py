@@ -19,7 +19,8 @@ the projection centre, :func:`lp.render.rasterize`), and models the photograph a
 
 a Lambert surface of unknown offset ``a`` (ambient light times albedo) and gain ``b`` (direct light
 times albedo) in front of the photograph's own background ``B`` (extended under the part by
-:func:`lp.measure.background_under`), blurred by a Gaussian of unknown σ_b (the optics). Fitting:
+normalised convolution of the pixels the blurred part does not reach), blurred by a Gaussian of
+unknown σ_b (the optics). Fitting:
 
 1. ``a``, ``b`` by linear least squares on the pixels well inside the part (coverage 1 after eroding
    the silhouette by 2 px + 2σ_b, where the blur of the silhouette does not reach), with one round of

@@ -9,15 +9,15 @@ never formed. See docs/solver.md for the equations.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 import scipy.linalg
 
 from .errors import ProblemError, UndeterminedError
 from .kernels import BatchRunner, kernels_for, prior_function, run_buffers
-from .observations import CurvePoints, ImageObservations, Prior, TiePoints
-from .variables import IntrinsicsVar, PoseVar, Values, Var
+from .observations import CurvePoints, ImageObservations, TiePoints
+from .variables import PoseVar, Values, Var
 
 
 #: a diagonal element of the reduced normal matrix below this fraction of the largest one carries no

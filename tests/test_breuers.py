@@ -5,7 +5,7 @@ import json
 import numpy as np
 import pytest
 
-from lp.camera import Camera, Intrinsics, Pose
+from lp.camera import Camera, Pose
 from lp.experiments import breuers as B
 from lp.observations import CurvePoints
 from lp.problem import Problem, SolveOptions

@@ -775,7 +775,7 @@ def _targets_section(rows, alt_rows, readings, mc, f_limit) -> str:
         o = outside_crb_range(rs)
         p = float(binom.sf(len(o) - 1, len(rs), 0.05)) if o else 1.0
         eff.append(f"with {name}, in {len(rs) - len(o)} of {len(rs)} rows"
-                   + (f" (outside: " + ", ".join(f"{_rname(r)}: {r.ours_mean:.2f} against {r.crb.lo:.2f}–{r.crb.hi:.2f}"
+                   + (" (outside: " + ", ".join(f"{_rname(r)}: {r.ours_mean:.2f} against {r.crb.lo:.2f}–{r.crb.hi:.2f}"
                                                   for r in o)
                       + f"; {len(o)} or more of {len(rs)} rows outside their 95 % ranges has probability {p:.2f} "
                         f"for an efficient estimator)" if o else ""))
@@ -807,7 +807,6 @@ def _differences_section(rows, alt_rows, readings, noise, scaling, f_limit) -> s
     ga = [(name, gm_analysis(rs)) for name, rs in sets]
     fs = "; ".join(f"with {name}, {a['f_lo']:.0f}–{a['f_hi']:.0f} px (the largest for {_rname(a['f_hi_row'])})"
                    for name, a in ga if a["f"])
-    need = max(a["f_hi"] for _, a in ga if a["f"])
     need_min = min(a["f_hi"] for _, a in ga if a["f"])
     spreads = ", ".join(f"{a['f_hi'] / a['f_lo']:.2f} ({name})" for name, a in ga if a["f"])
     rel = [(r.crb.lo / r.crb.mean, r.crb.hi / r.crb.mean) for _, rs in sets for r in rs if r.crb]
