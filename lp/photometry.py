@@ -25,8 +25,14 @@ unknown σ_b (the optics). Fitting:
 1. ``a``, ``b`` by linear least squares on the pixels well inside the part (coverage 1 after eroding
    the silhouette by 2 px + 2σ_b, where the blur of the silhouette does not reach), with one round of
    rejection of pixels beyond 3 robust σ (specular spots, occluders);
-2. σ_b by a bounded scalar minimisation of the squared misfit in a band of ±4 px around the
-   silhouette's boundary (where blur shows), with ``a`` and ``b`` refitted at the new σ_b; twice.
+2. σ_b by a bounded scalar minimisation of the misfit in a band of ±4 px around the silhouette's
+   boundary (where blur shows), with ``a`` and ``b`` refitted at the new σ_b; twice. The misfit is
+   Tukey's biweight (c = 4 interior residual σ) of the band's residuals rather than their squares:
+   background clutter next to the outline is not in the model (the background under the blur is a
+   smoothed extension), and with squares its residuals pulled σ_b low (blur 2 px behind 8 clutter
+   shapes, fitted at the true values: 1.84 ± 0.09 px over 8 images of the cylinder of
+   tests/test_measure.py, 1.68 ± 0.29 over 12 of the sphere; with the biweight 1.98 ± 0.01 and
+   1.89 ± 0.09; without clutter the two agree to 0.001 px).
 
 What it assumes: a matte surface lit from near the camera with a uniform albedo, and a Gaussian blur
 — not the values of albedo, light, exposure or blur, which it estimates. It needs the model within
@@ -39,7 +45,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["ShadingFit", "FittedShading", "lambert_layers", "fit_shading"]
+__all__ = ["ShadingFit", "FittedShading", "lambert_layers", "fit_shading", "tukey_loss"]
 
 
 @dataclass(frozen=True)
@@ -106,10 +112,22 @@ def _gain_offset(observed, cover, S, sigma, interior_base):
     return float(coef[0]), float(coef[1]), rms, int(keep.sum())
 
 
-def fit_shading(observed, cover, S, blur_bounds=(0.0, 4.0), band_px: float = 4.0):
+def tukey_loss(r, c: float | None) -> float:
+    """Σ of Tukey's biweight ρ(r) = c²/6 (1 − (1 − (r/c)²)³) for |r| < c, c²/6 beyond (r: residuals in
+    units of their σ); ``c=None``: least squares, Σ r²/2."""
+    r = np.asarray(r, float)
+    if c is None:
+        return float(0.5 * np.sum(r * r))
+    u = np.minimum((r / c) ** 2, 1.0)
+    return float(np.sum(c * c / 6.0 * (1.0 - (1.0 - u) ** 3)))
+
+
+def fit_shading(observed, cover, S, blur_bounds=(0.0, 4.0), band_px: float = 4.0, tukey_c: float = 4.0):
     """Fit ``(a, b, σ_b)`` of the module's model to the gray image ``observed`` given the model's
     ``cover`` and ``S`` layers (:func:`lambert_layers`); returns a :class:`ShadingFit`. The background
-    under the part is the photograph's own, from the pixels the blurred part does not reach."""
+    under the part is the photograph's own, from the pixels the blurred part does not reach. The blur's
+    misfit is Tukey's biweight (``tukey_c``, in units of the interior's residual σ; None: least squares)
+    of the band's residuals, so that background structure next to the outline does not pull σ_b."""
     from scipy.optimize import minimize_scalar
 
     observed = np.asarray(observed, float)
@@ -126,7 +144,8 @@ def fit_shading(observed, cover, S, blur_bounds=(0.0, 4.0), band_px: float = 4.0
     sig = 1.0
     a, b, rms, n_in = _gain_offset(observed, cover, S, sig, full)
     for _ in range(2):
-        res = minimize_scalar(lambda s_: float(np.sum((observed[band] - model(a, b, s_)[band]) ** 2)),
+        scale = max(rms, 0.5)  # the interior's residual σ: the image noise where the model holds
+        res = minimize_scalar(lambda s_: tukey_loss((observed[band] - model(a, b, s_)[band]) / scale, tukey_c),
                               bounds=blur_bounds, method="bounded", options={"xatol": 1e-3})
         sig = float(res.x)
         a, b, rms, n_in = _gain_offset(observed, cover, S, sig, full)

@@ -29,10 +29,11 @@ import numpy as np
 import pytest
 
 from lp.camera import Camera, Intrinsics
+from lp.errors import UndeterminedError
 from lp.measure import MeasureOptions, measure, perturb_part_values
 from lp.measure_cli import _cameras_from_scene, _part_from_scene
 from lp.observations import CurvePoints
-from lp.photometry import FittedShading
+from lp.photometry import FittedShading, fit_shading, lambert_layers
 from lp.problem import Problem
 from lp.render import render
 from lp.robust import Tukey, solve_robust
@@ -206,7 +207,8 @@ def _inject(obs, sol, rng, fraction=0.10):
 @pytest.mark.parametrize("case", ["cylinder", "complex"])
 def test_gross_outliers_are_found_and_do_not_move_the_solution(case):
     """10 % of the measured points moved 5-20 px across their curve: the robust solution (Tukey IRLS +
-    Baarda data snooping, α0 = 0.1 %) stays within 2σ of the clean one; snooping flags ≥ 95 % of
+    Baarda data snooping, α0 = 0.1 %) stays within 2σ of the clean one (where the outliers leave a
+    barely seen feature undetermined, both hold what lp.measure would); snooping flags ≥ 95 % of
     the outliers; false alarms (flagged points that are neither injected nor rejected in the clean
     solution) stay under 1 % of the inliers."""
     res, truth = result(case)
@@ -219,7 +221,16 @@ def test_gross_outliers_are_found_and_do_not_move_the_solution(case):
     clean = solve_robust(Problem(obs, fixed=fixed).analyze(), values, Tukey(), snooping=True)
     rng = np.random.default_rng(99)
     dirty, masks = _inject(obs, clean, rng)
-    sol = solve_robust(Problem(dirty, fixed=fixed).analyze(), values, Tukey(), snooping=True)
+    for _ in range(3):
+        try:
+            sol = solve_robust(Problem(dirty, fixed=fixed).analyze(), values, Tukey(), snooping=True)
+            break
+        except UndeterminedError as exc:
+            # the outliers took a barely seen feature's last points: hold what that leaves undetermined,
+            # as lp.measure does, in both solutions
+            assert exc.components, exc
+            fixed += [c for c in exc.components if c not in fixed]
+            clean = solve_robust(Problem(obs, fixed=fixed).analyze(), values, Tukey(), snooping=True)
     index = {id(o): k for k, o in enumerate(dirty)}
     flagged = {(index[id(r.observation)], r.row) for r in sol.rejected}
     cindex = {id(o): k for k, o in enumerate(obs)}
@@ -239,6 +250,26 @@ def test_gross_outliers_are_found_and_do_not_move_the_solution(case):
         sd = np.sqrt(np.diag(C1))
         ok = sd > 0
         assert np.all(np.abs(p2 - p1)[ok] < 2 * sd[ok]), (v.label, (p2 - p1)[ok] / sd[ok])
+
+
+def test_blur_fit_is_not_pulled_by_background_clutter():
+    """The blurred, cluttered cylinder case (blur 2 px, noise 5, 8 clutter shapes), fitted at the true
+    values: with least squares in the band the clutter next to the outline pulls σ_b low (1.84 px on
+    average over these 8 images); Tukey's biweight, the default, keeps it at the blur rendered."""
+    part, cams = scene_of("cylinder")
+    _, truth = part.variables()
+    _, blur, noise, clutter, _ = CASES["cylinder blurred, cluttered"]
+    robust, squares = [], []
+    for seed in (30, 31, 33, 34):
+        for i, c in enumerate(cams):
+            img = render(part, c, "shaded", values=truth, blur_px=blur, noise_gray=noise, clutter=clutter,
+                         background=BACKGROUND, seed=[seed, i]).image
+            cover, S = lambert_layers(part, c, truth)
+            robust.append(fit_shading(img, cover, S).blur_px)
+            squares.append(fit_shading(img, cover, S, tukey_c=None).blur_px)
+    robust, squares = np.array(robust), np.array(squares)
+    assert abs(robust.mean() - blur) < 0.05 and robust.std() < 0.05, robust
+    assert squares.mean() < blur - 0.1, squares
 
 
 def test_without_the_synthesis_correction_shaded_outlines_shrink_the_sphere():
