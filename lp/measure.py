@@ -52,6 +52,11 @@ hidden-line removal of the current shape in every round: independent leaves of a
 exactly flush as soon as they are adjusted, and re-identifying the B-rep would then add sliver faces
 and edges that no image shows.
 
+A round's solution that leaves the part without a valid B-rep (a leaf moved so far at a coarse range
+that a boolean fails) is not taken whole: the largest of 1/2, 1/4, ... 1/64 of the step that still
+builds is (:func:`_buildable_step`, :attr:`Round.step`); the run ends with a :class:`MeasureError`
+only when none does.
+
 Parameters that the visible edges do not determine (a cylinder whose bottom rim is hidden cannot give
 both its height and its axial position) are **held** at their initial values: the null space of the
 reduced normal matrix at the start, one leading parameter per direction (pivoted QR), is named in the
@@ -152,7 +157,9 @@ class Round:
     that reuse the samples (at the finest range); ``dropped_why``: why the dropped points were
     dropped (an association status, "rejected" by the robust stage, or "not visible"); ``frozen``:
     the accept/reject decisions of the previous round were kept; ``moved_most``: the parameter
-    (``leaf.parameter``) that moved by ``change_sigma``.
+    (``leaf.parameter``) that moved by ``change_sigma``; ``step``: the fraction of the adjustment's
+    step that was taken (1, or 1/2, 1/4, ... where the full step left the part without a valid
+    B-rep: :func:`_buildable_step`).
     """
 
     index: int
@@ -171,6 +178,7 @@ class Round:
     dropped_why: dict = field(default_factory=dict)
     frozen: bool = False
     moved_most: str = ""
+    step: float = 1.0
 
     @property
     def n_changed(self) -> int:
@@ -255,6 +263,36 @@ def _change_sigma(sol, old: Values, which: bool = False):
             if z[j] > worst:
                 worst, name = float(z[j]), f"{var.name}.{names[j]}"
     return (worst, name) if which else worst
+
+
+def _buildable_step(part, old: Values, new: Values, halvings: int = 6):
+    """``(values, step)``: ``new`` (step 1) when the part gives a valid B-rep with it, else the values
+    a fraction 1/2, 1/4, ... of the way from ``old`` to ``new`` (ambient values interpolated linearly,
+    rotations re-orthonormalised by the variable) for the largest fraction that does; ``(old, 0)``
+    when none of ``halvings`` does. A round far from the images' edges (coarse range, poor start)
+    can move a leaf so far that the booleans fail (a frustum 25 % off ate through its neighbour);
+    the next round's association then starts from the shortened step instead of ending the run."""
+    from primitives import cad
+
+    def builds(vals):
+        try:
+            cad.build_solid(part, vals)
+            return True
+        except ValueError:
+            return False
+
+    if builds(new):
+        return new, 1.0
+    f = 1.0
+    for _ in range(int(halvings)):
+        f *= 0.5
+        trial = old.copy()
+        for v in new:
+            if v in old:
+                trial[v] = v.check_value(np.asarray(old[v], float) + f * (np.asarray(new[v], float) - np.asarray(old[v], float)))
+        if builds(trial):
+            return trial, f
+    return old, 0.0
 
 
 def _part_values(part, initial):
@@ -472,7 +510,7 @@ class MeasureResult:
                         "rejected": r.n_rejected, "used": r.n_used, "added": r.n_added, "dropped": r.n_dropped,
                         "moved": r.n_moved, "dropped_why": r.dropped_why, "frozen": r.frozen,
                         "sigma0": r.sigma0, "change_sigma": r.change_sigma, "moved_most": r.moved_most,
-                        "status": r.counts} for r in self.rounds],
+                        "step": r.step, "status": r.counts} for r in self.rounds],
             "images": [{"name": n, "noise_gray": a.noise_gray, "status": a.counts(),
                         "features": [{"feature": t.label, "kind": t.kind, **t.counts()} for t in a.tracks]}
                        for n, a in zip(self.names, self.associations)],
@@ -777,9 +815,14 @@ def measure(part, cameras, images, initial=None, options: MeasureOptions | None 
                 except ProblemError as exc:
                     raise MeasureError(f"round {k + 1}: {exc}") from None
             change, moved_most = _change_sigma(sol, vals, which=True)
+            new_vals = vals.copy()
             for v in an.vars:
                 if v in vals:
-                    vals[v] = sol.values[v]
+                    new_vals[v] = sol.values[v]
+            vals, step = _buildable_step(part, vals, new_vals)
+            if step == 0.0:
+                raise MeasureError(f"round {k + 1}: the adjustment moved the part to values where it does not "
+                                   f"give a valid B-rep, and so did every shortened step (down to 1/64)")
             counts = {}
             for a in assocs:
                 for key, c in a.counts().items():
@@ -805,7 +848,7 @@ def measure(part, cameras, images, initial=None, options: MeasureOptions | None 
             rounds.append(Round(k + 1, R, sum(len(t.t) for a in assocs for t in a.tracks), sum(o.n for o in obs),
                                 len(sol.rejected), sol.sigma0, change, counts, [f"{c} of {v.label}" for v, c, _ in held],
                                 n_used=len(used), n_added=len(added), n_dropped=len(dropped), n_moved=moved,
-                                dropped_why=why, frozen=frozen, moved_most=moved_most))
+                                dropped_why=why, frozen=frozen, moved_most=moved_most, step=step))
             prev_used, prev_rejected = used, rejected_ids
             last = rounds[-1]
             if bar is not None:

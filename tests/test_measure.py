@@ -398,3 +398,27 @@ def test_complex_object_with_seed_17():
     assert res.stable, res.message
     z = z_scores(res, truth)
     assert max(abs(v) for v in z.values()) < 3.0
+
+
+def test_a_step_that_breaks_the_b_rep_is_shortened():
+    """A round's solution that leaves the part without a B-rep (here the bore grew to swallow the
+    block: the difference is empty) is not taken whole: the loop keeps the largest of 1/2, 1/4, ... of
+    the step that still builds (radius 20 → 200 mm, corners at 70.7 mm: 1/4, radius 65 mm)."""
+    from primitives import cad
+    from lp.measure import _buildable_step
+    from lp.variables import Values
+
+    def part(r):
+        return Box("block", 100, 100, 100) - Cylinder("bore", r, 300).translate((0, 0, -100))
+
+    variables, old = part(20.0).variables()
+    _, big = part(200.0).variables()
+    new = Values({variables[v.name]: x for v, x in big.items()})
+    with pytest.raises(ValueError):
+        cad.build_solid(part(20.0), new)
+    vals, step = _buildable_step(part(20.0), old, new)
+    assert step == 0.25
+    bore = variables["bore"]
+    assert np.allclose(vals[bore], old[bore] + 0.25 * (new[bore] - old[bore]))
+    cad.build_solid(part(20.0), vals)
+    assert _buildable_step(part(20.0), old, old) == (old, 1.0)
