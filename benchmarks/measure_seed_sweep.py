@@ -2,7 +2,9 @@
 
 The tests (tests/test_measure.py) run one seed per rendered case; this script runs a case over a range
 of seeds and prints, per seed, whether the loop ended stable, σ0 and the worst |estimate − truth| / σ of
-the free parameters, then the share of seeds with every parameter within 3 σ.
+the free parameters, then the share of seeds with every parameter within 3 σ and each parameter's
+mean and sd of z over the seeds. ``--known-photometry`` corrects with the renderer's own photometry
+and blur instead of the fitted one.
 
     .venv/bin/python benchmarks/measure_seed_sweep.py "cylinder" 30 40
     .venv/bin/python benchmarks/measure_seed_sweep.py "complex cluttered" 18 24
@@ -31,17 +33,26 @@ def main(argv=None) -> int:
     p.add_argument("case", choices=sorted(tm.CASES), help="a rendered case of tests/test_measure.py")
     p.add_argument("first", type=int, help="first seed")
     p.add_argument("stop", type=int, help="one past the last seed")
+    p.add_argument("--known-photometry", action="store_true",
+                   help="correct by synthesis with the renderer's own photometry and blur (not fitted)")
     args = p.parse_args(argv)
     scene, blur, noise, clutter, _ = tm.CASES[args.case]
-    worst, stable, s0 = [], 0, []
+    worst, stable, s0, zs = [], 0, [], {}
+    synthesize = True  # fitted
+    if args.known_photometry:
+        from lp.measure_cli import _shaded_synthesizer
+
+        synthesize = _shaded_synthesizer(tm.scene_of(scene)[0], blur)
     for seed in range(args.first, args.stop):
         try:
-            res, truth = tm.run_case(tm.scene_of(scene), blur, noise, clutter, seed)
+            res, truth = tm.run_case(tm.scene_of(scene), blur, noise, clutter, seed, synthesize=synthesize)
         except Exception as exc:  # a failed measurement is a result of the sweep, not its end
             print(f"seed {seed}: failed: {exc}", flush=True)
             worst.append(np.inf)
             continue
         z = z_scores(res, truth)
+        for key, val in z.items():
+            zs.setdefault(key, []).append(val)
         k = max(z, key=lambda key: abs(z[key]))
         worst.append(abs(z[k]))
         stable += bool(res.stable)
@@ -52,6 +63,9 @@ def main(argv=None) -> int:
     ok = sum(w < 3.0 for w in worst)
     print(f"{args.case}: seeds {args.first}-{args.stop - 1}: all within 3 σ in {ok}/{n}, stable {stable}/{n}, "
           f"worst |z| {min(worst):.1f}-{max(worst):.1f}, σ0 {min(s0, default=np.nan):.2f}-{max(s0, default=np.nan):.2f}")
+    if zs:
+        print("z over the seeds (mean, sd): " + ", ".join(f"{key} {np.mean(v):+.2f} {np.std(v, ddof=1) if len(v) > 1 else np.nan:.2f}"
+                                                          for key, v in zs.items()))
     return 0
 
 

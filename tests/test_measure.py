@@ -82,9 +82,9 @@ def run_case(scene, blur, noise, clutter, seed, synthesize=True, **options):
                    background=BACKGROUND, seed=[seed, i]).image for i, c in enumerate(cams)]
     start = perturb_part_values(part, truth, np.random.default_rng(seed), angle_deg=3.0, fraction=0.03)
     # the photometry fitted to the photographs (lp.photometry): neither albedo, light nor blur is told
-    synth = FittedShading(part, {c.name: im for c, im in zip(cams, imgs)}) if synthesize else None
-    opt = MeasureOptions(synthesize=synth, held_at="design",
-                         **{"max_rounds": 8, **options})
+    synth = (synthesize if callable(synthesize) else
+             FittedShading(part, {c.name: im for c, im in zip(cams, imgs)}) if synthesize else None)
+    opt = MeasureOptions(**{"synthesize": synth, "held_at": "design", "max_rounds": 8, **options})
     return measure(part, cams, imgs, start, opt), truth
 
 

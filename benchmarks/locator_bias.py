@@ -1,0 +1,93 @@
+"""Edge-locator calibration at the true values: predicted point σ against Monte-Carlo scatter, and the
+mean offset per feature (the bias figures of docs/tutorial-measure.md, "Limits").
+
+Renders the cylinder of tests/test_measure.py (the fixture's first camera, 512 px) K times with fresh
+noise, searches it at the true values (range 4 px), corrects each search by the fitted photometry's
+synthesis (lp.photometry.FittedShading), and compares every found point with the true projected
+curve. Per feature it prints the median predicted σ, the median empirical σ over the realisations,
+their median ratio, and the mean offset over all samples and realisations with its standard error
+(sign: along the model's normal).
+
+    .venv/bin/python benchmarks/locator_bias.py 1.0 3.0 24     # blur px, noise gray, realisations
+    .venv/bin/python benchmarks/locator_bias.py 2.0 5.0 16
+
+About 2 s a realisation.
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import numpy as np
+
+TESTS = Path(__file__).resolve().parent.parent / "tests"
+sys.path.insert(0, str(TESTS))
+
+import test_measure as tm  # noqa: E402  (the rendered scenes of the tests)
+
+from lp.association import AssociationOptions, ImageEvidence, associate, extend_features, visible  # noqa: E402
+from lp.association import _points  # noqa: E402
+from lp.measure import _correct_by_synthesis  # noqa: E402
+from lp.photometry import FittedShading  # noqa: E402
+from lp.render import render  # noqa: E402
+from primitives import cad  # noqa: E402
+
+
+def normal_offsets(track, camera, values, q, n_dense: int = 20000):
+    """Signed distance (px, along the track's normals) of points ``q`` from the curve projected at
+    ``values``, by the nearest of ``n_dense`` samples of the track's t-range (± 5 %)."""
+    t = track.t
+    span = max(float(np.ptp(t)), 1e-9)
+    dense = np.linspace(t.min() - 0.05 * span, t.max() + 0.05 * span, n_dense)
+    pts = camera.project(_points(track.curve, values, dense, camera.pose.C_world))
+    out = np.empty(len(q))
+    for k, (qi, ni) in enumerate(zip(q, track.normal[track.found])):
+        j = int(np.argmin(np.linalg.norm(pts - qi, axis=1)))
+        out[k] = float(np.dot(qi - pts[j], ni))
+    return out
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("blur", type=float, help="blur σ (px)")
+    p.add_argument("noise", type=float, help="noise σ (gray levels)")
+    p.add_argument("realisations", type=int, help="noise realisations")
+    args = p.parse_args(argv)
+    part, cams = tm.scene_of("cylinder")
+    _, truth = part.variables()
+    feats = extend_features(cad.identify_edges(part, truth, strict=False).features, 0.1)
+    opt = AssociationOptions(range_px=4.0)
+    cam = cams[0]
+    vis = visible(part, feats, cam, opt.spacing, truth, True)
+    err, sig = {}, {}
+    for k in range(args.realisations):
+        img = render(part, cam, "shaded", values=truth, blur_px=args.blur, noise_gray=args.noise,
+                     background=tm.BACKGROUND, seed=[1000 + k, 0]).image
+        ev = ImageEvidence(img, opt.sigma, opt.edge_model)
+        a = associate(ev, cam, part, truth, feats, opt, name=cam.name, visibility=vis)
+        _correct_by_synthesis(a, FittedShading(part, {cam.name: img})(cam, truth), ev, opt)
+        for tr in a.tracks:
+            e = np.full(len(tr.t), np.nan)
+            if tr.found.any():
+                e[tr.found] = normal_offsets(tr, cam, [truth[v] for v in tr.curve.vars], tr.q[tr.found])
+            err.setdefault(tr.label, []).append(e)
+            sig.setdefault(tr.label, []).append(np.where(tr.found, tr.sigma_px, np.nan))
+    print(f"blur {args.blur:g} px, noise {args.noise:g}, {args.realisations} realisations")
+    for label in err:
+        e, s = np.array(err[label]), np.array(sig[label])
+        ok = np.isfinite(e).sum(axis=0) >= max(2, args.realisations // 2)
+        if not ok.any():
+            continue
+        e, s = e[:, ok], s[:, ok]
+        emp = np.nanstd(e, axis=0, ddof=1)
+        pred = np.sqrt(np.nanmean(s**2, axis=0))
+        vals = e[np.isfinite(e)]
+        print(f"{label[:40]:40s} samples {ok.sum():4d}  predicted σ {np.median(pred):.4f}  empirical σ "
+              f"{np.median(emp):.4f}  ratio {np.median(emp / pred):.2f}  mean offset {vals.mean():+.4f} "
+              f"± {vals.std(ddof=1) / np.sqrt(len(vals)):.4f} px")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
