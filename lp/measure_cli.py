@@ -96,19 +96,28 @@ def _read_image(path: Path):
     return img
 
 
+def _scene_section(path: Path, key: str, hint: str):
+    """``(parse context, {key: table})`` of the top-level ``[key]`` table of a scene file; an InputError
+    naming the file and the key (with ``hint``) when it has none."""
+    from . import scene as sc
+    from .errors import InputError
+
+    ctx = sc._Ctx(path)
+    doc = ctx.table(sc._read_document(path), "")
+    if key not in doc:
+        raise InputError(path, key, f"missing ({hint})")
+    return ctx, {key: doc[key]}
+
+
 def _cameras_from_scene(path: Path, images: list):
     from . import scene as sc
     from .camera import Camera, Intrinsics, Pose
     from .errors import InputError
     from .variables import PoseVar
 
-    doc = sc._read_document(path)
-    ctx = sc._Ctx(path)
-    doc = ctx.table(doc, "")
-    if "cameras" not in doc:
-        raise InputError(path, "cameras", "missing (give [cameras.NAME] tables, OpenCV YAML files or a directory of them)")
+    ctx, section = _scene_section(path, "cameras", "give [cameras.NAME] tables, OpenCV YAML files or a directory of them")
     initial, true = Values(), Values()
-    entries = sc._parse_cameras(ctx, {"cameras": doc["cameras"]}, initial, true, {}, [])
+    entries = sc._parse_cameras(ctx, section, initial, true, {}, [])
     cams = {}
     for name, e in entries.items():
         intr = Intrinsics.from_vector(initial[e.view.intrinsics], width=e.view.width, height=e.view.height)
@@ -165,17 +174,12 @@ def _cameras(spec: str, images: list):
 
 def _part_from_scene(path: Path, name: str | None):
     """(part entry, initial Values of its primitives, true Values or None) of ``[parts.NAME]``."""
-    from . import scene as sc
     from .errors import InputError
     from .parts import parse_parts
 
-    doc = sc._read_document(path)
-    ctx = sc._Ctx(path)
-    doc = ctx.table(doc, "")
-    if "parts" not in doc:
-        raise InputError(path, "parts", "missing (give a [parts.NAME] table with csg and primitives)")
+    ctx, section = _scene_section(path, "parts", "give a [parts.NAME] table with csg and primitives")
     initial, true = Values(), Values()
-    parts = parse_parts(ctx, {"parts": doc["parts"]}, initial, true, {}, {})
+    parts = parse_parts(ctx, section, initial, true, {}, {})
     if not parts:
         raise InputError(path, "parts", "no part defined")
     if name is None:

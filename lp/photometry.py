@@ -33,7 +33,7 @@ unknown σ_b (the optics). Fitting:
    shapes, fitted at the true values: 1.84 ± 0.09 px over 8 images of the cylinder of
    tests/test_measure.py, 1.68 ± 0.29 over 12 of the sphere; with the biweight 1.98 ± 0.01 and
    1.89 ± 0.09; without clutter the two differ by at most 0.003 px at blur 1, noise 3 and 0.03 px
-   at blur 2, noise 5, over 6 images each, within their scatter).
+   at blur 2, noise 5, over 6 images each, within their scatter; benchmarks/blur_fit.py).
 
 What it assumes: a matte surface lit from near the camera with a uniform albedo, and a Gaussian blur
 — not the values of albedo, light, exposure or blur, which it estimates. It needs the model within

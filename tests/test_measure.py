@@ -231,6 +231,8 @@ def test_gross_outliers_are_found_and_do_not_move_the_solution(case):
             assert exc.components, exc
             fixed += [c for c in exc.components if c not in fixed]
             clean = solve_robust(Problem(obs, fixed=fixed).analyze(), values, Tukey(), snooping=True)
+    else:
+        pytest.fail("the robust solution stayed undetermined after holding what it named, three times")
     index = {id(o): k for k, o in enumerate(dirty)}
     flagged = {(index[id(r.observation)], r.row) for r in sol.rejected}
     cindex = {id(o): k for k, o in enumerate(obs)}
