@@ -69,7 +69,15 @@ its current values is synthesised, searched at the same samples, and the offsets
 the true edge is the model's) are subtracted from those found in the photograph. Shaded renderings
 lit from the camera need it: the intensity of a curved surface rises like √d from its outline, which
 moves the gradient maximum by 0.2-0.6 px (inwards when the outline is brighter than the background,
-outwards when darker; docs/photometry.md).
+outwards when darker; docs/photometry.md). The background under the part's blurred rim is not
+seen, only extended from the free pixels around it; next to background texture the correction then
+depends on how it is extended, by up to half a pixel along a whole stretch of an outline. A point
+whose correction moves by more than ``background_tolerance`` (0.5) × its σ when the background is
+extended 1.5 or 6 px wide instead of 3 is rejected ("background"). The strongest peak of a noisy
+response leans into the shaded ramp on the part's side of an outline (−0.09 and +0.07 px at blur
+2 px, noise 5), which a noise-free synthesis does not show: the correction is therefore the mean
+offset found in ``synthesis_noise_copies`` (4) copies of the synthetic image with the photograph's
+noise σ added (antithetic pairs, the same draws in every round).
 """
 from __future__ import annotations
 
@@ -78,7 +86,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .association import (FOUND, AssociationOptions, ImageEvidence, associate, extend_features, search, visible)
+from .association import (BACKGROUND, FOUND, AssociationOptions, ImageEvidence, associate, extend_features, search,
+                          visible)
 from .errors import LpError, ProblemError, UndeterminedError
 from .problem import Problem, SolveOptions
 from .variables import Values
@@ -112,7 +121,12 @@ class MeasureOptions:
     the value automatically held components keep (the design value of an additive component, the
     design's orientation for a rotation component: what the CAD model says where the images say
     nothing); ``synthesize``: ``f(camera,
-    values) -> image`` for the photometric bias correction; ``solve``: the solver's options.
+    values) -> image`` for the photometric bias correction; ``background_tolerance``: with a synthesis
+    that returns ``(part_image, alpha)``, reject points whose correction moves by more than this × their
+    σ when the background under the part is extended otherwise (:func:`_correct_by_synthesis`; None:
+    no test); ``synthesis_noise_copies``: the correction is the mean offset found in this many copies
+    of the synthetic image with the photograph's noise added (0: the noise-free image only);
+    ``solve``: the solver's options.
     """
 
     ranges_px: tuple = (16.0, 8.0, 4.0)
@@ -134,6 +148,8 @@ class MeasureOptions:
     stable_fraction: float = 0.01
     moved_px: float = 1.0
     synthesize: object = None
+    background_tolerance: float | None = 0.5
+    synthesis_noise_copies: int = 4
     solve: SolveOptions = field(default_factory=lambda: SolveOptions(method="lm"))
 
     def __post_init__(self):
@@ -556,30 +572,92 @@ def background_under(image, alpha, sigma_px: float = 3.0, free: float = 0.02):
     return np.where(m > 0, image, out)
 
 
-def _correct_by_synthesis(assoc, synthetic, observed: ImageEvidence, opt: AssociationOptions, fallback=None):
+#: The widths (px) of the normalised convolutions that extend the background under the part: the
+#: correction uses the middle one; the other two are the alternatives of the background test.
+BACKGROUND_WIDTHS = (1.5, 3.0, 6.0)
+
+
+def _noisy_offsets(synthetic, observed: ImageEvidence, opt: AssociationOptions, tracks, copies: int):
+    """{track key: (mean offset, copies found) per found sample} of the samples searched in ``copies``
+    copies of the synthetic image with white noise of the photograph's σ added (antithetic pairs, the
+    same draws every call: a fixed-point iteration must not see new noise each round)."""
+    rng = np.random.default_rng(20261212)
+    sums = {tr.key: np.zeros(int(tr.found.sum())) for tr in tracks}
+    counts = {tr.key: np.zeros(int(tr.found.sum())) for tr in tracks}
+    noise = None
+    for k in range(copies):
+        if k % 2 == 0:
+            noise = rng.normal(0.0, observed.noise_gray, size=np.shape(synthetic))
+        ev = ImageEvidence(synthetic + (noise if k % 2 == 0 else -noise), opt.sigma, opt.edge_model,
+                           noise_gray=observed.noise_gray)
+        for tr in tracks:
+            ok = tr.found
+            if not ok.any():
+                continue
+            st, _, off, _, _ = search(ev, tr.q_model[ok], tr.normal[ok], options=opt)
+            f = st == FOUND
+            sums[tr.key][f] += off[f]
+            counts[tr.key][f] += 1
+    return {key: (np.where(counts[key] > 0, sums[key] / np.maximum(counts[key], 1), np.nan), counts[key])
+            for key in sums}
+
+
+def _correct_by_synthesis(assoc, synthetic, observed: ImageEvidence, opt: AssociationOptions, fallback=None,
+                          background_tolerance: float | None = None, noisy_copies: int = 0):
     """Subtract the offsets found at the same samples in an image synthesised from the model.
 
     ``synthetic``: an image, or ``(part_image, alpha)``: the part alone on black and its (blurred)
     coverage, composited over the observed image (``part_image + (1 − alpha) · observed``) so that the
     synthetic edges have the photograph's own background next to them. ``fallback``: {(track key,
     t): offset} of an earlier round, used where the synthetic image shows no edge (otherwise such a
-    sample is rejected with the synthetic status). Returns {(track key, t): offset} as applied."""
+    sample is rejected with the synthetic status). Returns {(track key, t): offset} as applied.
+
+    ``background_tolerance`` (with a ``(part_image, alpha)`` synthesis): the background under the
+    blurred rim of the part is not seen, only extended from the free pixels around it
+    (:func:`background_under`, width 3 px). The samples are searched again in two composites whose
+    background is extended 1.5 and 6 px wide; a point whose correction changes by more than
+    ``background_tolerance`` × its σ between them is rejected with the status "background" (in the
+    frozen rounds, a point accepted earlier — in ``fallback`` — is kept). On a plain background the
+    three agree; next to background texture they differ by up to half a pixel, an error the point's
+    σ does not contain and which is common to a whole stretch of an outline.
+
+    ``noisy_copies``: the offset subtracted is the mean of those found in that many noisy copies of
+    the synthetic image (:func:`_noisy_offsets`) where at least half of them found the edge (the
+    noise-free offset elsewhere): the locator's bias is that of a noisy image."""
     fallback = fallback or {}
     applied = {}
+    alternatives = []
     if isinstance(synthetic, tuple):
         part_img, alpha = (np.asarray(x, float) for x in synthetic)
-        synthetic = part_img + (1.0 - alpha) * background_under(observed.gray, alpha)
+        lo, mid, hi = BACKGROUND_WIDTHS
+        synthetic = part_img + (1.0 - alpha) * background_under(observed.gray, alpha, mid)
+        if background_tolerance is not None:
+            alternatives = [ImageEvidence(part_img + (1.0 - alpha) * background_under(observed.gray, alpha, w),
+                                          opt.sigma, opt.edge_model, noise_gray=observed.noise_gray) for w in (lo, hi)]
     ev = ImageEvidence(synthetic, opt.sigma, opt.edge_model, noise_gray=observed.noise_gray)
+    noisy = _noisy_offsets(synthetic, observed, opt, assoc.tracks, noisy_copies) if noisy_copies > 0 else {}
     for tr in assoc.tracks:
         ok = tr.found
         if not ok.any():
             continue
         st, q, off, _, _ = search(ev, tr.q_model[ok], tr.normal[ok], options=opt)
+        if tr.key in noisy:  # the noisy copies' mean offset, where most of them found the edge
+            mean, n = noisy[tr.key]
+            use = (st == FOUND) & (n >= 0.5 * noisy_copies)
+            off = np.where(use, mean, off)
         idx = np.flatnonzero(ok)
+        spread = np.zeros(len(idx))
+        for alt in alternatives:
+            st_a, _, off_a, _, _ = search(alt, tr.q_model[ok], tr.normal[ok], options=opt)
+            both = (st == FOUND) & (st_a == FOUND)
+            spread = np.maximum(spread, np.where(both, np.abs(off_a - off), 0.0))
         for m, i in enumerate(idx):
             key = (tr.key, float(tr.t[i]))
             if st[m] != FOUND and key in fallback:
                 st[m], off[m] = FOUND, fallback[key]
+            elif (st[m] == FOUND and alternatives and key not in fallback
+                  and spread[m] > background_tolerance * tr.sigma_px[i]):
+                st[m] = BACKGROUND
             if st[m] == FOUND:
                 applied[key] = float(off[m])
         good = st == FOUND
@@ -740,7 +818,8 @@ def measure(part, cameras, images, initial=None, options: MeasureOptions | None 
                               positions=positions)
                 if opt.synthesize is not None and finest:
                     fallback = corrections[j] if frozen else None
-                    corrections[j] = _correct_by_synthesis(a, opt.synthesize(cam, vals), ev, aopt, fallback)
+                    corrections[j] = _correct_by_synthesis(a, opt.synthesize(cam, vals), ev, aopt, fallback,
+                                                           opt.background_tolerance, opt.synthesis_noise_copies)
                 if frozen and opt.average_frozen:
                     _average_frozen(a, j, history)
                 assocs.append(a)
@@ -759,7 +838,8 @@ def measure(part, cameras, images, initial=None, options: MeasureOptions | None 
             present = {v for o in obs for v in o.global_vars()}
 
             def analyzed():
-                fixed = cam_fixed + [(v, c) for v, c, _ in held if v in present]
+                # a camera none of whose points survived is not in the problem at all
+                fixed = [v for v in cam_fixed if v in present] + [(v, c) for v, c, _ in held if v in present]
                 return Problem(obs, fixed=fixed).analyze()
 
             auto_before = [(v, c) for v, c, why in held if why.startswith("not determined")]

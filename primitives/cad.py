@@ -980,12 +980,32 @@ def _spaced(q: np.ndarray, spacing: float) -> np.ndarray:
     return np.interp(target, s, np.arange(len(q)))
 
 
+def _nearest_phase(curve, values, t, center) -> float:
+    """The shift of the grid ``t`` (uniform, over one period of a closed curve) that starts it at the
+    curve's point nearest to ``center`` (the projection centre): a parabola through the squared
+    distances of the nearest grid point and its two (cyclic) neighbours. That point depends on the
+    curve's shape and place, not on where its parametrisation starts: the t = 0 of a circle turns with
+    the spin of a cylinder about its axis, which no image observes, so samples laid from t = 0 would
+    sit elsewhere on the rim for every start and lead the adjustment to a different result."""
+    P = _curve_points(curve, values, t)
+    d2 = np.sum((P - np.asarray(center, float).reshape(1, 3)) ** 2, axis=1)
+    n = len(t) - 1  # the last grid point closes the loop onto the first
+    i = int(np.argmin(d2[:n]))
+    a, b, c = d2[(i - 1) % n], d2[i], d2[(i + 1) % n]
+    den = a - 2.0 * b + c
+    frac = 0.5 * (a - c) / den if den > 0 else 0.0
+    dt = t[1] - t[0]
+    return float((i + float(np.clip(frac, -0.5, 0.5))) * dt)
+
+
 def visible_samples(part_or_shape, features, camera: Camera, spacing_px: float = 5.0, values=None,
                     tol_px: float = 0.5, focus: float | None = None, check_rays: bool = True) -> Visibility:
     """Curve samples of the edge features that the camera sees, and the outlines it sees.
 
     Each feature's curve is sampled over its t-range about ``spacing_px`` apart in the image (lp's
     projection), keeping points in front of the camera and inside the image when its size is known.
+    A closed curve is sampled from its point nearest to the projection centre (:func:`_nearest_phase`),
+    so that its samples do not turn with a spin of the part that no image can observe.
     A sample is kept when
 
     1. OpenCascade's HLR (:func:`hlr`: ``HLRBRep_Algo`` with a perspective ``HLRAlgo_Projector`` built
@@ -1028,6 +1048,8 @@ def visible_samples(part_or_shape, features, camera: Camera, spacing_px: float =
     for f in features:
         vals = f.curve_values if values is None else [_value_for(values, v) for v in f.curve.vars]
         t = np.linspace(f.t_range[0], f.t_range[1], 400)
+        if f.closed:  # start at a point the part's unobservable spin does not move
+            t = t + _nearest_phase(f.curve, vals, t, camera.pose.C_world)
         P = _curve_points(f.curve, vals, t)
         z = camera.pose.to_cam(P)[:, 2]
         if np.any(z <= 0):
@@ -1041,6 +1063,11 @@ def visible_samples(part_or_shape, features, camera: Camera, spacing_px: float =
         ts = np.interp(idx, np.arange(len(t)), t)
         Ps = _curve_points(f.curve, vals, ts) if len(ts) else np.zeros((0, 3))
         qs = camera.project(Ps) if len(ts) else np.zeros((0, 2))
+        if f.closed and len(ts):  # back into the t-range, in t order
+            lo, span = f.t_range[0], f.t_range[1] - f.t_range[0]
+            ts = lo + np.mod(ts - lo, span)
+            o = np.argsort(ts)
+            ts, Ps, qs = ts[o], Ps[o], qs[o]
         zs = camera.pose.to_cam(Ps)[:, 2] if len(ts) else np.zeros(0)
         inside = np.ones(len(ts), bool)
         if W and H and len(ts):

@@ -335,6 +335,41 @@ def test_hlr_visibility_front_and_rear(t11, cams):
         assert variables["frustum"].surface("side") in vis.outline_surfaces()
 
 
+def test_closed_edges_are_sampled_where_the_spin_of_their_leaf_does_not_move_them(t11, cams):
+    """The samples of a closed edge start at its point nearest to the projection centre: spinning a
+    leaf about its own axis (which no image observes) re-labels t on its circles by the spin angle but
+    leaves the sampled points where they were. Laid from t = 0 they moved by up to half a spacing, and
+    lp measure ended up to 5 σ apart from starts that differed only in that spin."""
+    part, variables, values, shape, report = t11
+    var = variables["frustum"]
+    spin = np.radians(2.0)
+    x = np.asarray(values[var], float).copy()
+    R = x[:9].reshape(3, 3)
+    Rz = np.array([[np.cos(spin), -np.sin(spin), 0], [np.sin(spin), np.cos(spin), 0], [0, 0, 1]])
+    x[:9] = (R @ Rz).ravel()  # the same frustum, its frame turned 2° about its axis
+    spun = values.copy()
+    spun[var] = var.check_value(x)
+    cam = cams[0]
+    checked = 0
+    for f in report.features:
+        if not f.closed or var not in f.curve.vars:
+            continue
+        a = cad.visible_samples(part, [f], cam, spacing_px=8.0, values=values).edges[0]
+        b = cad.visible_samples(part, [f], cam, spacing_px=8.0, values=spun).edges[0]
+        if len(a.t) < 10:
+            continue
+        assert len(a.t) == len(b.t)
+        # the image points are the same ones (to a thousandth of a pixel)
+        dist = np.linalg.norm(a.q[:, None, :] - b.q[None, :, :], axis=2)
+        j = dist.argmin(axis=1)
+        assert dist.min(axis=1).max() < 1e-3, (f.label, dist.min(axis=1).max())
+        # while the parametrisation did turn: each point's t is shifted by the spin
+        dt = np.angle(np.exp(1j * (a.t - b.t[j])))
+        assert np.all(np.abs(np.abs(dt) - spin) < 1e-6), f.label
+        checked += 1
+    assert checked >= 1
+
+
 # --------------------------------------------------------------------------------------------
 # Export
 

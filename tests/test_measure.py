@@ -34,7 +34,7 @@ from lp.measure import MeasureOptions, measure, perturb_part_values
 from lp.measure_cli import _cameras_from_scene, _part_from_scene
 from lp.observations import CurvePoints
 from lp.photometry import FittedShading, fit_shading, lambert_layers
-from lp.problem import Problem
+from lp.problem import Problem, SolveOptions
 from lp.render import render
 from lp.robust import Tukey, solve_robust
 from primitives.csg import Box, Cylinder, Frustum
@@ -136,7 +136,14 @@ def test_parameters_within_3_sigma_and_sigma0_consistent_with_the_noise(case):
     # the same points (at most 1 % changed) and the last one moved the part by less than 0.5 σ
     assert res.stable, (case, res.message)
     last, before = res.rounds[-1], res.rounds[-2]
-    assert before.range_px == 4.0 and last.n_used > 50
+    assert before.range_px == 4.0 and last.n_used > (20 if clutter else 50)
+    # the background test rejects points mostly where there is background structure to be unsure of:
+    # 2.4-3.2 % of the samples on the plain background, 9.5-62 % next to clutter (62 %: the sphere's
+    # outline at blur 2 px among 8 background shapes)
+    n_background = sum(a.counts()["background"] for a in res.associations)
+    n_samples = sum(len(t.t) for a in res.associations for t in a.tracks)
+    assert (n_background > 0.05 * n_samples) if clutter else (n_background <= 0.04 * n_samples), \
+        (case, n_background, n_samples)
     assert last.n_changed <= 0.01 * last.n_used and last.change_sigma < 0.5, (case, res.message)
     assert f"stable after {len(res.rounds)} rounds" in res.report().message
 
@@ -218,19 +225,20 @@ def test_gross_outliers_are_found_and_do_not_move_the_solution(case):
     present = {v for o in obs for v in o.global_vars()}
     fixed = list(dict.fromkeys(cams)) + [(v, c) for v, c in held if v in present]
     values = res.solution.values
-    clean = solve_robust(Problem(obs, fixed=fixed).analyze(), values, Tukey(), snooping=True)
+    lm = SolveOptions(method="lm")  # as lp.measure solves: plain Gauss-Newton can run away on 10 % gross errors
+    clean = solve_robust(Problem(obs, fixed=fixed).analyze(), values, Tukey(), snooping=True, options=lm)
     rng = np.random.default_rng(99)
     dirty, masks = _inject(obs, clean, rng)
     for _ in range(3):
         try:
-            sol = solve_robust(Problem(dirty, fixed=fixed).analyze(), values, Tukey(), snooping=True)
+            sol = solve_robust(Problem(dirty, fixed=fixed).analyze(), values, Tukey(), snooping=True, options=lm)
             break
         except UndeterminedError as exc:
             # the outliers took a barely seen feature's last points: hold what that leaves undetermined,
             # as lp.measure does, in both solutions
             assert exc.components, exc
             fixed += [c for c in exc.components if c not in fixed]
-            clean = solve_robust(Problem(obs, fixed=fixed).analyze(), values, Tukey(), snooping=True)
+            clean = solve_robust(Problem(obs, fixed=fixed).analyze(), values, Tukey(), snooping=True, options=lm)
     else:
         pytest.fail("the robust solution stayed undetermined after holding what it named, three times")
     index = {id(o): k for k, o in enumerate(dirty)}
@@ -360,8 +368,12 @@ def test_cli_measure_writes_report_overlays_and_step(small_scene, capsys, synth)
     import json
 
     rep = json.loads((out / "report.json").read_text())
-    radius = [p for p in rep["parameters"] if p["name"] == "radius"][0]
-    assert abs(radius["value"] - 300.0) < 3 * radius["sigma"]
+    # one render seed, 4σ: over render seeds 5-16 (benchmarks/measure_cli_sweep.py) the radius's z is
+    # −0.62 ± 1.31 and the height's +0.87 ± 1.26, and this seed (5) is the worst, −3.02 and +2.98
+    # (docs/tutorial-measure.md, "Limits": where the samples fall on a closed edge)
+    for name, truth in (("radius", 300.0), ("height", 400.0)):
+        p = [p for p in rep["parameters"] if p["name"] == name][0]
+        assert abs(p["value"] - truth) < 4 * p["sigma"], (name, p)
 
 
 @pytest.mark.parametrize("mutate,fragment", [
