@@ -10,6 +10,7 @@ their median ratio, and the mean offset over all samples and realisations with i
 
     .venv/bin/python benchmarks/locator_bias.py 1.0 3.0 24     # blur px, noise gray, realisations
     .venv/bin/python benchmarks/locator_bias.py 2.0 5.0 16
+    .venv/bin/python benchmarks/locator_bias.py 1.0 3.0 24 --scene sphere --copies 4 --background-tolerance 0.5
 
 About 2 s a realisation.
 """
@@ -53,8 +54,13 @@ def main(argv=None) -> int:
     p.add_argument("blur", type=float, help="blur σ (px)")
     p.add_argument("noise", type=float, help="noise σ (gray levels)")
     p.add_argument("realisations", type=int, help="noise realisations")
+    p.add_argument("--scene", choices=("cylinder", "sphere"), default="cylinder", help="the test scene (cylinder)")
+    p.add_argument("--copies", type=int, default=0,
+                   help="noisy copies of the synthesis (MeasureOptions.synthesis_noise_copies; default 0)")
+    p.add_argument("--background-tolerance", type=float, default=None,
+                   help="the background test (MeasureOptions.background_tolerance; default off)")
     args = p.parse_args(argv)
-    part, cams = tm.scene_of("cylinder")
+    part, cams = tm.scene_of(args.scene)
     _, truth = part.variables()
     feats = extend_features(cad.identify_edges(part, truth, strict=False).features, 0.1)
     opt = AssociationOptions(range_px=4.0)
@@ -66,14 +72,16 @@ def main(argv=None) -> int:
                      background=tm.BACKGROUND, seed=[1000 + k, 0]).image
         ev = ImageEvidence(img, opt.sigma, opt.edge_model)
         a = associate(ev, cam, part, truth, feats, opt, name=cam.name, visibility=vis)
-        _correct_by_synthesis(a, FittedShading(part, {cam.name: img})(cam, truth), ev, opt)
+        _correct_by_synthesis(a, FittedShading(part, {cam.name: img})(cam, truth), ev, opt,
+                              background_tolerance=args.background_tolerance, noisy_copies=args.copies)
         for tr in a.tracks:
             e = np.full(len(tr.t), np.nan)
             if tr.found.any():
                 e[tr.found] = normal_offsets(tr, cam, [truth[v] for v in tr.curve.vars], tr.q[tr.found])
             err.setdefault(tr.label, []).append(e)
             sig.setdefault(tr.label, []).append(np.where(tr.found, tr.sigma_px, np.nan))
-    print(f"blur {args.blur:g} px, noise {args.noise:g}, {args.realisations} realisations")
+    print(f"{args.scene}: blur {args.blur:g} px, noise {args.noise:g}, {args.realisations} realisations, "
+          f"{args.copies} noisy copies, background tolerance {args.background_tolerance}")
     for label in err:
         e, s = np.array(err[label]), np.array(sig[label])
         ok = np.isfinite(e).sum(axis=0) >= max(2, args.realisations // 2)

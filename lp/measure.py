@@ -77,7 +77,10 @@ extended 1.5 or 6 px wide instead of 3 is rejected ("background"). The strongest
 response leans into the shaded ramp on the part's side of an outline (−0.09 and +0.07 px at blur
 2 px, noise 5), which a noise-free synthesis does not show: the correction is therefore the mean
 offset found in ``synthesis_noise_copies`` (4) copies of the synthetic image with the photograph's
-noise σ added (antithetic pairs, the same draws in every round).
+noise σ added (antithetic pairs, the same draws in every round). With a synthesis, each point's σ
+is propagated through the synthetic (noise-free) response at its sample rather than through the
+photograph's noisy one, whose σ depends on the noise that moved the point and so tilts the weights
+(docs/photometry.md).
 """
 from __future__ import annotations
 
@@ -623,7 +626,14 @@ def _correct_by_synthesis(assoc, synthetic, observed: ImageEvidence, opt: Associ
 
     ``noisy_copies``: the offset subtracted is the mean of those found in that many noisy copies of
     the synthetic image (:func:`_noisy_offsets`) where at least half of them found the edge (the
-    noise-free offset elsewhere): the locator's bias is that of a noisy image."""
+    noise-free offset elsewhere): the locator's bias is that of a noisy image.
+
+    Each point's σ becomes the one propagated (from the photograph's noise σ) through the synthetic,
+    noise-free response at its sample, where that image shows the edge. The σ propagated through the
+    photograph's own noisy response depends on the noise that also moved the point: on the sphere of
+    tests/test_measure.py (blur 1, noise 3) points found further inwards had the smaller σ
+    (correlation of offset and weight −0.10 and −0.19 in its two views), which pulled the weighted
+    adjustment inwards by 0.007-0.014 px and the sphere's radius by −1 σ."""
     fallback = fallback or {}
     applied = {}
     alternatives = []
@@ -640,7 +650,9 @@ def _correct_by_synthesis(assoc, synthetic, observed: ImageEvidence, opt: Associ
         ok = tr.found
         if not ok.any():
             continue
-        st, q, off, _, _ = search(ev, tr.q_model[ok], tr.normal[ok], options=opt)
+        st, q, off, _, sig_syn = search(ev, tr.q_model[ok], tr.normal[ok], options=opt)
+        # the point's σ from the noise-free synthetic response (see the docstring)
+        tr.sigma_px[np.flatnonzero(ok)[st == FOUND]] = sig_syn[st == FOUND]
         if tr.key in noisy:  # the noisy copies' mean offset, where most of them found the edge
             mean, n = noisy[tr.key]
             use = (st == FOUND) & (n >= 0.5 * noisy_copies)

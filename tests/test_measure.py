@@ -138,8 +138,8 @@ def test_parameters_within_3_sigma_and_sigma0_consistent_with_the_noise(case):
     last, before = res.rounds[-1], res.rounds[-2]
     assert before.range_px == 4.0 and last.n_used > (20 if clutter else 50)
     # the background test rejects points mostly where there is background structure to be unsure of:
-    # 2.4-3.2 % of the samples on the plain background, 9.5-62 % next to clutter (62 %: the sphere's
-    # outline at blur 2 px among 8 background shapes)
+    # 0.7-3.4 % of the samples on the plain background, 7.8-62 % next to clutter (62 %: the sphere's
+    # outline at blur 2 px among 8 background shapes, which leaves 28 of its 146 samples in use)
     n_background = sum(a.counts()["background"] for a in res.associations)
     n_samples = sum(len(t.t) for a in res.associations for t in a.tracks)
     assert (n_background > 0.05 * n_samples) if clutter else (n_background <= 0.04 * n_samples), \
@@ -368,12 +368,11 @@ def test_cli_measure_writes_report_overlays_and_step(small_scene, capsys, synth)
     import json
 
     rep = json.loads((out / "report.json").read_text())
-    # one render seed, 4σ: over render seeds 5-16 (benchmarks/measure_cli_sweep.py) the radius's z is
-    # −0.62 ± 1.31 and the height's +0.87 ± 1.26, and this seed (5) is the worst, −3.02 and +2.98
-    # (docs/tutorial-measure.md, "Limits": where the samples fall on a closed edge)
+    # one render seed: over render seeds 5-16 (benchmarks/measure_cli_sweep.py) the radius's z is
+    # −0.29 ± 1.39 and the height's +0.52 ± 1.25, and this seed (5) is the worst, −2.69 and +2.74
     for name, truth in (("radius", 300.0), ("height", 400.0)):
         p = [p for p in rep["parameters"] if p["name"] == name][0]
-        assert abs(p["value"] - truth) < 4 * p["sigma"], (name, p)
+        assert abs(p["value"] - truth) < 3 * p["sigma"], (name, p)
 
 
 @pytest.mark.parametrize("mutate,fragment", [
