@@ -54,7 +54,9 @@ def main(argv=None) -> int:
     p.add_argument("blur", type=float, help="blur σ (px)")
     p.add_argument("noise", type=float, help="noise σ (gray levels)")
     p.add_argument("realisations", type=int, help="noise realisations")
-    p.add_argument("--scene", choices=("cylinder", "sphere"), default="cylinder", help="the test scene (cylinder)")
+    p.add_argument("--scene", choices=("cylinder", "sphere", "complex"), default="cylinder",
+                   help="the test scene (cylinder; complex: the Table 11 object)")
+    p.add_argument("--view", type=int, default=0, help="the camera (index; default 0)")
     p.add_argument("--copies", type=int, default=0,
                    help="noisy copies of the synthesis (MeasureOptions.synthesis_noise_copies; default 0)")
     p.add_argument("--background-tolerance", type=float, default=None,
@@ -64,12 +66,12 @@ def main(argv=None) -> int:
     _, truth = part.variables()
     feats = extend_features(cad.identify_edges(part, truth, strict=False).features, 0.1)
     opt = AssociationOptions(range_px=4.0)
-    cam = cams[0]
+    cam = cams[args.view]
     vis = visible(part, feats, cam, opt.spacing, truth, True)
     err, sig = {}, {}
     for k in range(args.realisations):
         img = render(part, cam, "shaded", values=truth, blur_px=args.blur, noise_gray=args.noise,
-                     background=tm.BACKGROUND, seed=[1000 + k, 0]).image
+                     background=tm.BACKGROUND, seed=[1000 + k, args.view]).image
         ev = ImageEvidence(img, opt.sigma, opt.edge_model)
         a = associate(ev, cam, part, truth, feats, opt, name=cam.name, visibility=vis)
         _correct_by_synthesis(a, FittedShading(part, {cam.name: img})(cam, truth), ev, opt,
