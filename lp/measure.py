@@ -124,7 +124,8 @@ class MeasureOptions:
     the value automatically held components keep (the design value of an additive component, the
     design's orientation for a rotation component: what the CAD model says where the images say
     nothing); ``synthesize``: ``f(camera,
-    values) -> image`` for the photometric bias correction; ``background_tolerance``: with a synthesis
+    values) -> image`` for the photometric bias correction (with it, each point's σ is propagated
+    through the synthetic response); ``background_tolerance``: with a synthesis
     that returns ``(part_image, alpha)``, reject points whose correction moves by more than this × their
     σ when the background under the part is extended otherwise (:func:`_correct_by_synthesis`; None:
     no test); ``synthesis_noise_copies``: the correction is the mean offset found in this many copies
@@ -632,8 +633,9 @@ def _correct_by_synthesis(assoc, synthetic, observed: ImageEvidence, opt: Associ
     noise-free response at its sample, where that image shows the edge. The σ propagated through the
     photograph's own noisy response depends on the noise that also moved the point: on the sphere of
     tests/test_measure.py (blur 1, noise 3) points found further inwards had the smaller σ
-    (correlation of offset and weight −0.10 and −0.19 in its two views), which pulled the weighted
-    adjustment inwards by 0.007-0.014 px and the sphere's radius by −1 σ."""
+    (correlation of offset and weight −0.09 and −0.19 in its two views), which pulled the weighted
+    adjustment inwards by 0.007-0.015 px and the sphere's radius by −1 σ
+    (benchmarks/point_weights.py)."""
     fallback = fallback or {}
     applied = {}
     alternatives = []
