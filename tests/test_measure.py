@@ -263,6 +263,50 @@ def test_gross_outliers_are_found_and_do_not_move_the_solution(case):
         assert np.all(np.abs(p2 - p1)[ok] < 2 * sd[ok]), (v.label, (p2 - p1)[ok] / sd[ok])
 
 
+def test_with_a_synthesis_the_weights_do_not_depend_on_the_noise_that_moved_the_points():
+    """Six noisy renderings of the sphere's second view, searched at the truth and corrected as
+    lp.measure does: with the σ of the photograph's noisy response, points found further inwards
+    weigh more (correlation of offset and 1/σ² about −0.2, weighted mean 0.016 px inside the
+    unweighted one); the σ of the synthetic response that _correct_by_synthesis gives them is
+    uncorrelated with the offsets (benchmarks/point_weights.py prints both views)."""
+    from lp.association import AssociationOptions, ImageEvidence, associate, visible
+    from lp.measure import _correct_by_synthesis
+
+    part, cams = scene_of("sphere")
+    _, truth = part.variables()
+    cam = cams[1]
+    opt = AssociationOptions(range_px=4.0)
+    vis = visible(part, [], cam, opt.spacing, truth, True)
+    e, s_photo, s_syn = [], [], []
+    for k in range(6):
+        img = render(part, cam, "shaded", values=truth, blur_px=1.0, noise_gray=3.0, background=BACKGROUND,
+                     seed=[2000 + k, 1]).image
+        ev = ImageEvidence(img, opt.sigma, opt.edge_model)
+        a = associate(ev, cam, part, truth, [], opt, name=cam.name, visibility=vis)
+        photo = [tr.sigma_px.copy() for tr in a.tracks]
+        _correct_by_synthesis(a, FittedShading(part, {cam.name: img})(cam, truth), ev, opt,
+                              background_tolerance=0.5, noisy_copies=4)
+        for tr, sp in zip(a.tracks, photo):
+            f = tr.found
+            vals = [truth[v] for v in tr.curve.vars]
+            dense = cam.project(tr.curve.points(vals, np.linspace(tr.t.min() - 0.1, tr.t.max() + 0.1, 20000),
+                                                cam.pose.C_world))
+            nearest = dense[np.argmin(np.linalg.norm(tr.q[f][:, None, :] - dense[None], axis=2), axis=1)]
+            e.append(np.sum((tr.q[f] - nearest) * tr.normal[f], axis=1))
+            s_photo.append(sp[f])
+            s_syn.append(tr.sigma_px[f])
+    e = np.concatenate(e)
+    assert len(e) > 400
+    for sig, noisy in ((np.concatenate(s_photo), True), (np.concatenate(s_syn), False)):
+        w = 1.0 / sig**2
+        corr = np.corrcoef(e, w)[0, 1]
+        lean = np.sum(w * e) / np.sum(w) - e.mean()
+        if noisy:
+            assert corr < -0.1 and lean < -0.008, (corr, lean)
+        else:
+            assert abs(corr) < 0.08 and abs(lean) < 0.004, (corr, lean)
+
+
 def test_blur_fit_is_not_pulled_by_background_clutter():
     """The blurred, cluttered cylinder case (blur 2 px, noise 5, 8 clutter shapes), fitted at the true
     values: with least squares in the band the clutter next to the outline pulls σ_b low (1.84 px on
