@@ -26,27 +26,13 @@ TESTS = Path(__file__).resolve().parent.parent / "tests"
 sys.path.insert(0, str(TESTS))
 
 import test_measure as tm  # noqa: E402  (the rendered scenes of the tests)
+from helpers import normal_offsets  # noqa: E402
 
 from lp.association import AssociationOptions, ImageEvidence, associate, extend_features, visible  # noqa: E402
-from lp.association import _points  # noqa: E402
 from lp.measure import _correct_by_synthesis  # noqa: E402
 from lp.photometry import FittedShading  # noqa: E402
 from lp.render import render  # noqa: E402
 from primitives import cad  # noqa: E402
-
-
-def normal_offsets(track, camera, values, q, n_dense: int = 20000):
-    """Signed distance (px, along the track's normals) of points ``q`` from the curve projected at
-    ``values``, by the nearest of ``n_dense`` samples of the track's t-range (± 5 %)."""
-    t = track.t
-    span = max(float(np.ptp(t)), 1e-9)
-    dense = np.linspace(t.min() - 0.05 * span, t.max() + 0.05 * span, n_dense)
-    pts = camera.project(_points(track.curve, values, dense, camera.pose.C_world))
-    out = np.empty(len(q))
-    for k, (qi, ni) in enumerate(zip(q, track.normal[track.found])):
-        j = int(np.argmin(np.linalg.norm(pts - qi, axis=1)))
-        out[k] = float(np.dot(qi - pts[j], ni))
-    return out
 
 
 def main(argv=None) -> int:

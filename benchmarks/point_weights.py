@@ -22,10 +22,9 @@ import numpy as np
 
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent / "tests"))
-sys.path.insert(0, str(HERE))
 
 import test_measure as tm  # noqa: E402  (the rendered scenes of the tests)
-from locator_bias import normal_offsets  # noqa: E402
+from helpers import normal_offsets  # noqa: E402
 
 from lp.association import AssociationOptions, ImageEvidence, associate, extend_features, visible  # noqa: E402
 from lp.measure import _correct_by_synthesis  # noqa: E402

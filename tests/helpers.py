@@ -1,4 +1,5 @@
-"""Helpers shared by the tests: CLI error assertions, camera rings, z-scores of measurements."""
+"""Helpers shared by the tests and the benchmarks: CLI error assertions, camera rings, z-scores of
+measurements, offsets of found edge points from the true curve."""
 
 
 def assert_one_line_error(code, err, *fragments):
@@ -47,4 +48,22 @@ def z_scores(res, truth):
         for n, a, b, s in zip(names, p, ref, sd):
             if s > 0:
                 out[f"{v.name}.{n}"] = (a - b) / s
+    return out
+
+
+def normal_offsets(track, camera, values, q, n_dense: int = 20000):
+    """Signed distance (px, along the track's normals) of points ``q`` from the curve projected at
+    ``values``, by the nearest of ``n_dense`` samples of the track's t-range (± 5 %)."""
+    import numpy as np
+
+    from lp.association import _points
+
+    t = track.t
+    span = max(float(np.ptp(t)), 1e-9)
+    dense = np.linspace(t.min() - 0.05 * span, t.max() + 0.05 * span, n_dense)
+    pts = camera.project(_points(track.curve, values, dense, camera.pose.C_world))
+    out = np.empty(len(q))
+    for k, (qi, ni) in enumerate(zip(q, track.normal[track.found])):
+        j = int(np.argmin(np.linalg.norm(pts - qi, axis=1)))
+        out[k] = float(np.dot(qi - pts[j], ni))
     return out

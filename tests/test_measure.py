@@ -40,7 +40,7 @@ from lp.render import render
 from lp.robust import Tukey, solve_robust
 from primitives.csg import Box, Cylinder, Frustum
 
-from helpers import ring_cameras, z_scores
+from helpers import normal_offsets, ring_cameras, z_scores
 
 FIXTURES = Path(__file__).resolve().parent.parent / "fixtures"
 BACKGROUND = 40.0
@@ -288,11 +288,7 @@ def test_with_a_synthesis_the_weights_do_not_depend_on_the_noise_that_moved_the_
                               background_tolerance=0.5, noisy_copies=4)
         for tr, sp in zip(a.tracks, photo):
             f = tr.found
-            vals = [truth[v] for v in tr.curve.vars]
-            dense = cam.project(tr.curve.points(vals, np.linspace(tr.t.min() - 0.1, tr.t.max() + 0.1, 20000),
-                                                cam.pose.C_world))
-            nearest = dense[np.argmin(np.linalg.norm(tr.q[f][:, None, :] - dense[None], axis=2), axis=1)]
-            e.append(np.sum((tr.q[f] - nearest) * tr.normal[f], axis=1))
+            e.append(normal_offsets(tr, cam, [truth[v] for v in tr.curve.vars], tr.q[f]))
             s_photo.append(sp[f])
             s_syn.append(tr.sigma_px[f])
     e = np.concatenate(e)
