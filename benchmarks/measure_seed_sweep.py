@@ -4,10 +4,12 @@ The tests (tests/test_measure.py) run one seed per rendered case; this script ru
 of seeds and prints, per seed, whether the loop ended stable, σ0 and the worst |estimate − truth| / σ of
 the free parameters, then the share of seeds with every parameter within 3 σ and each parameter's
 mean and sd of z over the seeds. ``--known-photometry`` corrects with the renderer's own photometry
-and blur instead of the fitted one.
+and blur instead of the fitted one; ``--show LEAF.PARAM,...`` prints those parameters' z per seed;
+``--set OPTION=VALUE`` changes a MeasureOptions field for every seed (a before/after in one run).
 
     .venv/bin/python benchmarks/measure_seed_sweep.py "cylinder" 30 40
     .venv/bin/python benchmarks/measure_seed_sweep.py "complex cluttered" 18 24
+    .venv/bin/python benchmarks/measure_seed_sweep.py complex 16 56 --set near_lost_px=None
 
 Cases: the keys of tests/test_measure.py's CASES (scene, blur, noise, clutter); the photometry is
 fitted to each image (lp.photometry.FittedShading), the start is 3° / 3 % off. About 5 s a seed for
@@ -16,6 +18,7 @@ the cylinder and the sphere, 20 s for the complex object.
 from __future__ import annotations
 
 import argparse
+import ast
 import sys
 from pathlib import Path
 
@@ -35,9 +38,18 @@ def main(argv=None) -> int:
     p.add_argument("stop", type=int, help="one past the last seed")
     p.add_argument("--known-photometry", action="store_true",
                    help="correct by synthesis with the renderer's own photometry and blur (not fitted)")
+    p.add_argument("--set", action="append", default=[], metavar="OPTION=VALUE",
+                   help="a MeasureOptions field for every seed, e.g. --set resample_sigma=inf (repeatable)")
+    p.add_argument("--show", default="", metavar="LEAF.PARAM,...",
+                   help="also print these parameters' z per seed, e.g. frustum.X0,frustum.ax")
     args = p.parse_args(argv)
     scene, blur, noise, clutter, _ = tm.CASES[args.case]
     worst, stable, s0, zs = [], 0, [], {}
+    shown = [key for key in args.show.split(",") if key]
+    options = {}
+    for item in args.set:
+        name, _, value = item.partition("=")
+        options[name] = float(value) if value in ("inf", "-inf") else ast.literal_eval(value)
     synthesize = True  # fitted
     if args.known_photometry:
         from lp.measure_cli import _shaded_synthesizer
@@ -45,7 +57,7 @@ def main(argv=None) -> int:
         synthesize = _shaded_synthesizer(tm.scene_of(scene)[0], blur)
     for seed in range(args.first, args.stop):
         try:
-            res, truth = tm.run_case(tm.scene_of(scene), blur, noise, clutter, seed, synthesize=synthesize)
+            res, truth = tm.run_case(tm.scene_of(scene), blur, noise, clutter, seed, synthesize=synthesize, **options)
         except Exception as exc:  # a failed measurement is a result of the sweep, not its end
             print(f"seed {seed}: failed: {exc}", flush=True)
             worst.append(np.inf)
@@ -58,7 +70,8 @@ def main(argv=None) -> int:
         stable += bool(res.stable)
         s0.append(res.solution.sigma0)
         print(f"seed {seed}: {'stable' if res.stable else 'not stable'}, σ0 {res.solution.sigma0:.3f}, "
-              f"{len(z)} free, worst {k} {z[k]:+.2f} σ", flush=True)
+              f"{len(z)} free, worst {k} {z[k]:+.2f} σ"
+              + "".join(f", {key} {z[key]:+.2f}" if key in z else f", {key} held" for key in shown), flush=True)
     n = len(worst)
     ok = sum(w < 3.0 for w in worst)
     print(f"{args.case}: seeds {args.first}-{args.stop - 1}: all within 3 σ in {ok}/{n}, stable {stable}/{n}, "

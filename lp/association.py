@@ -20,7 +20,9 @@ apart). A sample is **rejected** when
 - a second candidate reaches ``ambiguity_ratio`` of the best (*ambiguous*);
 - no candidate passes the threshold or the orientation test (*no edge*);
 - (:mod:`lp.measure`'s correction by synthesis) the correction depends on the unknown background
-  under the blurred outline by more than a fraction of the point's σ (*background*).
+  under the blurred outline by more than a fraction of the point's σ (*background*);
+- (:mod:`lp.measure`) it lies next to an edge or outline of a leaf that the image shows nowhere near
+  its model (*near a lost leaf*).
 
 Every found point gets an a priori σ (px, across the edge) by linear propagation of the image noise
 (σ of the gray levels, measured with :func:`lp.features.estimate_noise` unless given) through the
@@ -44,14 +46,15 @@ from .features import GradientFilter, as_gray, bilinear, estimate_noise, gradien
 from .observations import CurvePoints
 
 __all__ = ["AssociationOptions", "ImageEvidence", "search", "visible", "FeatureTrack", "ViewAssociation", "associate",
-           "extend_features", "STATUS", "FOUND", "CROWDED", "NO_EDGE", "AMBIGUOUS", "OUTSIDE", "BACKGROUND"]
+           "extend_features", "STATUS", "FOUND", "CROWDED", "NO_EDGE", "AMBIGUOUS", "OUTSIDE", "BACKGROUND",
+           "NEAR_LOST"]
 
 #: σ of the rounding of gray levels to integers (1/√12): the floor of the measured image noise.
 QUANTISATION_NOISE = 1.0 / np.sqrt(12.0)
 
-FOUND, CROWDED, NO_EDGE, AMBIGUOUS, OUTSIDE, BACKGROUND = 0, 1, 2, 3, 4, 5
+FOUND, CROWDED, NO_EDGE, AMBIGUOUS, OUTSIDE, BACKGROUND, NEAR_LOST = 0, 1, 2, 3, 4, 5, 6
 STATUS = {FOUND: "found", CROWDED: "crowded", NO_EDGE: "no edge", AMBIGUOUS: "ambiguous", OUTSIDE: "outside",
-          BACKGROUND: "background"}
+          BACKGROUND: "background", NEAR_LOST: "near a lost leaf"}
 
 
 @dataclass

@@ -62,6 +62,21 @@ both its height and its axial position) are **held** at their initial values: th
 reduced normal matrix at the start, one leading parameter per direction (pivoted QR), is named in the
 report. ``MeasureOptions.hold`` holds more by hand.
 
+**Lost leaves.** A leaf none of whose edges and outlines was found in a round (a bore seen only from
+the other side, or a cylinder whose only outline lies beyond the search range of its start) is in no
+observation: it stays where it is, held whole, and the report names it. Where the image shows such a
+leaf's model (at least 3 of its samples searched with no edge, fewer than ``min_points`` found:
+:func:`lost_leaves`), the model is drawn where the photograph has nothing, and the leaf still shapes
+the hidden-line removal, the search windows and the synthesis of its neighbours. At the finest range
+the found points of other features within ``range_px + near_lost_px`` of any of its edges and
+outlines (of the leaf alone, hidden or not: the part's edges there include ones that are no feature,
+such as the part of a rim that another leaf no longer covers) are therefore rejected, status "near a
+lost leaf" (:func:`_mark_near_lost`). On the Table 11 object, cylinder 1 (under the frustum, of its
+bottom radius) lost at its 3 %-off start moved the frustum's Z0 by −4.0 σ in seed 24; with the test,
+seeds 16-55 of benchmarks/measure_seed_sweep.py end with every parameter within 3 σ in 30 of 40
+against 27 without. Moving lost leaves to their design values instead was tried and did not help
+(docs/tutorial-measure.md, "Limits").
+
 ``MeasureOptions.synthesize`` (optional; :class:`lp.photometry.FittedShading` fits the photometry to
 the photographs, docs/photometry.md) corrects the photometric bias of the edge locator by analysis by
 synthesis: an image of the model at
@@ -89,13 +104,13 @@ from pathlib import Path
 
 import numpy as np
 
-from .association import (BACKGROUND, FOUND, AssociationOptions, ImageEvidence, associate, extend_features, search,
-                          visible)
+from .association import (BACKGROUND, FOUND, NEAR_LOST, NO_EDGE, AssociationOptions, ImageEvidence, associate,
+                          extend_features, search, visible)
 from .errors import LpError, ProblemError, UndeterminedError
 from .problem import Problem, SolveOptions
 from .variables import Values
 
-__all__ = ["MeasureOptions", "MeasureResult", "MeasureError", "Round", "measure", "held_components",
+__all__ = ["MeasureOptions", "MeasureResult", "MeasureError", "Round", "measure", "held_components", "lost_leaves",
            "perturb_part_values", "model_polylines", "draw_overlay"]
 
 
@@ -128,7 +143,8 @@ class MeasureOptions:
     through the synthetic response); ``background_tolerance``: with a synthesis
     that returns ``(part_image, alpha)``, reject points whose correction moves by more than this × their
     σ when the background under the part is extended otherwise (:func:`_correct_by_synthesis`; None:
-    no test); ``synthesis_noise_copies``: the correction is the mean offset found in this many copies
+    no test); ``near_lost_px``: at the finest range, reject the points within the search range plus
+    this many px of a lost leaf's edges and outlines (module docstring, "Lost leaves"; None: no test); ``synthesis_noise_copies``: the correction is the mean offset found in this many copies
     of the synthetic image with the photograph's noise added (0: the noise-free image only);
     ``solve``: the solver's options.
     """
@@ -153,6 +169,7 @@ class MeasureOptions:
     moved_px: float = 1.0
     synthesize: object = None
     background_tolerance: float | None = 0.5
+    near_lost_px: float | None = 3.0
     synthesis_noise_copies: int = 4
     solve: SolveOptions = field(default_factory=lambda: SolveOptions(method="lm"))
 
@@ -490,8 +507,18 @@ class MeasureResult:
         return self.rounds[-1].n_changed if self.rounds else 0
 
     def held_sentences(self) -> list:
-        """One sentence per held parameter: which, of which leaf, and why."""
-        return [f"{comp} of {var.label} is held ({why})" for var, comp, why in self.held]
+        """One sentence per held parameter: which, of which leaf, and why (one for the whole leaf when
+        all its parameters are held for the same reason)."""
+        out, whole = [], set()
+        for var, comp, why in self.held:
+            same = {c for v, c, w in self.held if v is var and w == why}
+            if same == set(var.tangent_names):
+                if (id(var), why) not in whole:
+                    whole.add((id(var), why))
+                    out.append(f"{var.label} is held whole ({why})")
+            else:
+                out.append(f"{comp} of {var.label} is held ({why})")
+        return out
 
     def report(self, truth: Values | None = None, scale_by_sigma0: bool = True):
         """The precision report (:class:`lp.report.Report`); held parameters are listed as undetermined."""
@@ -681,6 +708,65 @@ def _correct_by_synthesis(assoc, synthetic, observed: ImageEvidence, opt: Associ
     return applied
 
 
+def lost_leaves(assoc, min_points: int, min_no_edge: int = 3) -> set:
+    """The leaves (variables) that ``assoc`` (one view) shows but did not find: none of the tracks
+    that involve the leaf has ``min_points`` found points, and together they have at least
+    ``min_no_edge`` samples searched with no edge there (crowded or ambiguous samples are no evidence
+    either way). The model of such a leaf is not where the photograph has it."""
+    leaves = {}
+    for tr in assoc.tracks:
+        for v in tr.curve.vars:
+            f, n = leaves.get(v, (0, 0))
+            leaves[v] = (max(f, int(tr.found.sum())), n + int(np.sum(tr.status == NO_EDGE)))
+    return {v for v, (f, n) in leaves.items() if f < min_points and n >= min_no_edge}
+
+
+def _leaf_curves_px(var, value, camera, n: int = 1000) -> np.ndarray:
+    """Image points (K, 2) along all the edges and outlines of the leaf alone (no hidden-line
+    removal: the CSG part's visible edges of a misplaced leaf include ones that are no feature, such
+    as the uncovered part of a rim under another leaf)."""
+    C = camera.pose.C_world
+    out = []
+    for curve in list(var.edges()) + list(var.outlines()):
+        try:
+            lo, hi = curve.t_range([value], center=C)
+        except Exception:  # an outline that does not exist from here
+            continue
+        if not (np.isfinite(lo) and np.isfinite(hi)) or hi <= lo:
+            continue
+        P = curve.points_np([value], np.linspace(lo, hi, n), center=C)
+        front = camera.pose.to_cam(P)[:, 2] > 0
+        if front.any():
+            out.append(camera.project(P[front]))
+    return np.concatenate(out) if out else np.zeros((0, 2))
+
+
+def _mark_near_lost(assoc, lost: set, values, distance: float) -> int:
+    """Reject (status "near a lost leaf") the found samples of the tracks not involving a ``lost``
+    leaf that lie within ``distance`` px of any edge or outline of a lost leaf (:func:`_leaf_curves_px`):
+    their search window and, with a synthesis, the synthetic image around them show a leaf drawn where
+    the photograph has none. Returns the number rejected."""
+    if not lost:
+        return 0
+    pts = np.concatenate([_leaf_curves_px(v, values[v], assoc.camera) for v in lost])
+    pts = pts[np.all(np.isfinite(pts), axis=1)]
+    if not len(pts):
+        return 0
+    n = 0
+    for tr in assoc.tracks:
+        if lost & set(tr.curve.vars) or not tr.found.any():
+            continue
+        idx = np.flatnonzero(tr.found)
+        d = np.full(len(idx), np.inf)
+        for a in range(0, len(pts), 4096):
+            d = np.minimum(d, np.linalg.norm(tr.q_model[idx, None, :] - pts[None, a:a + 4096, :], axis=2).min(axis=1))
+        bad = idx[d < distance]
+        tr.status[bad] = NEAR_LOST
+        tr.q[bad] = np.nan
+        n += len(bad)
+    return n
+
+
 def _camera_variables(cameras, names):
     from .observations import View
     from .variables import IntrinsicsVar, PoseVar
@@ -830,6 +916,8 @@ def measure(part, cameras, images, initial=None, options: MeasureOptions | None 
                 positions = prev[j].positions() if frozen else None
                 a = associate(ev, cam, part, vals, feats, aopt, name=n, anchors=anchors, statuses=statuses,
                               positions=positions)
+                if opt.near_lost_px is not None and finest:
+                    _mark_near_lost(a, lost_leaves(a, aopt.min_points), vals, R + opt.near_lost_px)
                 if opt.synthesize is not None and finest:
                     fallback = corrections[j] if frozen else None
                     corrections[j] = _correct_by_synthesis(a, opt.synthesize(cam, vals), ev, aopt, fallback,
@@ -860,6 +948,11 @@ def measure(part, cameras, images, initial=None, options: MeasureOptions | None 
             held = list(requested)
             if frozen:  # the holds of the previous round stand
                 held += [(v, c, why) for v, c, why in rounds_held if (v, c, why) not in held]
+            # a leaf none of whose edges and outlines was found is held whole where it is, and said so
+            for v in variables.values():
+                if v not in present:
+                    held += [(v, c, "no edge or outline of it was found; value of the previous round")
+                             for c in v.tangent_names if not any(h[0] is v and h[1] == c for h in held)]
             if opt.held_at == "design" and k == 0:
                 for v, c, _ in requested:
                     j = v.additive[v.tangent_names.index(c)]

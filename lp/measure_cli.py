@@ -33,7 +33,8 @@ Written to --out DIR (default ./measure): report.txt, overlay_CAMERA.png per ima
 edges in green, outlines in cyan, points used in blue, rejected points as red crosses), PART.step
 (the adjusted part) and measure.json (rounds, association counts, held parameters). σ's are a
 posteriori unless --apriori; the a priori σ of each point comes from the image noise measured in
-its image. Parameters the images do not determine are held at their design values and listed.
+its image. Parameters the images do not determine are held at their design values and listed; a
+leaf none of whose edges is found stays where the part file starts it, held whole and listed.
 """
 
 CLI_EPILOG = """\

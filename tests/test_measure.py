@@ -156,16 +156,20 @@ def test_held_parameters_of_the_complex_object_are_its_rank_deficiency(case):
     matrix singular again (held_components names a parameter to hold), while with all of them held it
     is regular. Among them: the boss's height (its top is inside the box) and most of cylinder 1,
     of which only a sliver of outline is visible. The bore (from below) shows no edge in these views
-    and is not in the adjustment, so its tilt needs no hold."""
+    and is not in the adjustment: it is held whole where it started, and the report says why."""
     from lp.measure import held_components
 
     res, truth = result(case)
     obs = res.observations
     present = {v for o in obs for v in o.global_vars()}
     held = [(v, c) for v, c, why in res.held if v in present]
-    assert all(why.startswith("not determined") for v, c, why in res.held)
+    assert all(why.startswith("not determined") for v, c, why in res.held if v in present)
     assert ("cylinder2", "height") in {(v.name, c) for v, c in held}
-    assert "hole" not in {v.name for v in present}
+    hole = res.variables["hole"]
+    assert hole not in present
+    assert {c for v, c, why in res.held if v is hole and why.startswith("no edge or outline")} == set(hole.tangent_names)
+    np.testing.assert_allclose(res.values[hole], res.initial[hole], atol=0)
+    assert any("hole" in s and "no edge or outline of it was found" in s for s in res.report().undetermined)
     cams = list(dict.fromkeys([o.view.intrinsics for o in obs] + [o.view.pose for o in obs]))
     values = res.solution.values
     assert held_components(Problem(obs, fixed=cams + held).analyze(), values) == []
@@ -444,6 +448,32 @@ def test_cli_measure_rejects_an_image_of_the_wrong_size(small_scene, capsys):
     assert main(args) == 2
     err = capsys.readouterr().err
     assert "small.png" in err and "120 x 100" in err and "image_width 400" in err
+
+
+def test_points_next_to_a_leaf_the_image_shows_nowhere_near_its_model_are_rejected():
+    """Seed 24 of the Table 11 object: none of the 7 samples of cylinder 1's outline in cam0 (the
+    cylinder right under the frustum, of its bottom radius, mostly hidden by the box) finds an edge
+    within the search range of its 3 %-off start, so it is in no observation and stays there. Its
+    model then sits next to the frustum's bottom rim where the photograph has none, and without the
+    "near a lost leaf" test the frustum's Z0 ends −4.0 σ off. With it, the points within the search
+    range + 3 px of cylinder 1's edges and outlines in cam0 are rejected, and every parameter ends
+    within 3 σ."""
+    from lp.association import NEAR_LOST
+    from lp.measure import lost_leaves
+
+    res, truth = run_case(scene_of("complex"), 1.0, 3.0, 0, 24)
+    assert res.stable, res.message
+    cyl1 = res.variables["cylinder1"]
+    cam0 = res.associations[0]
+    assert lost_leaves(cam0, cam0.options.min_points) == {cyl1}
+    near = [tr for tr in cam0.tracks if np.any(tr.status == NEAR_LOST)]
+    assert near and all(cyl1 not in tr.curve.vars for tr in near)
+    assert not any(np.any(tr.status == NEAR_LOST) for tr in res.associations[1].tracks)
+    assert any("cylinder 'cylinder1' is held whole (no edge or outline" in s for s in res.held_sentences())
+    z = z_scores(res, truth)
+    assert max(abs(v) for v in z.values()) < 3.0, z
+    off, truth_off = run_case(scene_of("complex"), 1.0, 3.0, 0, 24, near_lost_px=None)
+    assert z_scores(off, truth_off)["frustum.Z0"] < -3.0  # (each run has its own variables)
 
 
 def test_complex_object_with_seed_17():
