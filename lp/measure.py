@@ -730,7 +730,7 @@ def _leaf_curves_px(var, value, camera, n: int = 1000) -> np.ndarray:
     for curve in list(var.edges()) + list(var.outlines()):
         try:
             lo, hi = curve.t_range([value], center=C)
-        except Exception:  # an outline that does not exist from here
+        except ValueError:  # a curve without bounds
             continue
         if not (np.isfinite(lo) and np.isfinite(hi)) or hi <= lo:
             continue
