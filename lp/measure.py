@@ -407,22 +407,28 @@ def _chains(q, key, step):
     return [c for c in np.split(q, cut) if len(c) >= 2]
 
 
-def model_polylines(part, features, camera, values, spacing_px: float = 2.0) -> dict:
-    """``{"edges": [...], "outlines": [...]}`` image polylines (K, 2) of the visible model."""
+def model_polylines(part, features, camera, values, spacing_px: float = 2.0, lost=()) -> dict:
+    """``{"edges": [...], "outlines": [...], "lost": [...]}`` image polylines (K, 2) of the visible
+    model; the edges and outlines of the ``lost`` leaves (variables; :func:`lost_leaves`) go to
+    "lost"."""
     vis = visible(part, features, camera, spacing_px, values, check_rays=True)
-    edges, outl = [], []
+    lost = set(lost)
+    out = {"edges": [], "outlines": [], "lost": []}
     for fs in vis.edges:
         if len(fs.t) >= 2:
-            edges += _chains(np.asarray(fs.q), np.asarray(fs.t), 2.5 * spacing_px)
+            key = "lost" if lost & set(fs.feature.curve.vars) else "edges"
+            out[key] += _chains(np.asarray(fs.q), np.asarray(fs.t), 2.5 * spacing_px)
     for o in vis.outlines:
         if len(o.q) >= 2:
-            outl += _chains(np.asarray(o.q), np.arange(len(o.q)), 2.5 * spacing_px)
-    return {"edges": edges, "outlines": outl}
+            key = "lost" if o.curve is not None and lost & set(o.curve.vars) else "outlines"
+            out[key] += _chains(np.asarray(o.q), np.arange(len(o.q)), 2.5 * spacing_px)
+    return out
 
 
 def draw_overlay(image, polylines: dict, inliers=None, rejected=None, scale: int = 1):
-    """A BGR uint8 overlay: the image (gray), model edges in green, outlines in cyan, inlier points as
-    small blue dots and rejected points as red crosses (all with subpixel precision)."""
+    """A BGR uint8 overlay: the image (gray), model edges in green, outlines in cyan, the edges and
+    outlines of lost leaves (``polylines["lost"]``) in orange, inlier points as small blue dots and
+    rejected points as red crosses (all with subpixel precision)."""
     import cv2
 
     img = np.asarray(image)
@@ -438,7 +444,7 @@ def draw_overlay(image, polylines: dict, inliers=None, rejected=None, scale: int
     def fx(q):
         return np.round(((np.asarray(q, float) + 0.5) * scale - 0.5) * F).astype(np.int32)
 
-    for key, color in (("edges", (60, 220, 60)), ("outlines", (230, 200, 40))):
+    for key, color in (("edges", (60, 220, 60)), ("outlines", (230, 200, 40)), ("lost", (0, 140, 255))):
         pts = [fx(pl).reshape(-1, 1, 2) for pl in polylines.get(key, [])]
         if pts:
             cv2.polylines(img, pts, False, color, 1, cv2.LINE_AA, sh)
@@ -540,13 +546,17 @@ class MeasureResult:
         return np.array(inl).reshape(-1, 2), np.array(rej).reshape(-1, 2)
 
     def overlay(self, view_index: int, scale: int = 1):
-        """BGR overlay of the adjusted model on image ``view_index`` with the used and rejected points."""
-        pl = model_polylines(self.part, self.features, self.cameras[view_index], self.values)
+        """BGR overlay of the adjusted model on image ``view_index`` with the used and rejected points;
+        the leaves lost in that view (:func:`lost_leaves`: shown, but not found) are drawn in orange."""
+        a = self.associations[view_index]
+        lost = lost_leaves(a, a.options.min_points) if a.options is not None else set()
+        pl = model_polylines(self.part, self.features, self.cameras[view_index], self.values, lost=lost)
         inl, rej = self.points(view_index)
         return draw_overlay(self.images[view_index], pl, inl, rej, scale)
 
     def summary(self) -> dict:
-        """Rounds, association counts and held parameters as plain data (for JSON)."""
+        """Rounds, association counts (per image also its lost leaves, :func:`lost_leaves`) and held
+        parameters as plain data (for JSON)."""
         return {
             "converged": self.converged,
             "stable": self.stable,
@@ -559,6 +569,7 @@ class MeasureResult:
                         "sigma0": r.sigma0, "change_sigma": r.change_sigma, "moved_most": r.moved_most,
                         "step": r.step, "status": r.counts} for r in self.rounds],
             "images": [{"name": n, "noise_gray": a.noise_gray, "status": a.counts(),
+                        "lost_leaves": sorted(v.name for v in lost_leaves(a, a.options.min_points)),
                         "features": [{"feature": t.label, "kind": t.kind, **t.counts()} for t in a.tracks]}
                        for n, a in zip(self.names, self.associations)],
             "held": self.held_sentences(),

@@ -30,7 +30,8 @@ the order of the images. With a scene file each image goes to the camera named l
 or, if no camera has that name, to the cameras in file order.
 
 Written to --out DIR (default ./measure): report.txt, overlay_CAMERA.png per image (adjusted model
-edges in green, outlines in cyan, points used in blue, rejected points as red crosses), PART.step
+edges in green, outlines in cyan, points used in blue, rejected points as red crosses, leaves shown
+but not found in orange), PART.step
 (the adjusted part) and measure.json (rounds, association counts, held parameters). σ's are a
 posteriori unless --apriori; the a priori σ of each point comes from the image noise measured in
 its image. Parameters the images do not determine are held at their design values and listed; a

@@ -457,7 +457,7 @@ def test_points_next_to_a_leaf_the_image_shows_nowhere_near_its_model_are_reject
     model then sits next to the frustum's bottom rim where the photograph has none, and without the
     "near a lost leaf" test the frustum's Z0 ends −4.0 σ off. With it, the points within the search
     range + 3 px of cylinder 1's edges and outlines in cam0 are rejected, and every parameter ends
-    within 3 σ."""
+    within 3 σ. The overlay of cam0 draws the lost cylinder in orange."""
     from lp.association import NEAR_LOST
     from lp.measure import lost_leaves
 
@@ -470,6 +470,13 @@ def test_points_next_to_a_leaf_the_image_shows_nowhere_near_its_model_are_reject
     assert near and all(cyl1 not in tr.curve.vars for tr in near)
     assert not any(np.any(tr.status == NEAR_LOST) for tr in res.associations[1].tracks)
     assert any("cylinder 'cylinder1' is held whole (no edge or outline" in s for s in res.held_sentences())
+
+    def orange(img):  # the overlay draws a lost leaf's edges and outlines in orange (BGR 0, 140, 255)
+        b, g, r = (img[:, :, k].astype(int) for k in range(3))
+        return int(np.sum((r > 200) & (g > 90) & (g < 190) & (b < 80)))
+
+    assert orange(res.overlay(0)) > 30 and orange(res.overlay(1)) == 0
+    assert [im["lost_leaves"] for im in res.summary()["images"]] == [["cylinder1"], []]
     z = z_scores(res, truth)
     assert max(abs(v) for v in z.values()) < 3.0, z
     off, truth_off = run_case(scene_of("complex"), 1.0, 3.0, 0, 24, near_lost_px=None)
