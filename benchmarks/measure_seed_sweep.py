@@ -39,7 +39,7 @@ def main(argv=None) -> int:
     p.add_argument("--known-photometry", action="store_true",
                    help="correct by synthesis with the renderer's own photometry and blur (not fitted)")
     p.add_argument("--set", action="append", default=[], metavar="OPTION=VALUE",
-                   help="a MeasureOptions field for every seed, e.g. --set resample_sigma=inf (repeatable)")
+                   help="a MeasureOptions field for every seed, e.g. --set near_lost_px=None (repeatable)")
     p.add_argument("--show", default="", metavar="LEAF.PARAM,...",
                    help="also print these parameters' z per seed, e.g. frustum.X0,frustum.ax")
     args = p.parse_args(argv)

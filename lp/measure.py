@@ -144,7 +144,8 @@ class MeasureOptions:
     that returns ``(part_image, alpha)``, reject points whose correction moves by more than this × their
     σ when the background under the part is extended otherwise (:func:`_correct_by_synthesis`; None:
     no test); ``near_lost_px``: at the finest range, reject the points within the search range plus
-    this many px of a lost leaf's edges and outlines (module docstring, "Lost leaves"; None: no test); ``synthesis_noise_copies``: the correction is the mean offset found in this many copies
+    this many px of a lost leaf's edges and outlines (module docstring, "Lost leaves"; None: no
+    test); ``synthesis_noise_copies``: the correction is the mean offset found in this many copies
     of the synthetic image with the photograph's noise added (0: the noise-free image only);
     ``solve``: the solver's options.
     """
@@ -549,7 +550,7 @@ class MeasureResult:
         """BGR overlay of the adjusted model on image ``view_index`` with the used and rejected points;
         the leaves lost in that view (:func:`lost_leaves`: shown, but not found) are drawn in orange."""
         a = self.associations[view_index]
-        lost = lost_leaves(a, a.options.min_points) if a.options is not None else set()
+        lost = lost_leaves(a, a.options.min_points)
         pl = model_polylines(self.part, self.features, self.cameras[view_index], self.values, lost=lost)
         inl, rej = self.points(view_index)
         return draw_overlay(self.images[view_index], pl, inl, rej, scale)
@@ -763,14 +764,15 @@ def _mark_near_lost(assoc, lost: set, values, distance: float) -> int:
     pts = pts[np.all(np.isfinite(pts), axis=1)]
     if not len(pts):
         return 0
+    from scipy.spatial import cKDTree
+
+    tree = cKDTree(pts)
     n = 0
     for tr in assoc.tracks:
         if lost & set(tr.curve.vars) or not tr.found.any():
             continue
         idx = np.flatnonzero(tr.found)
-        d = np.full(len(idx), np.inf)
-        for a in range(0, len(pts), 4096):
-            d = np.minimum(d, np.linalg.norm(tr.q_model[idx, None, :] - pts[None, a:a + 4096, :], axis=2).min(axis=1))
+        d, _ = tree.query(tr.q_model[idx], distance_upper_bound=distance)
         bad = idx[d < distance]
         tr.status[bad] = NEAR_LOST
         tr.q[bad] = np.nan
