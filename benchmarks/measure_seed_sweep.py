@@ -3,7 +3,8 @@
 The tests (tests/test_measure.py) run one seed per rendered case; this script runs a case over a range
 of seeds and prints, per seed, whether the loop ended stable, σ0 and the worst |estimate − truth| / σ of
 the free parameters, then the share of seeds with every parameter within 3 σ and each parameter's
-mean and sd of z over the seeds. ``--known-photometry`` corrects with the renderer's own photometry
+mean and sd of z over the seeds. A seed in which a leaf ends held whole because its points were all
+rejected (it was in the adjustment, but is not measured) counts as a miss. ``--known-photometry`` corrects with the renderer's own photometry
 and blur instead of the fitted one; ``--show LEAF.PARAM,...`` prints those parameters' z per seed;
 ``--set OPTION=VALUE`` changes a MeasureOptions field for every seed (a before/after in one run).
 
@@ -66,11 +67,16 @@ def main(argv=None) -> int:
         for key, val in z.items():
             zs.setdefault(key, []).append(val)
         k = max(z, key=lambda key: abs(z[key]))
-        worst.append(abs(z[k]))
+        # a leaf that was in the adjustment and ended held whole because its points were all rejected
+        # is not measured at all: the seed counts as a miss (worst |z| = inf)
+        dropped = sorted({v.name for v, _, why in res.held if why.startswith("its points were all rejected")
+                          and {c for u, c, _ in res.held if u is v} == set(v.tangent_names)})
+        worst.append(np.inf if dropped else abs(z[k]))
         stable += bool(res.stable)
         s0.append(res.solution.sigma0)
         print(f"seed {seed}: {'stable' if res.stable else 'not stable'}, σ0 {res.solution.sigma0:.3f}, "
               f"{len(z)} free, worst {k} {z[k]:+.2f} σ"
+              + "".join(f", {name} NOT MEASURED (all its points rejected)" for name in dropped)
               + "".join(f", {key} {z[key]:+.2f}" if key in z else f", {key} held" for key in shown), flush=True)
     n = len(worst)
     ok = sum(w < 3.0 for w in worst)

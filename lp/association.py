@@ -22,7 +22,9 @@ apart). A sample is **rejected** when
 - (:mod:`lp.measure`'s correction by synthesis) the correction depends on the unknown background
   under the blurred outline by more than a fraction of the point's σ (*background*);
 - (:mod:`lp.measure`) it lies next to an edge or outline of a leaf that the image shows nowhere near
-  its model (*near a lost leaf*).
+  its model (*near a lost leaf*);
+- (:mod:`lp.measure`) its edge lies on the surfaces of a leaf its curve does not involve, so that it
+  is that leaf's edge too (*shared by two leaves*: a frustum standing on a cylinder of its radius).
 
 Every found point gets an a priori σ (px, across the edge) by linear propagation of the image noise
 (σ of the gray levels, measured with :func:`lp.features.estimate_noise` unless given) through the
@@ -47,14 +49,14 @@ from .observations import CurvePoints
 
 __all__ = ["AssociationOptions", "ImageEvidence", "search", "visible", "FeatureTrack", "ViewAssociation", "associate",
            "extend_features", "STATUS", "FOUND", "CROWDED", "NO_EDGE", "AMBIGUOUS", "OUTSIDE", "BACKGROUND",
-           "NEAR_LOST"]
+           "NEAR_LOST", "SHARED"]
 
 #: σ of the rounding of gray levels to integers (1/√12): the floor of the measured image noise.
 QUANTISATION_NOISE = 1.0 / np.sqrt(12.0)
 
-FOUND, CROWDED, NO_EDGE, AMBIGUOUS, OUTSIDE, BACKGROUND, NEAR_LOST = 0, 1, 2, 3, 4, 5, 6
+FOUND, CROWDED, NO_EDGE, AMBIGUOUS, OUTSIDE, BACKGROUND, NEAR_LOST, SHARED = 0, 1, 2, 3, 4, 5, 6, 7
 STATUS = {FOUND: "found", CROWDED: "crowded", NO_EDGE: "no edge", AMBIGUOUS: "ambiguous", OUTSIDE: "outside",
-          BACKGROUND: "background", NEAR_LOST: "near a lost leaf"}
+          BACKGROUND: "background", NEAR_LOST: "near a lost leaf", SHARED: "shared by two leaves"}
 
 
 @dataclass

@@ -60,7 +60,16 @@ only when none does.
 Parameters that the visible edges do not determine (a cylinder whose bottom rim is hidden cannot give
 both its height and its axial position) are **held** at their initial values: the null space of the
 reduced normal matrix at the start, one leading parameter per direction (pivoted QR), is named in the
-report. ``MeasureOptions.hold`` holds more by hand.
+report. ``MeasureOptions.hold`` holds more by hand. Two traps of that test, both met by cylinder 1
+of the Table 11 object, seen by a sliver of one outline (:func:`held_components`): a parameter that
+only round-off touches (an upright cylinder's Z0 under its outlines) is blown up by the Jacobi
+scaling into a direction of noise that passes as determined, so a parameter less sensitive per
+length than a millionth of its leaf's best one is held (:data:`WEAK_SENSITIVITY`); and when fewer
+parameters need holding than in the previous round, the ones kept held are those that take the
+largest part in the null motions measured in lengths, not the first listed (a Z0 that would carry
+a shift across the outline through a 3° tilt, 19 times magnified, stays held). In seeds 31 and 49
+the cylinder had run 648 and 427 mm down its axis in one round, been lost, and left its model next
+to the frustum and the boss.
 
 **Lost leaves.** A leaf none of whose edges and outlines was found in a round (a bore seen only from
 the other side, or a cylinder whose only outline lies beyond the search range of its start) is in no
@@ -76,6 +85,17 @@ bottom radius) lost at its 3 %-off start moved the frustum's Z0 by −4.0 σ in 
 seeds 16-55 of benchmarks/measure_seed_sweep.py end with every parameter within 3 σ in 30 of 40
 against 27 without. Moving lost leaves to their design values instead was tried and did not help
 (docs/tutorial-measure.md, "Limits").
+
+**Shared edges.** An edge of the initial B-rep that also lies on the surfaces of a leaf its curve
+does not involve (:attr:`primitives.cad.EdgeFeature.on`, coincident surfaces included) is an edge of
+that leaf as well: the Table 11 frustum stands on cylinder 1, of its bottom radius, so its whole base
+circle is cylinder 1's top rim too (edges 5 and 6 where the box's top meets the cone, edge 17, the
+frustum's own bottom rim, where cylinder 1 bulges out of the box). Which leaf such a crease shows
+cannot be told, and as the frustum's bottom rim a few points of it pinned the frustum's Z0, height
+and position in a B-rep that changes topology with every small offset of either leaf. Its samples
+are searched (so that they still crowd their neighbours) but not used, status "shared by two
+leaves" (:func:`shared_edges`, ``MeasureOptions.shared_edges``); the report names them, and what
+they leave undetermined (here the frustum's Z0) is held by the rank check.
 
 ``MeasureOptions.synthesize`` (optional; :class:`lp.photometry.FittedShading` fits the photometry to
 the photographs, docs/photometry.md) corrects the photometric bias of the edge locator by analysis by
@@ -104,13 +124,14 @@ from pathlib import Path
 
 import numpy as np
 
-from .association import (BACKGROUND, FOUND, NEAR_LOST, NO_EDGE, AssociationOptions, ImageEvidence, associate,
+from .association import (BACKGROUND, FOUND, NEAR_LOST, NO_EDGE, SHARED, AssociationOptions, ImageEvidence, associate,
                           extend_features, search, visible)
 from .errors import LpError, ProblemError, UndeterminedError
 from .problem import Problem, SolveOptions
 from .variables import Values
 
 __all__ = ["MeasureOptions", "MeasureResult", "MeasureError", "Round", "measure", "held_components", "lost_leaves",
+           "shared_edges", "WEAK_SENSITIVITY",
            "perturb_part_values", "model_polylines", "draw_overlay"]
 
 
@@ -145,7 +166,9 @@ class MeasureOptions:
     σ when the background under the part is extended otherwise (:func:`_correct_by_synthesis`; None:
     no test); ``near_lost_px``: at the finest range, reject the points within the search range plus
     this many px of a lost leaf's edges and outlines (module docstring, "Lost leaves"; None: no
-    test); ``synthesis_noise_copies``: the correction is the mean offset found in this many copies
+    test); ``shared_edges``: do not use the points of edges that lie on the surfaces of other leaves
+    too (module docstring, "Shared edges"; False: use them as edges of their curve's leaves);
+    ``synthesis_noise_copies``: the correction is the mean offset found in this many copies
     of the synthetic image with the photograph's noise added (0: the noise-free image only);
     ``solve``: the solver's options.
     """
@@ -171,6 +194,7 @@ class MeasureOptions:
     synthesize: object = None
     background_tolerance: float | None = 0.5
     near_lost_px: float | None = 3.0
+    shared_edges: bool = True
     synthesis_noise_copies: int = 4
     solve: SolveOptions = field(default_factory=lambda: SolveOptions(method="lm"))
 
@@ -230,14 +254,41 @@ def _estimator(name):
     return {None: None, "tukey": Tukey(), "huber": Huber()}[name]
 
 
+#: :func:`held_components` holds a parameter whose sensitivity per length (angles × the leaf's size)
+#: is below this fraction of the best-determined parameter of the same leaf.
+WEAK_SENSITIVITY = 1e-6
+
+
+def _physical_scale(var, value) -> np.ndarray:
+    """Per tangent component of ``var``, the length (mm) that one unit of it stands for: 1 for a
+    length, the leaf's largest dimension for an angle (rad), so that a tilt and a shift are compared
+    by how far they move the leaf's surface. Components of other units: 1."""
+    units = tuple(getattr(var, "tangent_units", ())) or ("",) * len(var.tangent_names)
+    size = 1.0
+    lengths = [j for j, u in zip(var.additive, units) if u == "mm" and j is not None]
+    s_off = getattr(var, "s_off", None)
+    if s_off is not None:
+        dims = [abs(float(value[j])) for j in lengths if j >= s_off]
+        size = max(dims, default=1.0) or 1.0
+    return np.array([size if u == "rad" else 1.0 for u in units])
+
+
 def held_components(analyzed, values, rank_tol: float = 1e-9, prefer=()) -> list:
     """``(var, component name)`` of the free parameters to hold so that the problem is determined:
-    parameters no observation touches, and one leading parameter (pivoted QR) per direction of the
-    null space of the Jacobi-scaled reduced normal matrix (relative eigenvalue below ``rank_tol``).
+    parameters no observation touches (or only round-off does: :data:`WEAK_SENSITIVITY`), and one
+    leading parameter (pivoted QR) per direction of the null space of the Jacobi-scaled reduced
+    normal matrix (relative eigenvalue below ``rank_tol``).
 
-    ``prefer``: ``(var, component name)`` pairs taken first, in their order, as long as each removes
-    one more direction of the null space (:func:`measure` passes the components held in the previous
-    round, so that the same null space is not held by a different choice of parameters each round)."""
+    ``prefer``: ``(var, component name)`` pairs taken first, as long as each removes one more
+    direction of the null space (:func:`measure` passes the components held in the previous round,
+    so that the same null space is not held by a different choice of parameters each round). When
+    there are more of them than directions, those that take the largest part in the null motions
+    *measured in lengths* go first (pivoted QR with the angles scaled by the leaf's size,
+    :func:`_physical_scale`), not those listed first. One outline of a cylinder tilted by 3° fixes
+    the line it projects to; its shift across the line can be carried by X0 or, through the tilt,
+    by a 19 times larger Z0. The cylinder held whole in one round and determined by that line in
+    the next used to release the last-listed Z0 and ran 648 mm down its axis (Table 11, seed 31);
+    now X0 or another shift is released and Z0 stays held."""
     import scipy.linalg
 
     an = analyzed
@@ -248,6 +299,14 @@ def held_components(analyzed, values, rank_tol: float = 1e-9, prefer=()) -> list
     d = np.sqrt(np.clip(np.diag(S_f), 0, None))
     out = []
     zero = d <= 1e-300 + 1e-14 * (d.max() if d.size else 0.0)
+    # a parameter a million times less sensitive, per length, than the best of its leaf is touched
+    # only by round-off (a vertical cylinder's Z0 seen by its outlines alone: 2e-8 against 2.5)
+    scales = {v: _physical_scale(v, x[v]) for v in {v for v, _ in an.free_components}}
+    dp = d / np.array([scales[v][i] for v, i in an.free_components])
+    best = {}
+    for (v, _), g in zip(an.free_components, dp):
+        best[v] = max(best.get(v, 0.0), g)
+    zero |= dp < WEAK_SENSITIVITY * np.array([best[v] for v, _ in an.free_components])
     for j in np.flatnonzero(zero):
         out.append(an.free_components[j])
     keep = np.flatnonzero(~zero)
@@ -256,14 +315,19 @@ def held_components(analyzed, values, rank_tol: float = 1e-9, prefer=()) -> list
         w, V = np.linalg.eigh(A)
         null = V[:, w < rank_tol * max(w.max(), 1e-300)]
         if null.shape[1]:
-            names = {(v, v.tangent_names[i]): r for r, (v, i) in enumerate(an.free_components[j] for j in keep)}
+            comps = [an.free_components[j] for j in keep]
+            names = {(v, v.tangent_names[i]): r for r, (v, i) in enumerate(comps)}
+            pref = list(dict.fromkeys(r for r in (names.get(tuple(key)) for key in prefer) if r is not None))
             chosen = []
-            for key in prefer:
-                r = names.get(tuple(key))
-                if r is None or r in chosen or len(chosen) == null.shape[1]:
-                    continue
-                if np.linalg.matrix_rank(null[chosen + [r], :], tol=1e-6) > len(chosen):
-                    chosen.append(r)
+            if pref:  # the preferred ones, most involved in the null motions measured in lengths first
+                scale = {v: _physical_scale(v, x[v]) for v in {v for v, _ in comps}}
+                phys = null / d[keep][:, None] * np.array([scale[v][i] for v, i in comps])[:, None]
+                _, _, piv = scipy.linalg.qr(np.linalg.qr(phys)[0][pref, :].T, pivoting=True)
+                for r in (pref[p] for p in piv):
+                    if len(chosen) == null.shape[1]:
+                        break
+                    if np.linalg.matrix_rank(null[chosen + [r], :], tol=1e-6) > len(chosen):
+                        chosen.append(r)
             rest = null
             if chosen:  # the directions the chosen parameters leave free
                 _, sv, Vt = np.linalg.svd(null[chosen, :])
@@ -272,7 +336,7 @@ def held_components(analyzed, values, rank_tol: float = 1e-9, prefer=()) -> list
                 _, _, piv = scipy.linalg.qr(rest.T, pivoting=True)
                 chosen += [int(p) for p in piv if p not in chosen][: rest.shape[1]]
             for r in chosen:
-                out.append(an.free_components[keep[r]])
+                out.append(comps[r])
     return [(v, v.tangent_names[i]) for v, i in out]
 
 
@@ -497,6 +561,7 @@ class MeasureResult:
     converged: bool
     message: str
     names: list
+    shared: dict = field(default_factory=dict)
 
     @property
     def stable(self) -> bool:
@@ -527,10 +592,16 @@ class MeasureResult:
                 out.append(f"{comp} of {var.label} is held ({why})")
         return out
 
+    def shared_sentences(self) -> list:
+        """One sentence per edge not used because it is an edge of other leaves too (:func:`shared_edges`)."""
+        return [f"{label} is not used: it lies on {' and '.join(repr(n) for n in leaves)} too (coincident "
+                f"surfaces), so which leaf it shows cannot be told" for label, leaves in self.shared.items()]
+
     def report(self, truth: Values | None = None, scale_by_sigma0: bool = True):
-        """The precision report (:class:`lp.report.Report`); held parameters are listed as undetermined."""
+        """The precision report (:class:`lp.report.Report`); held parameters are listed as undetermined,
+        with the edges shared by two leaves (not used) that make some of them so."""
         rep = self.solution.report(truth=truth, scale_by_sigma0=scale_by_sigma0)
-        rep.undetermined = list(rep.undetermined) + self.held_sentences()
+        rep.undetermined = list(rep.undetermined) + self.held_sentences() + self.shared_sentences()
         rep.message = f"{rep.message}; association: {self.message}"
         return rep
 
@@ -574,6 +645,7 @@ class MeasureResult:
                         "features": [{"feature": t.label, "kind": t.kind, **t.counts()} for t in a.tracks]}
                        for n, a in zip(self.names, self.associations)],
             "held": self.held_sentences(),
+            "shared_edges": {label: list(leaves) for label, leaves in self.shared.items()},
             "rejected": len(getattr(self.solution, "rejected", [])),
         }
 
@@ -780,6 +852,33 @@ def _mark_near_lost(assoc, lost: set, values, distance: float) -> int:
     return n
 
 
+def shared_edges(features) -> dict:
+    """{feature label: names of the other leaves} of the edges that also lie on the surfaces of
+    leaves their curve does not involve (:attr:`primitives.cad.EdgeFeature.on`: coincident surfaces
+    included). The frustum of Table 11 stands on cylinder 1 with the same radius: its base circle is
+    cylinder 1's top rim as well, and the crease there is as much a measure of the cylinder as of the
+    frustum's base. Such an edge cannot be attributed to one leaf."""
+    out = {}
+    for f in features:
+        mine = {v.name for v in f.curve.vars}
+        others = sorted({getattr(s.owner, "name", None) for s in getattr(f, "on", ())} - mine - {None})
+        if others:
+            out[f.label] = others
+    return out
+
+
+def _mark_shared(assoc, shared: dict) -> int:
+    """Reject (status "shared by two leaves") the found samples of the tracks of ``shared`` edges."""
+    n = 0
+    for tr in assoc.tracks:
+        if tr.key in shared and tr.found.any():
+            idx = np.flatnonzero(tr.found)
+            tr.status[idx] = SHARED
+            tr.q[idx] = np.nan
+            n += len(idx)
+    return n
+
+
 def _camera_variables(cameras, names):
     from .observations import View
     from .variables import IntrinsicsVar, PoseVar
@@ -890,6 +989,7 @@ def measure(part, cameras, images, initial=None, options: MeasureOptions | None 
     except ValueError as exc:
         raise MeasureError(f"the part cannot be built with its initial values: {exc}") from None
     feats = extend_features(feats, opt.t_margin)
+    shared = shared_edges(feats) if opt.shared_edges else {}
     views, cam_vals = _camera_variables(cameras, names)
     cam_fixed = [v.intrinsics for v in views] + [v.pose for v in views]
     aopt0 = opt.association
@@ -929,6 +1029,8 @@ def measure(part, cameras, images, initial=None, options: MeasureOptions | None 
                 positions = prev[j].positions() if frozen else None
                 a = associate(ev, cam, part, vals, feats, aopt, name=n, anchors=anchors, statuses=statuses,
                               positions=positions)
+                if shared:
+                    _mark_shared(a, shared)
                 if opt.near_lost_px is not None and finest:
                     _mark_near_lost(a, lost_leaves(a, aopt.min_points), vals, R + opt.near_lost_px)
                 if opt.synthesize is not None and finest:
@@ -1071,7 +1173,7 @@ def measure(part, cameras, images, initial=None, options: MeasureOptions | None 
         if bar is not None:
             bar.close()
     return MeasureResult(part, variables, initial_vals, vals, sol, cameras, views, images, feats, assocs, obs, where,
-                         held, rounds, converged, message, names)
+                         held, rounds, converged, message, names, shared)
 
 
 def _with_rotation_of(var, value, design):

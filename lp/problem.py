@@ -502,8 +502,15 @@ class AnalyzedProblem:
             x_new, lat_new, lat_effect = self._apply(x, lat, step)
             # the step's largest effect on the whitened residuals, globals and latents alike
             step_norm = max(float(np.abs(y).max()) if y.size else 0.0, lat_effect)
-            S_new, s_new, cost_new = self.linearize(x_new, lat_new)
-            n_eval += 1
+            invalid = self._invalid(x_new)
+            if invalid is not None and opt.method == "gn":
+                raise ProblemError(f"iteration {it}: the Gauss-Newton step left the valid values ({invalid}); "
+                                   f"method 'lm' shortens such steps")
+            if invalid is None:
+                S_new, s_new, cost_new = self.linearize(x_new, lat_new)
+                n_eval += 1
+            else:  # a step to values that are no solid (a negative height): rejected, more damping
+                cost_new = np.inf
             if not np.isfinite(cost_new):
                 cost_new = np.inf
             # (a rise within round-off of the cost sum counts as no rise)
@@ -557,6 +564,15 @@ class AnalyzedProblem:
         if np.any(dS <= 1e-300 + ZERO_INFORMATION * float(dS.max(initial=0.0))):
             raise self.undetermined_error(S_f, max(opt.rank_tol, 1e-10),
                                           ["a parameter lost every observation during the iterations"])
+
+    def _invalid(self, x: Values):
+        """None when every variable's value is valid (``check_value``), else the first complaint."""
+        for v in self.vars:
+            try:
+                v.check_value(x[v])
+            except ValueError as exc:
+                return str(exc)
+        return None
 
     def _apply(self, x: Values, lat: dict, step_free: np.ndarray):
         """Retract globals by a free step and back-substitute every latent."""

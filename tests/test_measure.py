@@ -178,6 +178,62 @@ def test_held_parameters_of_the_complex_object_are_its_rank_deficiency(case):
         assert len(released) == 1, (h, released)
 
 
+def test_a_shift_seen_once_is_held_in_the_parameter_that_would_carry_it_farthest():
+    """One outline of a cylinder tilted by 3° (the sliver of Table 11's cylinder 1) fixes two of its
+    seven parameters. A shift across that line is carried by X0, or by Z0 through the tilt with a
+    lever of 1 / sin 3° = 19: Z0 must be among the five held. With the previous round's holds
+    preferred in the order they were listed (height, X0, radius, Y0, tilt_x, Z0: the round in which
+    the cylinder was held whole but for its tilt), the last-listed Z0 used to be the one released,
+    and in seed 31 the cylinder then ran 648 mm down its axis in one round."""
+    import primitives as P
+    from lp.measure import held_components
+    from lp.simulate import camera_variables, sample_curve, stereo_cameras
+
+    cyl = P.CylinderVar("cylinder")
+    tilt = np.radians(3.0)
+    value = P.CylinderVar.value_from([0, 0, 0], [np.sin(tilt), 0, np.cos(tilt)], 200, 200)
+    cam = stereo_cameras([0, 0, 100], 1500, 30, 1000, 1024, 1024)[0]
+    views, vals = camera_variables([cam])
+    vals[cyl] = value
+    curve = cyl.outlines()[0]
+    q, _ = sample_curve(cam, curve, [value], 40, 0.0, np.random.default_rng(0), curve.t_range([value], cam.pose.C_world))
+    an = Problem([CurvePoints(views[0], curve, q, 0.3)], fixed=[views[0].intrinsics, views[0].pose]).analyze()
+    listed = [(cyl, c) for c in ("height", "X0", "radius", "Y0", "tilt_x", "Z0")]
+    for prefer in ((), listed):
+        held = {c for v, c in held_components(an, vals, prefer=prefer)}
+        assert len(held) == 5 and {"Z0", "height"} <= held, (prefer, held)
+    # the preferred ones are still taken first: the one released is among them
+    assert {c for v, c in held_components(an, vals, prefer=listed)} < {c for _, c in listed}
+
+
+def test_a_parameter_touched_only_by_round_off_is_held(monkeypatch):
+    """The outlines of an upright cylinder do not change when it slides along its axis: its Z0 has a
+    sensitivity of round-off only (about 1e-8 of its X0's). Jacobi scaling blows such a column up to
+    a direction of noise that the rank test then calls determined, and the solver took steps of
+    hundreds of mm in it (Table 11, seed 49: cylinder 1, its tilt reset to the design's, ran 427 mm
+    down its axis in one round and was lost, its model left next to the boss). Held by the rank
+    check since lp.measure.WEAK_SENSITIVITY; with that threshold at 0 it is not."""
+    import primitives as P
+    import lp.measure as M
+    from lp.simulate import camera_variables, sample_curve, stereo_cameras
+
+    cyl = P.CylinderVar("cylinder")
+    value = P.CylinderVar.value_from([0, 0, 0], [0, 0, 1], 200, 200)
+    cams = stereo_cameras([0, 0, 100], 1500, 30, 1000, 1024, 1024)
+    views, vals = camera_variables(cams)
+    vals[cyl] = value
+    obs = []
+    for cam, view in zip(cams, views):
+        for curve in cyl.outlines():
+            tr = curve.t_range([value], cam.pose.C_world)
+            q, _ = sample_curve(cam, curve, [value], 30, 0.0, np.random.default_rng(1), tr)
+            obs.append(CurvePoints(view, curve, q, 0.3))
+    an = Problem(obs, fixed=[x for v in views for x in (v.intrinsics, v.pose)]).analyze()
+    assert {c for _, c in M.held_components(an, vals)} == {"Z0", "height"}
+    monkeypatch.setattr(M, "WEAK_SENSITIVITY", 0.0)
+    assert "Z0" not in {c for _, c in M.held_components(an, vals)}
+
+
 def test_without_freezing_the_cluttered_cylinder_does_not_settle():
     """The contrast to the stability asserted above: with decisions taken afresh in every round
     (freeze_sigma=0: never frozen), points at the thresholds of the cluttered cylinder keep flipping
@@ -461,7 +517,10 @@ def test_points_next_to_a_leaf_the_image_shows_nowhere_near_its_model_are_reject
     from lp.association import NEAR_LOST
     from lp.measure import lost_leaves
 
-    res, truth = run_case(scene_of("complex"), 1.0, 3.0, 0, 24)
+    # the frustum's base is also cylinder 1's top rim: with the points of those shared edges unused
+    # (test_an_edge_of_two_leaves_is_not_used) the frustum's Z0 is held, so the contrast is made
+    # with them in use
+    res, truth = run_case(scene_of("complex"), 1.0, 3.0, 0, 24, shared_edges=False)
     assert res.stable, res.message
     cyl1 = res.variables["cylinder1"]
     cam0 = res.associations[0]
@@ -479,8 +538,43 @@ def test_points_next_to_a_leaf_the_image_shows_nowhere_near_its_model_are_reject
     assert [im["lost_leaves"] for im in res.summary()["images"]] == [["cylinder1"], []]
     z = z_scores(res, truth)
     assert max(abs(v) for v in z.values()) < 3.0, z
-    off, truth_off = run_case(scene_of("complex"), 1.0, 3.0, 0, 24, near_lost_px=None)
+    off, truth_off = run_case(scene_of("complex"), 1.0, 3.0, 0, 24, near_lost_px=None, shared_edges=False)
     assert z_scores(off, truth_off)["frustum.Z0"] < -3.0  # (each run has its own variables)
+
+
+def test_an_edge_of_two_leaves_is_not_used():
+    """The Table 11 frustum stands on cylinder 1, of its bottom radius: its base circle is cylinder
+    1's top rim too, over the box (edges 5 and 6, box top ∩ cone) and beside it (edge 17, the
+    frustum's own bottom rim). Which leaf such a crease shows cannot be told, and using it as the
+    frustum's bottom rim pinned the frustum's Z0 and height by a few points of a crease whose B-rep
+    changes with every small offset of either leaf. Seed 54: in use, the frustum's Z0 ends −3.7 σ off;
+    not used (the default), the frustum's Z0 is held by the rank check and every parameter ends
+    within 3 σ (seeds 16-55 with the rank-check fixes: 34 of 40 within 3 σ against 31 with them in
+    use; 35 with the round-off hold too)."""
+    from lp.association import SHARED
+    from lp.measure import shared_edges
+
+    res, truth = run_case(scene_of("complex"), 1.0, 3.0, 0, 54)
+    assert res.stable, res.message
+    shared = shared_edges(res.features)
+    assert sorted(k.split(" (")[0] for k in shared) == ["edge 17", "edge 5", "edge 6"]
+    assert all(v == ["cylinder1"] for v in shared.values())
+    marked = 0
+    for a in res.associations:
+        for tr in a.tracks:
+            if tr.key in shared:  # searched (their samples may still be crowded), never used
+                assert not tr.found.any()
+                marked += int(np.sum(tr.status == SHARED))
+            else:
+                assert not np.any(tr.status == SHARED)
+    assert marked >= 10
+    assert ("frustum", "Z0") in {(v.name, c) for v, c, why in res.held if why.startswith("not determined")}
+    assert sum("is not used: it lies on 'cylinder1' too" in s for s in res.report().undetermined) == 3
+    assert res.summary()["shared_edges"] == shared
+    z = z_scores(res, truth)
+    assert max(abs(v) for v in z.values()) < 3.0, z
+    used, truth_used = run_case(scene_of("complex"), 1.0, 3.0, 0, 54, shared_edges=False)
+    assert z_scores(used, truth_used)["frustum.Z0"] < -3.0
 
 
 def test_complex_object_with_seed_17():

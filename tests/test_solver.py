@@ -305,3 +305,39 @@ def test_report_of_a_real_solution():
     free = [p for p in d["parameters"] if p["sigma"] is not None]
     errs = np.array([p["error_over_sigma"] for p in free])
     assert np.all(np.abs(errs) < 4.5)
+
+
+class _CappedCircle(CircleVar):
+    """A circle whose radius may not exceed ``CAP`` (as a solid's dimensions may not go below 0)."""
+
+    CAP = 99.0
+
+    def check_value(self, value):
+        v = super().check_value(value)
+        if CircleVar.split(v)[2] > self.CAP:
+            raise ValueError(f"{self.label}: radius above {self.CAP}")
+        return v
+
+
+def test_a_step_to_invalid_values_is_rejected_by_lm_and_named_by_gn():
+    """A step that leaves a variable's valid values (a frustum's height below zero, in a barely
+    determined round of lp.measure) must not be taken: Levenberg-Marquardt treats it as a rise of
+    the cost and damps; Gauss-Newton, which takes every step, stops with an error naming the value.
+    Here the circle's radius is 100 mm, the start 90 and the valid values at most 99."""
+    from lp.curves import CircleCurve
+
+    rng = np.random.default_rng(3)
+    cams = stereo_cameras([0, 0, 0], 1000, 30, 1000, 1024, 1024)
+    views, truth = camera_variables(cams)
+    var = _CappedCircle("capped")
+    truth[var] = CircleVar.value_from([0, 0, 0], [0.1, 0.2, 1.0], 100.0)
+    obs = curve_observations(cams, views, [CircleCurve(var)], truth, 40, 0.0, rng)
+    an = Problem(obs, fixed=camera_fixed(views)).analyze()
+    start = truth.copy()
+    start[var] = CircleVar.value_from([0, 0, 0], [0.1, 0.2, 1.0], 90.0)
+    sol = an.solve(start, SolveOptions(method="lm"))
+    r = CircleVar.split(sol.values[var])[2]
+    assert 98.0 < r <= 99.0
+    assert any(not entry.accepted and not np.isfinite(entry.cost) for entry in sol.log)
+    with pytest.raises(ProblemError, match="left the valid values .*radius above 99"):
+        an.solve(start, SolveOptions(method="gn"))
