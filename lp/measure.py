@@ -95,7 +95,9 @@ cannot be told, and as the frustum's bottom rim a few points of it pinned the fr
 and position in a B-rep that changes topology with every small offset of either leaf. Its samples
 are searched (so that they still crowd their neighbours) but not used, status "shared by two
 leaves" (:func:`shared_edges`, ``MeasureOptions.shared_edges``); the report names them, and what
-they leave undetermined (here the frustum's Z0) is held by the rank check.
+they leave undetermined (here the frustum's Z0) is held by the rank check. The test is made on the
+initial values, where a design's coincident surfaces coincide (a start from adjusted values, whose
+leaves were moved independently, no longer shows them as shared: start from the design's layout).
 
 ``MeasureOptions.synthesize`` (optional; :class:`lp.photometry.FittedShading` fits the photometry to
 the photographs, docs/photometry.md) corrects the photometric bias of the edge locator by analysis by
