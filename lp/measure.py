@@ -322,8 +322,7 @@ def held_components(analyzed, values, rank_tol: float = 1e-9, prefer=()) -> list
             pref = list(dict.fromkeys(r for r in (names.get(tuple(key)) for key in prefer) if r is not None))
             chosen = []
             if pref:  # the preferred ones, most involved in the null motions measured in lengths first
-                scale = {v: _physical_scale(v, x[v]) for v in {v for v, _ in comps}}
-                phys = null / d[keep][:, None] * np.array([scale[v][i] for v, i in comps])[:, None]
+                phys = null / d[keep][:, None] * np.array([scales[v][i] for v, i in comps])[:, None]
                 _, _, piv = scipy.linalg.qr(np.linalg.qr(phys)[0][pref, :].T, pivoting=True)
                 for r in (pref[p] for p in piv):
                     if len(chosen) == null.shape[1]:
