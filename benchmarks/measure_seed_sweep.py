@@ -4,8 +4,8 @@ The tests (tests/test_measure.py) run one seed per rendered case; this script ru
 of seeds and prints, per seed, whether the loop ended stable, σ0 and the worst |estimate − truth| / σ of
 the free parameters, then the share of seeds with every parameter within 3 σ and each parameter's
 mean and sd of z over the seeds. A seed in which a leaf ends held whole because its points were all
-rejected (it was in the adjustment, but is not measured) counts as a miss. ``--known-photometry`` corrects with the renderer's own photometry
-and blur instead of the fitted one; ``--show LEAF.PARAM,...`` prints those parameters' z per seed;
+rejected (it was in the adjustment, but is not measured) counts as a miss. ``--known-photometry``
+corrects with the renderer's own photometry and blur instead of the fitted one; ``--show LEAF.PARAM,...`` prints those parameters' z per seed;
 ``--set OPTION=VALUE`` changes a MeasureOptions field for every seed (a before/after in one run).
 
     .venv/bin/python benchmarks/measure_seed_sweep.py "cylinder" 30 40

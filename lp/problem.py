@@ -566,12 +566,11 @@ class AnalyzedProblem:
                                           ["a parameter lost every observation during the iterations"])
 
     def _invalid(self, x: Values):
-        """None when every variable's value is valid (``check_value``), else the first complaint."""
-        for v in self.vars:
-            try:
-                v.check_value(x[v])
-            except ValueError as exc:
-                return str(exc)
+        """None when every variable's value is valid (:meth:`check_values`), else its complaint."""
+        try:
+            self.check_values(x)
+        except ProblemError as exc:
+            return str(exc)
         return None
 
     def _apply(self, x: Values, lat: dict, step_free: np.ndarray):
