@@ -1010,10 +1010,10 @@ def measure(part, cameras, images, initial=None, options: MeasureOptions | None 
     frozen, frozen_from, prev_used, prev_rejected = False, None, {}, {}
     corrections, history = [None] * len(images), {}
     bar = None
-    if progress:
-        from tqdm import tqdm
+    if progress:  # a bar only when stderr is a terminal (lp.progress)
+        from .progress import progress as progress_bar
 
-        bar = tqdm(total=opt.max_rounds, desc="measure", unit="round", leave=False)
+        bar = progress_bar(total=opt.max_rounds, desc="measure", unit="round", leave=False)
     try:
         for k in range(opt.max_rounds):
             R = float(opt.ranges_px[min(k, len(opt.ranges_px) - 1)])
