@@ -22,6 +22,9 @@ from calibration.yakimovsky import cahv_to_camera, calibrate_yakimovsky, camera_
 from calibration.zhang import calibrate_zhang, zhang_closed_form
 from lp.camera import Camera, Intrinsics, Pose
 from lp.problem import SolveOptions
+from lp.variables import IntrinsicsVar
+
+from stats import assert_mahalanobis, assert_sigma0, bias_threshold, std_ratio_band
 
 
 def _err_intr(a: Intrinsics, b: Intrinsics) -> float:
@@ -364,7 +367,8 @@ def test_refinement_report_flags_known_correlations():
     pairs = {frozenset((c["a"].split()[-1], c["b"].split()[-1])): c for c in rr.correlations}
     assert frozenset(("k2", "k3")) in pairs and pairs[frozenset(("k2", "k3"))]["known"]
     assert set(rr.view_rms) == set(d.points) and len(rr.largest) == 10
-    assert 0.7 < rr.sigma0 < 1.3 and "known:" in rr.to_text()
+    assert_sigma0(rr.sigma0, rr.solution.dof, 1e-5)  # false-failure probability 1e-5 (χ²(dof) band)
+    assert "known:" in rr.to_text()
     assert known_correlation("intrinsics 'c' fx", "camera 'v' Z0").startswith("focal length")
 
 
@@ -374,15 +378,19 @@ def test_refinement_uses_points_on_known_lines():
     res = refine_result(calibrate_lines(d, terms=()), d, ("k1",))
     kinds = set(res.refinement.report.obs_kind)
     assert kinds == {"control point", "curve point"}
-    assert res.refinement.converged and 0.7 < res.refinement.sigma0 < 1.3
+    assert res.refinement.converged
+    # false-failure probability 1e-5 (χ²(dof) band)
+    assert_sigma0(res.refinement.sigma0, res.refinement.solution.dof, 1e-5)
 
 
 def test_monte_carlo_predicted_sigma_matches_the_scatter():
     """120 noisy cubes (σ = 0.1 px): the line method, refined with k1 free; the a priori σ of f, u0, v0
-    predicted by the adjustment is within 20 % of the empirical standard deviation."""
+    predicted by the adjustment matches the empirical standard deviation: each in its χ²(119) band,
+    and the pooled Mahalanobis statistic about the mean (3 × 119 degrees of freedom; a σ 30 % wrong
+    fails it) in its χ² band."""
     truth = table1_camera()
     opt = SolveOptions(method="gn", xtol=1e-6, max_iterations=50)
-    est, pred = [], []
+    est, pred, covs = [], [], []
     for s in range(120):
         d = cube_data(truth, sigma=0.1, rng=np.random.default_rng(1000 + s))
         start = calibrate_lines(d, terms=(), iterations=1)
@@ -391,10 +399,22 @@ def test_monte_carlo_predicted_sigma_matches_the_scatter():
         assert rr.converged
         est.append([rr.intrinsics.fx, rr.intrinsics.cx, rr.intrinsics.cy])
         pred.append([rr.sigma["fx"], rr.sigma["cx"], rr.sigma["cy"]])
+        # the predicted covariance of fx, cx, cy (the intrinsics' tangent is INTRINSIC_NAMES: 0, 2, 3);
+        # it varies from trial to trial with the simulated data, so the mean is compared
+        iv = next(v for v in rr.solution.analyzed.vars if isinstance(v, IntrinsicsVar))
+        idx = np.asarray(rr.solution.analyzed.full_index(iv))[[0, 2, 3]]
+        covs.append(rr.solution.covariance(False)[np.ix_(idx, idx)])
+    est, cov = np.array(est), np.mean(covs, axis=0)
     ratio = np.std(est, axis=0, ddof=1) / np.mean(pred, axis=0)
-    assert np.all(np.abs(ratio - 1.0) < 0.2), ratio
+    lo, hi = std_ratio_band(len(est), 1e-5, k=3)  # false-failure probability 1e-5 (χ²(119), Šidák over 3)
+    assert np.all((ratio > lo) & (ratio < hi)), ratio
+    # false-failure probability 1e-5 (χ²(357) band of the pooled Mahalanobis statistic about the mean)
+    assert_mahalanobis(est, cov, 1e-5, centred=True)
+    # bias: false-failure probability 1e-5 (t(119), Šidák over 3) plus a 0.05 px allowance for the
+    # second-order bias of the nonlinear line method (kept from before; not derived)
     bias = np.mean(est, axis=0) - [320.5, 102.5, 101.5]
-    assert np.all(np.abs(bias) < 4 * np.mean(pred, axis=0) / np.sqrt(len(est)) + 0.05), bias
+    t = bias_threshold(len(est), 1e-5, k=3)
+    assert np.all(np.abs(bias) < t * np.std(est, axis=0, ddof=1) / np.sqrt(len(est)) + 0.05), bias
 
 
 def test_mixed_labelled_and_unlabelled_segments():

@@ -25,6 +25,7 @@ from lp.scene import load_scene
 from lp.variables import Values
 
 from helpers import assert_one_line_error
+from stats import assert_sigma0, assert_z_within
 
 ROOT = Path(__file__).resolve().parents[1]
 DEFAULT = ROOT / "fixtures" / "default.toml"
@@ -107,7 +108,7 @@ def test_default_fixture_runs(default_run):
         assert k in doc
     assert doc["converged"] is True
     assert doc["sigma0_scaled"] is True
-    assert 0.8 < doc["sigma0"] < 1.2
+    assert_sigma0(doc["sigma0"], doc["dof"], 1e-5)  # false-failure probability 1e-5 (χ²(dof) band)
     for p in doc["parameters"]:
         assert {"name", "group", "value", "sigma"} <= set(p)
     assert [im["name"] for im in doc["images"]] == ["left", "right"]
@@ -121,14 +122,15 @@ def test_default_fixture_truth_within_4_sigma(default_run):
     doc = json.loads(js.read_text(encoding="utf-8"))
     curve_groups = {f"line '{n}'" for n in ("edge_front", "edge_back", "edge_left", "edge_right")}
     curve_groups |= {"circle 'bore'", "circle 'boss'"}
-    seen = set()
+    seen, z = set(), {}
     for p in doc["parameters"]:
         if p["group"] in curve_groups:
             seen.add(p["group"])
             assert p["true_value"] is not None and p["sigma"] is not None, p
         if p["true_value"] is not None and p["sigma"]:
-            assert abs(p["value"] - p["true_value"]) <= 4 * p["sigma"], p
+            z[(p["group"], p["name"])] = (p["value"] - p["true_value"]) / p["sigma"]
     assert seen == curve_groups
+    assert_z_within(z, 1e-5)  # false-failure probability 1e-5 (Šidák over the parameters with a truth)
 
 
 def test_apriori_and_quiet(tmp_path, capsys):

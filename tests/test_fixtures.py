@@ -22,6 +22,8 @@ from lp.camera import Intrinsics
 from lp.scene import load_scene
 from lp.variables import PoseVar
 
+from stats import assert_sigma0, assert_z_within
+
 ROOT = Path(__file__).resolve().parents[1]
 FIXTURES = sorted(p for p in (ROOT / "fixtures").glob("*.toml") if "breuers" not in p.name)
 # the seed-002 parts (issue 4 §2) and the two older scenes
@@ -45,14 +47,14 @@ def test_fixture_adjusts_to_its_truth(scene, tmp_path, capsys):
     assert "Traceback" not in err and "warning" not in err, err
     doc = json.loads(out.read_text(encoding="utf-8"))
     assert doc["converged"] is True, doc["message"]
-    assert 0.8 < doc["sigma0"] < 1.2, doc["sigma0"]
-    checked = 0
+    assert_sigma0(doc["sigma0"], doc["dof"], 1e-5, context=scene.name)  # false-failure probability 1e-5 (χ²)
+    z = {}
     for p in doc["parameters"]:
         if p.get("true_value") is None or not p.get("sigma"):
             continue  # fixed, or no truth
-        checked += 1
-        assert abs(p["value"] - p["true_value"]) <= 4 * p["sigma"], (scene.name, p)
-    assert checked > 0
+        z[(p["group"], p["name"])] = (p["value"] - p["true_value"]) / p["sigma"]
+    assert len(z) > 0
+    assert_z_within(z, 1e-5, scene.name)  # false-failure probability 1e-5 (Šidák over the parameters)
 
 
 def test_a_parameter_that_loses_its_observations_is_named_not_nan(tmp_path, capsys):

@@ -11,6 +11,8 @@ from lp.simulate import (camera_variables, curve_observations, lines_and_circles
                          perturb_values, stereo_cameras)
 from lp.variables import CircleVar, IntrinsicsVar, LineVar, PoseVar, Values
 
+from stats import assert_mahalanobis, assert_sigma0, assert_z_within, bias_threshold, std_ratio_band
+
 
 def geometry(var, value):
     """Gauge-free quantities of a variable: what must be recovered."""
@@ -153,28 +155,33 @@ def test_schur_covariance_and_redundancy_match_dense_solution():
 
 
 def test_monte_carlo_sigma_of_circle_matches_scatter():
-    """50 trials: the predicted σ (a priori) of radius and pose matches the empirical scatter within 20%."""
+    """50 trials: the predicted σ (a priori) of radius and pose matches the empirical scatter: each
+    parameter's ratio in its χ²(49) band, and (sharper: a σ 30 % wrong in every parameter fails it)
+    the pooled Mahalanobis statistic of the 50 × 6 errors against the truth in its χ²(300) band."""
     rng = np.random.default_rng(2024)
     cams = stereo_cameras([0, 0, 0], 500, 30, 1600, 1024, 1024)
     views, truth = camera_variables(cams)
     circ = CircleVar("rim")
     truth[circ] = CircleVar.value_from([0, 0, 0], [0.05, 0.02, 1.0], 50)
-    est, pred = [], None
+    est, pred, cov = [], None, None
     for trial in range(50):
         obs = curve_observations(cams, views, [CircleCurve(circ)], truth, 150, 0.3, rng)
         sol = Problem(obs, fixed=camera_fixed(views)).analyze().solve(truth)
         names, units, p, C, _ = sol.presented(circ, scale_by_sigma0=False)
         est.append(p)
         if pred is None:
-            pred = np.sqrt(np.diag(C))
+            pred, cov = np.sqrt(np.diag(C)), C
     est = np.array(est)
     ratio = est.std(axis=0, ddof=1) / pred
     assert names == ("X", "Y", "Z", "nx", "ny", "radius")
-    assert np.all((ratio > 0.8) & (ratio < 1.2)), dict(zip(names, ratio.round(3)))
-    # and the pooled normalised errors of all six are standard normal (a sharper check)
-    z = (est - geometry_truth(circ, truth)) / pred
-    assert 0.9 < z.std() < 1.1
-    assert abs(z.mean()) < 0.2
+    lo, hi = std_ratio_band(len(est), 1e-5, k=6)  # false-failure probability 1e-5 (χ²(49), Šidák over 6)
+    assert np.all((ratio > lo) & (ratio < hi)), dict(zip(names, ratio.round(3)))
+    err = est - geometry_truth(circ, truth)
+    # the pooled Mahalanobis statistic: false-failure probability 1e-5 (χ²(300) band)
+    assert_mahalanobis(err, cov, 1e-5)
+    # no bias: false-failure probability 1e-5 (t(49), Šidák over the 6 parameters)
+    t = err.mean(axis=0) / (err.std(axis=0, ddof=1) / np.sqrt(len(err)))
+    assert np.all(np.abs(t) < bias_threshold(len(err), 1e-5, k=6)), dict(zip(names, t.round(2)))
 
 
 def geometry_truth(circ, truth):
@@ -188,17 +195,20 @@ def test_monte_carlo_sigma_of_camera_pose_matches_scatter():
     cams = stereo_cameras([0, 0, 0], 600, 30, 1600, 1024, 1024)[:1]
     views, truth = camera_variables(cams)
     P = rng.uniform(-100, 100, size=(12, 3)) * [1, 1, 0.4]
-    est, pred = [], None
+    est, pred, cov = [], None, None
     for _ in range(50):
         q = cams[0].project(P) + rng.normal(scale=0.5, size=(12, 2))
         obs = [ControlPoints(views[0], P, q, 0.5)]
         sol = Problem(obs, fixed=[views[0].intrinsics]).analyze().solve(truth)
-        names, units, p, C, _ = sol.presented(views[0].pose)
+        names, units, p, C, _ = sol.presented(views[0].pose, scale_by_sigma0=False)
         est.append(p)
         if pred is None:
-            pred = np.sqrt(np.diag(C))
+            pred, cov = np.sqrt(np.diag(C)), C
     ratio = np.array(est).std(axis=0, ddof=1) / pred
-    assert np.all((ratio > 0.8) & (ratio < 1.2)), dict(zip(names, ratio.round(3)))
+    lo, hi = std_ratio_band(len(est), 1e-5, k=6)  # false-failure probability 1e-5 (χ²(49), Šidák over 6)
+    assert np.all((ratio > lo) & (ratio < hi)), dict(zip(names, ratio.round(3)))
+    # pooled Mahalanobis about the sample mean (σ only): false-failure probability 1e-5 (χ²(49 · 6))
+    assert_mahalanobis(np.array(est), cov, 1e-5, centred=True)
 
 
 def test_levenberg_marquardt_reaches_the_gauss_newton_solution():
@@ -301,10 +311,10 @@ def test_report_of_a_real_solution():
     names = {(p["group"], p["name"]) for p in d["parameters"]}
     assert ("circle 'hole'", "radius") in names
     assert sum(im["n"] for im in d["images"]) == sum(o.n for o in obs)
-    assert 0.8 < d["sigma0"] < 1.2
+    assert_sigma0(d["sigma0"], d["dof"], 1e-5)  # false-failure probability 1e-5 (χ²(dof) band)
     free = [p for p in d["parameters"] if p["sigma"] is not None]
-    errs = np.array([p["error_over_sigma"] for p in free])
-    assert np.all(np.abs(errs) < 4.5)
+    # false-failure probability 1e-5 for an honest estimator (Šidák over the free parameters)
+    assert_z_within({(p["group"], p["name"]): p["error_over_sigma"] for p in free}, 1e-5)
 
 
 class _CappedCircle(CircleVar):

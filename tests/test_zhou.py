@@ -10,6 +10,8 @@ import pytest
 
 from lp.experiments import zhou as Z
 
+from stats import assert_sigma0, assert_z_within
+
 #: paper values per table (Table 11: 17 of its numbers survive the OCR; Table 9 is reconstructed)
 PAPER_COUNTS = {4: 3, 5: 1, 6: 2, 7: 3, 8: 4, 9: 2, 10: 3, 11: 17}
 
@@ -54,14 +56,22 @@ def test_noise_free_meets_the_target(rows):
 def test_noisy_runs_within_four_sigma(results, rows, run):
     """Pixel-quantised (σ = 1/√12 px) and 0.3 px Gaussian data: every estimated parameter within 4σ
     (the adjustment's a priori σ) of the design, and σ0 ≈ 1."""
+    z = {}
     for r in rows:
         if r.fixed:
             assert r.sigma_quantised is None and r.sigma_noisy is None
             continue
-        z = r.z(run)
-        assert z is not None and abs(z) < 4.0, (r.table, r.object, r.parameter, z)
+        z[(r.table, r.object, r.parameter)] = r.z(run)
+        assert z[(r.table, r.object, r.parameter)] is not None, (r.table, r.object, r.parameter)
+    # false-failure probability 1e-5 for an honest estimator (Šidák over every table's free rows;
+    # quantisation noise is not Gaussian, but its errors, sums of many, are)
+    assert_z_within(z, 1e-5, run)
     for tr in results:
-        assert 0.85 < tr.runs[run].sigma0 < 1.15, (tr.table, tr.runs[run].sigma0)
+        # false-failure probability 1e-5 per table: χ²(dof) band, dof = points − free parameters (one
+        # latent t per 2-d point); for quantisation (uniform, kurtosis 1.8 < 3) the band is conservative
+        r = tr.runs[run]
+        dof = r.n_points - sum(s is not None for s in r.sigmas.values())
+        assert_sigma0(r.sigma0, dof, 1e-5, context=(tr.table, run))
 
 
 def test_fixed_parameters_are_exactly_what_two_views_cannot_determine(results):
@@ -102,8 +112,10 @@ def test_cameras_and_images(results):
 
 def test_json_rows(results, tmp_path):
     path = tmp_path / "rows.json"
-    Z.write_json(results, path)
-    data = json.loads(path.read_text())
+    Z.write_json(results, path, seed=2024)
+    doc = json.loads(path.read_text())
+    assert doc["experiment"] == "zhou" and doc["seed"] == 2024 and "numpy" in doc["environment"]["packages"]
+    data = doc["rows"]
     assert len(data) == len(Z.all_rows(results))
     for d in data:
         assert {"table", "object", "parameter", "design", "paper", "ours"} <= set(d)
@@ -123,7 +135,7 @@ def test_cli_reproduce_one_table(tmp_path):
 
     js, md = tmp_path / "rows.json", tmp_path / "page.md"
     assert main(["reproduce", "zhou", "--tables", "5", "--json", str(js), "--markdown", str(md), "--quiet"]) == 0
-    data = json.loads(js.read_text())
+    data = json.loads(js.read_text())["rows"]
     assert {d["table"] for d in data} == {5} and data[0]["parameter"] == "radius" and data[0]["paper"] == 799.9906
     assert "Table 5" in md.read_text()
     assert main(["reproduce", "zhou", "--tables", "12", "--quiet", "--markdown", "-"]) != 0
