@@ -11,6 +11,7 @@ from lp.observations import CurvePoints
 from lp.problem import Problem, SolveOptions
 from lp.rotations import exp_so3, log_so3
 from lp.simulate import camera_variables
+from stats import binom_max, chi2_band
 from primitives.polyhedra import (CUBE, MODELS, STRUT, T_STIFFENER, PolyEdgeCurve, PolyEdgePoints, PolyhedronVar,
                                   noisy_segments, visible_segments)
 
@@ -204,7 +205,9 @@ def test_cli_reproduce_writes_json_rows_and_page(tmp_path):
     js, md = tmp_path / "rows.json", tmp_path / "page.md"
     assert main(["reproduce", "breuers", "--trials", "1", "--seed", "3", "--json", str(js), "--markdown", str(md),
                  "--quiet"]) == 0
-    rows = json.loads(js.read_text())
+    doc = json.loads(js.read_text())
+    assert doc["experiment"] == "breuers" and doc["seed"] == 3 and "numpy" in doc["environment"]["packages"]
+    rows = doc["rows"]
     assert len(rows) == 12
     keys = {"table", "object", "variance", "paper_gm_mean", "paper_gm_max", "paper_gr_mean", "paper_gr_max",
             "ours_mean", "ours_max", "converged_fraction", "paper_gm_max_angle", "paper_gr_max_angle", "ours_max_angle",
@@ -285,13 +288,14 @@ def test_f_for_gm_gives_the_gm_mean():
 def test_our_means_lie_in_the_crb_ranges():
     """The tables' run (25 trials, seed 2024, σ = sqrt(variance)): our 25-trial mean vertex error is
     inside the 95 % range of an efficient estimator's 25-trial mean in nearly every row. For an
-    efficient estimator the count outside is Binomial(12, 0.05): 3 or more outside has probability
-    0.02, so at most 2 may be (a mis-weighted adjustment, every other endpoint weighted 10 times,
-    puts 7 rows outside)."""
+    efficient estimator the count outside is Binomial(12, 0.05): at most binom_max(12, 0.05, 2e-5)
+    = 5 may be (6 or more: probability 1.1e-5; a mis-weighted adjustment, every other endpoint
+    weighted 10 times, puts 7 rows outside)."""
     rows = B.run_experiment(trials=25, seed=2024, progress=False)
     assert len(rows) == 12 and all(r.crb is not None for r in rows)
     out = B.outside_crb_range(rows)
-    assert len(out) <= 2, [(r.object, r.variance, r.ours_mean, r.crb.lo, r.crb.hi) for r in out]
+    # false-failure probability 1.1e-5 (Binomial(12, 0.05) > 5)
+    assert len(out) <= binom_max(12, 0.05, 2e-5), [(r.object, r.variance, r.ours_mean, r.crb.lo, r.crb.hi) for r in out]
     # the bound grows like σ = sqrt(variance): the CRB means of one object are proportional to σ
     for obj in OBJECTS:
         m = {r.variance: r.crb.mean for r in rows if r.object == obj}
@@ -306,4 +310,16 @@ def test_monte_carlo_rms_matches_the_crb():
     assert mc["converged"] == 200
     lo, hi = mc["band"]
     assert 0.9 < lo < 1.0 < hi < 1.1
-    assert lo <= mc["ratio"] <= hi, mc
+    # the test's band is not that 95 % one but the 1 − 1e-5 one: false-failure probability 1e-5. The
+    # mean square vertex error of n trials is Σ λ_i χ²(n) / n (lp.experiments.breuers.rms_ratio_band),
+    # taken here as the scaled χ² of the same mean and variance (Satterthwaite): c χ²(ν) / n with
+    # c = Σλ² / Σλ, ν = n (Σλ)² / Σλ²
+    sc = B.make_scene("cube")
+    C, J = B.truth_covariance(sc, B.sigma_px(1.0)), B.vertex_jacobian(sc.poly, sc.truth)
+    L = np.linalg.cholesky(C + 1e-18 * np.trace(C) * np.eye(len(C)))
+    lam = np.clip(np.linalg.eigvalsh(L.T @ np.einsum("kin,kim->nm", J, J) @ L), 0.0, None)
+    n = mc["converged"]
+    nu = n * lam.sum() ** 2 / np.sum(lam**2)
+    lo, hi = (np.sqrt(np.array(chi2_band(nu, 1e-5)) / nu))
+    assert 0.8 < lo < 0.95 and 1.05 < hi < 1.2  # the mis-weighted adjustment's 1.23 is outside
+    assert lo <= mc["ratio"] <= hi, (mc, lo, hi)

@@ -384,14 +384,14 @@ def test_refinement_uses_points_on_known_lines():
 
 
 def test_monte_carlo_predicted_sigma_matches_the_scatter():
-    """120 noisy cubes (σ = 0.1 px): the line method, refined with k1 free; the a priori σ of f, u0, v0
-    predicted by the adjustment matches the empirical standard deviation: each in its χ²(119) band,
-    and the pooled Mahalanobis statistic about the mean (3 × 119 degrees of freedom; a σ 30 % wrong
-    fails it) in its χ² band."""
+    """200 noisy cubes (σ = 0.1 px): the line method, refined with k1 free; the a priori σ of f, u0, v0
+    predicted by the adjustment matches the empirical standard deviation: each in its χ²(199) band,
+    and the pooled Mahalanobis statistic about the mean (3 × 199 degrees of freedom, what a σ 30 %
+    wrong in each needs at α = 1e-5) in its χ² band."""
     truth = table1_camera()
     opt = SolveOptions(method="gn", xtol=1e-6, max_iterations=50)
     est, pred, covs = [], [], []
-    for s in range(120):
+    for s in range(200):
         d = cube_data(truth, sigma=0.1, rng=np.random.default_rng(1000 + s))
         start = calibrate_lines(d, terms=(), iterations=1)
         rr = refine(start.intrinsics, start.poses, start.view_names, d.points, ("k1",), sigma_px=0.1,
@@ -406,11 +406,11 @@ def test_monte_carlo_predicted_sigma_matches_the_scatter():
         covs.append(rr.solution.covariance(False)[np.ix_(idx, idx)])
     est, cov = np.array(est), np.mean(covs, axis=0)
     ratio = np.std(est, axis=0, ddof=1) / np.mean(pred, axis=0)
-    lo, hi = std_ratio_band(len(est), 1e-5, k=3)  # false-failure probability 1e-5 (χ²(119), Šidák over 3)
+    lo, hi = std_ratio_band(len(est), 1e-5, k=3)  # false-failure probability 1e-5 (χ²(199), Šidák over 3)
     assert np.all((ratio > lo) & (ratio < hi)), ratio
-    # false-failure probability 1e-5 (χ²(357) band of the pooled Mahalanobis statistic about the mean)
+    # false-failure probability 1e-5 (χ²(597) band of the pooled Mahalanobis statistic about the mean)
     assert_mahalanobis(est, cov, 1e-5, centred=True)
-    # bias: false-failure probability 1e-5 (t(119), Šidák over 3) plus a 0.05 px allowance for the
+    # bias: false-failure probability 1e-5 (t(199), Šidák over 3) plus a 0.05 px allowance for the
     # second-order bias of the nonlinear line method (kept from before; not derived)
     bias = np.mean(est, axis=0) - [320.5, 102.5, 101.5]
     t = bias_threshold(len(est), 1e-5, k=3)

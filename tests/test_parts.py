@@ -11,8 +11,6 @@
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 import tomllib
 from pathlib import Path
 
@@ -28,6 +26,7 @@ from lp.scene import load_scene, scene_from_dict
 from lp.variables import PoseVar
 
 from helpers import assert_one_line_error
+from stats import assert_sigma0, assert_z_within
 
 ROOT = Path(__file__).resolve().parents[1]
 TABLE11 = ROOT / "fixtures" / "table11.toml"
@@ -52,13 +51,10 @@ def run_main(argv, capsys):
 
 
 @pytest.fixture(scope="module")
-def table11_run(tmp_path_factory):
-    out = tmp_path_factory.mktemp("table11")
-    paths = {k: out / f"t11.{k}" for k in ("json", "html", "step", "stl")}
-    proc = subprocess.run([sys.executable, "-m", "lp.cli", "adjust", str(TABLE11)]
-                          + [a for k, p in paths.items() for a in (f"--{k}", str(p))],
-                          cwd=ROOT, capture_output=True, text=True, timeout=600)
-    return proc, paths
+def table11_run(adjusted):
+    # `python -m lp.cli adjust fixtures/table11.toml --json --html --step --stl`, run once per session
+    # (tests/conftest.py; tests/test_fixtures.py checks the same run's truth)
+    return adjusted("table11")
 
 
 def test_table11_fixture_runs_and_reports_every_primitive(table11_run):
@@ -67,7 +63,7 @@ def test_table11_fixture_runs_and_reports_every_primitive(table11_run):
     assert "Traceback" not in proc.stderr and "warning" not in proc.stderr, proc.stderr
     doc = json.loads(paths["json"].read_text(encoding="utf-8"))
     assert doc["converged"] is True
-    assert 0.9 < doc["sigma0"] < 1.1
+    assert_sigma0(doc["sigma0"], doc["dof"], 1e-5)  # false-failure probability 1e-5 (χ²(dof) band)
     groups = {p["group"] for p in doc["parameters"]}
     assert PRIMITIVE_GROUPS <= groups
     for g in PRIMITIVE_GROUPS:
@@ -86,14 +82,14 @@ def test_table11_fixture_runs_and_reports_every_primitive(table11_run):
 def test_table11_truth_within_4_sigma(table11_run):
     proc, paths = table11_run
     doc = json.loads(paths["json"].read_text(encoding="utf-8"))
-    n = 0
+    z = {}
     for p in doc["parameters"]:
         if p["group"] in PRIMITIVE_GROUPS and not p["fixed"]:
             assert p["true_value"] is not None and p["sigma"] > 0, p
-            assert abs(p["value"] - p["true_value"]) <= 4 * p["sigma"], p
-            n += 1
+            z[(p["group"], p["name"])] = (p["value"] - p["true_value"]) / p["sigma"]
     # box 9, frustum 8, the two cylinders with their height fixed 6 each, the bore 3 (X0, Y0, radius)
-    assert n == 9 + 8 + 2 * 6 + 3
+    assert len(z) == 9 + 8 + 2 * 6 + 3
+    assert_z_within(z, 1e-5)  # false-failure probability 1e-5 (Šidák over the 32 parameters)
 
 
 def test_table11_step_and_stl_written_and_reimportable(table11_run):

@@ -17,6 +17,7 @@ from lp.render import render
 from primitives.csg import Cylinder, Sphere
 
 from helpers import ring_cameras, z_scores
+from stats import assert_sigma0, assert_z_within
 
 ALBEDO, AMBIENT, BACKGROUND = 0.6, 0.1, 70.0
 OFFSET, GAIN = 255 * ALBEDO * AMBIENT, 255 * ALBEDO * (1 - AMBIENT)
@@ -76,12 +77,17 @@ def test_measure_with_fitted_shading_is_within_3_sigma(name, blur, noise, clutte
     start = perturb_part_values(part, truth, np.random.default_rng(3), angle_deg=3.0, fraction=0.03)
     raw = measure(part, cams, imgs, start, MeasureOptions(held_at="design", max_rounds=8))
     z_raw = z_scores(raw, truth)
-    assert max(abs(v) for v in z_raw.values()) > 8, z_raw  # the bias the correction exists for
+    # the bias the correction exists for: systematic (the outline points sit 0.2-0.3 px inside), far
+    # beyond the unit spread of an honest z; not a draw's luck
+    assert max(abs(v) for v in z_raw.values()) > 8, z_raw
     syn = FittedShading(part, {c.name: im for c, im in zip(cams, imgs)})
     res = measure(part, cams, imgs, start, MeasureOptions(synthesize=syn, held_at="design", max_rounds=8))
     z = z_scores(res, truth)
-    assert max(abs(v) for v in z.values()) < 3.0, z
-    assert 0.85 < res.solution.sigma0 < 1.35
+    # false-failure probability 1e-5 for an honest estimator (Šidák over the free parameters)
+    assert_z_within(z, 1e-5, name)
+    # false-failure probability 1e-5: χ²(dof) band, widened by −10 % / +10 % for the σ propagated from
+    # the measured image noise, +25 % more with clutter (as tests/test_measure.py)
+    assert_sigma0(res.solution.sigma0, res.solution.dof, 1e-5, (0.10, 0.10 if clutter == 0 else 0.35), name)
     for fit in syn.fits.values():
         assert abs(fit.blur_px - blur) < 0.1 and abs(fit.gain / GAIN - 1) < 0.02, fit
 

@@ -155,16 +155,17 @@ def test_schur_covariance_and_redundancy_match_dense_solution():
 
 
 def test_monte_carlo_sigma_of_circle_matches_scatter():
-    """50 trials: the predicted σ (a priori) of radius and pose matches the empirical scatter: each
-    parameter's ratio in its χ²(49) band, and (sharper: a σ 30 % wrong in every parameter fails it)
-    the pooled Mahalanobis statistic of the 50 × 6 errors against the truth in its χ²(300) band."""
+    """100 trials: the predicted σ (a priori) of radius and pose matches the empirical scatter: each
+    parameter's ratio in its χ²(99) band, and (sharper: a σ 30 % wrong in every parameter fails it,
+    which takes 100 × 6 degrees of freedom at α = 1e-5) the pooled Mahalanobis statistic of the
+    100 × 6 errors against the truth in its χ²(600) band."""
     rng = np.random.default_rng(2024)
     cams = stereo_cameras([0, 0, 0], 500, 30, 1600, 1024, 1024)
     views, truth = camera_variables(cams)
     circ = CircleVar("rim")
     truth[circ] = CircleVar.value_from([0, 0, 0], [0.05, 0.02, 1.0], 50)
     est, pred, cov = [], None, None
-    for trial in range(50):
+    for trial in range(100):
         obs = curve_observations(cams, views, [CircleCurve(circ)], truth, 150, 0.3, rng)
         sol = Problem(obs, fixed=camera_fixed(views)).analyze().solve(truth)
         names, units, p, C, _ = sol.presented(circ, scale_by_sigma0=False)
@@ -174,12 +175,12 @@ def test_monte_carlo_sigma_of_circle_matches_scatter():
     est = np.array(est)
     ratio = est.std(axis=0, ddof=1) / pred
     assert names == ("X", "Y", "Z", "nx", "ny", "radius")
-    lo, hi = std_ratio_band(len(est), 1e-5, k=6)  # false-failure probability 1e-5 (χ²(49), Šidák over 6)
+    lo, hi = std_ratio_band(len(est), 1e-5, k=6)  # false-failure probability 1e-5 (χ²(99), Šidák over 6)
     assert np.all((ratio > lo) & (ratio < hi)), dict(zip(names, ratio.round(3)))
     err = est - geometry_truth(circ, truth)
-    # the pooled Mahalanobis statistic: false-failure probability 1e-5 (χ²(300) band)
+    # the pooled Mahalanobis statistic: false-failure probability 1e-5 (χ²(600) band)
     assert_mahalanobis(err, cov, 1e-5)
-    # no bias: false-failure probability 1e-5 (t(49), Šidák over the 6 parameters)
+    # no bias: false-failure probability 1e-5 (t(99), Šidák over the 6 parameters)
     t = err.mean(axis=0) / (err.std(axis=0, ddof=1) / np.sqrt(len(err)))
     assert np.all(np.abs(t) < bias_threshold(len(err), 1e-5, k=6)), dict(zip(names, t.round(2)))
 
@@ -190,13 +191,13 @@ def geometry_truth(circ, truth):
 
 
 def test_monte_carlo_sigma_of_camera_pose_matches_scatter():
-    """Space resection from 12 control points: predicted σ of X0, Y0, Z0, φ, ω, κ vs 50 trials."""
+    """Space resection from 12 control points: predicted σ of X0, Y0, Z0, φ, ω, κ vs 100 trials."""
     rng = np.random.default_rng(99)
     cams = stereo_cameras([0, 0, 0], 600, 30, 1600, 1024, 1024)[:1]
     views, truth = camera_variables(cams)
     P = rng.uniform(-100, 100, size=(12, 3)) * [1, 1, 0.4]
     est, pred, cov = [], None, None
-    for _ in range(50):
+    for _ in range(100):
         q = cams[0].project(P) + rng.normal(scale=0.5, size=(12, 2))
         obs = [ControlPoints(views[0], P, q, 0.5)]
         sol = Problem(obs, fixed=[views[0].intrinsics]).analyze().solve(truth)
@@ -205,9 +206,9 @@ def test_monte_carlo_sigma_of_camera_pose_matches_scatter():
         if pred is None:
             pred, cov = np.sqrt(np.diag(C)), C
     ratio = np.array(est).std(axis=0, ddof=1) / pred
-    lo, hi = std_ratio_band(len(est), 1e-5, k=6)  # false-failure probability 1e-5 (χ²(49), Šidák over 6)
+    lo, hi = std_ratio_band(len(est), 1e-5, k=6)  # false-failure probability 1e-5 (χ²(99), Šidák over 6)
     assert np.all((ratio > lo) & (ratio < hi)), dict(zip(names, ratio.round(3)))
-    # pooled Mahalanobis about the sample mean (σ only): false-failure probability 1e-5 (χ²(49 · 6))
+    # pooled Mahalanobis about the sample mean (σ only): false-failure probability 1e-5 (χ²(99 · 6))
     assert_mahalanobis(np.array(est), cov, 1e-5, centred=True)
 
 
