@@ -7,10 +7,10 @@ import pytest
 from lp import association as A
 from lp.render import render
 from lp.simulate import stereo_cameras
-from primitives import cad
 from primitives.csg import Box, Cylinder, Sphere
 
 from test_features import edge_image
+from stats import bias_threshold, std_ratio_band
 
 
 def _profiles(theta, c, blur, noise, sigma, edge_model="step", trials=150, seed=0):
@@ -47,14 +47,21 @@ def test_search_is_unbiased_and_its_sigma_is_the_scatter(blur, noise, sigma):
     d, s = _profiles(0.7, 0.31, blur, noise, sigma)
     emp = d.std(axis=0).mean()
     pred = s.mean()
-    assert abs(emp / pred - 1) < 0.12, (emp, pred)
-    assert abs(d.mean()) < 0.02
+    # scatter: χ² band of 11 points × 149 degrees of freedom (false-failure probability 1e-5; ±7.7 %)
+    # widened by a 4 % allowance for the linearised propagation (the 12 % of before)
+    lo, hi = std_ratio_band(d.shape[1] * (d.shape[0] - 1) + 1, 1e-5)
+    assert 0.96 * lo < emp / pred < 1.04 * hi, (emp, pred, lo, hi)
+    # bias: the t threshold of the 1650 offsets (false-failure probability 1e-5), floored at 0.02 px
+    assert abs(d.mean()) < max(0.02, bias_threshold(d.size, 1e-5) * d.std() / np.sqrt(d.size)), d.mean()
 
 
 def test_ridge_search_on_a_line_drawing():
     d, s = _profiles(2.1, -0.2, 1.0, 3.0, 1.0, edge_model="ridge")
-    assert abs(d.mean()) < 0.05
-    assert abs(d.std(axis=0).mean() / s.mean() - 1) < 0.15
+    # bias: t threshold (false-failure probability 1e-5), floored at 0.05 px
+    assert abs(d.mean()) < max(0.05, bias_threshold(d.size, 1e-5) * d.std() / np.sqrt(d.size)), d.mean()
+    # scatter: χ² band (false-failure probability 1e-5) widened by a 7 % allowance (the 15 % of before)
+    lo, hi = std_ratio_band(d.shape[1] * (d.shape[0] - 1) + 1, 1e-5)
+    assert 0.93 * lo < d.std(axis=0).mean() / s.mean() < 1.07 * hi
 
 
 def test_two_comparable_edges_in_the_range_are_ambiguous():
@@ -101,6 +108,8 @@ def test_a_point_found_before_keeps_tracking_its_edge():
 
 @pytest.fixture(scope="module")
 def rendered_cylinder():
+    from primitives import cad
+
     cams = stereo_cameras([0, 0, 150], 1500, 30, 1000, 480, 400)
     part = Cylinder("cyl", 150, 300)
     variables, values = part.variables()
@@ -185,6 +194,8 @@ def test_a_sphere_alone_shows_its_outline():
 
 
 def test_extend_features_extends_open_edges_only():
+    from primitives import cad
+
     part = Box("b", 300, 200, 100) | Cylinder("c", 60, 200).translate((0, 0, 0))
     _, values = part.variables()
     feats = cad.identify_edges(part, values).features

@@ -7,6 +7,8 @@ from lp.problem import Problem
 from lp.robust import Huber, Tukey, baarda_critical, solve_robust
 from lp.simulate import lines_and_circles
 
+from stats import assert_sigma0
+
 
 def _contaminate(obs, ref, cams, rng, fraction=0.10):
     """Move a fraction of each batch's points by 5-20 px ACROSS their curve's image (a displacement
@@ -48,15 +50,20 @@ def test_snooping_finds_the_outliers_and_keeps_the_inliers(scene):
     n_in = sum(o.n for o in dirty) - len(truth_out)
     detected = len(flagged & truth_out) / len(truth_out)
     false_alarm = len(flagged - truth_out) / n_in
+    # misses: each outlier is ≥ 5 px = 16.7 σ against Baarda's 3.29: false-failure probability < 1e-9
     assert detected >= 0.95, detected
+    # false alarms ~ Binomial(1620 inliers, 0.002) (Baarda's α0 = 0.1 %, doubled for swamping): 17 or
+    # more (1 %) has probability 6e-8
     assert false_alarm < 0.01, false_alarm
-    # the robust solution is within 2σ of the clean one, for every free parameter
+    # the robust solution is within 2σ of the clean one, for every free parameter: the two share 90 %
+    # of the points, their difference has an SD of 0.33 σ, 2 σ is 6 SDs (false-failure probability < 1e-7)
     for v in [c.vars[0] for c in curves]:
         n1, u1, p1, C1, _ = ref.presented(v)
         n2, u2, p2, C2, _ = sol.presented(v)
         assert np.all(np.abs(p2 - p1) < 2 * np.sqrt(np.diag(C1))), v.label
     # honest σ0 from the inliers: close to 1, and the redundancy excludes the rejected points
-    assert 0.9 < sol.sigma0 < 1.1
+    # false-failure probability 1e-5 (χ²(dof) band; the false alarms removed shrink σ0 negligibly)
+    assert_sigma0(sol.sigma0, sol.dof, 1e-5)
     assert sol.dof == ref.dof - len(flagged)
 
 
