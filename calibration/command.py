@@ -43,6 +43,10 @@ GLOB --pattern chessboard:COLSxROWS:SIZE | circles:... | acircles:...), with one
 --model TERMS (e.g. k1,k2 or k1,k2,p1,p2) refines the result by the core's bundle adjustment with those
 distortion terms free (fx, fy, cx, cy and every pose always free) and prints σ's, σ0, per-view RMS, the
 strong correlations (known ones flagged) and the largest residuals. Docs: docs/calibration.md.
+
+Every file written is named on stderr ('wrote PATH (what)'; not with --quiet). --json - (or
+--yaml -, --html -) writes that document to stdout instead of a file; the summary then goes to
+stderr (--quiet drops it), so stdout holds the document alone.
 """
 
 EPILOG = """\
@@ -73,9 +77,10 @@ def add_arguments(p) -> None:
     p.add_argument("--line-terms", metavar="TERMS", help="plumb-line terms of the line method (default k1,p1,p2)")
     p.add_argument("--square-pixels", action="store_true", help="refine with fx = fy")
     p.add_argument("--truth", metavar="YAML", help="true camera (OpenCV YAML with rvec/tvec) of the first view")
-    p.add_argument("--json", metavar="PATH", help="write the result (or the comparison) as JSON")
-    p.add_argument("--yaml", metavar="PATH", help="write the camera as an OpenCV FileStorage YAML")
-    p.add_argument("--html", metavar="PATH", help="compare: write the table as HTML")
+    p.add_argument("--json", metavar="PATH", help="write the result (or the comparison) as JSON "
+                                                  "('-': stdout, the summary then goes to stderr)")
+    p.add_argument("--yaml", metavar="PATH", help="write the camera as an OpenCV FileStorage YAML ('-': stdout)")
+    p.add_argument("--html", metavar="PATH", help="compare: write the table as HTML ('-': stdout)")
     p.add_argument("--report", action="store_true", help="print the full adjustment report of the refinement")
     p.add_argument("--quiet", "-q", action="store_true", help="print nothing but errors and warnings")
 
@@ -238,20 +243,16 @@ def result_text(res) -> str:
     return "\n".join(out) + "\n"
 
 
-def _write(path, writer, what):
-    out = Path(path)
-    try:
-        out.parent.mkdir(parents=True, exist_ok=True)
-        writer(out)
-    except OSError as exc:
-        raise InputError(out, None, f"cannot write the {what} ({exc.strerror or exc})") from None
-
-
 def run(args) -> int:
     """Execute ``lp calibrate``; returns the exit code (0, or 1 when a refinement did not converge)."""
+    from lp.environment import environment
     from lp.opencv_io import write_camera_yaml
+    from lp.outputs import claim_stdout, write_output
 
     from .compare import METHODS, compare, run_method
+
+    to_stdout = claim_stdout(**{"--json": args.json, "--yaml": args.yaml, "--html": args.html})
+    text_out = sys.stderr if to_stdout else sys.stdout
 
     if args.method == "compare" and not (args.input or args.points or args.lines or args.images):
         raise InputError(None, "compare", "needs INPUT (a TOML file naming the data) or --points/--lines/--images")
@@ -263,24 +264,28 @@ def run(args) -> int:
     if args.method == "compare":
         table = compare(data, METHODS, opt["model"], opt["line_terms"], args.square_pixels)
         if not args.quiet:
-            sys.stdout.write(table.to_text())
+            text_out.write(table.to_text())
         if args.json:
-            _write(args.json, lambda p: table.to_json(p), "JSON comparison")
+            doc = dict(table.to_dict(), environment=environment())
+            write_output(args.json, lambda p: p.write_text(json.dumps(doc, indent=2) + "\n"), "JSON comparison",
+                         args.quiet)
         if args.html:
-            _write(args.html, lambda p: table.to_html(p), "HTML comparison")
+            write_output(args.html, lambda p: table.to_html(p), "HTML comparison", args.quiet)
         return 0
     res = run_method(args.method, data, opt["model"], args.square_pixels, opt["line_terms"])
     if not args.quiet:
-        sys.stdout.write(result_text(res))
+        text_out.write(result_text(res))
         if args.report and res.refinement is not None:
-            sys.stdout.write(res.refinement.to_text())
+            text_out.write(res.refinement.to_text())
     if args.json:
         doc = res.to_dict()
         doc["details"] = _jsonable(res.details)
-        _write(args.json, lambda p: p.write_text(json.dumps(_jsonable(doc), indent=2) + "\n"), "JSON result")
+        doc["environment"] = environment()
+        write_output(args.json, lambda p: p.write_text(json.dumps(_jsonable(doc), indent=2) + "\n"), "JSON result",
+                     args.quiet)
     if args.yaml:
         obj = res.camera(0) if len(res.poses) == 1 else res.intrinsics
-        _write(args.yaml, lambda p: write_camera_yaml(p, obj), "camera YAML")
+        write_output(args.yaml, lambda p: write_camera_yaml(p, obj), "camera YAML", args.quiet, suffix=".yaml")
     if res.refinement is not None and not res.refinement.converged:
         print(f"lp: warning: the refinement did not converge: {res.refinement.solution.message}", file=sys.stderr)
         return 1

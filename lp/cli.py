@@ -15,6 +15,7 @@ import sys
 from pathlib import Path
 
 from .errors import InputError, LpError
+from .outputs import STDOUT, claim_stdout, note_written, write_output
 
 PROG = "lp"
 
@@ -57,6 +58,10 @@ names are relative to the scene file. Every key, type, default and unit: docs/sc
 
 --step / --stl write the adjusted parts (cadquery) with the estimated primitive parameters; with
 several parts, PATH gets -NAME before its suffix.
+
+Every file written is named on stderr ('wrote PATH (what)'; not with --quiet). --json - (or
+--html -) writes that document to stdout instead of a file; the report text then goes to stderr
+(--quiet drops it), so stdout holds the document alone.
 """
 
 ADJUST_EPILOG = """\
@@ -65,6 +70,7 @@ examples:
   lp adjust scene.yaml --json out/report.json --html out/report.html --quiet
   lp adjust scene.toml --apriori
   lp adjust fixtures/table11.toml --json out/table11.json --step out/table11.step
+  lp adjust fixtures/default.toml --json - | python3 -m json.tool
 
 errors are printed as one line 'lp: error: FILE: KEY: PROBLEM' and exit with code 2.
 """
@@ -93,31 +99,36 @@ def _add_adjust(sub) -> None:
                        description=ADJUST_DESCRIPTION, epilog=ADJUST_EPILOG,
                        formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("scene", metavar="SCENE", help="scene file (.toml, .yaml or .yml)")
-    p.add_argument("--json", metavar="PATH", help="write the report as JSON (docs/report-json.md) to PATH")
-    p.add_argument("--html", metavar="PATH", help="write the report as a self-contained HTML page to PATH")
+    p.add_argument("--json", metavar="PATH", help="write the report as JSON (docs/report-json.md) to PATH "
+                                                  "('-': stdout, the report text then goes to stderr)")
+    p.add_argument("--html", metavar="PATH", help="write the report as a self-contained HTML page to PATH "
+                                                  "('-': stdout, the report text then goes to stderr)")
     p.add_argument("--apriori", action="store_true",
                    help="report a priori σ's (no scaling by σ0); 95%% intervals then use the normal quantile")
     p.add_argument("--step", metavar="PATH", help="write the adjusted CSG part(s) as STEP to PATH")
     p.add_argument("--stl", metavar="PATH", help="write the adjusted CSG part(s) as STL to PATH")
-    p.add_argument("--quiet", "-q", action="store_true", help="do not print the report text")
+    p.add_argument("--quiet", "-q", action="store_true",
+                   help="do not print the report text nor the names of the files written")
     p.set_defaults(func=cmd_adjust)
 
 
-def _write(path: str, writer, what: str) -> None:
-    out = Path(path)
-    try:
-        out.parent.mkdir(parents=True, exist_ok=True)
-        writer(out)
-    except OSError as exc:
-        raise InputError(out, None, f"cannot write the {what} ({exc.strerror or exc})") from None
+def _text_stream(to_stdout: bool):
+    """Where a command's text goes: stdout, or stderr when a document (--json -) takes stdout."""
+    return sys.stderr if to_stdout else sys.stdout
 
 
 def cmd_adjust(args) -> int:
-    """``lp adjust SCENE``: load, analyze, solve, print the report, write JSON/HTML when asked."""
+    """``lp adjust SCENE``: load, analyze, solve, print the report, write JSON/HTML/STEP/STL when asked
+    (each file named on stderr); ``-`` as the JSON or HTML path writes it to stdout and the report
+    text to stderr."""
     from .scene import load_scene
 
-    scene = load_scene(args.scene)
     step, stl = getattr(args, "step", None), getattr(args, "stl", None)
+    for key, path in (("--step", step), ("--stl", stl)):
+        if path is not None and str(path) == STDOUT:
+            raise InputError(None, key, "'-' (standard output) is not supported for CAD files: give a file name")
+    to_stdout = claim_stdout(**{"--json": args.json, "--html": args.html})
+    scene = load_scene(args.scene)
     if (step or stl) and not scene.parts:
         raise InputError(args.scene, None, f"{'--step' if step else '--stl'}: the scene has no [parts.NAME] to export")
     for w in scene.warnings:
@@ -126,17 +137,20 @@ def cmd_adjust(args) -> int:
     report = scene.report(solution, scale_by_sigma0=False if args.apriori else None)
     n_res = scene.report_options.n_residuals
     if not args.quiet:
-        sys.stdout.write(report.to_text(n_residuals=n_res))
-        sys.stdout.flush()
+        out = _text_stream(to_stdout)
+        out.write(report.to_text(n_residuals=n_res))
+        out.flush()
     if args.json:
-        _write(args.json, lambda p: report.to_json(p, n_residuals=n_res), "JSON report")
+        write_output(args.json, lambda p: report.to_json(p, n_residuals=n_res), "JSON report", args.quiet)
     if args.html:
-        _write(args.html, lambda p: report.to_html(p, n_residuals=n_res), "HTML report")
+        write_output(args.html, lambda p: report.to_html(p, n_residuals=n_res), "HTML report", args.quiet)
     if step or stl:
         try:
-            scene.export_parts(solution, step=step, stl=stl)
+            written = scene.export_parts(solution, step=step, stl=stl)
         except OSError as exc:
             raise InputError(step or stl, None, f"cannot write the part ({exc.strerror or exc})") from None
+        for path in written:
+            note_written(path, f"{Path(path).suffix.lstrip('.').upper() or 'CAD'} of the adjusted part", args.quiet)
     if not solution.converged:
         print(f"{PROG}: warning: the adjustment did not converge: {solution.message}", file=sys.stderr)
         return EXIT_NOT_CONVERGED
@@ -163,27 +177,31 @@ def _add_montecarlo(sub) -> None:
     p.add_argument("--trials", type=int, default=50, help="number of trials (default 50)")
     p.add_argument("--sigma", type=float, metavar="PX", help="image noise σ in px (default: the scene's)")
     p.add_argument("--seed", type=int, default=1000, help="seed of the first trial (default 1000)")
-    p.add_argument("--json", metavar="PATH", help="write the rows as JSON to PATH")
-    p.add_argument("--html", metavar="PATH", help="write an HTML page with histograms to PATH")
-    p.add_argument("--quiet", "-q", action="store_true", help="no table, no progress bar")
+    p.add_argument("--json", metavar="PATH", help="write the rows as JSON to PATH ('-': stdout, the table then "
+                                                  "goes to stderr)")
+    p.add_argument("--html", metavar="PATH", help="write an HTML page with histograms to PATH ('-': stdout)")
+    p.add_argument("--quiet", "-q", action="store_true",
+                   help="no table, no progress bar, no names of the files written")
     p.set_defaults(func=cmd_montecarlo)
 
 
 def cmd_montecarlo(args) -> int:
-    """``lp montecarlo SCENE --trials N [--sigma PX]``."""
+    """``lp montecarlo SCENE --trials N [--sigma PX]``: the table (stderr when ``--json -`` or
+    ``--html -`` takes stdout), the JSON and HTML files (each named on stderr)."""
     from .montecarlo import run_montecarlo
 
     if args.trials < 3:
         raise InputError(None, "--trials", f"needs at least 3 trials, not {args.trials}")
     if args.sigma is not None and not (args.sigma > 0 and args.sigma < float("inf")):
         raise InputError(None, "--sigma", f"must be a positive number of pixels, not {args.sigma}")
+    to_stdout = claim_stdout(**{"--json": args.json, "--html": args.html})
     res = run_montecarlo(args.scene, args.trials, args.sigma, args.seed, progress=not args.quiet)
     if not args.quiet:
-        sys.stdout.write(res.to_text())
+        _text_stream(to_stdout).write(res.to_text())
     if args.json:
-        _write(args.json, res.to_json, "Monte-Carlo JSON")
+        write_output(args.json, res.to_json, "Monte-Carlo JSON", args.quiet)
     if args.html:
-        _write(args.html, res.to_html, "Monte-Carlo HTML")
+        write_output(args.html, res.to_html, "Monte-Carlo HTML", args.quiet)
     return EXIT_OK
 
 

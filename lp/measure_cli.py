@@ -36,6 +36,10 @@ but not found in orange), PART.step
 posteriori unless --apriori; the a priori σ of each point comes from the image noise measured in
 its image. Parameters the images do not determine are held at their design values and listed; a
 leaf none of whose edges is found stays where the part file starts it, held whole and listed.
+
+Every file written is named on stderr ('wrote PATH (what)'; not with --quiet). --json - (or --html -)
+writes that report to stdout instead of a file; the report text then goes to stderr (--quiet drops
+it), so stdout holds the document alone.
 """
 
 CLI_EPILOG = """\
@@ -57,8 +61,10 @@ def add_arguments(p) -> None:
     p.add_argument("--cameras", required=True, metavar="CAMS",
                    help="scene file with [cameras.NAME], a directory of OpenCV YAMLs, or a comma-separated list of them")
     p.add_argument("--out", metavar="DIR", default="measure", help="output directory (default ./measure)")
-    p.add_argument("--json", metavar="PATH", help="write the report as JSON to PATH")
-    p.add_argument("--html", metavar="PATH", help="write the report as HTML to PATH")
+    p.add_argument("--json", metavar="PATH", help="write the report as JSON to PATH ('-': stdout, the report "
+                                                  "text then goes to stderr)")
+    p.add_argument("--html", metavar="PATH", help="write the report as HTML to PATH ('-': stdout, the report "
+                                                  "text then goes to stderr)")
     p.add_argument("--ranges", default="16,8,4", metavar="PX,PX,...",
                    help="coarse-to-fine search ranges along the normals (default 16,8,4 px)")
     p.add_argument("--edges", choices=("step", "ridge"), default="step",
@@ -79,7 +85,8 @@ def add_arguments(p) -> None:
     p.add_argument("--blur", type=float, default=0.0, metavar="PX",
                    help="blur σ of the images, for --synthesize shaded")
     p.add_argument("--apriori", action="store_true", help="report a priori σ's (no scaling by σ0)")
-    p.add_argument("--quiet", "-q", action="store_true", help="no report text, no progress bar")
+    p.add_argument("--quiet", "-q", action="store_true",
+                   help="no report text, no progress bar, no names of the files written")
     p.add_argument("--init", choices=("start", "detect"), default="start",
                    help="initial values: the part file's (start; default) or improved from ellipses and line "
                         "segments detected in the images for cylinders, spheres and boxes (detect; lp.initial)")
@@ -225,10 +232,16 @@ def _shaded_synthesizer(part, blur_px: float):
 
 
 def run_cli(args) -> int:
-    """``lp measure``: read the inputs, run :func:`measure`, write the report, overlays and STEP."""
+    """``lp measure``: read the inputs, run :func:`measure`, write the report, overlays and STEP
+    (each file named on stderr); ``-`` as the JSON or HTML path writes that report to stdout and the
+    text to stderr."""
     import sys
 
     from .errors import InputError
+    from .outputs import claim_stdout, note_written, write_output
+
+    to_stdout = claim_stdout(**{"--json": args.json, "--html": args.html})
+    text_out = sys.stderr if to_stdout else sys.stdout
 
     images = [Path(p) for p in args.images]
     try:
@@ -270,7 +283,7 @@ def run_cli(args) -> int:
         initial = Values({v: det.values[v] for v in start})
         if not args.quiet:
             for leaf, note in det.notes.items():
-                print(f"initial values of {leaf}: {note}")
+                print(f"initial values of {leaf}: {note}", file=text_out)
     hold = []
     for item in [x.strip() for x in str(args.hold).split(",") if x.strip()]:
         leaf, _, comp = item.partition(".")
@@ -297,24 +310,24 @@ def run_cli(args) -> int:
     report = res.report(truth=truth, scale_by_sigma0=not args.apriori)
     text = report.to_text()
     if not args.quiet:
-        sys.stdout.write(text)
-        sys.stdout.write(f"association: {res.message}; {sum(o.n for o in res.observations)} points, "
-                         f"{len(res.solution.rejected)} rejected\n")
+        text_out.write(text)
+        text_out.write(f"association: {res.message}; {sum(o.n for o in res.observations)} points, "
+                       f"{len(res.solution.rejected)} rejected\n")
+        text_out.flush()
     out = Path(args.out)
     try:
         paths = res.write(out, stem=entry.name)
         (out / "report.txt").write_text(text)
-        if args.json:
-            Path(args.json).parent.mkdir(parents=True, exist_ok=True)
-            report.to_json(args.json)
-        if args.html:
-            Path(args.html).parent.mkdir(parents=True, exist_ok=True)
-            report.to_html(args.html)
     except OSError as exc:
         raise InputError(getattr(exc, "filename", None) or out, None, f"cannot write the results ({exc.strerror or exc})") from None
-    if not args.quiet:
-        for k, p in paths.items():
-            print(f"wrote {p}")
+    paths["report text"] = out / "report.txt"
+    what = {"step": "STEP of the adjusted part", "summary": "rounds and association, JSON"}
+    for k, p in paths.items():
+        note_written(p, what.get(k, k), args.quiet)
+    if args.json:
+        write_output(args.json, report.to_json, "JSON report", args.quiet)
+    if args.html:
+        write_output(args.html, report.to_html, "HTML report", args.quiet)
     if not res.converged:
         print(f"lp: warning: {res.message}", file=sys.stderr)
     if not res.solution.converged:

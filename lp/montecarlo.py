@@ -57,14 +57,22 @@ class MonteCarloResult:
     failures: list
 
     def to_json(self, path=None) -> str:
-        """JSON list of {name, group, predicted_sigma, empirical_std, rmse, bias, ratio, band} (+ unit,
-        true_value); written to ``path`` when given."""
-        data = [{"name": r.name, "group": r.group, "unit": r.unit, "true_value": r.true_value,
+        """The JSON text of one object (docs/report-json.md#other-json-outputs): ``scene``, ``trials``,
+        ``converged``, ``sigma_px``, ``rows`` (one {name, group, unit, true_value, predicted_sigma,
+        empirical_std, rmse, bias, ratio, band} per parameter), ``failures`` (one sentence per
+        failed trial) and ``environment`` (:func:`lp.environment.environment`); written to ``path``
+        when given."""
+        from .environment import environment
+
+        rows = [{"name": r.name, "group": r.group, "unit": r.unit, "true_value": r.true_value,
                  "predicted_sigma": r.predicted_sigma, "empirical_std": r.empirical_std, "rmse": r.rmse,
                  "bias": r.bias, "ratio": r.ratio, "band": list(r.band)} for r in self.rows]
+        data = {"scene": str(self.scene), "trials": self.trials, "converged": self.converged,
+                "sigma_px": self.sigma_px, "rows": rows, "failures": [str(f) for f in self.failures],
+                "environment": environment()}
         text = json.dumps(data, indent=2)
         if path is not None:
-            Path(path).write_text(text)
+            Path(path).write_text(text + "\n")
         return text
 
     def to_text(self) -> str:
@@ -139,6 +147,7 @@ def run_montecarlo(scene_path, trials: int, sigma_px: float | None = None, seed:
     edge identification run once); every trial adds fresh Gaussian noise of σ = ``sigma_px`` (default:
     the scene's) to those points with seed ``seed + k``, adjusts from the scene's initial values, and
     the scatter of every free presented parameter is compared with its predicted (a priori) σ.
+    With ``progress`` a bar counts the trials on stderr, if stderr is a terminal (:func:`lp.progress.progress`).
     """
     from .scene import load_scene
 
@@ -152,11 +161,9 @@ def run_montecarlo(scene_path, trials: int, sigma_px: float | None = None, seed:
     if truth is None:
         raise LpError(f"{scene_path}: the scene has no true values to compare with")
     problem0 = base.problem()
-    iterator = range(trials)
-    if progress:
-        from tqdm import tqdm
+    from .progress import progress as progress_bar
 
-        iterator = tqdm(iterator, desc="Monte-Carlo", unit="trial")
+    iterator = progress_bar(range(trials), desc="Monte-Carlo", unit="trial", enabled=progress)
     layout, est, pred, failures = None, [], [], []
     for k in iterator:
         rng = np.random.default_rng(seed + k)

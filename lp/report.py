@@ -691,8 +691,11 @@ class Report:
 
         Non-finite numbers become ``None``. ``largest_residuals`` holds the ``n_residuals`` largest;
         with ``include_observations`` the full per-observation arrays are added under
-        ``"observations"``.
+        ``"observations"``. ``environment`` records the machine and the software versions
+        (:func:`lp.environment.environment`), so that two reports that differ can be told apart.
         """
+        from .environment import environment
+
         params = []
         for p in self.parameters:
             iv = self.interval95(p)
@@ -746,6 +749,7 @@ class Report:
             ],
             "undetermined": list(self.undetermined),
             "rejected": [dict(r) for r in self.rejected],
+            "environment": environment(),
         }
         if include_observations:
             d["observations"] = {

@@ -558,11 +558,9 @@ def sample_visible(part, values, cameras, spacing_px: float = 5.0, sigma: float 
     rays = cad.RayCaster(seen_by) if corners else None
     prefix = f"{part_name}_" if part_name else ""
     out = []
-    it = cameras
-    if progress:
-        from tqdm import tqdm
+    from .progress import progress as progress_bar
 
-        it = tqdm(cameras, desc="simulate", unit="camera")
+    it = progress_bar(cameras, desc="simulate", unit="camera", enabled=progress)
     for cam in it:
         vis = part_visibility(seen_by, cam, spacing_px, features, labels, owners, margin_px)
         sets = {}
@@ -867,11 +865,9 @@ def run_simulate(part_file, cameras_file, out_dir, spacing_px: float = 5.0, sigm
     # ---- images
     written = []
     if images != "none":
-        it = list(enumerate(cams))
-        if progress:
-            from tqdm import tqdm
+        from .progress import progress as progress_bar
 
-            it = tqdm(it, desc="render", unit="camera")
+        it = progress_bar(list(enumerate(cams)), desc="render", unit="camera", enabled=progress)
         mesh = None
         for i, cam in it:
             vis = None
@@ -1163,7 +1159,16 @@ def run_cli(args) -> int:
                        seed=args.seed, segments=args.segments, progress=not args.quiet)
     for w in res.warnings:
         print(f"lp: warning: {w}", file=sys.stderr)
-    if not args.quiet:
+    if not args.quiet:  # which files were written, on stderr (lp.outputs)
+        from .outputs import note_written
+
+        if res.scene is not None:
+            note_written(res.scene, "scene for lp adjust")
+        for what, files in (("observation CSV files", res.observation_files), ("images", res.images)):
+            folders = sorted({str(Path(f).parent) for f in files})
+            for folder in folders:
+                k = sum(str(Path(f).parent) == folder for f in files)
+                note_written(f"{folder}/", f"{k} {what}")
         n = sum(so.n_points for so in res.samples.values())
         k = sum(so.n_outliers for so in res.samples.values())
         print(f"{n} points ({k} outliers) in {len(res.observation_files)} files, {len(res.images)} images"

@@ -22,16 +22,17 @@ class Experiment:
 
 
 def _breuers_arguments(p) -> None:
-    p.add_argument("--json", metavar="PATH", help="write the rows (one per table, object and variance) as JSON to PATH")
-    p.add_argument("--markdown", metavar="PATH", default="docs/experiments-breuers.md",
-                   help="where to write the Markdown page with Tables 5-7 (default docs/experiments-breuers.md); "
-                        "'-' writes nothing")
+    p.add_argument("--json", metavar="PATH", help="write the rows (one per table, object and variance) and the "
+                                                  "environment as JSON to PATH ('-': stdout, the table then goes to stderr)")
+    p.add_argument("--markdown", metavar="PATH",
+                   help="write the Markdown page with Tables 5-7 (and the other reading of the noise, run for it) to "
+                        "PATH, e.g. docs/experiments-breuers.md ('-': stdout); default: no page")
     p.add_argument("--trials", type=int, default=25, help="noise trials per object and variance (default 25, as the seed)")
     p.add_argument("--seed", type=int, default=2024, help="seed of the noise (default 2024)")
     p.add_argument("--noise", choices=("variance", "std"), default="variance",
                    help="read the tables' noise numbers as variances in px² (sigma = sqrt, default) or as "
                         "standard deviations in px; the Markdown page shows both")
-    p.add_argument("--quiet", "-q", action="store_true", help="no table on stdout, no progress bar")
+    p.add_argument("--quiet", "-q", action="store_true", help="no table, no progress bar, no names of the files written")
 
 
 def _breuers_run(args) -> int:
@@ -42,13 +43,14 @@ def _breuers_run(args) -> int:
 
 def _zhou_arguments(p) -> None:
     p.add_argument("--json", metavar="PATH", help="write the rows {table, object, parameter, design, paper, ours, ...} "
-                                                  "as JSON to PATH")
-    p.add_argument("--markdown", metavar="PATH", default="docs/experiments-zhou.md",
-                   help="where to write the Markdown page with Tables 4-11 (default docs/experiments-zhou.md); "
-                        "'-' writes nothing")
+                                                  "and the environment as JSON to PATH ('-': stdout, the table then "
+                                                  "goes to stderr)")
+    p.add_argument("--markdown", metavar="PATH",
+                   help="write the Markdown page with Tables 4-11 to PATH, e.g. docs/experiments-zhou.md "
+                        "('-': stdout); default: no page")
     p.add_argument("--seed", type=int, default=2024, help="seed of the sampling and of the noise (default 2024)")
     p.add_argument("--tables", metavar="LIST", help="only these tables, e.g. 4,8,11 (default all: 4-11)")
-    p.add_argument("--quiet", "-q", action="store_true", help="no table on stdout, no progress bar")
+    p.add_argument("--quiet", "-q", action="store_true", help="no table, no progress bar, no names of the files written")
 
 
 def _zhou_run(args) -> int:
@@ -64,8 +66,9 @@ EXPERIMENTS = {
             "Seed 000 (Breuers, Eindhoven VSS) §2.8: line-segment images of a cube, a t-stiffener and a "
             "strut (Tables 3-4, 512 x 512 px) with endpoint noise of variance 2, 1, 0.5 and 0.25 px², "
             "TRIALS trials each; each trial fits the variable-dimension polyhedral model (dimensions + "
-            "pose on the ground plane) to the segment endpoints as points on the edge lines. Writes "
-            "Tables 5-7 with the paper's GM and GR values side by side (docs/experiments-breuers.md)."
+            "pose on the ground plane) to the segment endpoints as points on the edge lines. Prints "
+            "Tables 5-7 with the paper's GM and GR values side by side; --markdown PATH writes the page "
+            "(docs/experiments-breuers.md is: lp reproduce breuers --markdown docs/experiments-breuers.md)."
         ),
         add_arguments=_breuers_arguments,
         run=_breuers_run,
@@ -77,7 +80,8 @@ EXPERIMENTS = {
             "sphere, cylinder ∩ cylinder and a complex CSG object, each seen by a stereo pair of 200 x 200 px "
             "cameras (50 um pixels, f = 320 px); their shape and pose adjusted from points on the visible edges, "
             "intersection curves and outlines, noise-free, with pixel-quantised coordinates and with 0.3 px "
-            "noise. Writes Tables 4-11 with the paper's values side by side (docs/experiments-zhou.md)."
+            "noise. Prints Tables 4-11 with the paper's values side by side; --markdown PATH writes the page "
+            "(docs/experiments-zhou.md is: lp reproduce zhou --markdown docs/experiments-zhou.md)."
         ),
         add_arguments=_zhou_arguments,
         run=_zhou_run,

@@ -35,6 +35,7 @@ from primitives.polyhedra import CUBE, STRUT, T_STIFFENER, PolyEdgePoints, Polyh
 
 from ..camera import Camera, Intrinsics, Pose
 from ..errors import LpError
+from ..outputs import roundoff
 from ..observations import View
 from ..problem import Problem, SolveOptions
 from ..rotations import Rx, Ry, Rz
@@ -437,15 +438,14 @@ def run_experiment(trials: int = TRIALS, seed: int = 2024, variances=VARIANCES, 
                    progress: bool = True, f_px: float = F_PX, noise: str = "variance") -> list:
     """Every object at every noise level, ``trials`` trials each; returns the :class:`Row` list in
     table order, each with its Cramér-Rao prediction (:func:`crb_prediction`). ``noise`` says how the
-    tables' numbers are read (:func:`sigma_px`)."""
+    tables' numbers are read (:func:`sigma_px`). With ``progress`` a bar counts the trials on stderr,
+    if stderr is a terminal (:func:`lp.progress.progress`)."""
     objects = list(objects or sorted(OBJECTS, key=lambda o: OBJECTS[o].table))
     scenes = {o: make_scene(o, f_px) for o in objects}
     jobs = [(o, v, k) for o in objects for v in variances for k in range(trials)]
-    it = jobs
-    if progress:
-        from tqdm import tqdm
+    from ..progress import progress as progress_bar
 
-        it = tqdm(jobs, desc=f"reproduce breuers ({noise})", unit="trial")
+    it = progress_bar(jobs, desc=f"reproduce breuers ({noise})", unit="trial", enabled=progress)
     results: dict = {}
     for o, v, k in it:
         results.setdefault((o, v), []).append(run_trial(scenes[o], v, trial_rng(seed, o, v, k), noise=noise))
@@ -530,9 +530,13 @@ def text_summary(rows: list) -> str:
     return "\n".join(lines) + "\n"
 
 
-def write_json(rows: list, path) -> None:
-    """The rows (:meth:`Row.to_dict`) as a JSON list."""
-    Path(path).write_text(json.dumps([r.to_dict() for r in rows], indent=2) + "\n")
+def write_json(rows: list, path, seed: int | None = None) -> None:
+    """Write one JSON object to ``path``: ``experiment`` ("breuers"), ``seed``, ``rows`` (one
+    :meth:`Row.to_dict` per row) and ``environment`` (:func:`lp.environment.environment`)."""
+    from ..environment import environment
+
+    doc = {"experiment": "breuers", "seed": seed, "rows": [r.to_dict() for r in rows], "environment": environment()}
+    Path(path).write_text(json.dumps(doc, indent=2) + "\n")
 
 
 # ---------------------------------------------------------------------------------------------
@@ -673,6 +677,9 @@ def _comparison_sentence(rows: list, reading: str) -> str:
 MC_OBJECT, MC_VARIANCE, MC_TRIALS = "cube", 1.0, 200
 #: focal lengths (px) at which the 1/f scaling of the predicted errors is checked
 SCALING_F = (350.0, 500.0, 700.0)
+#: relative tolerance of that check in tests/test_breuers.py; a smaller deviation is round-off and is
+#: printed as "< 1e-6" (its digits differ from machine to machine)
+SCALING_RTOL = 1e-6
 
 
 def efficiency_check(obj: str = MC_OBJECT, variance: float = MC_VARIANCE, n_trials: int = MC_TRIALS, seed: int = 2025,
@@ -819,7 +826,7 @@ def _differences_section(rows, alt_rows, readings, noise, scaling, f_limit) -> s
     out.append(
         f"**Focal length.** The seed gives none; our f = {F_PX:g} px was chosen for the framing of Figs. 17-20, "
         f"not for the errors. At a fixed pose and pixel noise the predicted errors scale like 1/f: f × CRB mean is "
-        f"the same at f = {', '.join(f'{f:g}' for f in SCALING_F)} px to {dev:.1e} (relative) for all three objects "
+        f"the same at f = {', '.join(f'{f:g}' for f in SCALING_F)} px to {roundoff(dev, SCALING_RTOL)} (relative) for all three objects "
         f"(σ = 1 px); beyond f = {f_limit:.0f} px the t-stiffener leaves the image and its edges are clipped. "
         f"So the focal length at which the CRB mean would equal GM's mean is {F_PX:g} px × CRB mean / GM mean "
         f"(the tables' last column): {fs}. An f making GM's means attainable on average in every row (CRB mean at "
@@ -926,11 +933,12 @@ endpoints being points on the edges' lines (non-corresponding observations).
 
 This page is written by
 
-    lp reproduce breuers [--json PATH] [--trials {trials}] [--seed {seed}]
+    lp reproduce breuers --markdown docs/experiments-breuers.md [--json PATH] [--trials {trials}] [--seed {seed}]
 
 (the numbers below: `--trials {trials} --seed {seed}`; the run takes well under a minute). Each row also
 gives the Cramér-Rao prediction (*CRB*) of our setup: what an efficient unbiased estimator achieves on
-the same data (see *Targets*). `--json PATH` writes one object per row of the main tables: `table`,
+the same data (see *Targets*). `--json PATH` writes an object with `experiment`, `seed`, `environment`
+(the machine and the versions, docs/report-json.md) and `rows`, one object per row of the main tables: `table`,
 `object`, `variance`, `sigma_px`, `noise_reading`, `trials`, `focal_length_px`, the paper's
 `paper_gm_mean`, `paper_gm_max`, `paper_gr_mean`, `paper_gr_max`, `paper_gm_max_angle`,
 `paper_gr_max_angle` (null where the paper has none), ours `ours_mean`, `ours_max`, `ours_max_angle`,
@@ -1042,23 +1050,29 @@ paper's).
 
 
 def cmd_reproduce(args) -> int:
-    """``lp reproduce breuers``: the main tables with ``--noise`` (default: variance), the other
-    reading too when the Markdown page is written; JSON rows of the main tables."""
-    from ..cli import EXIT_OK, _write
+    """``lp reproduce breuers``: the main tables with ``--noise`` (default: variance) on stdout (stderr
+    when an output goes to stdout), the Markdown page only with ``--markdown PATH`` (the other reading
+    of the noise is run for it too), the JSON rows of the main tables with ``--json PATH`` (``-``:
+    stdout); each file written is named on stderr."""
     from ..errors import InputError
+    from ..outputs import claim_stdout, write_output
+
+    to_stdout = claim_stdout(**{"--json": args.json, "--markdown": args.markdown})
 
     if args.trials < 1:
         raise InputError(None, "--trials", f"needs at least 1 trial, not {args.trials}")
     noise = getattr(args, "noise", "variance")
     rows = run_experiment(trials=args.trials, seed=args.seed, progress=not args.quiet, noise=noise)
     if not args.quiet:
-        sys.stdout.write(f"noise: {noise} reading (sigma = {'sqrt(number)' if noise == 'variance' else 'number'} px)\n")
-        sys.stdout.write(text_summary(rows))
-    if args.markdown and args.markdown != "-":
+        out = sys.stderr if to_stdout else sys.stdout
+        out.write(f"noise: {noise} reading (sigma = {'sqrt(number)' if noise == 'variance' else 'number'} px)\n")
+        out.write(text_summary(rows))
+        out.flush()
+    if args.markdown:
         other = "std" if noise == "variance" else "variance"
         alt = run_experiment(trials=args.trials, seed=args.seed, progress=not args.quiet, noise=other)
         page = markdown_page(rows, args.trials, args.seed, alt, noise)
-        _write(args.markdown, lambda p: p.write_text(page), "Markdown page")
+        write_output(args.markdown, lambda p: p.write_text(page), "Markdown page", args.quiet)
     if args.json:
-        _write(args.json, lambda p: write_json(rows, p), "JSON rows")
-    return EXIT_OK
+        write_output(args.json, lambda p: write_json(rows, p, args.seed), "JSON rows", args.quiet)
+    return 0

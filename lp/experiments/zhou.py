@@ -27,6 +27,7 @@ import numpy as np
 
 from ..camera import Camera, Intrinsics, Pose
 from ..errors import LpError
+from ..outputs import roundoff
 from ..observations import CurvePoints
 from ..problem import Problem, SolveOptions
 from ..rotations import Rz
@@ -845,22 +846,32 @@ def run_table(table: int, seed: int = 2024) -> TableResult:
 
 
 def run_experiment(tables=TABLES, seed: int = 2024, progress: bool = True) -> list:
-    """Every table (in order); returns the :class:`TableResult` list."""
-    tables = list(tables)
-    it = tables
-    if progress:
-        from tqdm import tqdm
+    """Every table (in order); returns the :class:`TableResult` list. With ``progress`` a bar counts
+    the tables on stderr, if stderr is a terminal (:func:`lp.progress.progress`)."""
+    from ..progress import progress as progress_bar
 
-        it = tqdm(tables, desc="reproduce zhou", unit="table")
-    return [run_table(t, seed) for t in it]
+    tables = list(tables)
+    return [run_table(t, seed) for t in progress_bar(tables, desc="reproduce zhou", unit="table", enabled=progress)]
 
 
 def all_rows(results) -> list:
     return [r for tr in results for r in tr.rows]
 
 
-def write_json(results, path) -> None:
-    Path(path).write_text(json.dumps([r.to_dict() for r in all_rows(results)], indent=2) + "\n")
+#: noise-free errors below this are round-off: tests/test_zhou.py holds every estimated parameter to
+#: 1e-9 × max(|design|, 1), so an absolute 1e-9 is within that bound for every row
+ROUNDOFF = 1e-9
+
+
+def write_json(results, path, seed: int | None = None) -> None:
+    """Write one JSON object to ``path``: ``experiment`` ("zhou"), ``seed``, ``rows`` (one
+    :meth:`Row.to_dict` per parameter of every table) and ``environment``
+    (:func:`lp.environment.environment`)."""
+    from ..environment import environment
+
+    doc = {"experiment": "zhou", "seed": seed, "rows": [r.to_dict() for r in all_rows(results)],
+           "environment": environment()}
+    Path(path).write_text(json.dumps(doc, indent=2) + "\n")
 
 
 # ---------------------------------------------------------------------------------------------
@@ -893,7 +904,7 @@ def text_summary(results) -> str:
         t = r.meets_target()
         tgt = "-" if t is None else ("fixed" if r.fixed else ("ok" if t else "MISS"))
         lines.append(f"{r.table:>5}  {r.object[:18]:<18} {r.parameter[:28]:<28} {_f(r.design, r.unit):>11} "
-                     f"{_f(r.paper, r.unit):>11} {_f(r.ours, r.unit, 2):>14} {abs(r.ours - r.design):8.1e} "
+                     f"{_f(r.paper, r.unit):>11} {_f(r.ours, r.unit, 2):>14} {roundoff(abs(r.ours - r.design), ROUNDOFF):>8} "
                      f"{_pm(r.quantised, r.sigma_quantised, r.unit):>20} "
                      f"{_pm(r.noisy, r.sigma_noisy, r.unit):>20} {tgt}")
     return "\n".join(lines) + "\n"
@@ -932,7 +943,7 @@ def markdown_table(tr) -> str:
            "| --- | --- | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: |"]
     for r in tr.rows:
         pd = "—" if r.paper is None else f"{abs(r.paper - r.design):.{_digits(r.unit)}f}"
-        err = "held" if r.fixed else f"{abs(r.ours - r.design):.1e}"
+        err = "held" if r.fixed else roundoff(abs(r.ours - r.design), ROUNDOFF)
         unit = r.unit or "–"
         param = r.parameter + (f" {_SUP[notes.index(r)]}" if r.note else "")
         out.append(f"| {r.object} | {param} | {unit} | {_f(r.design, r.unit)} | {_f(r.paper, r.unit)} | {pd} | "
@@ -1126,7 +1137,7 @@ each with its own curve parameter (no point-to-point correspondence between the 
 
 This page is written by
 
-    lp reproduce zhou [--json PATH] [--seed {seed}] [--tables 4,5,...]
+    lp reproduce zhou --markdown docs/experiments-zhou.md [--json PATH] [--seed {seed}] [--tables 4,5,...]
 
 (the numbers below: `--seed {seed}`, tables {sel}; the run takes about 10 s). Code:
 `lp/experiments/zhou.py` (scenes, simulation, adjustment, this page); the primitives, curves and
@@ -1180,7 +1191,9 @@ bottom-face centre, an ellipsoid's centre) and seed 002's φ, ω, κ in degrees;
 axis as the two components ax, ay of its unit vector (its spin is no parameter); a cylinder's X0, Y0, Z0
 is the centre of its base. `PlaneCylinderVar` (Table 8): the axis as the line's crossing of z = 0 and
 its slopes, then R, A', B', D' of eq. 31 in the canonical cylinder frame. The design values of the
-pose rows are our placement; the paper gives none except in Table 11.
+pose rows are our placement; the paper gives none except in Table 11. A noise-free error below
+10⁻⁹ is round-off, whose digits differ from machine to machine; it is shown as `< 1e-9` (the tests
+hold every one below 10⁻⁹ × max(|design|, 1)).
 
 ## Results
 
@@ -1189,7 +1202,7 @@ pose rows are our placement; the paper gives none except in Table 11.
 
 - Noise-free, |ours − design| ≤ |paper − design| for **{st['n_met']} of {st['n_paper']}** parameters that have a
   paper value; {st['n_compared']} of them estimated, the rest held at the design value: {fixed_paper}. The
-  largest noise-free error of any estimated parameter is {st['max_err']:.1e} (relative to max(|design|, 1)).
+  largest noise-free error of any estimated parameter is {roundoff(st['max_err'], ROUNDOFF)} (relative to max(|design|, 1)).
 - The two noisy runs are statistically sound: over the {st['n_free']} estimated parameters the largest
   |error|/σ is {st['max_zq']:.2f} with quantised points and {st['max_zn']:.2f} with 0.3 px noise (σ from the
   adjustment, not scaled by σ0).
@@ -1221,9 +1234,13 @@ pose rows are our placement; the paper gives none except in Table 11.
 
 
 def cmd_reproduce(args) -> int:
-    """``lp reproduce zhou``."""
-    from ..cli import EXIT_OK, _write
+    """``lp reproduce zhou``: the summary table (stderr when an output goes to stdout), the Markdown
+    page only with ``--markdown PATH``, the JSON rows with ``--json PATH`` (``-``: stdout); each file
+    written is named on stderr."""
     from ..errors import InputError
+    from ..outputs import claim_stdout, write_output
+
+    to_stdout = claim_stdout(**{"--json": args.json, "--markdown": args.markdown})
 
     tables = TABLES
     if getattr(args, "tables", None):
@@ -1237,13 +1254,13 @@ def cmd_reproduce(args) -> int:
                              f"tables must be among {', '.join(map(str, TABLES))}, not {args.tables!r}")
     results = run_experiment(tables, seed=args.seed, progress=not args.quiet)
     if not args.quiet:
-        sys.stdout.write(text_summary(results))
-    if args.markdown and args.markdown != "-":
+        (sys.stderr if to_stdout else sys.stdout).write(text_summary(results))
+    if args.markdown:
         page = markdown_page(results, args.seed)
-        _write(args.markdown, lambda p: p.write_text(page), "Markdown page")
+        write_output(args.markdown, lambda p: p.write_text(page), "Markdown page", args.quiet)
     if args.json:
-        _write(args.json, lambda p: write_json(results, p), "JSON rows")
-    return EXIT_OK
+        write_output(args.json, lambda p: write_json(results, p, args.seed), "JSON rows", args.quiet)
+    return 0
 
 
 def undetermined(scene: Scene, seed: int = 2024) -> list:
