@@ -16,21 +16,28 @@ from __future__ import annotations
 
 import math
 
-import cadquery as cq
 import numpy as np
 import pytest
-from OCP.BRepAdaptor import BRepAdaptor_Curve
-from OCP.BRepBuilderAPI import BRepBuilderAPI_MakeVertex
-from OCP.BRepExtrema import BRepExtrema_DistShapeShape
-from OCP.gp import gp_Pnt
 
 from lp.camera import Camera, Intrinsics
 from lp.simulate import stereo_cameras
-from primitives import cad
 from primitives.csg import Box, Cylinder, Difference, Frustum, Rotate, Scale, Sphere, Spheroid, Translate, Union
 from primitives.solids import BoxVar, CylinderVar, FrustumVar, SphereVar, SpheroidVar, rotation_from_angles
 
 TOL = 1e-6  # mm
+
+
+@pytest.fixture(scope="module", autouse=True)
+def _cad_modules():
+    """cadquery and OpenCascade (1-2 s to import) are imported when these tests run, not when pytest
+    collects them (docs/testing.md, "Running the tests")."""
+    global cq, cad, BRepAdaptor_Curve, BRepBuilderAPI_MakeVertex, BRepExtrema_DistShapeShape, gp_Pnt
+    import cadquery as cq
+    from OCP.BRepAdaptor import BRepAdaptor_Curve
+    from OCP.BRepBuilderAPI import BRepBuilderAPI_MakeVertex
+    from OCP.BRepExtrema import BRepExtrema_DistShapeShape
+    from OCP.gp import gp_Pnt
+    from primitives import cad
 
 
 def table11_part():

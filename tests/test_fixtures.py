@@ -29,6 +29,8 @@ FIXTURES = sorted(p for p in (ROOT / "fixtures").glob("*.toml") if "breuers" not
 # the seed-002 parts (issue 4 §2) and the two older scenes
 EXPECTED = {"default", "cube", "sphere", "cylinder", "spheroid", "plane_cylinder", "sphere_sphere",
             "cylinder_cylinder", "table11", "table12"}
+#: fixtures whose `lp adjust` run is the session's (tests/conftest.py's ``adjusted``), shared with other files
+SHARED_RUNS = {"table11"}
 
 
 def test_every_seed002_fixture_exists():
@@ -36,13 +38,17 @@ def test_every_seed002_fixture_exists():
 
 
 @pytest.mark.parametrize("scene", FIXTURES, ids=lambda p: p.stem)
-def test_fixture_adjusts_to_its_truth(scene, tmp_path, capsys):
-    out = tmp_path / f"{scene.stem}.json"
-    try:
-        code = cli.main(["adjust", str(scene), "--json", str(out), "--quiet"])
-    except SystemExit as exc:
-        code = exc.code
-    err = capsys.readouterr().err
+def test_fixture_adjusts_to_its_truth(scene, tmp_path, capsys, adjusted):
+    if scene.stem in SHARED_RUNS:  # the session's subprocess run (tests/conftest.py), also tests/test_parts.py's
+        proc, paths = adjusted(scene.stem)
+        code, err, out = proc.returncode, proc.stderr, paths["json"]
+    else:
+        out = tmp_path / f"{scene.stem}.json"
+        try:
+            code = cli.main(["adjust", str(scene), "--json", str(out), "--quiet"])
+        except SystemExit as exc:
+            code = exc.code
+        err = capsys.readouterr().err
     assert code in (0, None), err
     assert "Traceback" not in err and "warning" not in err, err
     doc = json.loads(out.read_text(encoding="utf-8"))

@@ -20,7 +20,7 @@ def test_readme_python_example_runs():
 
 def test_readme_commands_name_the_table11_fixture_and_the_ci_test_command():
     text = (ROOT / "README.md").read_text()
-    main_job = ("python3 -m venv .venv && .venv/bin/pip install -q -e '.[test]' && .venv/bin/lp adjust "
+    main_job = ("python3 -m venv .venv && .venv/bin/pip install -q -c constraints.txt -e '.[test]' && .venv/bin/lp adjust "
                 "fixtures/table11.toml --json out/table11.json --html out/table11.html --step out/table11.step")
     assert main_job in text
     assert (ROOT / "fixtures" / "table11.toml").is_file() and (ROOT / "docs" / "table11.md").is_file()

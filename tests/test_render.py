@@ -14,7 +14,6 @@ import pytest
 from lp import render
 from lp.camera import Camera, Intrinsics, Pose
 from lp.simulate_part import part_visibility
-from primitives import cad
 from primitives.csg import Box, Sphere
 
 W, H = 200, 160
@@ -83,6 +82,8 @@ def test_distorted_box_silhouette_area():
     hx = xy[cv2.convexHull(xy.astype(np.float32), returnPoints=False).ravel()]
     dense = np.concatenate([a + np.linspace(0, 1, 400, endpoint=False)[:, None] * (b - a)
                             for a, b in zip(hx, np.roll(hx, -1, axis=0))])
+    from primitives import cad
+
     I = cam.intrinsics
     q = cad.pixels_from_normalized(cam, dense[:, 0], dense[:, 1])
     area = polygon_area(q)
@@ -110,6 +111,8 @@ def test_antialiasing_gives_intermediate_levels(box_shaded):
 
 @pytest.fixture(scope="module")
 def box_edges():
+    from primitives import cad
+
     cam = camera()
     part = box_part()
     shape = cad.build_solid(part)
@@ -171,6 +174,8 @@ def test_edges_mode_from_part_matches_given_visibility(box_edges):
 
 
 def test_determinism_and_seed(tmp_path):
+    from primitives import cad
+
     cam = camera()
     part = box_part()
     mesh = render.mesh_shape(cad.build_solid(part), 0.05)

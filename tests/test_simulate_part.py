@@ -17,7 +17,7 @@ from lp.camera import Camera, Intrinsics, Pose
 from lp.cli import main
 from lp.simulate_part import (corner_vertices, run_simulate, sample_visible, segments_with_endpoint_noise,
                               toml_dumps)
-from primitives import cad, polyhedra
+from primitives import polyhedra
 from primitives.csg import Box, Cylinder, Sphere
 
 W, H = 320, 240
@@ -188,6 +188,8 @@ def test_occluded_samples_are_left_out():
 
 
 def test_vertices():
+    from primitives import cad
+
     corners, edges, faces = box_geometry()
     so = sample_visible(box_part(), None, CAMS, spacing_px=4.0, sigma=0.0, rng=0, vertices=True)
     found = corner_vertices(cad.build_solid(box_part()))
