@@ -69,8 +69,11 @@ def test_noise_estimate():
     img = img + 20 * np.sin(np.arange(200) / 9.0)[None, :]
     for sigma in (1.0, 3.0, 6.0):
         noisy = np.clip(np.rint(img + rng.normal(0, sigma, img.shape)), 0, 255)
+        # over 40 other seeds the estimate's relative SD is 1.0 % (mean bias < 0.2 %): 5 % is 5 SDs,
+        # false-failure probability 6e-7 each
         assert F.estimate_noise(noisy) == pytest.approx(np.hypot(sigma, 1 / np.sqrt(12)), rel=0.05)
     dark = np.clip(np.rint(np.where(img > 100, img, 0.0) + rng.normal(0, 3.0, img.shape)), 0, 255)
+    # relative SD 1.3 %, mean bias +0.5 % over 40 seeds: 8 % is 5.6 SDs (false-failure probability 2e-8)
     assert F.estimate_noise(dark) == pytest.approx(3.0, rel=0.08)
 
 

@@ -41,6 +41,7 @@ from lp.robust import Tukey, solve_robust
 from primitives.csg import Box, Cylinder, Frustum
 
 from helpers import normal_offsets, ring_cameras, z_scores
+from stats import assert_sigma0, assert_z_within, binom_max, z_threshold
 
 FIXTURES = Path(__file__).resolve().parent.parent / "fixtures"
 BACKGROUND = 40.0
@@ -124,13 +125,18 @@ def test_parameters_within_3_sigma_and_sigma0_consistent_with_the_noise(case):
     sol = res.solution
     z = z_scores(res, truth)
     assert len(z) >= (4 if sc == "sphere" else 7)
-    worst = max(z, key=lambda k: abs(z[k]))
-    assert abs(z[worst]) < 3.0, (case, worst, z[worst], res.message)
+    # false-failure probability 1e-5 for an honest estimator (Šidák over the len(z) parameters)
+    assert_z_within(z, 1e-5, (case, res.message))
     # the noise measured in the images is the rendered noise (quantisation included)
     for a in res.associations:
         assert a.noise_gray == pytest.approx(np.hypot(noise, 1 / np.sqrt(12)), rel=0.05)
     # σ0: the residuals against the σ propagated from that noise
-    assert 0.85 < sol.sigma0 < (1.2 if clutter == 0 else 1.45), (case, sol.sigma0)
+    # false-failure probability 1e-5 (χ²(dof) band) plus a stated allowance: −10 % / +10 % for the σ
+    # propagated from the measured image noise (the noise estimate is checked above to 5 %, the
+    # propagation to the Monte Carlo scatter within 12 % in tests/test_association.py), +25 % more
+    # with clutter (background edges within the filter's reach bias a few points without making
+    # them gross errors; measured 0.98-1.17)
+    assert_sigma0(sol.sigma0, sol.dof, 1e-5, (0.10, 0.10 if clutter == 0 else 0.35), case)
     assert sol.converged
     assert res.rounds[-1].range_px == 4.0 and len(res.rounds) <= 8
     # the loop ended stable: the last two rounds searched the same samples at the finest range, used
@@ -237,14 +243,20 @@ def test_a_parameter_touched_only_by_round_off_is_held(monkeypatch):
 def test_without_freezing_the_cluttered_cylinder_does_not_settle():
     """The contrast to the stability asserted above: with decisions taken afresh in every round
     (freeze_sigma=0: never frozen), points at the thresholds of the cluttered cylinder keep flipping
-    (measured: 6-13 of 350 per round, 1-2.7 σ) and the loop ends not stable, saying so."""
+    (measured: 6-13 of 350 per round, 1-2.7 σ) and the loop ended not stable (seed 13), saying so."""
     sc, blur, noise, clutter, seed = CASES["cylinder blurred, cluttered"]
     res, truth = run_case(scene_of(sc), blur, noise, clutter, seed, freeze_sigma=0.0, patience=10)
-    assert not res.stable and res.message.startswith("not stable after 8 rounds")
     fine = [r for r in res.rounds[3:] if r.range_px == 4.0]
     assert not any(r.frozen for r in res.rounds)
-    assert all(r.n_changed > 0.01 * r.n_used or r.change_sigma >= 0.5 for r in fine)
-    assert "not stable" in res.report().message
+    # a direction with margin, not one seed's luck in every round: the points changed per fine round
+    # are, on average, well above the 1 % at which the loop calls a round settled (measured 6-13 of
+    # 350 per round, 2.7 % on average; as a Poisson count over the fine rounds, 1 % is about 4 of its
+    # SDs below that mean: false-failure probability about 3e-5)
+    assert len(fine) >= 3, res.message
+    assert sum(r.n_changed for r in fine) > 0.01 * sum(r.n_used for r in fine), [(r.n_changed, r.n_used) for r in fine]
+    # what the loop says follows what it did (deterministic given the rounds)
+    assert res.stable == res.message.startswith("stable")
+    assert ("not stable" in res.report().message) == (not res.stable)
 
 
 def _inject(obs, sol, rng, fraction=0.10):
@@ -311,8 +323,13 @@ def test_gross_outliers_are_found_and_do_not_move_the_solution(case):
     detected = len(flagged & injected) / len(injected)
     false = len(flagged - injected - clean_rej) / (n_all - len(injected))
     assert len(injected) == round(0.1 * n_all)
+    # misses: not a draw's luck (each outlier is ≥ 5 px, ≥ 16 σ of a point, against Baarda's 3.29;
+    # measured 0 of 42 / 31); false-failure probability < 1e-9
     assert detected >= 0.95, detected
-    assert false < 0.01, false
+    # false alarms ~ Binomial(inliers, p): p = 0.002, Baarda's α0 = 0.1 % doubled as an allowance for
+    # the swamping of 10 % gross errors: false-failure probability 1e-5 (measured 0 of 381 / 283)
+    n_false = len(flagged - injected - clean_rej)
+    assert n_false <= binom_max(n_all - len(injected), 0.002, 1e-5), false
     for v in clean.analyzed.vars:
         if v not in truth:
             continue
@@ -320,6 +337,9 @@ def test_gross_outliers_are_found_and_do_not_move_the_solution(case):
         n2, _, p2, _, _ = sol.presented(v, scale_by_sigma0=True)
         sd = np.sqrt(np.diag(C1))
         ok = sd > 0
+        # the robust and the clean solution share 90 % of the points: their difference has an SD of
+        # σ √(1/0.9 − 1) = 0.33 σ, so 2 σ is 6 of its SDs: false-failure probability < 1e-7 over the
+        # ~30 parameters (measured at most 1.11 σ)
         assert np.all(np.abs(p2 - p1)[ok] < 2 * sd[ok]), (v.label, (p2 - p1)[ok] / sd[ok])
 
 
@@ -353,14 +373,26 @@ def test_with_a_synthesis_the_weights_do_not_depend_on_the_noise_that_moved_the_
             s_syn.append(tr.sigma_px[f])
     e = np.concatenate(e)
     assert len(e) > 400
+    n = len(e)
+    # Fisher: atanh(corr) · √(n − 3) ~ N(0, 1) for uncorrelated offsets and weights; the lean (weighted
+    # minus plain mean) is Σ (w_i / Σw − 1/n) e_i, of SD sd(e) · √Σ(w_i / Σw − 1/n)² for independent e
+    t = z_threshold(1, 1e-5)
     for sig, noisy in ((np.concatenate(s_photo), True), (np.concatenate(s_syn), False)):
         w = 1.0 / sig**2
         corr = np.corrcoef(e, w)[0, 1]
         lean = np.sum(w * e) / np.sum(w) - e.mean()
+        z_corr = np.arctanh(corr) * np.sqrt(n - 3)
+        z_lean = lean / (e.std(ddof=1) * np.sqrt(np.sum((w / w.sum() - 1 / n) ** 2)))
         if noisy:
-            assert corr < -0.1 and lean < -0.008, (corr, lean)
+            # a direction, with margin: measured corr −0.21 (z −4.4) and lean −0.017 px; false-failure
+            # probability about 5e-6 for the correlation's sign (the size, about −0.2, is in
+            # benchmarks/point_weights.py: 6 renderings cannot pin it at this α)
+            assert corr < 0 and lean < 0, (corr, lean, z_corr, z_lean)
         else:
-            assert abs(corr) < 0.08 and abs(lean) < 0.004, (corr, lean)
+            # false-failure probability 1e-5 each (|z| < 4.42; measured corr +0.018, lean +0.0005 px).
+            # With 449 points this sees a correlation of 0.21 or more only: the photograph's −0.21 is
+            # at its edge, so the direction above is what separates the two
+            assert abs(z_corr) < t and abs(z_lean) < t, (corr, lean, z_corr, z_lean)
 
 
 def test_blur_fit_is_not_pulled_by_background_clutter():
@@ -379,17 +411,24 @@ def test_blur_fit_is_not_pulled_by_background_clutter():
             robust.append(fit_shading(img, cover, S).blur_px)
             squares.append(fit_shading(img, cover, S, tukey_c=None).blur_px)
     robust, squares = np.array(robust), np.array(squares)
+    # measured: robust 1.980 ± 0.012 (SD of one image), so 0.05 off the mean is 7 SDs of the mean of 8
+    # and a SD of 0.05 is 4 times the measured: false-failure probability < 1e-10
     assert abs(robust.mean() - blur) < 0.05 and robust.std() < 0.05, robust
-    assert squares.mean() < blur - 0.1, squares
+    # a direction with margin, not a fixed figure: least squares is pulled below the robust fit
+    # (measured mean 1.845 against 1.980, paired difference 0.135 with an SD of 0.093 per image, 0.033
+    # for the mean of 8: 4.1 SDs; false-failure probability about 2e-5)
+    assert squares.mean() < robust.mean(), (squares, robust)
 
 
 def test_without_the_synthesis_correction_shaded_outlines_shrink_the_sphere():
     """Documents the photometric bias: the same sphere images without the correction give a radius
-    several σ too small (the outline points sit 0.2-0.3 px inside the true outline)."""
+    several σ too small (the outline points sit 0.2-0.3 px inside the true outline; −64 σ here)."""
     sc, blur, noise, clutter, seed = CASES["sphere"]
     res, truth = run_case(scene_of("sphere"), blur, noise, clutter, seed, synthesize=False)
     z = z_scores(res, truth)
-    assert z["s.radius"] < -3.0, z
+    # a systematic bias, not a draw: measured z −63.9 (−1.1 with the correction, same images); the
+    # margin to −20 is 44 σ of an honest z's unit spread (false-failure probability < 1e-300)
+    assert z["s.radius"] < -20.0, z
 
 
 def test_overlays_step_and_summary(tmp_path):
@@ -471,9 +510,11 @@ def test_cli_measure_writes_report_overlays_and_step(small_scene, capsys, synth)
     rep = json.loads((out / "report.json").read_text())
     # one render seed: over render seeds 5-16 (benchmarks/measure_cli_sweep.py) the radius's z is
     # −0.29 ± 1.39 and the height's +0.52 ± 1.25, and this seed (5) is the worst, −2.69 and +2.74
+    z = {}
     for name, truth in (("radius", 300.0), ("height", 400.0)):
         p = [p for p in rep["parameters"] if p["name"] == name][0]
-        assert abs(p["value"] - truth) < 3 * p["sigma"], (name, p)
+        z[name] = (p["value"] - truth) / p["sigma"]
+    assert_z_within(z, 1e-5, rep["parameters"])  # false-failure probability 1e-5 (Šidák over 2: 4.56)
 
 
 @pytest.mark.parametrize("mutate,fragment", [
@@ -536,10 +577,12 @@ def test_points_next_to_a_leaf_the_image_shows_nowhere_near_its_model_are_reject
 
     assert orange(res.overlay(0)) > 30 and orange(res.overlay(1)) == 0
     assert [im["lost_leaves"] for im in res.summary()["images"]] == [["cylinder1"], []]
-    z = z_scores(res, truth)
-    assert max(abs(v) for v in z.values()) < 3.0, z
-    off, truth_off = run_case(scene_of("complex"), 1.0, 3.0, 0, 24, near_lost_px=None, shared_edges=False)
-    assert z_scores(off, truth_off)["frustum.Z0"] < -3.0  # (each run has its own variables)
+    # false-failure probability 1e-5 for an honest estimator (Šidák over the free parameters)
+    assert_z_within(z_scores(res, truth), 1e-5, "seed 24")
+    # the contrast without the "near a lost leaf" test (frustum Z0 at −3.9 σ in this seed, held with
+    # it) is one seed's draw, inside the Šidák threshold (5.05 for its 23 parameters): it is in the
+    # benchmarks, .venv/bin/python benchmarks/measure_seed_sweep.py complex 24 25 --show frustum.Z0
+    #   --set near_lost_px=None --set shared_edges=False
 
 
 def test_an_edge_of_two_leaves_is_not_used():
@@ -571,18 +614,20 @@ def test_an_edge_of_two_leaves_is_not_used():
     assert ("frustum", "Z0") in {(v.name, c) for v, c, why in res.held if why.startswith("not determined")}
     assert sum("is not used: it lies on 'cylinder1' too" in s for s in res.report().undetermined) == 3
     assert res.summary()["shared_edges"] == shared
-    z = z_scores(res, truth)
-    assert max(abs(v) for v in z.values()) < 3.0, z
-    used, truth_used = run_case(scene_of("complex"), 1.0, 3.0, 0, 54, shared_edges=False)
-    assert z_scores(used, truth_used)["frustum.Z0"] < -3.0
+    # false-failure probability 1e-5 for an honest estimator (Šidák over the free parameters)
+    assert_z_within(z_scores(res, truth), 1e-5, "seed 54")
+    # the contrast with the shared edges in use (frustum Z0 at −3.7 σ in this seed) is one seed's
+    # draw, not a systematic bias to assert: it is in the benchmarks,
+    #   .venv/bin/python benchmarks/measure_seed_sweep.py complex 54 55 --set shared_edges=False --show frustum.Z0
 
 
 def test_complex_object_with_seed_17():
     """Seed 17 once ended with the frustum's Y0 about 9.6 σ off (under a 10-round setting); kept as a case."""
     res, truth = run_case(scene_of("complex"), 1.0, 3.0, 0, 17)
     assert res.stable, res.message
-    z = z_scores(res, truth)
-    assert max(abs(v) for v in z.values()) < 3.0
+    # false-failure probability 1e-5 for an honest estimator (Šidák over the free parameters); the
+    # regression it guards against (9.6 σ) is far outside that threshold (about 5.1 σ for 30)
+    assert_z_within(z_scores(res, truth), 1e-5, "seed 17")
 
 
 def test_a_step_that_breaks_the_b_rep_is_shortened():

@@ -143,15 +143,17 @@ def test_table11_fixed_parameters_are_the_undetermined_ones(leaf, freed):
 
 def test_table11_bore_tilts_freed_pass_the_rank_check_but_miss_the_truth():
     """Why the bore's tilts are held although the rank check passes them: only its opening rim is seen,
-    which a tilt changes to second order, so freed they end far outside their σ."""
+    which a tilt changes to second order, so freed they scatter far outside their σ. Here the
+    deterministic part: the rank check passes them and the solution converges. How far outside is
+    over seeds, not in one (the fixture's seed 11: 5.8 σ; seeds 11-18: RMS z of the tilts 2.4 / 2.8,
+    worst > 4 σ in two of eight): benchmarks/bore_tilts_sweep.py 11 19."""
     data = tomllib.loads(TABLE11.read_text(encoding="utf-8"))
     data["parts"]["table11"]["primitives"]["hole"]["fixed"] = ["Z0", "height"]
     scene = scene_from_dict(data, TABLE11)
     sol = scene.solve()
     assert sol.converged, sol.message
-    worst = max((abs(p.value - p.true_value) / p.sigma, p.name) for p in scene.report(sol).parameters
-                if p.group == "cylinder 'hole'" and not p.fixed)
-    assert worst[0] > 4.0, worst
+    free = {p.name for p in scene.report(sol).parameters if p.group == "cylinder 'hole'" and not p.fixed}
+    assert {"ax", "ay"} <= free, free
 
 
 def test_table11_yaml_is_the_same_scene(tmp_path):

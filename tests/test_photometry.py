@@ -63,6 +63,8 @@ def test_fit_with_noise_is_unbiased_within_its_scatter():
     cover, S = lambert_layers(part, cams[0], truth)
     fits = [fit_shading(images(part, cams[:1], truth, 1.3, 3.0, seed=s)[0], cover, S) for s in range(5)]
     b = np.array([f.blur_px for f in fits])
+    # measured: blur 1.2946 ± 0.0022 per fit, gain within 0.1 % (SD 0.04 %), offset SD 0.035, rms −0.8 %
+    # ± 0.4 %: each tolerance is ≥ 10 SDs of its spread (false-failure probability < 1e-20)
     assert abs(b.mean() - 1.3) < 0.05, b
     assert np.all(np.abs([f.gain / GAIN - 1 for f in fits]) < 0.01)
     assert np.all(np.abs([f.offset - OFFSET for f in fits]) < 0.6)

@@ -198,6 +198,9 @@ def test_determinism_and_seed(tmp_path):
     # noise: its σ in gray levels, measured on a flat background far from the part
     f = render.render(part, cam, "shaded", mesh=mesh, noise_gray=4.0, background=100.0, seed=1)
     flat = f.image[(cv2.dilate((f.coverage > 0).astype(np.uint8), np.ones((5, 5), np.uint8)) == 0)]
+    # the σ of rint(x + N(0, 4²)) is √(16 + 1/12) = 4.010; over the flat pixels the std's relative SD
+    # is below 1 %: 0.2 is > 4.7 of them (false-failure probability < 3e-6; the count is asserted)
+    assert flat.size > 5000
     assert abs(flat.astype(float).std() - 4.0) < 0.2
 
 

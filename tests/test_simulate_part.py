@@ -20,6 +20,8 @@ from lp.simulate_part import (corner_vertices, run_simulate, sample_visible, seg
 from primitives import polyhedra
 from primitives.csg import Box, Cylinder, Sphere
 
+from stats import std_ratio_band
+
 W, H = 320, 240
 
 
@@ -133,7 +135,8 @@ def test_noise_outliers_and_determinism():
         assert k == round(0.1 * n) and n > 300
         r = np.concatenate([s.q - s.q_true for s in sets])
         out = np.concatenate([s.outlier for s in sets])
-        assert abs(r[~out].std() / 0.5 - 1) < 0.1
+        lo, hi = std_ratio_band(r[~out].size, 1e-5)  # false-failure probability 1e-5 (χ² band)
+        assert lo < r[~out].std(ddof=1) / 0.5 < hi, (r[~out].size, r[~out].std(ddof=1))
         big = np.linalg.norm(r[out], axis=1)
         assert np.all(big > 0.5 * 30.0 - 4 * 0.5 * 2) and np.all(big < 30.0 + 4 * 0.5 * 2)
         allq = np.concatenate([s.q for s in sets])
@@ -231,7 +234,8 @@ def test_segments_polyhedron_and_csg():
     assert len({(s.camera, s.edge) for s in clean}) == len(clean) >= 12
     noisy = segments_with_endpoint_noise(poly, value, cams, 0.7, rng=5)
     r = np.concatenate([s.q - s.q_true for s in noisy]).ravel()
-    assert abs(r.std() / 0.7 - 1) < 0.25
+    lo, hi = std_ratio_band(r.size, 1e-5)  # false-failure probability 1e-5 (χ² band)
+    assert lo < r.std(ddof=1) / 0.7 < hi, (r.size, r.std(ddof=1))
     # a CSG box: its visible straight edges, endpoints on the projected lines
     corners, edges, faces = box_geometry()
     segs = segments_with_endpoint_noise(box_part(), None, CAMS, 0.0, rng=0)
