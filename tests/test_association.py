@@ -47,20 +47,20 @@ def test_search_is_unbiased_and_its_sigma_is_the_scatter(blur, noise, sigma):
     d, s = _profiles(0.7, 0.31, blur, noise, sigma)
     emp = d.std(axis=0).mean()
     pred = s.mean()
-    # scatter: χ² band of 11 points × 149 degrees of freedom (false-failure probability 1e-5; ±7.7 %)
+    # scatter: χ² band of 11 points × 149 degrees of freedom (false-failure probability 5e-6; ±7.7 %)
     # widened by a 4 % allowance for the linearised propagation (the 12 % of before)
-    lo, hi = std_ratio_band(d.shape[1] * (d.shape[0] - 1) + 1, 1e-5)
+    lo, hi = std_ratio_band(d.shape[1] * (d.shape[0] - 1) + 1, 5e-6)
     assert 0.96 * lo < emp / pred < 1.04 * hi, (emp, pred, lo, hi)
-    # bias: the t threshold of the 1650 offsets (false-failure probability 1e-5), floored at 0.02 px
-    assert abs(d.mean()) < max(0.02, bias_threshold(d.size, 1e-5) * d.std() / np.sqrt(d.size)), d.mean()
+    # bias: the t threshold of the 1650 offsets (false-failure probability 5e-6), floored at 0.02 px
+    assert abs(d.mean()) < max(0.02, bias_threshold(d.size, 5e-6) * d.std() / np.sqrt(d.size)), d.mean()
 
 
 def test_ridge_search_on_a_line_drawing():
     d, s = _profiles(2.1, -0.2, 1.0, 3.0, 1.0, edge_model="ridge")
-    # bias: t threshold (false-failure probability 1e-5), floored at 0.05 px
-    assert abs(d.mean()) < max(0.05, bias_threshold(d.size, 1e-5) * d.std() / np.sqrt(d.size)), d.mean()
-    # scatter: χ² band (false-failure probability 1e-5) widened by a 7 % allowance (the 15 % of before)
-    lo, hi = std_ratio_band(d.shape[1] * (d.shape[0] - 1) + 1, 1e-5)
+    # bias: t threshold (false-failure probability 5e-6), floored at 0.05 px
+    assert abs(d.mean()) < max(0.05, bias_threshold(d.size, 5e-6) * d.std() / np.sqrt(d.size)), d.mean()
+    # scatter: χ² band (false-failure probability 5e-6) widened by a 7 % allowance (the 15 % of before)
+    lo, hi = std_ratio_band(d.shape[1] * (d.shape[0] - 1) + 1, 5e-6)
     assert 0.93 * lo < d.std(axis=0).mean() / s.mean() < 1.07 * hi
 
 

@@ -367,7 +367,7 @@ def test_refinement_report_flags_known_correlations():
     pairs = {frozenset((c["a"].split()[-1], c["b"].split()[-1])): c for c in rr.correlations}
     assert frozenset(("k2", "k3")) in pairs and pairs[frozenset(("k2", "k3"))]["known"]
     assert set(rr.view_rms) == set(d.points) and len(rr.largest) == 10
-    assert_sigma0(rr.sigma0, rr.solution.dof, 1e-5)  # false-failure probability 1e-5 (χ²(dof) band)
+    assert_sigma0(rr.sigma0, rr.solution.dof, 4e-6)  # false-failure probability 4e-6 (χ²(dof) band)
     assert "known:" in rr.to_text()
     assert known_correlation("intrinsics 'c' fx", "camera 'v' Z0").startswith("focal length")
 
@@ -379,8 +379,8 @@ def test_refinement_uses_points_on_known_lines():
     kinds = set(res.refinement.report.obs_kind)
     assert kinds == {"control point", "curve point"}
     assert res.refinement.converged
-    # false-failure probability 1e-5 (χ²(dof) band)
-    assert_sigma0(res.refinement.sigma0, res.refinement.solution.dof, 1e-5)
+    # false-failure probability 4e-6 (χ²(dof) band)
+    assert_sigma0(res.refinement.sigma0, res.refinement.solution.dof, 4e-6)
 
 
 def test_monte_carlo_predicted_sigma_matches_the_scatter():

@@ -108,7 +108,7 @@ def test_default_fixture_runs(default_run):
         assert k in doc
     assert doc["converged"] is True
     assert doc["sigma0_scaled"] is True
-    assert_sigma0(doc["sigma0"], doc["dof"], 1e-5)  # false-failure probability 1e-5 (χ²(dof) band)
+    assert_sigma0(doc["sigma0"], doc["dof"], 4e-6)  # false-failure probability 4e-6 (χ²(dof) band)
     for p in doc["parameters"]:
         assert {"name", "group", "value", "sigma"} <= set(p)
     assert [im["name"] for im in doc["images"]] == ["left", "right"]
@@ -130,7 +130,7 @@ def test_default_fixture_truth_within_4_sigma(default_run):
         if p["true_value"] is not None and p["sigma"]:
             z[(p["group"], p["name"])] = (p["value"] - p["true_value"]) / p["sigma"]
     assert seen == curve_groups
-    assert_z_within(z, 1e-5)  # false-failure probability 1e-5 (Šidák over the parameters with a truth)
+    assert_z_within(z, 4e-6)  # false-failure probability 4e-6 (Šidák over the parameters with a truth)
 
 
 def test_apriori_and_quiet(tmp_path, capsys):

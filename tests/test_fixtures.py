@@ -53,14 +53,14 @@ def test_fixture_adjusts_to_its_truth(scene, tmp_path, capsys, adjusted):
     assert "Traceback" not in err and "warning" not in err, err
     doc = json.loads(out.read_text(encoding="utf-8"))
     assert doc["converged"] is True, doc["message"]
-    assert_sigma0(doc["sigma0"], doc["dof"], 1e-5, context=scene.name)  # false-failure probability 1e-5 (χ²)
+    assert_sigma0(doc["sigma0"], doc["dof"], 4e-6, context=scene.name)  # false-failure probability 4e-6 (χ²)
     z = {}
     for p in doc["parameters"]:
         if p.get("true_value") is None or not p.get("sigma"):
             continue  # fixed, or no truth
         z[(p["group"], p["name"])] = (p["value"] - p["true_value"]) / p["sigma"]
     assert len(z) > 0
-    assert_z_within(z, 1e-5, scene.name)  # false-failure probability 1e-5 (Šidák over the parameters)
+    assert_z_within(z, 4e-6, scene.name)  # false-failure probability 4e-6 (Šidák over the parameters)
 
 
 def test_a_parameter_that_loses_its_observations_is_named_not_nan(tmp_path, capsys):

@@ -309,11 +309,11 @@ def test_measure_needs_the_detected_start_when_the_start_is_far_off(name, angle,
     assert det.improved == [next(iter(truth)).name]
     res = measure(part, CAMS, imgs, det.values, opt)
     assert res.converged and res.solution.converged
-    # false-failure probability 1e-5 for an honest estimator (Šidák over the free parameters)
-    assert_z_within(z_scores(res, truth), 1e-5, name)
-    # false-failure probability 1e-5: χ²(dof) band, widened ±10 % for the σ propagated from the
+    # false-failure probability 4e-6 for an honest estimator (Šidák over the free parameters)
+    assert_z_within(z_scores(res, truth), 4e-6, name)
+    # false-failure probability 4e-6: χ²(dof) band, widened ±10 % for the σ propagated from the
     # measured image noise (as tests/test_measure.py)
-    assert_sigma0(res.solution.sigma0, res.solution.dof, 1e-5, (0.10, 0.10), name)
+    assert_sigma0(res.solution.sigma0, res.solution.dof, 4e-6, (0.10, 0.10), name)
 
 
 CLI_SCENE = """\
@@ -372,8 +372,8 @@ def test_cli_init_detect(tmp_path, capsys):
     truth = {"X0": 0.0, "Y0": 0.0, "Z0": 0.0, "ax": 0.0, "ay": 0.0, "radius": 300.0, "height": 400.0}
     got = {p["name"]: p for p in rep["parameters"] if p["sigma"]}
     assert set(got) == set(truth)
-    # false-failure probability 1e-5 for an honest estimator (Šidák over the 7 parameters)
-    assert_z_within({k: (got[k]["value"] - v) / got[k]["sigma"] for k, v in truth.items()}, 1e-5, got)
+    # false-failure probability 4e-6 for an honest estimator (Šidák over the 7 parameters)
+    assert_z_within({k: (got[k]["value"] - v) / got[k]["sigma"] for k, v in truth.items()}, 4e-6, got)
     with pytest.raises(SystemExit) as exc:  # argparse's choices
         main(args + ["--quiet", "--init", "guess"])
     assert exc.value.code == 2

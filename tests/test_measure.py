@@ -125,18 +125,18 @@ def test_parameters_within_3_sigma_and_sigma0_consistent_with_the_noise(case):
     sol = res.solution
     z = z_scores(res, truth)
     assert len(z) >= (4 if sc == "sphere" else 7)
-    # false-failure probability 1e-5 for an honest estimator (Šidák over the len(z) parameters)
-    assert_z_within(z, 1e-5, (case, res.message))
+    # false-failure probability 4e-6 for an honest estimator (Šidák over the len(z) parameters)
+    assert_z_within(z, 4e-6, (case, res.message))
     # the noise measured in the images is the rendered noise (quantisation included)
     for a in res.associations:
         assert a.noise_gray == pytest.approx(np.hypot(noise, 1 / np.sqrt(12)), rel=0.05)
     # σ0: the residuals against the σ propagated from that noise
-    # false-failure probability 1e-5 (χ²(dof) band) plus a stated allowance: −10 % / +10 % for the σ
+    # false-failure probability 4e-6 (χ²(dof) band) plus a stated allowance: −10 % / +10 % for the σ
     # propagated from the measured image noise (the noise estimate is checked above to 5 %, the
     # propagation to the Monte Carlo scatter within 12 % in tests/test_association.py), +25 % more
     # with clutter (background edges within the filter's reach bias a few points without making
     # them gross errors; measured 0.98-1.17)
-    assert_sigma0(sol.sigma0, sol.dof, 1e-5, (0.10, 0.10 if clutter == 0 else 0.35), case)
+    assert_sigma0(sol.sigma0, sol.dof, 4e-6, (0.10, 0.10 if clutter == 0 else 0.35), case)
     assert sol.converged
     assert res.rounds[-1].range_px == 4.0 and len(res.rounds) <= 8
     # the loop ended stable: the last two rounds searched the same samples at the finest range, used
@@ -514,7 +514,7 @@ def test_cli_measure_writes_report_overlays_and_step(small_scene, capsys, synth)
     for name, truth in (("radius", 300.0), ("height", 400.0)):
         p = [p for p in rep["parameters"] if p["name"] == name][0]
         z[name] = (p["value"] - truth) / p["sigma"]
-    assert_z_within(z, 1e-5, rep["parameters"])  # false-failure probability 1e-5 (Šidák over 2: 4.56)
+    assert_z_within(z, 4e-6, rep["parameters"])  # false-failure probability 4e-6 (Šidák over 2: 4.75)
 
 
 @pytest.mark.parametrize("mutate,fragment", [
@@ -577,10 +577,10 @@ def test_points_next_to_a_leaf_the_image_shows_nowhere_near_its_model_are_reject
 
     assert orange(res.overlay(0)) > 30 and orange(res.overlay(1)) == 0
     assert [im["lost_leaves"] for im in res.summary()["images"]] == [["cylinder1"], []]
-    # false-failure probability 1e-5 for an honest estimator (Šidák over the free parameters)
-    assert_z_within(z_scores(res, truth), 1e-5, "seed 24")
+    # false-failure probability 4e-6 for an honest estimator (Šidák over the free parameters)
+    assert_z_within(z_scores(res, truth), 4e-6, "seed 24")
     # the contrast without the "near a lost leaf" test (frustum Z0 at −3.9 σ in this seed, held with
-    # it) is one seed's draw, inside the Šidák threshold (5.05 for its 23 parameters): it is in the
+    # it) is one seed's draw, inside the Šidák threshold (5.23 for its 23 parameters): it is in the
     # benchmarks, .venv/bin/python benchmarks/measure_seed_sweep.py complex 24 25 --show frustum.Z0
     #   --set near_lost_px=None --set shared_edges=False
 
@@ -614,8 +614,8 @@ def test_an_edge_of_two_leaves_is_not_used():
     assert ("frustum", "Z0") in {(v.name, c) for v, c, why in res.held if why.startswith("not determined")}
     assert sum("is not used: it lies on 'cylinder1' too" in s for s in res.report().undetermined) == 3
     assert res.summary()["shared_edges"] == shared
-    # false-failure probability 1e-5 for an honest estimator (Šidák over the free parameters)
-    assert_z_within(z_scores(res, truth), 1e-5, "seed 54")
+    # false-failure probability 4e-6 for an honest estimator (Šidák over the free parameters)
+    assert_z_within(z_scores(res, truth), 4e-6, "seed 54")
     # the contrast with the shared edges in use (frustum Z0 at −3.7 σ in this seed) is one seed's
     # draw, not a systematic bias to assert: it is in the benchmarks,
     #   .venv/bin/python benchmarks/measure_seed_sweep.py complex 54 55 --set shared_edges=False --show frustum.Z0
@@ -625,9 +625,9 @@ def test_complex_object_with_seed_17():
     """Seed 17 once ended with the frustum's Y0 about 9.6 σ off (under a 10-round setting); kept as a case."""
     res, truth = run_case(scene_of("complex"), 1.0, 3.0, 0, 17)
     assert res.stable, res.message
-    # false-failure probability 1e-5 for an honest estimator (Šidák over the free parameters); the
-    # regression it guards against (9.6 σ) is far outside that threshold (about 5.1 σ for 30)
-    assert_z_within(z_scores(res, truth), 1e-5, "seed 17")
+    # false-failure probability 4e-6 for an honest estimator (Šidák over the free parameters); the
+    # regression it guards against (9.6 σ) is far outside that threshold (about 5.3 σ for 30)
+    assert_z_within(z_scores(res, truth), 4e-6, "seed 17")
 
 
 def test_a_step_that_breaks_the_b_rep_is_shortened():

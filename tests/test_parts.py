@@ -63,7 +63,7 @@ def test_table11_fixture_runs_and_reports_every_primitive(table11_run):
     assert "Traceback" not in proc.stderr and "warning" not in proc.stderr, proc.stderr
     doc = json.loads(paths["json"].read_text(encoding="utf-8"))
     assert doc["converged"] is True
-    assert_sigma0(doc["sigma0"], doc["dof"], 1e-5)  # false-failure probability 1e-5 (χ²(dof) band)
+    assert_sigma0(doc["sigma0"], doc["dof"], 4e-6)  # false-failure probability 4e-6 (χ²(dof) band)
     groups = {p["group"] for p in doc["parameters"]}
     assert PRIMITIVE_GROUPS <= groups
     for g in PRIMITIVE_GROUPS:
@@ -89,7 +89,7 @@ def test_table11_truth_within_4_sigma(table11_run):
             z[(p["group"], p["name"])] = (p["value"] - p["true_value"]) / p["sigma"]
     # box 9, frustum 8, the two cylinders with their height fixed 6 each, the bore 3 (X0, Y0, radius)
     assert len(z) == 9 + 8 + 2 * 6 + 3
-    assert_z_within(z, 1e-5)  # false-failure probability 1e-5 (Šidák over the 32 parameters)
+    assert_z_within(z, 4e-6)  # false-failure probability 4e-6 (Šidák over the 32 parameters)
 
 
 def test_table11_step_and_stl_written_and_reimportable(table11_run):

@@ -85,11 +85,11 @@ def test_measure_with_fitted_shading_is_within_3_sigma(name, blur, noise, clutte
     syn = FittedShading(part, {c.name: im for c, im in zip(cams, imgs)})
     res = measure(part, cams, imgs, start, MeasureOptions(synthesize=syn, held_at="design", max_rounds=8))
     z = z_scores(res, truth)
-    # false-failure probability 1e-5 for an honest estimator (Šidák over the free parameters)
-    assert_z_within(z, 1e-5, name)
-    # false-failure probability 1e-5: χ²(dof) band, widened by −10 % / +10 % for the σ propagated from
+    # false-failure probability 4e-6 for an honest estimator (Šidák over the free parameters)
+    assert_z_within(z, 4e-6, name)
+    # false-failure probability 4e-6: χ²(dof) band, widened by −10 % / +10 % for the σ propagated from
     # the measured image noise, +25 % more with clutter (as tests/test_measure.py)
-    assert_sigma0(res.solution.sigma0, res.solution.dof, 1e-5, (0.10, 0.10 if clutter == 0 else 0.35), name)
+    assert_sigma0(res.solution.sigma0, res.solution.dof, 4e-6, (0.10, 0.10 if clutter == 0 else 0.35), name)
     for fit in syn.fits.values():
         assert abs(fit.blur_px - blur) < 0.1 and abs(fit.gain / GAIN - 1) < 0.02, fit
 

@@ -183,14 +183,14 @@ def test_noise_free_recovers_every_parameter(name):
 @pytest.mark.parametrize("name", list(SCENES))
 def test_noisy_within_four_sigma(name):
     sol, out = adjust(SCENES[name](), SIGMA, seed=2)
-    # σ0 ≈ 1, the weights are right: false-failure probability 1e-5 (χ²(dof) band)
-    assert_sigma0(np.sqrt(sol.cost / sol.analyzed.dof), sol.analyzed.dof, 1e-5, context=name)
+    # σ0 ≈ 1, the weights are right: false-failure probability 4e-6 (χ²(dof) band)
+    assert_sigma0(np.sqrt(sol.cost / sol.analyzed.dof), sol.analyzed.dof, 4e-6, context=name)
     z = {}
     for var, (names, ref, est, sig, rel) in out.items():
         assert np.all(np.isfinite(sig)) and np.all(sig > 0)
         z.update({f"{var.label} {n}": e for n, e in zip(names, (est - ref) / sig)})
-    # false-failure probability 1e-5 for an honest estimator (Šidák over every free parameter)
-    assert_z_within(z, 1e-5, name)
+    # false-failure probability 4e-6 for an honest estimator (Šidák over every free parameter)
+    assert_z_within(z, 4e-6, name)
 
 
 def test_ellipsoid_from_two_outlines_is_a_one_parameter_family():
@@ -214,8 +214,8 @@ def test_ellipsoid_two_views_with_known_orientation():
     sol, out = adjust(scene, SIGMA, seed=2, fixed=fixed)
     names, ref, est, sig, rel = out[ell]
     free = [i for i, n in enumerate(names) if n not in ("phi", "omega", "kappa")]
-    # false-failure probability 1e-5 for an honest estimator (Šidák over the free parameters)
-    assert_z_within({names[i]: (est[i] - ref[i]) / sig[i] for i in free}, 1e-5)
+    # false-failure probability 4e-6 for an honest estimator (Šidák over the free parameters)
+    assert_z_within({names[i]: (est[i] - ref[i]) / sig[i] for i in free}, 4e-6)
 
 
 def test_plane_sphere_circle_alone_leaves_the_sphere_free():

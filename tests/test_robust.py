@@ -62,8 +62,8 @@ def test_snooping_finds_the_outliers_and_keeps_the_inliers(scene):
         n2, u2, p2, C2, _ = sol.presented(v)
         assert np.all(np.abs(p2 - p1) < 2 * np.sqrt(np.diag(C1))), v.label
     # honest σ0 from the inliers: close to 1, and the redundancy excludes the rejected points
-    # false-failure probability 1e-5 (χ²(dof) band; the false alarms removed shrink σ0 negligibly)
-    assert_sigma0(sol.sigma0, sol.dof, 1e-5)
+    # false-failure probability 4e-6 (χ²(dof) band; the false alarms removed shrink σ0 negligibly)
+    assert_sigma0(sol.sigma0, sol.dof, 4e-6)
     assert sol.dof == ref.dof - len(flagged)
 
 

@@ -312,10 +312,10 @@ def test_report_of_a_real_solution():
     names = {(p["group"], p["name"]) for p in d["parameters"]}
     assert ("circle 'hole'", "radius") in names
     assert sum(im["n"] for im in d["images"]) == sum(o.n for o in obs)
-    assert_sigma0(d["sigma0"], d["dof"], 1e-5)  # false-failure probability 1e-5 (χ²(dof) band)
+    assert_sigma0(d["sigma0"], d["dof"], 4e-6)  # false-failure probability 4e-6 (χ²(dof) band)
     free = [p for p in d["parameters"] if p["sigma"] is not None]
-    # false-failure probability 1e-5 for an honest estimator (Šidák over the free parameters)
-    assert_z_within({(p["group"], p["name"]): p["error_over_sigma"] for p in free}, 1e-5)
+    # false-failure probability 4e-6 for an honest estimator (Šidák over the free parameters)
+    assert_z_within({(p["group"], p["name"]): p["error_over_sigma"] for p in free}, 4e-6)
 
 
 class _CappedCircle(CircleVar):

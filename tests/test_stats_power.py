@@ -75,17 +75,21 @@ def adjustment():
 
 def test_z_check_passes_honest_and_fails_a_5_sigma_bias_in_every_parameter(adjustment):
     """Real data: the z of a lines-and-circles adjustment pass; a bias of 5 σ planted in every
-    parameter (z + 5) fails. Probability of missing it for another draw: every planted z below the
-    threshold t, Φ(t − 5)^n ≤ 0.54^n (n ≥ 20 here: < 1e-5). A 5 σ bias in a single parameter is
-    detected with probability 1 − Φ(t − 5) ≈ 0.3-0.5 only (t = 4.9-5.1): the checks are sized for the
-    suite, not for small single-parameter biases, which the Monte-Carlo bias checks catch."""
+    parameter (z + 5) fails. At the suite's α = 4e-6 of a z check the threshold t is 4.75 (n = 2)
+    to 5.3 (n = 30). Probability of missing the planted bias for another draw: every planted z below
+    t, Φ(t − 5)^n: 1.8e-5 for n = 20, < 1e-5 for the n here; for the small families it is not small
+    (n = 4, the sphere: 0.04; n = 7, the cylinder: 0.008; n = 2, the CLI test: 0.16). A 5 σ bias in a single
+    parameter is caught with probability 1 − Φ(t − 5) ≈ 0.4-0.6 only: the z checks are sized for the
+    suite, not for single-parameter biases, which the Monte-Carlo bias checks (t over n trials) see."""
     sol, z, _ = adjustment
-    t = S.assert_z_within(z, ALPHA)
+    t = S.assert_z_within(z, 4e-6)
     n = len(z)
     miss = st.norm.cdf(t - 5.0) ** n
     assert n >= 20 and miss < 1e-5, (n, miss)
-    assert fails(S.assert_z_within, {k: v + 5.0 for k, v in z.items()}, ALPHA)
-    assert fails(S.assert_z_within, {k: v - 5.0 for k, v in z.items()}, ALPHA)
+    assert fails(S.assert_z_within, {k: v + 5.0 for k, v in z.items()}, 4e-6)
+    assert fails(S.assert_z_within, {k: v - 5.0 for k, v in z.items()}, 4e-6)
+    for n_small, miss_small in ((2, 0.16), (4, 0.044), (7, 0.0078)):
+        assert st.norm.cdf(S.z_threshold(n_small, 4e-6) - 5.0) ** n_small == pytest.approx(miss_small, rel=0.25)
 
 
 def test_z_threshold_is_sidak_and_its_alpha_holds_by_simulation():
@@ -104,14 +108,15 @@ def test_sigma0_check_fails_weights_30_percent_off(adjustment):
     """Real data: the adjustment's σ0 passes; with every observation's σ stated 30 % too small
     (σ0 × 1.3) or too large (σ0 / 1.3) it fails (σ0 scales as 1 / the stated σ). Probability of
     missing it for another draw: P(χ²(dof) · 1.3² < hi² · dof) and P(χ²(dof) / 1.3² > lo² · dof),
-    < 1e-5 for dof ≥ 150. With a stated allowance (the rendered cases' ±10 %) the band must still
+    at the suite's α = 4e-6 of a σ0 check 1.3e-5 for this dof (572; < 1e-5 from about 600). With a stated allowance (the rendered cases' ±10 %) the band must still
     exclude 1.3 and 1/1.3 for dof ≥ 1000, which the assertion below shows."""
     sol, _, _ = adjustment
     dof = sol.dof
+    ALPHA = 4e-6  # the suite's α of a σ0 check
     S.assert_sigma0(sol.sigma0, dof, ALPHA)
     lo, hi = S.sigma0_band(dof, ALPHA)
     miss = max(st.chi2.cdf(hi**2 * dof / 1.3**2, dof), st.chi2.sf(lo**2 * dof * 1.3**2, dof))
-    assert dof >= 150 and miss < 1e-5, (dof, miss)
+    assert dof >= 500 and miss < 2e-5, (dof, miss)
     assert fails(S.assert_sigma0, sol.sigma0 * 1.3, dof, ALPHA)
     assert fails(S.assert_sigma0, sol.sigma0 / 1.3, dof, ALPHA)
     lo, hi = S.sigma0_band(1000, ALPHA, (0.10, 0.10))

@@ -63,15 +63,15 @@ def test_noisy_runs_within_four_sigma(results, rows, run):
             continue
         z[(r.table, r.object, r.parameter)] = r.z(run)
         assert z[(r.table, r.object, r.parameter)] is not None, (r.table, r.object, r.parameter)
-    # false-failure probability 1e-5 for an honest estimator (Šidák over every table's free rows;
+    # false-failure probability 4e-6 for an honest estimator (Šidák over every table's free rows;
     # quantisation noise is not Gaussian, but its errors, sums of many, are)
-    assert_z_within(z, 1e-5, run)
+    assert_z_within(z, 4e-6, run)
     for tr in results:
-        # false-failure probability 1e-5 per table: χ²(dof) band, dof = points − free parameters (one
+        # false-failure probability 4e-6 per table: χ²(dof) band, dof = points − free parameters (one
         # latent t per 2-d point); for quantisation (uniform, kurtosis 1.8 < 3) the band is conservative
         r = tr.runs[run]
         dof = r.n_points - sum(s is not None for s in r.sigmas.values())
-        assert_sigma0(r.sigma0, dof, 1e-5, context=(tr.table, run))
+        assert_sigma0(r.sigma0, dof, 4e-6, context=(tr.table, run))
 
 
 def test_fixed_parameters_are_exactly_what_two_views_cannot_determine(results):
