@@ -554,7 +554,7 @@ def test_points_next_to_a_leaf_the_image_shows_nowhere_near_its_model_are_reject
     model then sits next to the frustum's bottom rim where the photograph has none, and without the
     "near a lost leaf" test the frustum's Z0 ends −4.0 σ off. With it, the points within the search
     range + 3 px of cylinder 1's edges and outlines in cam0 are rejected, and every parameter ends
-    within 3 σ. The overlay of cam0 draws the lost cylinder in orange."""
+    within 3 σ in this seed (asserted: within the Šidák threshold). The overlay of cam0 draws the lost cylinder in orange."""
     from lp.association import NEAR_LOST
     from lp.measure import lost_leaves
 

@@ -6,7 +6,7 @@ into real data of the suite (the circle Monte Carlo of tests/test_solver.py, the
 lp.simulate.lines_and_circles) or into synthetic honest draws. These tests test the checks, not an
 estimator: the seeds are fixed, and each states the probability (for another draw) that the planted
 error would go undetected, computed from the check's distribution: that is its own false-failure
-probability, and each is below 1e-5 (counted in the ledger).
+probability: 1.4e-5 or below each (counted in the ledger).
 """
 from __future__ import annotations
 
