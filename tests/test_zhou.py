@@ -55,8 +55,8 @@ def test_noise_free_meets_the_target(rows):
 @pytest.mark.parametrize("run", ["quantised", "noisy"])
 def test_noisy_runs_within_four_sigma(results, rows, run):
     """Pixel-quantised (σ = 1/√12 px) and 0.3 px Gaussian data: every estimated parameter within the
-    Šidák threshold over all tables' rows (the adjustment's a priori σ; 5.3-5.6 σ for 30-200 rows) of the design,
-    and σ0 in its χ² band."""
+    Šidák threshold over all tables' rows (in the adjustment's a priori σ; 5.3-5.6 for 30-200 rows)
+    of the design, and σ0 in its χ² band."""
     z = {}
     for r in rows:
         if r.fixed:
