@@ -3,7 +3,8 @@
 - ``adjusted``: ``lp adjust fixtures/STEM.toml`` run once per session (per xdist worker) as a
   subprocess with every output (--json, --html, --step, --stl); tests/test_parts.py (the Table 11
   fixture end to end) and tests/test_fixtures.py (every fixture's truth) share the table11 run.
-- xdist groups: with ``-n auto --dist loadgroup`` (the README's test command) the tests of one file run
+- xdist groups: with ``-n auto`` (the README's test command; ``--dist loadgroup`` is in pyproject.toml's
+  addopts) the tests of one file run
   in one worker, so the module-level caches of rendered images and measure results
   (tests/test_measure.py's ``_RESULTS``, tests/test_initial.py's ``_SCENES``, module-scoped
   fixtures) are built once; the few slow tests that build everything they use go to a group of
@@ -40,11 +41,25 @@ OWN_GROUP = {
     "test_measure.py::test_without_the_synthesis_correction_shaded_outlines_shrink_the_sphere",
 }
 
-#: the groups that take longest (CPU s on 2 cores, empty kernel cache), sent to the workers first: xdist
-#: hands out groups in the order they are collected, so a long group collected last would run alone
-#: at the end (longest first); the other groups follow in file order
-LONGEST_FIRST = ["test_measure.py", "table11", "test_photometry.py", *sorted(OWN_GROUP), "test_breuers.py",
-                 "test_initial.py", "test_zhou.py", "test_montecarlo.py", "test_primitives_adjust.py"]
+#: the groups that take longest, longest first (CPU s of an idle serial run), handed to the workers
+#: first: with --no-loadscope-reorder (pyproject.toml's addopts) xdist hands out groups in the order
+#: they are collected (else by their number of tests, which sent the single 25 s tests last, to run
+#: alone at the end); the other groups follow in file order
+LONGEST_FIRST = [
+    "test_measure.py",  # 60 s: the seven cases of _RESULTS and the tests that reuse them
+    "table11",  # 50 s: tests/test_fixtures.py, tests/test_parts.py
+    "test_measure.py::test_an_edge_of_two_leaves_is_not_used",  # 25 s
+    "test_photometry.py",  # 24 s
+    "test_measure.py::test_points_next_to_a_leaf_the_image_shows_nowhere_near_its_model_are_rejected",  # 23 s
+    "test_initial.py", "test_breuers.py", "test_montecarlo.py",  # 11-12 s each
+    "test_measure.py::test_blur_fit_is_not_pulled_by_background_clutter",  # 10 s
+    "test_measure.py::test_without_freezing_the_cluttered_cylinder_does_not_settle",  # 10 s
+    "test_measure.py::test_complex_object_with_seed_17",  # 9 s
+    "test_zhou.py",  # 9 s
+    "test_measure.py::test_with_a_synthesis_the_weights_do_not_depend_on_the_noise_that_moved_the_points",  # 8 s
+    "test_primitives_adjust.py", "test_primitives_geometry.py", "test_simulate_part.py", "test_cad.py",
+    "test_cli.py", "test_calibration.py",
+]
 
 _cad_at_collection: list[bool] = []
 

@@ -3,7 +3,7 @@
 
 Creates a fresh virtual environment in a temporary folder, installs ``-e '.[test]'`` there with the
 newest versions pyproject.toml's ranges allow (no constraints), runs the README's test command
-(``python -m pytest -q -n auto --dist loadgroup``) with an empty kernel cache (LP_CACHE_DIR in the same temporary folder, so
+(``python -m pytest -q -n auto``) with an empty kernel cache (LP_CACHE_DIR in the same temporary folder, so
 the kernels are compiled as on a fresh machine), and, if the suite passes, rewrites constraints.txt
 from that environment's ``pip list --format=freeze`` (every installed package, transitive ones
 included; lp itself, pip and setuptools left out). If the suite fails, it prints the failures and
@@ -88,8 +88,7 @@ def main(argv=None) -> int:
                 print(f"  {old.get(name, '(none)'):45s} -> {new.get(name, '(removed)')}")
         t0 = time.time()
         # the README's test command (.ci/run)
-        test = run([venv / "bin" / "python", "-m", "pytest", "-q", "-n", "auto", "--dist", "loadgroup",
-                    "-p", "no:cacheprovider", *args.pytest_args],
+        test = run([venv / "bin" / "python", "-m", "pytest", "-q", "-n", "auto", "-p", "no:cacheprovider", *args.pytest_args],
                    cwd=ROOT, env=env, capture_output=True, text=True)
         out = test.stdout + test.stderr
         if test.returncode:
