@@ -275,6 +275,39 @@ def _physical_scale(var, value) -> np.ndarray:
     return np.array([size if u == "rad" else 1.0 for u in units])
 
 
+#: :func:`held_components` treats parameters whose part in the null space is within this fraction of
+#: the largest as tied, and takes the first listed of them (:func:`_pivot_order`).
+PIVOT_MARGIN = 1e-6
+
+
+def _pivot_order(X, margin: float = PIVOT_MARGIN) -> list:
+    """The column order of a QR decomposition of ``X`` with column pivoting (at each step the column
+    with the largest norm after removing the columns taken before), except that columns within
+    ``margin`` of the largest norm count as tied and the first of them (the lowest index) is taken.
+    LAPACK's pivoting takes whichever of exactly tied columns round-off makes the larger: on the
+    Table 11 object a hidden cylinder's X0, Y0, Z0 and radius each take 0.75 of the null space
+    after the Jacobi scaling, its two tilts 0.5 each, and a 1e-9 px shift of the cameras held its
+    radius and tilt_y instead of its Z0 and tilt_x (and the next rank check then one more
+    parameter)."""
+    X = np.array(X, float)
+    m = X.shape[1]
+    left = list(range(m))
+    order = []
+    ref = float(np.linalg.norm(X, axis=0).max()) if X.size else 0.0
+    for _ in range(min(X.shape)):
+        nrm = np.linalg.norm(X[:, left], axis=0)
+        best = float(nrm.max())
+        if not best > 1e-12 * ref:
+            break
+        k = left[int(np.flatnonzero(nrm >= (1.0 - margin) * best)[0])]
+        order.append(k)
+        left.remove(k)
+        q = X[:, k] / np.linalg.norm(X[:, k])
+        for _ in range(2):  # Gram-Schmidt, twice for orthogonality
+            X -= np.outer(q, q @ X)
+    return order + left
+
+
 def held_components(analyzed, values, rank_tol: float = 1e-9, prefer=()) -> list:
     """``(var, component name)`` of the free parameters to hold so that the problem is determined:
     parameters no observation touches (or only round-off does: :data:`WEAK_SENSITIVITY`), and one
@@ -290,9 +323,9 @@ def held_components(analyzed, values, rank_tol: float = 1e-9, prefer=()) -> list
     the line it projects to; its shift across the line can be carried by X0 or, through the tilt,
     by a 19 times larger Z0. The cylinder held whole in one round and determined by that line in
     the next used to release the last-listed Z0 and ran 648 mm down its axis (Table 11, seed 31);
-    now X0 or another shift is released and Z0 stays held."""
-    import scipy.linalg
-
+    now X0 or another shift is released and Z0 stays held. Parameters that take the same part in
+    the null space (within :data:`PIVOT_MARGIN`) are taken in the order listed, not as round-off
+    ranks them (:func:`_pivot_order`)."""
     an = analyzed
     x = an.check_values(values)
     lat = an.initial_latents(x)
@@ -323,7 +356,7 @@ def held_components(analyzed, values, rank_tol: float = 1e-9, prefer=()) -> list
             chosen = []
             if pref:  # the preferred ones, most involved in the null motions measured in lengths first
                 phys = null / d[keep][:, None] * np.array([scales[v][i] for v, i in comps])[:, None]
-                _, _, piv = scipy.linalg.qr(np.linalg.qr(phys)[0][pref, :].T, pivoting=True)
+                piv = _pivot_order(np.linalg.qr(phys)[0][pref, :].T)
                 for r in (pref[p] for p in piv):
                     if len(chosen) == null.shape[1]:
                         break
@@ -334,8 +367,7 @@ def held_components(analyzed, values, rank_tol: float = 1e-9, prefer=()) -> list
                 _, sv, Vt = np.linalg.svd(null[chosen, :])
                 rest = null @ Vt[len(chosen):].T
             if rest.shape[1]:
-                _, _, piv = scipy.linalg.qr(rest.T, pivoting=True)
-                chosen += [int(p) for p in piv if p not in chosen][: rest.shape[1]]
+                chosen += [int(p) for p in _pivot_order(rest.T) if p not in chosen][: rest.shape[1]]
             for r in chosen:
                 out.append(comps[r])
     return [(v, v.tangent_names[i]) for v, i in out]

@@ -94,9 +94,21 @@ def _erode(mask, px: float):
     return cv2.erode(mask.astype(np.uint8), k).astype(bool)
 
 
-def _gain_offset(observed, cover, S, sigma, interior_base):
-    """Linear LS of observed ≈ a·G*c + b·G*S on the interior pixels (one rejection round)."""
-    inner = _erode(interior_base, 2.0 + 2.0 * sigma)
+def _inside(mask):
+    """Per pixel of ``mask``, its Euclidean distance (px) to the nearest pixel outside it."""
+    import cv2
+
+    return cv2.distanceTransform(mask.astype(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
+
+
+def _gain_offset(observed, cover, S, sigma, interior_base, depth=None):
+    """Linear LS of observed ≈ a·G*c + b·G*S on the interior pixels (one rejection round): those more
+    than 2 px + 2σ inside ``interior_base`` (``depth``: its :func:`_inside` distances, computed here
+    if not given). A distance rather than an erosion by ⌈2 + 2σ⌉ px: at a blur σ of 0.5 px that radius
+    jumped from 3 to 4 px and 1,400 pixels left the fit at once, so that σ fitted 0.5001 or 0.4999 by
+    round-off gave offsets 0.1-0.4 gray apart; a distance threshold moves the fit's pixels one by one."""
+    depth = _inside(interior_base) if depth is None else depth
+    inner = depth > 2.0 + 2.0 * sigma
     if inner.sum() < 20:
         inner = _erode(interior_base, 1.0)
     if inner.sum() < 3:
@@ -123,6 +135,10 @@ def tukey_loss(r, c: float | None) -> float:
     return float(np.sum(c * c / 6.0 * (1.0 - (1.0 - u) ** 3)))
 
 
+#: Tolerance (px) of the blur's bounded scalar minimisation in :func:`fit_shading`.
+BLUR_XATOL = 1e-6
+
+
 def fit_shading(observed, cover, S, blur_bounds=(0.0, 4.0), band_px: float = 4.0, tukey_c: float = 4.0):
     """Fit ``(a, b, σ_b)`` of the module's model to the gray image ``observed`` given the model's
     ``cover`` and ``S`` layers (:func:`lambert_layers`); returns a :class:`ShadingFit`. The background
@@ -143,23 +159,34 @@ def fit_shading(observed, cover, S, blur_bounds=(0.0, 4.0), band_px: float = 4.0
         return _blur(a * cover + b * S, sig) + (1.0 - cb) * _smooth_background(observed, cb)
 
     sig = 1.0
-    a, b, rms, n_in = _gain_offset(observed, cover, S, sig, full)
+    depth = _inside(full)
+    a, b, rms, n_in = _gain_offset(observed, cover, S, sig, full, depth)
     for _ in range(2):
         scale = max(rms, 0.5)  # the interior's residual σ: the image noise where the model holds
+        # converged far below what the correction is sensitive to (xatol 1e-3 px left σ_b wherever
+        # the search happened to stop); the background's free pixels do not jump with σ_b
+        # (_smooth_background), so that round-off cannot stop the search on a step of the misfit
         res = minimize_scalar(lambda s_: tukey_loss((observed[band] - model(a, b, s_)[band]) / scale, tukey_c),
-                              bounds=blur_bounds, method="bounded", options={"xatol": 1e-3})
+                              bounds=blur_bounds, method="bounded", options={"xatol": BLUR_XATOL})
         sig = float(res.x)
-        a, b, rms, n_in = _gain_offset(observed, cover, S, sig, full)
+        a, b, rms, n_in = _gain_offset(observed, cover, S, sig, full, depth)
     return ShadingFit(a, b, sig, rms, n_in, int(band.sum()))
 
 
 def _smooth_background(image, alpha, sigma_px: float = 3.0, free: float = 0.02):
     """The background smoothed everywhere (normalised convolution of the pixels with ``alpha`` below
     ``free``). Smoothed also where the raw pixels are free: with the raw pixels there, a blur that
-    frees more pixels would lower the misfit by their noise and bias σ_b low."""
+    frees more pixels would lower the misfit by their noise and bias σ_b low. A pixel's weight falls
+    linearly from 1 at ``alpha`` 0 to 0 at ``free`` rather than dropping there: a threshold made the
+    blur's misfit jump each time a pixel crossed it, and next to clutter the scalar minimisation of
+    :func:`fit_shading`, converged tightly, stopped on one step or another of that staircase by
+    round-off (a 1e-9 px shift of the camera moved σ_b by 0.005 px). Fitted at the true values
+    (blur 2 px, noise 5, 8 clutter shapes; 8 images each of the cylinder and the sphere of
+    tests/test_measure.py) the blur is 1.974 ± 0.012 and 1.906 ± 0.055 px, against 1.981 ± 0.013
+    and 1.893 ± 0.070 with the threshold."""
     import cv2
 
-    m = (np.asarray(alpha, float) < free).astype(float)
+    m = np.clip(1.0 - np.asarray(alpha, float) / free, 0.0, 1.0)
     num = cv2.GaussianBlur(np.asarray(image, float) * m, (0, 0), sigma_px, borderType=cv2.BORDER_REPLICATE)
     den = cv2.GaussianBlur(m, (0, 0), sigma_px, borderType=cv2.BORDER_REPLICATE)
     return np.where(den > 1e-6, num / np.maximum(den, 1e-6), 0.0)

@@ -56,12 +56,16 @@ DISTORTION_EDGE_PX = 6.0
 class Mesh:
     """A triangle mesh of a solid: ``vertices`` (N, 3) world, ``triangles`` (M, 3) vertex indices,
     ``normals`` (N, 3) unit surface normals at the vertices (from the exact B-rep faces), the chord
-    ``tolerance`` (length units) used."""
+    ``tolerance`` (length units) used; ``weights`` (N,) positive, or None for all 1: the rasteriser
+    interpolates ``weights · normals`` across each triangle (and normalises), and on a cone's face
+    the weight is the vertex's distance from the apex, which makes that product affine over each
+    planar trapezoid between two generators, so that either of its diagonals gives the same normals."""
 
     vertices: np.ndarray
     triangles: np.ndarray
     normals: np.ndarray
     tolerance: float
+    weights: np.ndarray | None = None
 
 
 def _as_shape(part_or_shape, values=None):
@@ -97,7 +101,9 @@ def mesh_shape(shape, tolerance: float, angular_tolerance: float = 0.3) -> Mesh:
     ``BRepMesh_IncrementalMesh`` (chord deflection ``tolerance``, angular deflection in rad) and take
     per-vertex normals from each face's surface (``BRepGProp_Face.Normal`` at the node's UV)."""
     from OCP.BRep import BRep_Tool
+    from OCP.BRepAdaptor import BRepAdaptor_Surface
     from OCP.BRepGProp import BRepGProp_Face
+    from OCP.GeomAbs import GeomAbs_Cone
     from OCP.BRepMesh import BRepMesh_IncrementalMesh
     from OCP.gp import gp_Pnt, gp_Vec
     from OCP.TopAbs import TopAbs_FACE
@@ -109,7 +115,7 @@ def mesh_shape(shape, tolerance: float, angular_tolerance: float = 0.3) -> Mesh:
 
     wrapped = _wrapped(shape)
     BRepMesh_IncrementalMesh(wrapped, float(tolerance), False, float(angular_tolerance), True)
-    verts, norms, tris = [], [], []
+    verts, norms, tris, weights = [], [], [], []
     offset = 0
     ex = TopExp_Explorer(wrapped, TopAbs_FACE)
     P, V = gp_Pnt(), gp_Vec()
@@ -133,32 +139,47 @@ def mesh_shape(shape, tolerance: float, angular_tolerance: float = 0.3) -> Mesh:
                 gf.Normal(uv.X(), uv.Y(), P, V)
                 fn[i - 1] = V.Coord()
         ft = np.array([tri.Triangle(i).Get() for i in range(1, tri.NbTriangles() + 1)], int).reshape(-1, 3) - 1
-        # normals: the surface's where defined (not at a sphere's pole), else the mean of the triangles'
+        # normals: the surface's where defined, else the mean of the triangles', each turned to the side
+        # of the surface normals at its other vertices (the triangles' winding need not be outward).
+        # Not defined: D1U × D1V below 1e-8 of the face's largest, as at a sphere's pole, where it is
+        # round-off (4e-11 against R² = 6e5) pointing anywhere; an absolute threshold of 1e-12 let it
+        # through, inward or outward by round-off, which did not show while |n·l| was interpolated
+        # from the vertices but with the normal interpolated changed |n·l| by up to 0.1 around the pole
         tn = np.cross(fv[ft[:, 1]] - fv[ft[:, 0]], fv[ft[:, 2]] - fv[ft[:, 0]])
+        L = np.linalg.norm(fn, axis=1)
+        bad = ~(L > 1e-8 * (L.max() if n else 0.0))
+        fn[bad] = 0.0
+        side = np.einsum("ij,ij->i", tn, fn[ft].sum(axis=1))
+        tn = np.where((side < 0)[:, None], -tn, tn)
         acc = np.zeros((n, 3))
         for k in range(3):
             np.add.at(acc, ft[:, k], tn)
-        L = np.linalg.norm(fn, axis=1)
-        bad = ~(L > 1e-12)
         fn[bad] = acc[bad]
         if not trsf.Form() == 0:  # a located face: rotate the normals too
             R = np.array([[trsf.Value(r, c) for c in (1, 2, 3)] for r in (1, 2, 3)])
             fn = fn @ R.T
         L = np.linalg.norm(fn, axis=1)
         fn = fn / np.where(L > 0, L, 1.0)[:, None]
+        fw = np.ones(n)
+        ad = BRepAdaptor_Surface(face)
+        if ad.GetType() == GeomAbs_Cone:  # Mesh.weights: the distance from the apex
+            fw = np.maximum(np.linalg.norm(fv - np.array(ad.Cone().Apex().Coord()), axis=1), 1e-300)
         verts.append(fv)
         norms.append(fn)
+        weights.append(fw)
         tris.append(ft + offset)
         offset += n
     if not verts:
         raise ValueError("the shape has no faces to render")
-    return Mesh(np.concatenate(verts), np.concatenate(tris), np.concatenate(norms), float(tolerance))
+    return Mesh(np.concatenate(verts), np.concatenate(tris), np.concatenate(norms), float(tolerance),
+                np.concatenate(weights))
 
 
 def _subdivide_for_distortion(mesh: Mesh, camera: Camera, max_edge_px: float) -> Mesh:
     """Split triangles (midpoints in 3D, normals averaged) until their projected edges are shorter than
     ``max_edge_px``, so that the distorted image of a straight edge is followed closely."""
     V, N, T = mesh.vertices, mesh.normals, mesh.triangles
+    Wt = np.ones(len(V)) if mesh.weights is None else mesh.weights
     for _ in range(12):
         z = camera.pose.to_cam(V)[:, 2]
         q = np.full((len(V), 2), np.nan)
@@ -175,13 +196,16 @@ def _subdivide_for_distortion(mesh: Mesh, camera: Camera, max_edge_px: float) ->
         bc = ab + m
         ca = bc + m
         newV = np.concatenate([0.5 * (V[a] + V[b]), 0.5 * (V[b] + V[c]), 0.5 * (V[c] + V[a])])
-        newN = np.concatenate([N[a] + N[b], N[b] + N[c], N[c] + N[a]])
-        newN /= np.maximum(np.linalg.norm(newN, axis=1), 1e-300)[:, None]
+        WN = N * Wt[:, None]  # the weighted normals, which the rasteriser interpolates
+        newN = 0.5 * np.concatenate([WN[a] + WN[b], WN[b] + WN[c], WN[c] + WN[a]])
+        newW = np.maximum(np.linalg.norm(newN, axis=1), 1e-300)
+        newN /= newW[:, None]
         V = np.concatenate([V, newV])
         N = np.concatenate([N, newN])
+        Wt = np.concatenate([Wt, newW])
         T = np.concatenate([T[~big], np.stack([a, ab, ca], 1), np.stack([ab, b, bc], 1),
                             np.stack([ca, bc, c], 1), np.stack([ab, bc, ca], 1)])
-    return Mesh(V, T, N, mesh.tolerance)
+    return Mesh(V, T, N, mesh.tolerance, Wt)
 
 
 def _has_distortion(camera: Camera) -> bool:
@@ -199,12 +223,23 @@ def rasterize(mesh: Mesh, camera: Camera, supersample: int = 4, cull: bool = Tru
 
     Returns ``(mask, shade, inverse_depth)``, each (H·s, W·s): the canvas samples the part covers, the
     Lambert factor |n·l| there (l: unit vector from the surface point to the projection centre, n: the
-    vertex normals interpolated perspective-correctly) and 1/z of the camera-frame depth (0 elsewhere).
+    vertex normals interpolated perspective-correctly, normalised at each sample) and 1/z of the
+    camera-frame depth (0 elsewhere).
 
     Each triangle is scanned row by row over the exact span of canvas sample centres it covers
     (half-open tests widened by 1e-9 px so that no sample falls between two triangles sharing an
-    edge; the z-buffer settles the samples both take). 1/z and (|n·l|/z) are affine in the canvas
-    coordinates for a planar triangle, so depth and shading are interpolated exactly in perspective.
+    edge; the z-buffer settles the samples both take). 1/z, n/z and (C − P)/z are affine in the canvas
+    coordinates for a planar triangle, so depth, normal and light direction are interpolated exactly
+    in perspective, and |n·l| is evaluated per sample from them (Phong's normal interpolation).
+    Interpolating |n·l| itself across the triangles, as this function did before, made the shading
+    depend on which diagonal the mesher chose for each quad of a cylinder's side (strips of
+    triangles the whole height of the part, over which l turns): up to 0.011 in |n·l| (1.8 gray)
+    over most of the surface, and the mesher's choice between the two diagonals of a rectangle in
+    the surface's parameters is a tie that round-off decides (values 1e-12 apart gave 596 of 964
+    triangles flipped). The normal and C − P are affine over a planar rectangle of a cylinder, so
+    either diagonal now gives the same shading; so is the normal weighted by the distance from the
+    apex over a cone's trapezoid (:attr:`Mesh.weights`; the Table 11 frustum's |n·l| had differed by
+    1.6e-3 between its two tessellations).
     ``cull``: skip triangles whose three vertex normals (outward, from the B-rep faces) all face away
     from the camera — they are hidden by the front of the closed solid. Triangles with a vertex at
     z_cam ≤ 0 are left out.
@@ -236,7 +271,9 @@ def rasterize(mesh: Mesh, camera: Camera, supersample: int = 4, cull: bool = Tru
         X = (q[:, 0] + 0.5) * s - 0.5  # canvas coordinates: sample centres at integers
         Y = (q[:, 1] + 0.5) * s - 0.5
         iz = np.where(z > 0, 1.0 / np.where(z > 0, z, 1.0), 0.0)
-        g = np.abs(ndotl) * iz
+        # per vertex, divided by z: the normal and the (unnormalised) direction to the projection centre
+        Wt = np.ones(len(V)) if mesh.weights is None else mesh.weights
+        g = np.concatenate([Nrm * Wt[:, None], camera.pose.C_world - V], axis=1) * iz[:, None]
         start = 0
         while start < len(T):
             _raster_rows(T[start:start + RASTER_TRIANGLES], X, Y, iz, g, W, H, invdepth, shade)
@@ -260,15 +297,19 @@ def _raster_rows(T, X, Y, iz, g, W, H, invdepth, shade):
     T, x, y, area = T[good], x[good], y[good], area[good]
     if not len(T):
         return
-    # planes of 1/z and |n·l|/z over the canvas: f(X, Y) = a X + b Y + c
+    # planes over the canvas, f(X, Y) = a X + b Y + c, of 1/z and of the columns of g (n/z, (C − P)/z)
     def plane(vals):
         v = vals[T]
-        a = ((v[:, 1] - v[:, 0]) * (y[:, 2] - y[:, 0]) - (v[:, 2] - v[:, 0]) * (y[:, 1] - y[:, 0])) / area
-        b = ((x[:, 1] - x[:, 0]) * (v[:, 2] - v[:, 0]) - (x[:, 2] - x[:, 0]) * (v[:, 1] - v[:, 0])) / area
-        return a, b, v[:, 0] - a * x[:, 0] - b * y[:, 0]
+        if v.ndim == 3:  # (n, 3 vertices, k attributes)
+            xx, yy, aa = x[:, :, None], y[:, :, None], area[:, None]
+        else:
+            xx, yy, aa = x, y, area
+        a = ((v[:, 1] - v[:, 0]) * (yy[:, 2] - yy[:, 0]) - (v[:, 2] - v[:, 0]) * (yy[:, 1] - yy[:, 0])) / aa
+        b = ((xx[:, 1] - xx[:, 0]) * (v[:, 2] - v[:, 0]) - (xx[:, 2] - xx[:, 0]) * (v[:, 1] - v[:, 0])) / aa
+        return a, b, v[:, 0] - a * xx[:, 0] - b * yy[:, 0]
 
     za, zb, zc = plane(iz)
-    ga, gb, gc = plane(g)
+    ga, gb, gc = plane(g)  # (n, 6) each
     y0 = np.maximum(np.ceil(y.min(axis=1) - SPAN_EPS), 0).astype(np.int64)
     y1 = np.minimum(np.floor(y.max(axis=1) + SPAN_EPS), H - 1).astype(np.int64)
     nrows = np.maximum(y1 - y0 + 1, 0)
@@ -301,8 +342,8 @@ def _raster_rows(T, X, Y, iz, g, W, H, invdepth, shade):
     if not len(tri):
         return
     zrow = zb[tri] * row + zc[tri]
-    grow = gb[tri] * row + gc[tri]
-    za_r, ga_r = za[tri], ga[tri]
+    grow = (gb[tri] * row[:, None].astype(float) + gc[tri]).T.copy()  # (6, segments)
+    za_r, ga_r = za[tri], ga[tri].T.copy()
     cum = np.cumsum(cnt)
     start = 0
     while start < len(cnt):  # pieces of at most RASTER_CHUNK samples (a long row alone if needed)
@@ -314,11 +355,13 @@ def _raster_rows(T, X, Y, iz, g, W, H, invdepth, shade):
         px = np.repeat(xl[sl], c) + (np.arange(len(r)) - np.repeat(np.cumsum(c) - c, c))
         fx = px.astype(float)
         izs = za_r[sl][r] * fx + zrow[sl][r]
-        gs = ga_r[sl][r] * fx + grow[sl][r]
         lin = row[sl][r] * W + px
         np.maximum.at(invdepth, lin, izs)
-        win = izs >= invdepth[lin]
-        shade[lin[win]] = gs[win] / izs[win]
+        win = np.flatnonzero(izs >= invdepth[lin])
+        rw, fw = r[win] + start, fx[win]
+        nx, ny, nz, wx, wy, wz = (ga_r[k][rw] * fw + grow[k][rw] for k in range(6))  # n/z, (C − P)/z
+        den = np.sqrt((nx * nx + ny * ny + nz * nz) * (wx * wx + wy * wy + wz * wz))
+        shade[lin[win]] = np.abs(nx * wx + ny * wy + nz * wz) / np.maximum(den, 1e-300)
         start = stop
 
 
