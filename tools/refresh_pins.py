@@ -97,7 +97,9 @@ def main(argv=None) -> int:
             print(f"refresh_pins: the suite failed with the newest versions (exit {test.returncode}, "
                   f"{time.time() - t0:.0f} s); constraints.txt left as it is", file=sys.stderr)
             return 1
-        print(out.strip().splitlines()[-1])
+        lines = out.strip().splitlines()
+        warn = [k for k, l in enumerate(lines) if "warnings summary" in l]
+        print("\n".join(lines[warn[0]:] if warn else lines[-1:]))  # the warnings too, if any
         py = run([venv / "bin" / "python", "-c", "import platform; print(platform.python_version())"],
                  capture_output=True, text=True).stdout.strip()
         text = HEADER.format(date=time.strftime("%Y-%m-%d"), py=py)
