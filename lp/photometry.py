@@ -105,8 +105,9 @@ def _gain_offset(observed, cover, S, sigma, interior_base, depth=None):
     """Linear LS of observed ≈ a·G*c + b·G*S on the interior pixels (one rejection round): those more
     than 2 px + 2σ inside ``interior_base`` (``depth``: its :func:`_inside` distances, computed here
     if not given). A distance rather than an erosion by ⌈2 + 2σ⌉ px: at a blur σ of 0.5 px that radius
-    jumped from 3 to 4 px and 1,400 pixels left the fit at once, so that σ fitted 0.5001 or 0.4999 by
-    round-off gave offsets 0.1-0.4 gray apart; a distance threshold moves the fit's pixels one by one."""
+    jumped from 3 to 4 px and 1,400 pixels of "cylinder sharp" (tests/test_measure.py) left the fit at
+    once when the fitted σ went from 0.4999 to 0.5001 (on the disk of tests/test_decisions.py, σ
+    0.5 ± 1e-9 px: 253 pixels and 0.12 gray of offset); a distance threshold moves them one by one."""
     depth = _inside(interior_base) if depth is None else depth
     inner = depth > 2.0 + 2.0 * sigma
     if inner.sum() < 20:
