@@ -66,13 +66,20 @@ def _compile(f: ca.Function) -> ca.Function:
         with tempfile.TemporaryDirectory() as tmp:
             c_file = Path(tmp, "k.c")
             c_file.write_text(src)
-            so_tmp = Path(tmp, "k.so")
-            cmd = [os.environ.get("CC", "gcc"), *_cflags(), "-fPIC", "-shared", "-o", str(so_tmp), str(c_file), "-lm"]
-            res = subprocess.run(cmd, capture_output=True, text=True)
-            if res.returncode != 0:
-                raise RuntimeError(f"compiling kernel {f.name()} failed: {res.stderr[:500]}")
-            shutil.move(str(so_tmp), str(out) + ".tmp")
-            os.replace(str(out) + ".tmp", out)
+            # a name of this process's own next to the cache entry, renamed onto it in one step: processes
+            # that compile the same kernel at once (pytest-xdist workers on an empty cache) each install
+            # a whole file, and none reads a half-written one
+            fd, so_tmp = tempfile.mkstemp(prefix=f".{out.stem}.", suffix=".so.tmp", dir=out.parent)
+            os.close(fd)
+            try:
+                cmd = [os.environ.get("CC", "gcc"), *_cflags(), "-fPIC", "-shared", "-o", so_tmp, str(c_file), "-lm"]
+                res = subprocess.run(cmd, capture_output=True, text=True)
+                if res.returncode != 0:
+                    raise RuntimeError(f"compiling kernel {f.name()} failed: {res.stderr[:500]}")
+                os.replace(so_tmp, out)
+            finally:
+                if os.path.exists(so_tmp):
+                    os.unlink(so_tmp)
     return ca.external(f.name(), str(out))
 
 
