@@ -27,7 +27,9 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 
 #: files that share a session fixture run in one xdist worker (file name -> group)
-SHARED_GROUPS = {"test_parts.py": "table11", "test_fixtures.py": "table11"}
+SHARED_GROUPS = {"test_parts.py": "table11", "test_fixtures.py": "table11",
+                 # tests/test_decisions.py re-measures a case of tests/test_measure.py's _RESULTS cache
+                 "test_decisions.py": "test_measure.py"}
 
 #: slow tests that use no module cache (they render and measure their own images): each in a group of
 #: its own, to balance the workers; a test listed here that does use a cache only repeats its work

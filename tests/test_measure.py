@@ -12,9 +12,9 @@ How "σ0 consistent with the rendered noise" is judged: every point's a priori �
 the image noise that lp.features.estimate_noise *measures in the image* (checked here to be within
 5 % of the noise the renderer added); σ0 is then the ratio of the actual residuals to that
 prediction, and tests/test_association.py shows that the propagation matches the Monte Carlo scatter
-within a few per cent. Measured σ0: 0.92-1.10 without clutter, 0.98-1.17 with clutter (background
-edges within the filter's reach bias a few points without making them gross errors); over the seed
-sweeps of docs/tutorial-measure.md 0.79-1.22.
+within a few per cent. Measured σ0 (the renderer of d7a9e1e): 0.91-1.10 without clutter, 0.93-1.19
+with clutter (background edges within the filter's reach bias a few points without making them gross
+errors); over the seed sweeps of docs/tutorial-measure.md (older renderer) 0.79-1.22.
 
 Shaded renderings pull outline points inwards (a Lambert surface lit from the camera brightens like
 √d from its outline): lp.measure's analysis-by-synthesis correction (MeasureOptions.synthesize) removes it. Here it is
