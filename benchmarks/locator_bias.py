@@ -32,7 +32,7 @@ from lp.association import AssociationOptions, ImageEvidence, associate, extend_
 from lp.measure import _correct_by_synthesis  # noqa: E402
 from lp.photometry import FittedShading  # noqa: E402
 from lp.render import render  # noqa: E402
-from primitives import cad  # noqa: E402
+from lp.primitives import cad  # noqa: E402
 
 
 def main(argv=None) -> int:

@@ -3,16 +3,16 @@ core's camera (lp.camera), all refinable by the core's bundle adjustment (docs/c
 
 | module | what |
 | --- | --- |
-| :mod:`calibration.lines` | seed 002 §4.1: vanishing points of three orthogonal line families -> R, (u0, v0, f); eq. 13 translation; plumb-line K1, P1, P2 |
-| :mod:`calibration.dlt` | 11-parameter DLT, Hartley-normalised, RQ-decomposed |
-| :mod:`calibration.tsai` | Tsai's two-stage RAC method (coplanar / non-coplanar) and its nonlinear refinement |
-| :mod:`calibration.zhang` | Zhang's planar method: homographies, closed form, refinement |
-| :mod:`calibration.yakimovsky` | Yakimovsky-Cunningham linear CAHV calibration |
-| :mod:`calibration.refine` | refinement by lp.problem with σ's, correlations (known ones flagged), σ0, per-view RMS |
-| :mod:`calibration.compare` | every method on the same data, in the form of seed 002's Tables 1-3 |
-| :mod:`calibration.data` | CSV input (points, lines, known 3D lines) and OpenCV pattern detection |
-| :mod:`calibration.simulate` | the simulated cube of Table 1, random cameras, planar views, chessboard images |
-| :mod:`calibration.command` | ``lp calibrate`` |
+| :mod:`lp.calibration.lines` | seed 002 §4.1: vanishing points of three orthogonal line families -> R, (u0, v0, f); eq. 13 translation; plumb-line K1, P1, P2 |
+| :mod:`lp.calibration.dlt` | 11-parameter DLT, Hartley-normalised, RQ-decomposed |
+| :mod:`lp.calibration.tsai` | Tsai's two-stage RAC method (coplanar / non-coplanar) and its nonlinear refinement |
+| :mod:`lp.calibration.zhang` | Zhang's planar method: homographies, closed form, refinement |
+| :mod:`lp.calibration.yakimovsky` | Yakimovsky-Cunningham linear CAHV calibration |
+| :mod:`lp.calibration.refine` | refinement by lp.problem with σ's, correlations (known ones flagged), σ0, per-view RMS |
+| :mod:`lp.calibration.compare` | every method on the same data, in the form of seed 002's Tables 1-3 |
+| :mod:`lp.calibration.data` | CSV input (points, lines, known 3D lines) and OpenCV pattern detection |
+| :mod:`lp.calibration.simulate` | the simulated cube of Table 1, random cameras, planar views, chessboard images |
+| :mod:`lp.calibration.command` | ``lp calibrate`` |
 """
 from .common import CalibrationError, CalibrationResult
 from .compare import METHODS, compare, run_method

@@ -40,7 +40,7 @@ class CalibrationResult:
     coordinates) on the control points when there are any, else on the line data (distance of segment
     endpoints to the projected lines), or None. ``details``: method-specific data. ``notes``: sentences
     for the user (assumptions, arbitrary choices). ``refinement``: the
-    :class:`calibration.refine.RefineResult` when the result was refined by the core's adjustment.
+    :class:`lp.calibration.refine.RefineResult` when the result was refined by the core's adjustment.
     """
 
     method: str

@@ -9,7 +9,7 @@ For each control point ``X`` (world) and pixel ``q = (u, v)``, ``q̃ ~ P X̃`` w
 solved as the right singular vector of the smallest singular value after Hartley's normalisation of
 the pixels (centroid at 0, mean distance √2) and of the points (mean distance √3); ``P`` is then
 denormalised and decomposed by RQ into ``K`` (with skew and fx ≠ fy: the DLT's five intrinsics),
-``R`` and ``t`` (:func:`calibration.common.decompose_projection`). The DLT has no distortion; a
+``R`` and ``t`` (:func:`lp.calibration.common.decompose_projection`). The DLT has no distortion; a
 distortion-free camera is recovered exactly from ≥ 6 non-coplanar points.
 """
 from __future__ import annotations

@@ -29,7 +29,7 @@ Rebuilt from the geometry (the OCR of eqs. 4-15 is garbled; docs/calibration.md 
   fitted lines, and the vanishing points, ``(u0, v0, f)`` and the distortion are re-estimated from the
   undistorted segments until they no longer change.
 
-Degenerate data raise :class:`calibration.common.CalibrationError`: fewer than two lines of a direction,
+Degenerate data raise :class:`lp.calibration.common.CalibrationError`: fewer than two lines of a direction,
 lines of one direction parallel in the image (vanishing point at infinity: that axis is parallel to the
 image plane and ``f`` is undetermined), and a triangle of vanishing points that is not acute (no real ``f``).
 """
@@ -558,7 +558,7 @@ def calibrate_view_lines(indexed_segments, points=None, size=None, terms=SEED_TE
     """The line method for one view: ``(Intrinsics, Pose, details)``.
 
     ``indexed_segments``: ``[(index, Segment), ...]`` of the view. ``points``: its
-    :class:`calibration.data.ViewPoints` (for the translation and to choose the axis signs/labels) or
+    :class:`lp.calibration.data.ViewPoints` (for the translation and to choose the axis signs/labels) or
     None; ``anchor``: alternatively ``(q_m, X_m, q_n, length, direction_world)`` for eq. 13. ``terms``:
     the distortion terms of the plumb-line (() for none; lines need ≥ 3 points). ``iterations``: passes of
     (vanishing points, interior orientation, plumb-line) on the undistorted segments.

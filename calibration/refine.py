@@ -119,7 +119,7 @@ def refine(intrinsics: Intrinsics, poses, view_names, points: dict, model=("k1",
     """Bundle-adjust a calibration with the core: returns a :class:`RefineResult`.
 
     ``intrinsics``, ``poses`` (one per view of ``view_names``): the starting values (any method's
-    result). ``points``: view name -> :class:`calibration.data.ViewPoints` (control points).
+    result). ``points``: view name -> :class:`lp.calibration.data.ViewPoints` (control points).
     ``line_points``: view name -> list of ``(q (M, 2), (A, B))``, pixels on the known 3D line through
     world points A and B. ``model``: the distortion terms (and ``skew``) to free. ``sigma_px``: the a
     priori σ of every pixel. ``truth``: optional (Intrinsics, [Pose]) for the report's errors.
@@ -197,7 +197,7 @@ def line_points_of(data, view_names) -> dict:
 
 def refine_result(result, data, model=("k1", "k2"), equal_f: bool = False, use_lines: bool = True,
                   scale_by_sigma0: bool = True, truth=None, options=None):
-    """Refine a :class:`calibration.common.CalibrationResult` on all of ``data`` (control points of its
+    """Refine a :class:`lp.calibration.common.CalibrationResult` on all of ``data`` (control points of its
     views and, when ``use_lines``, segment endpoints on known 3D lines); returns a new result with
     ``refinement`` set and ``rms_px`` the refined RMS over all observations."""
     from .common import CalibrationResult

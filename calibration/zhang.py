@@ -1,6 +1,6 @@
 """Zhang's (2000) calibration from planar targets seen in several views: homographies, the closed form of
 ``B = K⁻ᵀ K⁻¹``, the extrinsics, the linear radial distortion, then the maximum-likelihood refinement
-(the core's adjustment, :mod:`calibration.refine`).
+(the core's adjustment, :mod:`lp.calibration.refine`).
 
 Z. Zhang, "A flexible new technique for camera calibration", IEEE PAMI 22(11), 2000:
 
@@ -212,7 +212,7 @@ def calibrate_zhang(data: CalibrationData, terms=("k1", "k2"), refine: bool = Tr
                     zero_skew=None, equal_f: bool = False, options=None, line_points=None) -> CalibrationResult:
     """Zhang's method on the views of ``data`` with control points: closed form, then (``refine``) the
     maximum-likelihood refinement with ``terms`` free (skew zero; fx, fy, cx, cy and all poses free).
-    ``line_points``: extra points on known 3D lines for the refinement (see :func:`calibration.refine.refine`)."""
+    ``line_points``: extra points on known 3D lines for the refinement (see :func:`lp.calibration.refine.refine`)."""
     from .refine import refine as core_refine
 
     names = list(views or data.points)

@@ -1,7 +1,7 @@
 """Model-guided association of image edges to the features of a CAD part (moving-edges style).
 
 Given a camera and the part at its current values, every visible edge and outline is projected
-(:func:`primitives.cad.visible_samples`: exact hidden-line removal) and sampled about
+(:func:`lp.primitives.cad.visible_samples`: exact hidden-line removal) and sampled about
 ``spacing_px`` apart. At each sample the image is searched along the projected normal, within
 ± ``range_px``, for the best edge response:
 
@@ -490,10 +490,10 @@ def _plausible(feature, camera, values, factor: float = 20.0) -> bool:
 
 
 def visible(part, features, camera, spacing_px: float, values, check_rays: bool = True):
-    """:func:`primitives.cad.visible_samples` of the part built with ``values``, with the outlines of
+    """:func:`lp.primitives.cad.visible_samples` of the part built with ``values``, with the outlines of
     *every* solid of the part (visible_samples only knows the solids the edge features use: a sphere
     alone has no edge)."""
-    from primitives import cad
+    from lp.primitives import cad
 
     shape = cad.build_solid(part, values)
     features = [f for f in features if _plausible(f, camera, values)]
@@ -534,9 +534,9 @@ def associate(image, camera, part, values, features, options: AssociationOptions
     """Search the image for the visible edges and outlines of ``part`` at ``values`` seen by ``camera``.
 
     ``image``: an array or an :class:`ImageEvidence` (reuse it across rounds); ``features``: edge
-    features (:func:`primitives.cad.identify_edges`, typically :func:`extend_features` of those of the
+    features (:func:`lp.primitives.cad.identify_edges`, typically :func:`extend_features` of those of the
     initial values); ``values``: the part's solid variables (:class:`lp.variables.Values`);
-    ``visibility``: a ready :func:`primitives.cad.visible_samples` result (computed here otherwise);
+    ``visibility``: a ready :func:`lp.primitives.cad.visible_samples` result (computed here otherwise);
     ``anchors``: {track key: t} sample parameters to reuse (those of an earlier round,
     :meth:`ViewAssociation.anchors`): the samples then stay on the same points of the curves while the
     model converges (and on the same image noise), as long as they are still visible;

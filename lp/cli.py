@@ -211,7 +211,7 @@ def cmd_montecarlo(args) -> int:
 
 
 def _add_calibrate(sub) -> None:
-    from calibration.command import DESCRIPTION as CAL_DESCRIPTION, EPILOG as CAL_EPILOG, add_arguments
+    from lp.calibration.command import DESCRIPTION as CAL_DESCRIPTION, EPILOG as CAL_EPILOG, add_arguments
 
     p = sub.add_parser("calibrate", help="calibrate a camera: lines (seed 002), dlt, tsai, zhang, yakimovsky, compare",
                        description=CAL_DESCRIPTION, epilog=CAL_EPILOG,
@@ -222,7 +222,7 @@ def _add_calibrate(sub) -> None:
 
 def cmd_calibrate(args) -> int:
     """``lp calibrate METHOD [INPUT] [options]`` (see calibration/command.py and docs/calibration.md)."""
-    from calibration.command import run
+    from lp.calibration.command import run
 
     return run(args)
 
@@ -257,7 +257,7 @@ def _version() -> str:
     try:
         from importlib.metadata import version
 
-        return version("lp")
+        return version("lp-photogrammetry")
     except Exception:  # not installed as a distribution
         return "unknown"
 

@@ -18,7 +18,7 @@ __all__ = ["environment", "PACKAGES"]
 
 #: key in ``environment()["packages"]`` -> distribution names tried in order (first installed wins)
 PACKAGES = {
-    "lp": ("lp",),
+    "lp": ("lp-photogrammetry",),  # the distribution's name (the import name is lp)
     "numpy": ("numpy",),
     "scipy": ("scipy",),
     "casadi": ("casadi",),

@@ -899,7 +899,7 @@ def initial_values(part, cameras, images, start=None, *, max_score: float = 3.0,
 
     Other leaves (frusta, spheroids, ellipsoids) keep their start; ``notes`` says per leaf what was
     done. ``arcs`` / ``segments``: precomputed detections per image (for tests and reuse)."""
-    from primitives.csg import solid_var_class
+    from lp.primitives.csg import solid_var_class
 
     cams = list(cameras)
     if len(cams) != len(images):

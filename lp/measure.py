@@ -1,6 +1,6 @@
 """From images to measurements: association and robust adjustment of a CAD part, coarse to fine.
 
-:func:`measure` takes a CSG part (:mod:`primitives.csg`) with its initial (design) values, calibrated
+:func:`measure` takes a CSG part (:mod:`lp.primitives.csg`) with its initial (design) values, calibrated
 and oriented cameras and one image per camera, and iterates
 
 1. **association** (:func:`lp.association.associate`): the visible edges and outlines of the part at
@@ -46,7 +46,7 @@ round (a barely visible cylinder), so the part moved along an undetermined direc
   away and the σ is kept, only the dependence on the sampling phase; the change then shrinks like
   1/rounds.
 
-The edge features are identified once, on the initial values (:func:`primitives.cad.identify_edges`),
+The edge features are identified once, on the initial values (:func:`lp.primitives.cad.identify_edges`),
 their open t-ranges extended a little (:func:`lp.association.extend_features`), and re-clipped by the
 hidden-line removal of the current shape in every round: independent leaves of a CSG part stop being
 exactly flush as soon as they are adjusted, and re-identifying the B-rep would then add sliver faces
@@ -87,7 +87,7 @@ against 27 without. Moving lost leaves to their design values instead was tried 
 (docs/tutorial-measure.md, "Limits").
 
 **Shared edges.** An edge of the initial B-rep that also lies on the surfaces of a leaf its curve
-does not involve (:attr:`primitives.cad.EdgeFeature.on`, coincident surfaces included) is an edge of
+does not involve (:attr:`lp.primitives.cad.EdgeFeature.on`, coincident surfaces included) is an edge of
 that leaf as well: the Table 11 frustum stands on cylinder 1, of its bottom radius, so its whole base
 circle is cylinder 1's top rim too (edges 5 and 6 where the box's top meets the cone, edge 17, the
 frustum's own bottom rim, where cylinder 1 bulges out of the box). Which leaf such a crease shows
@@ -407,7 +407,7 @@ def _buildable_step(part, old: Values, new: Values, halvings: int = 6):
     when none of ``halvings`` does. A round far from the images' edges (coarse range, poor start)
     can move a leaf so far that the booleans fail (a frustum 25 % off ate through its neighbour);
     the next round's association then starts from the shortened step instead of ending the run."""
-    from primitives import cad
+    from lp.primitives import cad
 
     def builds(vals):
         try:
@@ -459,7 +459,7 @@ def perturb_part_values(part, values, rng, angle_deg: float = 3.0, fraction: flo
     random direction and scaled by 1 ± ``fraction`` — the same rigid motion and scale for every leaf
     when ``rigid`` (flush faces stay flush, the B-rep keeps its topology), or independent per leaf.
     Returns Values keyed by the same variables."""
-    from primitives import cad, csg
+    from lp.primitives import cad, csg
     from .rotations import exp_so3
 
     leaves = cad._resolve(part, values)
@@ -689,7 +689,7 @@ class MeasureResult:
 
         import cv2
 
-        from primitives.cad import export_step
+        from lp.primitives.cad import export_step
 
         out = Path(out_dir)
         out.mkdir(parents=True, exist_ok=True)
@@ -887,7 +887,7 @@ def _mark_near_lost(assoc, lost: set, values, distance: float) -> int:
 
 def shared_edges(features) -> dict:
     """{feature label: names of the other leaves} of the edges that also lie on the surfaces of
-    leaves their curve does not involve (:attr:`primitives.cad.EdgeFeature.on`: coincident surfaces
+    leaves their curve does not involve (:attr:`lp.primitives.cad.EdgeFeature.on`: coincident surfaces
     included). The frustum of Table 11 stands on cylinder 1 with the same radius: its base circle is
     cylinder 1's top rim as well, and the crease there is as much a measure of the cylinder as of the
     frustum's base. Such an edge cannot be attributed to one leaf."""
@@ -1002,7 +1002,7 @@ def measure(part, cameras, images, initial=None, options: MeasureOptions | None 
             progress: bool = False) -> MeasureResult:
     """Measure a CSG ``part`` in ``images`` (one per camera of ``cameras``, lp Cameras, held fixed)
     from ``initial`` values (default: the part's design). See the module docstring."""
-    from primitives import cad
+    from lp.primitives import cad
     from .robust import solve_robust
 
     opt = options or MeasureOptions()

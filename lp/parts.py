@@ -10,15 +10,15 @@ Loading a part
 
 1. parses the expression (:func:`parse_csg`: names, ``|`` ``&`` ``-``, parentheses; Python's
    precedence, ``-`` before ``&`` before ``|``, each left-associative), builds the
-   :mod:`primitives.csg` tree and one solid variable per primitive (:meth:`primitives.csg.Node.variables`);
-2. builds the B-rep of the **design** part and identifies its edges (:func:`primitives.cad.identify_edges`):
+   :mod:`lp.primitives.csg` tree and one solid variable per primitive (:meth:`lp.primitives.csg.Node.variables`);
+2. builds the B-rep of the **design** part and identifies its edges (:func:`lp.primitives.cad.identify_edges`):
    every edge becomes a parametric curve of the primitives' variables, so an adjustment moves it;
 3. gives every edge feature a label (:func:`edge_label`, e.g. ``cube:top/frustum:side``) and every
    curved primitive its outline curves (``frustum:outline+``), which ``curve_points`` observations
    name with ``part`` and ``edge``.
 
 ``[simulate]`` samples the visible edges and outlines of the **true** part in every camera with
-OpenCascade's hidden-line removal (:func:`primitives.cad.visible_samples`) and adds Gaussian noise:
+OpenCascade's hidden-line removal (:func:`lp.primitives.cad.visible_samples`) and adds Gaussian noise:
 one :class:`lp.observations.CurvePoints` per (feature or outline, view). cadquery is imported only
 when a scene has parts.
 """
@@ -48,7 +48,7 @@ PRIMITIVE_TYPES = {
 }
 POSE_KEYS = ("translate", "rotate_deg")
 PART_KEYS = ("csg", "primitives", "agreement_tol", "skip_unsupported")
-#: scene shape keys -> tangent / shape names of the solid variables (primitives.solids)
+#: scene shape keys -> tangent / shape names of the solid variables (lp.primitives.solids)
 _TANGENT_OF_KEY = {"down_radius": "down radius", "up_radius": "up radius", "a": "A", "b": "B", "c": "C"}
 _NAME_RE = re.compile(r"[A-Za-z_][A-Za-z0-9_]*\Z")
 
@@ -57,8 +57,8 @@ _NAME_RE = re.compile(r"[A-Za-z_][A-Za-z0-9_]*\Z")
 class PartEntry:
     """One ``[parts.NAME]``: the CSG tree, its solid variables and identified edges.
 
-    ``node``: the design tree (:mod:`primitives.csg`); ``variables``: leaf name -> solid Var;
-    ``design``: the design values; ``features``: the :class:`primitives.cad.EdgeFeature` list of the
+    ``node``: the design tree (:mod:`lp.primitives.csg`); ``variables``: leaf name -> solid Var;
+    ``design``: the design values; ``features``: the :class:`lp.primitives.cad.EdgeFeature` list of the
     design part; ``edges``: label -> curve (edge features first, then the primitives' outlines);
     ``labels``: label of each feature (same order as ``features``).
     """
@@ -110,14 +110,14 @@ class _CsgSyntax(Exception):
 
 
 def parse_csg(text: str, leaves: dict):
-    """The :mod:`primitives.csg` tree of an expression over named leaves.
+    """The :mod:`lp.primitives.csg` tree of an expression over named leaves.
 
     Grammar (Python's operator precedence, so the tree is the one the same expression gives on
-    ``primitives.csg`` nodes in Python): ``union := inter ('|' inter)*``, ``inter := diff ('&' diff)*``,
+    ``lp.primitives.csg`` nodes in Python): ``union := inter ('|' inter)*``, ``inter := diff ('&' diff)*``,
     ``diff := atom ('-' atom)*``, ``atom := NAME | '(' union ')'``. ``leaves`` maps names to nodes.
     Raises ValueError("position P: ...") for a syntax error, an unknown name or a name used twice.
     """
-    from primitives import csg
+    from lp.primitives import csg
 
     try:
         toks = _tokens(text)
@@ -224,8 +224,8 @@ def _join(key, sub):
 
 
 def _leaf_tree(ptype: str, name: str, dims: dict, pose: dict):
-    """Translate(Rotate(leaf, (φ, ω, κ)), t) — a Table 11 row (primitives.csg)."""
-    from primitives import csg
+    """Translate(Rotate(leaf, (φ, ω, κ)), t) — a Table 11 row (lp.primitives.csg)."""
+    from lp.primitives import csg
 
     cls = {"box": csg.Box, "cylinder": csg.Cylinder, "frustum": csg.Frustum, "sphere": csg.Sphere,
            "spheroid": csg.Spheroid}[ptype]
@@ -235,7 +235,7 @@ def _leaf_tree(ptype: str, name: str, dims: dict, pose: dict):
 
 def _leaf_value(ptype, name, dims, pose, var):
     """Ambient value of ``var`` for the given dimensions and pose."""
-    from primitives import csg
+    from lp.primitives import csg
 
     _, tree = _leaf_tree(ptype, name, dims, pose)
     (pl,) = tree.leaves()
@@ -307,7 +307,7 @@ def parse_parts(ctx, data: dict, initial: Values, true: Values, fixed_sets: dict
     if not parts_tab:
         return {}
     try:
-        from primitives import cad
+        from lp.primitives import cad
     except ImportError as exc:  # pragma: no cover - cadquery is a dependency
         raise ctx.error("parts", f"CSG parts need cadquery ({exc})") from None
     out = {}
@@ -408,11 +408,11 @@ def simulate_parts(ctx, parts: dict, names, cameras: dict, camera_names, true: V
                    sigma_px: float, margin_px: float, rng) -> list:
     """CurvePoints of the visible edges and outlines of every selected part in every selected camera.
 
-    The true part is built and hidden lines removed per camera (:func:`primitives.cad.visible_samples`,
+    The true part is built and hidden lines removed per camera (:func:`lp.primitives.cad.visible_samples`,
     samples about ``spacing_px`` apart); noise N(0, sigma_px²) is added to u and v (sigma 0: none, the
     points weighted with σ = 1 px). Points within ``margin_px`` of the image border are dropped.
     """
-    from primitives import cad
+    from lp.primitives import cad
 
     from .camera import Camera, Intrinsics, Pose
     from .observations import CurvePoints
@@ -478,7 +478,7 @@ def export_parts(parts: dict, values_sources, path, fmt: str) -> list:
 
     One part: to ``path``; several: ``path`` with ``-NAME`` before the suffix. Returns the paths.
     """
-    from primitives import cad
+    from lp.primitives import cad
 
     path = Path(path)
     written = []

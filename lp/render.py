@@ -70,10 +70,10 @@ class Mesh:
 
 def _as_shape(part_or_shape, values=None):
     """A cadquery Shape from a CSG part (built with ``values``) or a shape."""
-    from primitives import csg
+    from lp.primitives import csg
 
     if isinstance(part_or_shape, csg.Node):
-        from primitives.cad import build_solid
+        from lp.primitives.cad import build_solid
 
         return build_solid(part_or_shape, values)
     return part_or_shape
@@ -111,7 +111,7 @@ def mesh_shape(shape, tolerance: float, angular_tolerance: float = 0.3) -> Mesh:
     from OCP.TopLoc import TopLoc_Location
     from OCP.TopoDS import TopoDS
 
-    from primitives.cad import _wrapped
+    from lp.primitives.cad import _wrapped
 
     wrapped = _wrapped(shape)
     BRepMesh_IncrementalMesh(wrapped, float(tolerance), False, float(angular_tolerance), True)
@@ -478,13 +478,13 @@ def _chains(q: np.ndarray, order_key: np.ndarray, visible: np.ndarray, max_step:
 
 def visible_polylines(visibility, camera: Camera, spacing_px: float, values=None) -> list:
     """Image polylines (each (K, 2) px) of the visible parts of the edges and outlines of a
-    :class:`lp.simulate_part.PartVisibility` (or a :class:`primitives.cad.Visibility`) computed with
+    :class:`lp.simulate_part.PartVisibility` (or a :class:`lp.primitives.cad.Visibility`) computed with
     ``spacing_px``: consecutive visible samples of a curve (in t order, its other samples breaking the
     runs) closer than 2.5 × spacing are joined; a closed curve's last run joins its first."""
     out = []
     step = 2.5 * spacing_px
     curves = getattr(visibility, "curves", None)
-    if curves is None:  # primitives.cad.Visibility
+    if curves is None:  # lp.primitives.cad.Visibility
         curves = [(fs.t, fs.q, fs.t_hidden, fs.feature.closed) for fs in visibility.edges]
         curves += [(np.arange(len(o.q), dtype=float), o.q, np.array([]), False) for o in visibility.outlines]
     else:
@@ -533,14 +533,14 @@ def render(part_or_shape, camera: Camera, mode: str = "shaded", values=None, *, 
            tolerance_px: float = 0.05, mesh: Mesh | None = None, features=None, visibility=None,
            edge_width_px: float = 1.0, edge_gray: float = 255.0, fill_gray: float | None = None,
            edge_spacing_px: float = 1.0) -> Rendering:
-    """Render a CSG part (built with ``values``; see :func:`primitives.cad.build_solid`) or a cadquery
+    """Render a CSG part (built with ``values``; see :func:`lp.primitives.cad.build_solid`) or a cadquery
     shape in one camera; returns a :class:`Rendering` (uint8 image + coverage).
 
     ``mode``: ``"shaded"`` (gray = 255 · albedo · (ambient + (1 − ambient) |n·l|), light at the camera) or
     ``"edges"`` (visible edges and outlines, ``edge_gray`` on the part's silhouette filled with
     ``fill_gray``, default the background). Edges mode needs the part's edge features: ``features``
-    (from :func:`primitives.cad.identify_edges`, computed here for a CSG part) or a ready
-    ``visibility`` (:func:`lp.simulate_part.part_visibility` / :func:`primitives.cad.visible_samples` of
+    (from :func:`lp.primitives.cad.identify_edges`, computed here for a CSG part) or a ready
+    ``visibility`` (:func:`lp.simulate_part.part_visibility` / :func:`lp.primitives.cad.visible_samples` of
     this camera at any spacing, or a list of them for several parts; otherwise computed here with
     ``edge_spacing_px``).
 
@@ -584,7 +584,7 @@ def render(part_or_shape, camera: Camera, mode: str = "shaded", values=None, *, 
         if canvas.ndim == 0:
             canvas = np.full((H, W), canvas, np.float32)
         if visibility is None:
-            from primitives import cad, csg
+            from lp.primitives import cad, csg
 
             if features is None:
                 if not isinstance(part_or_shape, csg.Node):

@@ -1,15 +1,15 @@
 """Simulated observations of CAD parts (docs/simulation.md): what ``lp simulate`` does, from Python.
 
 - :func:`sample_visible` samples the **visible** edges and outlines of a CSG part
-  (:mod:`primitives.csg`, B-rep through :mod:`primitives.cad`) in every camera, about ``spacing_px``
+  (:mod:`lp.primitives.csg`, B-rep through :mod:`lp.primitives.cad`) in every camera, about ``spacing_px``
   apart in the image, with OpenCascade's exact hidden-line removal
-  (:func:`primitives.cad.visible_samples`), then adds Gaussian noise σ (px), optional gross
+  (:func:`lp.primitives.cad.visible_samples`), then adds Gaussian noise σ (px), optional gross
   outliers and, optionally, the visible corner vertices of the B-rep. The result holds, per (feature,
   camera), the noisy and the exact pixels, the curve parameter of each sample, the outlier flags and
   the curve (an :class:`lp.curves.Curve` of the part's solid variables), so it converts directly into
   :class:`lp.observations.CurvePoints` / :class:`lp.observations.TiePoints`.
 - :func:`segments_with_endpoint_noise` gives the visible line segments of a polyhedral model
-  (:class:`primitives.polyhedra.PolyhedronVar`, seed 000) or of the straight edges of a CSG part,
+  (:class:`lp.primitives.polyhedra.PolyhedronVar`, seed 000) or of the straight edges of a CSG part,
   with independent noise on both endpoints.
 - :func:`run_simulate` is ``lp simulate PART CAMERAS --out DIR``: it reads the parts and cameras from
   scene files, writes ``DIR/observations/*.csv``, ``DIR/images/CAMERA.png`` (:mod:`lp.render`) and
@@ -43,7 +43,7 @@ IMAGE_MODES = ("shaded", "edges", "none")
 #: default size of a gross outlier (px): displacement length uniform in [0.5, 1] × this.
 DEFAULT_OUTLIER_PX = 20.0
 
-#: HLR / ray-test tolerance of a visible sample (px), as primitives.cad.visible_samples.
+#: HLR / ray-test tolerance of a visible sample (px), as lp.primitives.cad.visible_samples.
 VISIBILITY_TOL_PX = 0.5
 
 
@@ -158,7 +158,7 @@ def feature_label(curve) -> str:
 
 def _owners(part, values):
     """(var, value) of every primitive of a CSG part (``values``: None, Values or {name: value})."""
-    from primitives import cad
+    from lp.primitives import cad
 
     return [(lf.var, lf.value) for lf in cad._resolve(part, values)]
 
@@ -168,7 +168,7 @@ class CurveSamples:
     """The samples of one curve (an edge feature or an outline of a primitive) in one view:
     ``t`` / ``q`` / ``p`` of the visible ones, ``t_hidden`` of the others (hidden, outside the
     image or behind the camera), the curve's ``values``, ``closed`` for a closed loop, ``source``
-    the :class:`primitives.cad.EdgeFeature` of an edge (None for an outline)."""
+    the :class:`lp.primitives.cad.EdgeFeature` of an edge (None for an outline)."""
 
     label: str
     kind: str
@@ -220,8 +220,8 @@ def _spaced_positions(L: float, spacing: float, closed: bool) -> np.ndarray:
 
 
 def _curve_points_at(curve, values, t, center):
-    from primitives.cad import _curve_points
-    from primitives.curves import SurfaceCurve
+    from lp.primitives.cad import _curve_points
+    from lp.primitives.curves import SurfaceCurve
 
     with np.errstate(all="ignore"):
         if getattr(curve, "view_dependent", False):
@@ -339,7 +339,7 @@ def _merged_ranges(labels, features):
 
 def _is_angle(feature) -> bool:
     """Whether the feature's curve is periodic in t with period 2π (circles, conics, intersection loops)."""
-    from primitives.cad import _is_periodic
+    from lp.primitives.cad import _is_periodic
 
     size = max(1.0, float(np.max(np.abs(feature.points(3)))))
     return _is_periodic(feature.curve, feature.curve_values, size)
@@ -349,16 +349,16 @@ def part_visibility(shape, camera: Camera, spacing_px: float, features=(), label
                     margin_px: float = 0.0) -> PartVisibility:
     """Samples of the visible edges and outlines of a part in one camera.
 
-    Hidden-line removal is OpenCascade's (:func:`primitives.cad.hlr`, the perspective projector of
-    the camera) plus the exact ray test (:class:`primitives.cad.RayCaster`) on ``shape``, as in
-    :func:`primitives.cad.visible_samples`; the samples are placed here, ``spacing_px`` apart along
+    Hidden-line removal is OpenCascade's (:func:`lp.primitives.cad.hlr`, the perspective projector of
+    the camera) plus the exact ray test (:class:`lp.primitives.cad.RayCaster`) on ``shape``, as in
+    :func:`lp.primitives.cad.visible_samples`; the samples are placed here, ``spacing_px`` apart along
     each projected curve (:func:`_spaced_positions`, exact for open curves). ``features``: the
-    part's :class:`primitives.cad.EdgeFeature`s (their ``t_range``), sampled with the values of
+    part's :class:`lp.primitives.cad.EdgeFeature`s (their ``t_range``), sampled with the values of
     ``owners``; ``labels``: their labels (default :func:`feature_label`); ``owners``: (var, value) of
     every primitive, whose curved surfaces' outline curves (``var.outlines()``: contour generators
     seen from this camera, over their own t-ranges) are sampled against HLR's visible outlines.
     """
-    from primitives import cad
+    from lp.primitives import cad
 
     features = list(features or [])
     labels = list(labels) if labels is not None else [feature_label(f.curve) for f in features]
@@ -403,7 +403,7 @@ def corner_vertices(shape) -> list:
     from OCP.TopoDS import TopoDS
     from OCP.TopTools import TopTools_IndexedDataMapOfShapeListOfShape
 
-    from primitives import cad
+    from lp.primitives import cad
 
     topo = cad._Topo(shape)
     vmap = TopTools_IndexedDataMapOfShapeListOfShape()
@@ -517,13 +517,13 @@ def sample_visible(part, values, cameras, spacing_px: float = 5.0, sigma: float 
                    margin_px: float = 0.0, progress: bool = False) -> SampledObservations:
     """Observations of the visible edges and outlines of a CSG part in every camera.
 
-    ``part``: a :mod:`primitives.csg` tree; ``values``: the primitives' values (None: the design;
+    ``part``: a :mod:`lp.primitives.csg` tree; ``values``: the primitives' values (None: the design;
     a :class:`lp.variables.Values` of solid variables matched by leaf name, or {leaf name: ambient
-    value}) — the part is built with them (:func:`primitives.cad.build_solid`); ``cameras``: list of
+    value}) — the part is built with them (:func:`lp.primitives.cad.build_solid`); ``cameras``: list of
     :class:`lp.camera.Camera` (with image sizes, so that samples stay inside the images).
 
     Per camera (:func:`part_visibility`): exact hidden-line removal and ray test; every edge feature
-    (``features``, default :func:`primitives.cad.identify_edges` of the part with ``values``) and
+    (``features``, default :func:`lp.primitives.cad.identify_edges` of the part with ``values``) and
     every outline curve of the curved primitives is sampled ``spacing_px`` apart along its
     projection, and the visible samples are kept. Their pixels are the exact projections of the
     curve points, so noise-free samples lie on the projected curves to rounding. Samples closer than
@@ -538,7 +538,7 @@ def sample_visible(part, values, cameras, spacing_px: float = 5.0, sigma: float 
     part itself; e.g. a compound of several parts, so that they hide each other); ``part_name``:
     recorded in the sets and prefixed to vertex names. Returns :class:`SampledObservations`.
     """
-    from primitives import cad
+    from lp.primitives import cad
 
     _check_settings(spacing_px, sigma, outlier_fraction, outlier_px)
     if not (np.isfinite(margin_px) and margin_px >= 0):
@@ -613,8 +613,8 @@ def segments_with_endpoint_noise(model, value, cameras, sigma: float, rng=None, 
                                  labels=None, occluders=None) -> list:
     """Visible line segments with N(0, σ²) noise on u and v of both endpoints.
 
-    ``model``: a :class:`primitives.polyhedra.PolyhedronVar` (``value``: its ambient value) — the
-    segments of :func:`primitives.polyhedra.visible_segments` (ray casting against the model's faces,
+    ``model``: a :class:`lp.primitives.polyhedra.PolyhedronVar` (``value``: its ambient value) — the
+    segments of :func:`lp.primitives.polyhedra.visible_segments` (ray casting against the model's faces,
     longest visible run per edge, ends refined by bisection); or a CSG part (``value``: its values as
     for :func:`sample_visible`) — every straight edge (``GeomAbs_Line``) sampled ``spacing_px`` apart
     with exact hidden-line removal, each visible run of at least ``min_length_px`` one segment from its
@@ -622,7 +622,7 @@ def segments_with_endpoint_noise(model, value, cameras, sigma: float, rng=None, 
     than ``margin_px`` to the border are not produced.
     Returns a list of :class:`Segment` in camera order.
     """
-    from primitives import polyhedra
+    from lp.primitives import polyhedra
 
     if not (np.isfinite(sigma) and sigma >= 0):
         raise ValueError(f"sigma must be a non-negative number of pixels, not {sigma}")
@@ -636,7 +636,7 @@ def segments_with_endpoint_noise(model, value, cameras, sigma: float, rng=None, 
                 out.append(Segment(cam.name, int(k), qt + (rng.normal(0.0, sigma, (2, 2)) if sigma > 0 else 0.0),
                                    qt, np.array([t0, t1])))
         return out
-    from primitives import cad
+    from lp.primitives import cad
 
     shape = cad.build_solid(model, value)
     if features is None:
@@ -767,7 +767,7 @@ def run_simulate(part_file, cameras_file, out_dir, spacing_px: float = 5.0, sigm
     Bad input raises :class:`lp.errors.InputError`.
     """
     import cadquery as cq
-    from primitives import cad
+    from lp.primitives import cad
 
     from . import render as rd
     from .variables import Values

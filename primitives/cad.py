@@ -1,9 +1,9 @@
 """The CAD bridge: cadquery / OpenCascade for CSG parts (docs/primitives.md, "CAD bridge").
 
-- :func:`build_solid` builds the B-rep of a :mod:`primitives.csg` tree (from its design values or
+- :func:`build_solid` builds the B-rep of a :mod:`lp.primitives.csg` tree (from its design values or
   from adjusted solid values);
 - :func:`identify_edges` names every B-rep edge by the primitive surfaces it lies on and gives its
-  parametric curve (:mod:`primitives.curves`) with the t-range the edge covers, checked against
+  parametric curve (:mod:`lp.primitives.curves`) with the t-range the edge covers, checked against
   OpenCascade's own edge geometry;
 - :func:`visible_samples` runs OpenCascade's exact hidden-line removal (``HLRBRep_Algo``) for an
   ``lp`` camera and keeps the curve samples on visible edge parts; it also reports which curved
@@ -82,7 +82,7 @@ class UnsupportedFace(ValueError):
 
 class PlaneCylinderAxialCurve(SurfaceCurve):
     """Plane ∩ cylinder for a plane (nearly) parallel to the cylinder's axis — the case eq. 31
-    (:class:`~primitives.curves.PlaneCylinderCurve`) cannot write, e.g. the vertical lines where a
+    (:class:`~lp.primitives.curves.PlaneCylinderCurve`) cannot write, e.g. the vertical lines where a
     boss crosses a side face of a box. Parametrised by the axial coordinate s from the cylinder's
     point c (t = s, length units): with n⊥ = n − (n·a) a, ρ = |n⊥|, m = n⊥/ρ, b = a × m,
 
@@ -91,8 +91,8 @@ class PlaneCylinderAxialCurve(SurfaceCurve):
 
     Exact for any plane that is not perpendicular to the axis; for n·a = 0 it is the generator line
     through the two points where the plane's trace cuts the cross-section circle. ``branch`` ±1 picks
-    one of those two lines. Defined in :mod:`primitives.cad` because the boolean of a box and an
-    upright cylinder needs it; it uses the surface parameters of :mod:`primitives.surfaces` like every
+    one of those two lines. Defined in :mod:`lp.primitives.cad` because the boolean of a box and an
+    upright cylinder needs it; it uses the surface parameters of :mod:`lp.primitives.surfaces` like every
     other intersection curve.
     """
 
@@ -139,8 +139,8 @@ class PlaneEllipsoidCurve(SurfaceCurve):
         P(t) = c + M (δ m + sqrt(1 − δ²)(cos t u' + sin t v')),   (u', v') = frame_around(m),
 
     a 3D ellipse (t: the angle in sphere space from u' ∝ ref × m, ``ref`` the fixed generic direction
-    of :data:`primitives.surfaces.REF_DIRECTION`). Defined in :mod:`primitives.cad` because
-    :mod:`primitives.curves` has no plane ∩ ellipsoid class and a CSG spheroid on a box needs one.
+    of :data:`lp.primitives.surfaces.REF_DIRECTION`). Defined in :mod:`lp.primitives.cad` because
+    :mod:`lp.primitives.curves` has no plane ∩ ellipsoid class and a CSG spheroid on a box needs one.
     """
 
     kinds = ("plane", "ellipsoid")
@@ -189,7 +189,7 @@ def _trsf(R, t) -> gp_Trsf:
 
 
 def _leaf_shape(kind: str, shape: dict, R, t):
-    """TopoDS_Shape of one primitive in its world pose (``shape`` keys as in :mod:`primitives.csg`)."""
+    """TopoDS_Shape of one primitive in its world pose (``shape`` keys as in :mod:`lp.primitives.csg`)."""
     if kind == "box":
         L, W, H = shape["length"], shape["width"], shape["height"]
         s = BRepPrimAPI_MakeBox(gp_Pnt(-L / 2, -W / 2, 0.0), L, W, H).Shape()
@@ -687,7 +687,7 @@ def identify_edges(part_or_shape, values=None, strict: bool = True, shape=None,
     height). The two surfaces of the edge's adjacent B-rep faces (identified the same way from points
     inside the faces) are tried first; when their pair has no curve class (e.g. a cylinder meeting a
     cone on a shared rim) any other pair of holding surfaces with one of them is tried, the solid's own
-    rims first. The curve (:mod:`primitives.curves`, or :class:`PlaneCylinderAxialCurve` for a plane
+    rims first. The curve (:mod:`lp.primitives.curves`, or :class:`PlaneCylinderAxialCurve` for a plane
     parallel to a cylinder's axis) is fitted to the edge: t of each sample from the curve's closed-form
     ``init_t`` refined by Gauss-Newton, the branch (±1 curves) with the best fit, periodic parameters
     unwrapped, giving the t-range; the agreement is the largest distance between the OCC edge and the
@@ -706,7 +706,7 @@ def identify_edges(part_or_shape, values=None, strict: bool = True, shape=None,
         if shape is None:
             shape = build_solid(part, values)
     else:
-        raise TypeError("identify_edges needs a primitives.csg part (use from_cadquery for a cadquery shape)")
+        raise TypeError("identify_edges needs an lp.primitives.csg part (use from_cadquery for a cadquery shape)")
     topo = _Topo(shape)
     scale = topo.size()
     tol = ON_SURFACE_REL_TOL * scale
@@ -940,7 +940,7 @@ class FeatureSamples:
 class OutlineSamples:
     """A visible outline (apparent contour) piece that HLR found on a curved primitive surface:
     points on it (p, world) and their pixels (q), spaced about ``spacing_px``; ``curve`` is the
-    matching outline of :mod:`primitives.outlines` (from the solid's ``outlines()``) when there is one,
+    matching outline of :mod:`lp.primitives.outlines` (from the solid's ``outlines()``) when there is one,
     and ``t`` its parameters at the samples."""
 
     surface: Surface
@@ -1024,7 +1024,7 @@ def visible_samples(part_or_shape, features, camera: Camera, spacing_px: float =
 
     Visible outline pieces (HLR's ``OutLine`` edges, in 3D) are assigned to the curved primitive
     surface they lie on, sampled about ``spacing_px`` apart, ray-checked, and matched to the solid's
-    outline curve of :mod:`primitives.outlines` when it has one: :meth:`Visibility.outline_surfaces`
+    outline curve of :mod:`lp.primitives.outlines` when it has one: :meth:`Visibility.outline_surfaces`
     says which surfaces show an outline in this view.
 
     ``values``: the variables' values (default: those the features were identified with; a
@@ -1281,7 +1281,7 @@ def from_cadquery(shape, parameter_map: dict | None = None, strict: bool = True,
     Every face becomes a primitive surface from its OCC geometry (``gp_Pln``, ``gp_Cylinder``,
     ``gp_Cone``, ``gp_Sphere``), named ``face<j>`` (j: 1-based face index, TopExp.MapShapes order);
     faces on one geometric surface share it (named after the first). Each surface is carried by a
-    variable: a :class:`~primitives.solids.PlaneVar`, or the side of a CylinderVar / FrustumVar spanning
+    variable: a :class:`~lp.primitives.solids.PlaneVar`, or the side of a CylinderVar / FrustumVar spanning
     the face's axial extent, or a SphereVar. Edges between two faces become curves exactly as in
     :func:`identify_edges`; any other face type raises :class:`UnsupportedFace`, and an edge no curve
     explains gives a message like "edge 7 is a GeomAbs_BSplineCurve between faces 3 and 5: not a
@@ -1292,7 +1292,7 @@ def from_cadquery(shape, parameter_map: dict | None = None, strict: bool = True,
     distance between two parallel planes equal to the value (relative 1e-9); names nothing
     matches are listed in ``unmatched``. It cannot tie the surfaces to those dimensions: the surfaces
     are independent variables, so one "length" does not move two faces together (build a
-    :mod:`primitives.csg` part for that), and a cylinder's height or position along its axis (a
+    :mod:`lp.primitives.csg` part for that), and a cylinder's height or position along its axis (a
     frustum's too) are not determined by its side surface — fix them in the Problem.
     """
     topo = _Topo(shape)

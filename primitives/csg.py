@@ -30,7 +30,7 @@ Booleans: ``Union(a, b)`` (``a | b``), ``Intersection(a, b)`` (``a & b``), ``Dif
 
 ``part.leaves()`` flattens the tree: every leaf with its world pose ``T_world_prim = (R, t)`` and its
 shape (dimensions after scaling). ``part.variables()`` gives one solid variable per leaf (the
-``Var`` classes of :mod:`primitives.solids`) and its initial value, named like the leaf.
+``Var`` classes of :mod:`lp.primitives.solids`) and its initial value, named like the leaf.
 """
 from __future__ import annotations
 
@@ -126,7 +126,7 @@ class Node:
     def variables(self):
         """One solid variable per leaf and the initial values: ``(dict name -> Var, Values)``.
 
-        The variable classes and their ``value_from`` come from :mod:`primitives.solids`
+        The variable classes and their ``value_from`` come from :mod:`lp.primitives.solids`
         (box → BoxVar, cylinder → CylinderVar, frustum → FrustumVar, sphere → SphereVar,
         spheroid with a = b → SpheroidVar, otherwise EllipsoidVar).
         """
@@ -366,12 +366,12 @@ class Difference(Boolean):
 
 
 # ------------------------------------------------------------------------------------------------
-# Link to primitives.solids
+# Link to lp.primitives.solids
 # ------------------------------------------------------------------------------------------------
 
 
 def solid_var_class(pl: PlacedLeaf):
-    """The :mod:`primitives.solids` Var class of a placed leaf."""
+    """The :mod:`lp.primitives.solids` Var class of a placed leaf."""
     from . import solids
 
     if pl.kind == "spheroid":

@@ -3,7 +3,7 @@ curve variables of seed 002's experiments (docs/primitives.md, "Curves").
 
 Every curve is an :class:`lp.curves.Curve`: its variables are the owners of its surfaces (one or
 two, in order of first appearance), ``point_sym(values, t)`` is written once with the backend shim
-of :mod:`primitives.surfaces` (so :meth:`SurfaceCurve.points_np` evaluates the very same formula in
+of :mod:`lp.primitives.surfaces` (so :meth:`SurfaceCurve.points_np` evaluates the very same formula in
 numpy), ``init_t`` is a closed form for each pixel ray, and ``t_range(values)`` gives the parameter
 interval of the curve (for sampling and drawing).
 
@@ -312,7 +312,7 @@ class PlaneSphereCircle(_SurfaceCircle):
 class SphereSphereCircle(_SurfaceCircle):
     """Sphere ∩ sphere: with m = (c2 − c1)/d, d = |c2 − c1|, the circle of centre c1 + λ d m,
     λ = (d² + R1² − R2²)/(2 d²), radius sqrt(R1² − λ² d²), normal m, and P(t) = centre + ρ(cos t u + sin t v)
-    with u ∝ ref × m (``ref`` a fixed direction, default :data:`primitives.surfaces.REF_DIRECTION`)."""
+    with u ∝ ref × m (``ref`` a fixed direction, default :data:`lp.primitives.surfaces.REF_DIRECTION`)."""
 
     kinds = ("sphere", "sphere")
 

@@ -40,7 +40,7 @@ class SphereOutline(_Outline):
         centre c + (R²/d²)(C − c),  radius ρ = R sqrt(d² − R²)/d,  in the plane ⟂ m = (C − c)/d,
         P(t) = centre + ρ (cos t u + sin t v),  u ∝ ref × m, v = m × u.
 
-    ``ref`` is a fixed direction (default :data:`primitives.surfaces.REF_DIRECTION`); t only needs to
+    ``ref`` is a fixed direction (default :data:`lp.primitives.surfaces.REF_DIRECTION`); t only needs to
     be smooth, not to start anywhere in particular.
     """
 

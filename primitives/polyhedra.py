@@ -201,7 +201,7 @@ class PolyhedronVar(Var):
         return ca.vertcat(*parts)
 
     def present_sym(self, value, chart=None):
-        # seed 002's angles of R_world_obj = R_y(−φ) R_x(ω) R_z(κ) (as primitives.solids); with the
+        # seed 002's angles of R_world_obj = R_y(−φ) R_x(ω) R_z(κ) (as lp.primitives.solids); with the
         # ground pose and an upright start φ = ω = 0 and κ is the heading
         R = _mat3(value)
         ang = ca.vertcat(ca.atan2(-R[0, 2], R[2, 2]), ca.asin(-R[1, 2]), ca.atan2(R[1, 0], R[1, 1])) * _DEG

@@ -199,7 +199,7 @@ class _Solid(Var):
 
     # -- surfaces, edges, outlines ----------------------------------------------------------
     def surfaces(self) -> list:
-        """The solid's surfaces (:class:`primitives.surfaces.Surface`), in ``surface_spec`` order."""
+        """The solid's surfaces (:class:`lp.primitives.surfaces.Surface`), in ``surface_spec`` order."""
         return [Surface(self, i, kind, name) for i, (kind, name) in enumerate(self.surface_spec)]
 
     def surface(self, name: str) -> Surface:
@@ -285,7 +285,7 @@ class BoxVar(_Solid):
         return np.array(out)
 
     def edges(self):
-        """The 12 edges, each the :class:`~primitives.curves.PlanePlaneLine` of its two faces, directed
+        """The 12 edges, each the :class:`~lp.primitives.curves.PlanePlaneLine` of its two faces, directed
         along +x, +y or +z of the box frame and bounded by the two faces across it; t is the arc length
         from the edge's midpoint."""
         from .curves import PlanePlaneLine

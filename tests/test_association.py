@@ -7,7 +7,7 @@ import pytest
 from lp import association as A
 from lp.render import render
 from lp.simulate import stereo_cameras
-from primitives.csg import Box, Cylinder, Sphere
+from lp.primitives.csg import Box, Cylinder, Sphere
 
 from test_features import edge_image
 from stats import bias_threshold, std_ratio_band
@@ -108,7 +108,7 @@ def test_a_point_found_before_keeps_tracking_its_edge():
 
 @pytest.fixture(scope="module")
 def rendered_cylinder():
-    from primitives import cad
+    from lp.primitives import cad
 
     cams = stereo_cameras([0, 0, 150], 1500, 30, 1000, 480, 400)
     part = Cylinder("cyl", 150, 300)
@@ -194,7 +194,7 @@ def test_a_sphere_alone_shows_its_outline():
 
 
 def test_extend_features_extends_open_edges_only():
-    from primitives import cad
+    from lp.primitives import cad
 
     part = Box("b", 300, 200, 100) | Cylinder("c", 60, 200).translate((0, 0, 0))
     _, values = part.variables()

@@ -11,7 +11,7 @@ from lp.observations import CurvePoints
 from lp.problem import Problem, SolveOptions
 from lp.rotations import exp_so3, log_so3
 from lp.simulate import camera_variables
-from primitives.polyhedra import (CUBE, MODELS, STRUT, T_STIFFENER, PolyEdgeCurve, PolyEdgePoints, PolyhedronVar,
+from lp.primitives.polyhedra import (CUBE, MODELS, STRUT, T_STIFFENER, PolyEdgeCurve, PolyEdgePoints, PolyhedronVar,
                                   noisy_segments, visible_segments)
 
 from stats import binom_max, chi2_band

@@ -1,4 +1,4 @@
-"""The CAD bridge (primitives.csg + primitives.cad) on seed 002's Table 11 complex object.
+"""The CAD bridge (lp.primitives.csg + lp.primitives.cad) on seed 002's Table 11 complex object.
 
 Layout of the Table 11 object (dimensions and the two cylinders' translations from the table, all
 rotations 0; the other placements chosen to give a valid, connected solid without tangencies):
@@ -21,8 +21,8 @@ import pytest
 
 from lp.camera import Camera, Intrinsics
 from lp.simulate import stereo_cameras
-from primitives.csg import Box, Cylinder, Difference, Frustum, Rotate, Scale, Sphere, Spheroid, Translate, Union
-from primitives.solids import BoxVar, CylinderVar, FrustumVar, SphereVar, SpheroidVar, rotation_from_angles
+from lp.primitives.csg import Box, Cylinder, Difference, Frustum, Rotate, Scale, Sphere, Spheroid, Translate, Union
+from lp.primitives.solids import BoxVar, CylinderVar, FrustumVar, SphereVar, SpheroidVar, rotation_from_angles
 
 TOL = 1e-6  # mm
 
@@ -37,7 +37,7 @@ def _cad_modules():
     from OCP.BRepBuilderAPI import BRepBuilderAPI_MakeVertex
     from OCP.BRepExtrema import BRepExtrema_DistShapeShape
     from OCP.gp import gp_Pnt
-    from primitives import cad
+    from lp.primitives import cad
 
 
 def table11_part():

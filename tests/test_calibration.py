@@ -9,17 +9,17 @@ import cv2
 import numpy as np
 import pytest
 
-from calibration.common import CalibrationError, decompose_projection
-from calibration.compare import compare
-from calibration.data import CalibrationData, Segment, ViewPoints
-from calibration.dlt import calibrate_dlt, dlt_matrix
-from calibration.lines import (ImageFrame, calibrate_lines, calibrate_view_lines, intrinsics_from_vanishing_points,
+from lp.calibration.common import CalibrationError, decompose_projection
+from lp.calibration.compare import compare
+from lp.calibration.data import CalibrationData, Segment, ViewPoints
+from lp.calibration.dlt import calibrate_dlt, dlt_matrix
+from lp.calibration.lines import (ImageFrame, calibrate_lines, calibrate_view_lines, intrinsics_from_vanishing_points,
                                plumb_line_linear, plumb_line_refine, translation_from_point_and_length)
-from calibration.refine import known_correlation, parse_model, refine, refine_result
-from calibration.simulate import (TABLE1, cube_data, planar_grid, planar_views, random_cube_camera, table1_camera)
-from calibration.tsai import calibrate_tsai, tsai_project
-from calibration.yakimovsky import cahv_to_camera, calibrate_yakimovsky, camera_to_cahv
-from calibration.zhang import calibrate_zhang, zhang_closed_form
+from lp.calibration.refine import known_correlation, parse_model, refine, refine_result
+from lp.calibration.simulate import (TABLE1, cube_data, planar_grid, planar_views, random_cube_camera, table1_camera)
+from lp.calibration.tsai import calibrate_tsai, tsai_project
+from lp.calibration.yakimovsky import cahv_to_camera, calibrate_yakimovsky, camera_to_cahv
+from lp.calibration.zhang import calibrate_zhang, zhang_closed_form
 from lp.camera import Camera, Intrinsics, Pose
 from lp.problem import SolveOptions
 from lp.variables import IntrinsicsVar
@@ -65,9 +65,9 @@ def test_table1_cube_noise_free_every_method_recovers_the_truth(method):
 
 
 def test_table1_fixture_compare_reproduces_the_table(tmp_path):
-    from calibration.simulate import write_table1_fixture
+    from lp.calibration.simulate import write_table1_fixture
 
-    from calibration.command import load_data
+    from lp.calibration.command import load_data
 
     paths = write_table1_fixture(tmp_path)
 

@@ -10,8 +10,8 @@ import cv2
 import numpy as np
 import pytest
 
-from calibration.data import Pattern
-from calibration.simulate import planar_grid, planar_views, render_chessboard, render_circle_grid
+from lp.calibration.data import Pattern
+from lp.calibration.simulate import planar_grid, planar_views, render_chessboard, render_circle_grid
 from lp import cli
 from lp.camera import Camera, Intrinsics
 from lp.opencv_io import read_camera_yaml
@@ -29,7 +29,7 @@ def run(capsys, *argv):
 
 
 def test_fixture_files_exist_and_match_the_generator(tmp_path):
-    from calibration.simulate import write_table1_fixture
+    from lp.calibration.simulate import write_table1_fixture
 
     paths = write_table1_fixture(tmp_path)
     for key in ("points", "lines", "lines3d", "input"):

@@ -131,7 +131,7 @@ def test_table12_cameras_are_a_framed_stereo_pair():
     """Table 12: the reproduction's kind of pair (±20° about azimuth 65°, 40° up, rolled 15°), at the
     distance at which the part fills 90 % of the half-image in the fuller view."""
     from lp.experiments import zhou
-    from primitives import cad
+    from lp.primitives import cad
 
     _assert_same_cameras("table12", zhou.stereo_pair(**TABLE12_PAIR))
     shape = cad.build_solid(load_scene(ROOT / "fixtures" / "table12.toml").parts["table12"].node)

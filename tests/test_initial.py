@@ -17,7 +17,7 @@ from lp.measure import MeasureOptions, measure, perturb_part_values
 from lp.photometry import FittedShading
 from lp.render import render
 from lp.variables import frame_from_axis
-from primitives.csg import Box, Cylinder, Sphere
+from lp.primitives.csg import Box, Cylinder, Sphere
 
 from helpers import ring_cameras, z_scores
 from stats import assert_sigma0, assert_z_within
@@ -263,7 +263,7 @@ def test_detection_recovers_the_box(seed):
 
 
 def test_leaves_without_a_detector_are_left_alone():
-    from primitives.csg import Frustum
+    from lp.primitives.csg import Frustum
 
     part = Cylinder("c", 300, 400) | Frustum("f", 100, 50, 100).translate((0, 0, 400))
     _, truth = part.variables()

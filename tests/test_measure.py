@@ -38,7 +38,7 @@ from lp.photometry import FittedShading, fit_shading, lambert_layers
 from lp.problem import Problem, SolveOptions
 from lp.render import render
 from lp.robust import Tukey, solve_robust
-from primitives.csg import Box, Cylinder, Frustum
+from lp.primitives.csg import Box, Cylinder, Frustum
 
 from helpers import normal_offsets, ring_cameras, z_scores
 from stats import assert_sigma0, assert_z_within, binom_max, z_threshold
@@ -191,7 +191,7 @@ def test_a_shift_seen_once_is_held_in_the_parameter_that_would_carry_it_farthest
     preferred in the order they were listed (height, X0, radius, Y0, tilt_x, Z0: the round in which
     the cylinder was held whole but for its tilt), the last-listed Z0 used to be the one released,
     and in seed 31 the cylinder then ran 648 mm down its axis in one round."""
-    import primitives as P
+    import lp.primitives as P
     from lp.measure import held_components
     from lp.simulate import camera_variables, sample_curve, stereo_cameras
 
@@ -219,7 +219,7 @@ def test_a_parameter_touched_only_by_round_off_is_held(monkeypatch):
     hundreds of mm in it (Table 11, seed 49: cylinder 1, its tilt reset to the design's, ran 427 mm
     down its axis in one round and was lost, its model left next to the boss). Held by the rank
     check since lp.measure.WEAK_SENSITIVITY; with that threshold at 0 it is not."""
-    import primitives as P
+    import lp.primitives as P
     import lp.measure as M
     from lp.simulate import camera_variables, sample_curve, stereo_cameras
 
@@ -634,7 +634,7 @@ def test_a_step_that_breaks_the_b_rep_is_shortened():
     """A round's solution that leaves the part without a B-rep (here the bore grew to swallow the
     block: the difference is empty) is not taken whole: the loop keeps the largest of 1/2, 1/4, ... of
     the step that still builds (radius 20 → 200 mm, corners at 70.7 mm: 1/4, radius 65 mm)."""
-    from primitives import cad
+    from lp.primitives import cad
     from lp.measure import _buildable_step
     from lp.variables import Values
 

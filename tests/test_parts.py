@@ -95,7 +95,7 @@ def test_table11_truth_within_4_sigma(table11_run):
 def test_table11_step_and_stl_written_and_reimportable(table11_run):
     import cadquery as cq
 
-    from primitives import cad
+    from lp.primitives import cad
 
     proc, paths = table11_run
     assert proc.returncode == 0, proc.stderr
@@ -172,7 +172,7 @@ def test_table11_yaml_is_the_same_scene(tmp_path):
 
 
 def test_csg_expression_precedence_and_errors():
-    from primitives.csg import Box, Difference, Intersection, Union
+    from lp.primitives.csg import Box, Difference, Intersection, Union
 
     leaves = {n: Box(n, 1, 1, 1) for n in ("a", "b", "c", "d")}
     node, used = parse_csg("a | b - c & d", leaves)  # Python's precedence: a | ((b - c) & d)

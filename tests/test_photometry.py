@@ -14,7 +14,7 @@ import pytest
 from lp.measure import MeasureOptions, measure, perturb_part_values
 from lp.photometry import FittedShading, fit_shading, lambert_layers
 from lp.render import render
-from primitives.csg import Cylinder, Sphere
+from lp.primitives.csg import Cylinder, Sphere
 
 from helpers import ring_cameras, z_scores
 from stats import assert_sigma0, assert_z_within

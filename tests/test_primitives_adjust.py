@@ -9,7 +9,7 @@ with 0.3 px noise every parameter ends within 4σ of the truth; and the rank che
 import numpy as np
 import pytest
 
-import primitives as P
+import lp.primitives as P
 from lp.errors import UndeterminedError
 from lp.kernels import present_function
 from lp.observations import CurvePoints

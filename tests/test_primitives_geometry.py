@@ -6,13 +6,13 @@ import numpy as np
 import pytest
 from scipy.optimize import brentq
 
-import primitives as P
+import lp.primitives as P
 from lp.camera import Camera, Intrinsics, Pose
 from lp.kernels import present_function
 from lp.observations import CurvePoints, View
 from lp.problem import Problem
 from lp.variables import IntrinsicsVar, PoseVar, Values
-from primitives.surfaces import gradient, implicit
+from lp.primitives.surfaces import gradient, implicit
 
 SIZE = 1000.0  # the scene's length scale (mm): implicit residuals are relative to it
 C_VIEW = np.array([3000.0, -4000.0, 2500.0])  # a projection centre for the outlines

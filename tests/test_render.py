@@ -14,7 +14,7 @@ import pytest
 from lp import render
 from lp.camera import Camera, Intrinsics, Pose
 from lp.simulate_part import part_visibility
-from primitives.csg import Box, Sphere
+from lp.primitives.csg import Box, Sphere
 
 W, H = 200, 160
 
@@ -82,7 +82,7 @@ def test_distorted_box_silhouette_area():
     hx = xy[cv2.convexHull(xy.astype(np.float32), returnPoints=False).ravel()]
     dense = np.concatenate([a + np.linspace(0, 1, 400, endpoint=False)[:, None] * (b - a)
                             for a, b in zip(hx, np.roll(hx, -1, axis=0))])
-    from primitives import cad
+    from lp.primitives import cad
 
     I = cam.intrinsics
     q = cad.pixels_from_normalized(cam, dense[:, 0], dense[:, 1])
@@ -111,7 +111,7 @@ def test_antialiasing_gives_intermediate_levels(box_shaded):
 
 @pytest.fixture(scope="module")
 def box_edges():
-    from primitives import cad
+    from lp.primitives import cad
 
     cam = camera()
     part = box_part()
@@ -174,7 +174,7 @@ def test_edges_mode_from_part_matches_given_visibility(box_edges):
 
 
 def test_determinism_and_seed(tmp_path):
-    from primitives import cad
+    from lp.primitives import cad
 
     cam = camera()
     part = box_part()

@@ -17,8 +17,8 @@ from lp.camera import Camera, Intrinsics, Pose
 from lp.cli import main
 from lp.simulate_part import (corner_vertices, run_simulate, sample_visible, segments_with_endpoint_noise,
                               toml_dumps)
-from primitives import polyhedra
-from primitives.csg import Box, Cylinder, Sphere
+from lp.primitives import polyhedra
+from lp.primitives.csg import Box, Cylinder, Sphere
 
 from stats import std_ratio_band
 
@@ -191,7 +191,7 @@ def test_occluded_samples_are_left_out():
 
 
 def test_vertices():
-    from primitives import cad
+    from lp.primitives import cad
 
     corners, edges, faces = box_geometry()
     so = sample_visible(box_part(), None, CAMS, spacing_px=4.0, sigma=0.0, rng=0, vertices=True)

@@ -30,7 +30,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 CONSTRAINTS = ROOT / "constraints.txt"
-SKIP = {"lp", "pip", "setuptools", "wheel", "distribute"}
+SKIP = {"lp-photogrammetry", "pip", "setuptools", "wheel", "distribute"}
 HEADER = """\
 # The exact versions the test suite last passed with (every installed package, transitive ones
 # included, lp itself left out). Used by the README's two commands and so by .ci/run:

@@ -3,7 +3,7 @@ from one line-segment image each, against the paper's GM and GR results (Tables 
 
 Setup (docs/experiments-breuers.md says why each choice was made):
 
-- objects: :data:`primitives.polyhedra.CUBE`, ``T_STIFFENER``, ``STRUT`` with the design dimensions of
+- objects: :data:`lp.primitives.polyhedra.CUBE`, ``T_STIFFENER``, ``STRUT`` with the design dimensions of
   Table 3, at the identity pose (their frames are Table 3's coordinates);
 - cameras: Table 4's projection centres and angles, 512 × 512 px, f = :data:`F_PX` px, principal
   point at the centre, no distortion; the angles are read with :func:`R_cam_world_table4`;
@@ -31,7 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
-from primitives.polyhedra import CUBE, STRUT, T_STIFFENER, PolyEdgePoints, PolyhedronVar, noisy_segments, visible_segments
+from lp.primitives.polyhedra import CUBE, STRUT, T_STIFFENER, PolyEdgePoints, PolyhedronVar, noisy_segments, visible_segments
 
 from ..camera import Camera, Intrinsics, Pose
 from ..errors import LpError
@@ -951,7 +951,7 @@ the same data (see *Targets*). `--json PATH` writes an object with `experiment`,
 ## Setup
 
 **Objects** (Table 3, the model of Table 1 and the degrees of freedom of Appendix A). Each object
-is a `primitives.polyhedra.PolyhedronVar`: vertices are functions of named dimensions in the
+is a `lp.primitives.polyhedra.PolyhedronVar`: vertices are functions of named dimensions in the
 object frame, edges are vertex pairs, faces are planar polygons used only for hidden-line removal.
 The truth is the design at the identity pose, i.e. the object frame is Table 3's coordinate frame.
 

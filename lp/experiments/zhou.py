@@ -174,11 +174,11 @@ class Scene:
     samples: list = field(default_factory=list)  # per camera: [(curve, t, q_exact)]
     description: str = ""
     part: object = None  # Table 11: the CSG tree
-    report: object = None  # Table 11: primitives.cad.identify_edges' EdgeReport
+    report: object = None  # Table 11: lp.primitives.cad.identify_edges' EdgeReport
 
 
 def _occluder(shape):
-    from primitives.cad import RayCaster
+    from lp.primitives.cad import RayCaster
 
     return RayCaster(shape) if shape is not None else None
 
@@ -267,8 +267,8 @@ def _rows(sc: Scene, var, obj: str, paper: dict, labels: dict | None = None, not
 
 
 def scene_cube() -> Scene:
-    import primitives as P
-    from primitives import cad, csg
+    import lp.primitives as P
+    from lp.primitives import cad, csg
 
     box = P.BoxVar("cube")
     truth = Values({box: P.BoxVar.value_from(np.eye(3), [0, 0, 0], 1000, 1000, 1000)})
@@ -285,8 +285,8 @@ def scene_cube() -> Scene:
 
 
 def scene_sphere() -> Scene:
-    import primitives as P
-    from primitives import cad, csg
+    import lp.primitives as P
+    from lp.primitives import cad, csg
 
     sph = P.SphereVar("sphere")
     truth = Values({sph: P.SphereVar.value_from([0, 0, 0], 800)})
@@ -303,8 +303,8 @@ def scene_sphere() -> Scene:
 
 
 def scene_cylinder() -> Scene:
-    import primitives as P
-    from primitives import cad, csg
+    import lp.primitives as P
+    from lp.primitives import cad, csg
 
     cyl = P.CylinderVar("cylinder")
     truth = Values({cyl: P.CylinderVar.value_from([0, 0, 0], [0, 0, 1], 600, 800)})
@@ -321,8 +321,8 @@ def scene_cylinder() -> Scene:
 
 
 def scene_ellipsoid() -> Scene:
-    import primitives as P
-    from primitives import cad, csg
+    import lp.primitives as P
+    from lp.primitives import cad, csg
 
     ell = P.EllipsoidVar("spheroid")
     truth = Values({ell: P.EllipsoidVar.value_from(np.eye(3), [0, 0, 0], 1200, 400, 1000)})
@@ -352,7 +352,7 @@ def _plane_cut_cylinder(R, A, B, D, z0=0.0):
     import cadquery as cq
     from OCP.BRepBuilderAPI import BRepBuilderAPI_Transform
 
-    from primitives import cad
+    from lp.primitives import cad
     from lp.variables import frame_from_axis
 
     zmax = D + R * np.hypot(A, B) + R
@@ -367,7 +367,7 @@ def _plane_cut_cylinder(R, A, B, D, z0=0.0):
 
 
 def scene_plane_cylinder() -> Scene:
-    import primitives as P
+    import lp.primitives as P
 
     pc = P.PlaneCylinderVar("plane-cylinder")
     truth = Values({pc: P.PlaneCylinderVar.value_from([0, 0, 0], [0, 0, 1], 800, -0.5, -0.5, 1000)})
@@ -393,8 +393,8 @@ T9_R1, T9_R2, T9_DIST = 400.0, 100.0, 400.0
 
 
 def scene_sphere_sphere() -> Scene:
-    import primitives as P
-    from primitives import cad, csg
+    import lp.primitives as P
+    from lp.primitives import cad, csg
 
     s1, s2 = P.SphereVar("sphere 1"), P.SphereVar("sphere 2")
     truth = Values({s1: P.SphereVar.value_from([0, 0, 0], T9_R1), s2: P.SphereVar.value_from([0, 0, T9_DIST], T9_R2)})
@@ -421,15 +421,15 @@ T10_HB, T10_LS = 1000.0, 1400.0
 
 
 def scene_cylinder_cylinder() -> Scene:
-    import primitives as P
-    from primitives import cad, csg
+    import lp.primitives as P
+    from lp.primitives import cad, csg
 
     cc = P.CylinderCylinderVar("tee")
     truth = Values({cc: P.CylinderCylinderVar.value_from(np.eye(3), [0, 0, 0], 600, 450, 0.0)})
     big = csg.Cylinder("big", 600, T10_HB).translate((0, 0, -T10_HB / 2))
     small = csg.Cylinder("small", 450, T10_LS).rotate((1, 0, 0), -90).translate((0, -T10_LS / 2, 0))
     shape = cad.build_solid(big | small)
-    from primitives.outlines import CylinderOutline
+    from lp.primitives.outlines import CylinderOutline
 
     bs, ss = cc.surfaces()
     feats = [Feature(c, None, c.name) for c in cc.curves()]
@@ -586,7 +586,7 @@ def design_value(var, value, name) -> float:
 def table11_part():
     """The Table 11 object in the layout of docs/primitives.md ("Table 11 layout"): dimensions and the
     two cylinders' translations from the table, all rotations 0."""
-    from primitives.csg import Box, Cylinder, Frustum
+    from lp.primitives.csg import Box, Cylinder, Frustum
 
     cube = Box("cube", 600, 400, 200).translate((150, 150, 0))
     cylinder1 = Cylinder("cylinder1", 200, 200).translate((0, 0, 0))
@@ -604,7 +604,7 @@ T11_ELEVATION = -30.0
 
 
 def scene_complex() -> Scene:
-    from primitives import cad
+    from lp.primitives import cad
 
     part = table11_part()
     shape = cad.build_solid(part)
@@ -652,9 +652,9 @@ def scene_complex() -> Scene:
                       "(down r 200, up r 100, h 300) on top at (0, 0, 200), a blind hole r 100 h 300 from below at "
                       "(0, 0, −50), second cylinder r 100 h 200 under the cube at (200, 200, −200); one solid "
                       "variable per primitive (`BoxVar`, `FrustumVar`, `CylinderVar` × 3); features: every B-rep edge "
-                      "identified as its parametric curve (`primitives.cad.identify_edges`) and the outlines, sampled "
+                      "identified as its parametric curve (`lp.primitives.cad.identify_edges`) and the outlines, sampled "
                       "where OpenCascade's hidden-line removal and a ray cast both find them visible "
-                      "(`primitives.cad.visible_samples`)")
+                      "(`lp.primitives.cad.visible_samples`)")
     return sc
 
 
@@ -672,8 +672,8 @@ def _as_own_rim(f, truth: Values):
     descriptions when the frames agree, so the t-range carries over (checked on the points)."""
     from dataclasses import replace
 
-    from primitives.curves import PlaneCylinderCurve
-    from primitives.solids import CylinderVar
+    from lp.primitives.curves import PlaneCylinderCurve
+    from lp.primitives.solids import CylinderVar
 
     for side in f.on:
         if side.kind != "cylinder" or not isinstance(side.owner, CylinderVar):
@@ -709,9 +709,9 @@ def _pick(t, q, spacing, fine, rng):
 
 
 def simulate_complex(scene: Scene, seed: int, spacing: float = SPACING_PX, fine: float = 0.5) -> None:
-    """The Table 11 samples: ``primitives.cad.visible_samples`` every ``fine`` px (HLR + ray cast), then
+    """The Table 11 samples: ``lp.primitives.cad.visible_samples`` every ``fine`` px (HLR + ray cast), then
     one random sample per ``spacing`` px (see :func:`_pick`)."""
-    from primitives import cad
+    from lp.primitives import cad
 
     scene.samples = []
     for k, cam in enumerate(scene.cameras):
@@ -1165,9 +1165,9 @@ from 240° it would face away) and Table 11 (30° below the horizontal, see ther
 projection with one point at a uniformly random position in each {SPACING_PX:g} px of arc length
 (random positions decorrelate the rounding errors of neighbouring points). A point is kept when it is
 in front of the camera, inside the image and visible: for Tables 4-10 an exact ray cast against the
-object's B-rep (OpenCascade, `primitives.cad.RayCaster`; faces within 0.5 px of the point excepted),
+object's B-rep (OpenCascade, `lp.primitives.cad.RayCaster`; faces within 0.5 px of the point excepted),
 which removes hidden edges, the parts of outlines inside the other primitive of a union and the parts
-behind it; for Table 11 `primitives.cad.visible_samples` (OpenCascade's hidden-line removal confirmed
+behind it; for Table 11 `lp.primitives.cad.visible_samples` (OpenCascade's hidden-line removal confirmed
 by the ray cast) every 0.5 px, of which one random sample per {SPACING_PX:g} px is kept.
 
 **Runs.** *Noise-free*: the exact projections. *Quantised*: the same points rounded to the nearest
