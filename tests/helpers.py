@@ -67,3 +67,32 @@ def normal_offsets(track, camera, values, q, n_dense: int = 20000):
         j = int(np.argmin(np.linalg.norm(pts - qi, axis=1)))
         out[k] = float(np.dot(qi - pts[j], ni))
     return out
+
+
+#: A small cylinder scene (two 400 × 320 px cameras, a start 3 % / 1.5° off) for the command-line tests of
+#: lp measure and lp simulate: tests/test_measure.py, tests/test_cli_hygiene.py.
+SMALL_CYLINDER_SCENE = """\
+title = "small cylinder"
+units = "mm"
+
+[cameras.left]
+f = 700.0
+width = 400
+height = 320
+center = [-700.0, -2600.0, 1500.0]
+look_at = [0.0, 0.0, 150.0]
+
+[cameras.right]
+shared_intrinsics = "left"
+center = [700.0, -2600.0, 1500.0]
+look_at = [0.0, 0.0, 150.0]
+
+[parts.cyl]
+csg = "c"
+
+[parts.cyl.primitives.c]
+type = "cylinder"
+radius = 300.0
+height = 400.0
+initial = { radius = 309.0, height = 390.0, translate = [8.0, -6.0, 5.0], rotate_deg = [1.5, -1.0, 0.0] }
+"""

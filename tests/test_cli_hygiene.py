@@ -19,7 +19,7 @@ from lp.environment import environment
 from lp.outputs import bound_str, claim_stdout, roundoff, write_output
 from lp.progress import NoProgress, progress
 
-from helpers import assert_one_line_error
+from helpers import SMALL_CYLINDER_SCENE, assert_one_line_error
 
 ROOT = Path(__file__).resolve().parents[1]
 DEFAULT = ROOT / "fixtures" / "default.toml"
@@ -253,28 +253,7 @@ def test_montecarlo_and_calibrate_name_their_files(tmp_path, capsys):
     assert f"wrote {cj} (JSON result)" in err and f"wrote {cy} (camera YAML)" in err and "wrote" not in out
 
 
-CYLINDER = """\
-[cameras.left]
-f = 700.0
-width = 400
-height = 320
-center = [-700.0, -2600.0, 1500.0]
-look_at = [0.0, 0.0, 150.0]
-
-[cameras.right]
-shared_intrinsics = "left"
-center = [700.0, -2600.0, 1500.0]
-look_at = [0.0, 0.0, 150.0]
-
-[parts.cyl]
-csg = "c"
-
-[parts.cyl.primitives.c]
-type = "cylinder"
-radius = 300.0
-height = 400.0
-initial = { radius = 306.0, height = 394.0, translate = [5.0, -4.0, 3.0], rotate_deg = [1.0, -0.5, 0.0] }
-"""
+CYLINDER = SMALL_CYLINDER_SCENE
 
 
 def test_simulate_and_measure_name_their_files_and_measure_json_to_stdout(tmp_path, capsys):

@@ -40,7 +40,7 @@ from lp.render import render
 from lp.robust import Tukey, solve_robust
 from lp.primitives.csg import Box, Cylinder, Frustum
 
-from helpers import normal_offsets, ring_cameras, z_scores
+from helpers import SMALL_CYLINDER_SCENE, normal_offsets, ring_cameras, z_scores
 from stats import assert_sigma0, assert_z_within, binom_max, z_threshold
 
 FIXTURES = Path(__file__).resolve().parent.parent / "fixtures"
@@ -453,31 +453,7 @@ def test_overlays_step_and_summary(tmp_path):
         summary["rounds"][-1]["moved"]
 
 
-SMALL_SCENE = """\
-title = "small cylinder"
-units = "mm"
-
-[cameras.left]
-f = 700.0
-width = 400
-height = 320
-center = [-700.0, -2600.0, 1500.0]
-look_at = [0.0, 0.0, 150.0]
-
-[cameras.right]
-shared_intrinsics = "left"
-center = [700.0, -2600.0, 1500.0]
-look_at = [0.0, 0.0, 150.0]
-
-[parts.cyl]
-csg = "c"
-
-[parts.cyl.primitives.c]
-type = "cylinder"
-radius = 300.0
-height = 400.0
-initial = { radius = 309.0, height = 390.0, translate = [8.0, -6.0, 5.0], rotate_deg = [1.5, -1.0, 0.0] }
-"""
+SMALL_SCENE = SMALL_CYLINDER_SCENE
 
 
 @pytest.fixture(scope="module")
