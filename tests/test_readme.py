@@ -12,6 +12,8 @@ def test_readme_python_example_runs():
     text = (ROOT / "README.md").read_text()
     code = re.search(r"```python\n(.*?)```", text, re.S).group(1)
     assert len([l for l in code.splitlines() if l.strip() and not l.startswith(("import", "from"))]) <= 10
+    # the public API: everything the example uses comes from lp itself (lp/__init__.py)
+    assert all(l.startswith(("import numpy", "from lp import")) for l in code.splitlines() if l.startswith(("import", "from")))
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, timeout=300)
     assert out.returncode == 0, out.stderr
     assert "converged          = True" in out.stdout
