@@ -477,9 +477,10 @@ def _plausible(feature, camera, values, factor: float = 20.0) -> bool:
     diag = float(np.hypot(I.width or 2 * I.cx, I.height or 2 * I.cy))
     try:
         t = np.linspace(feature.t_range[0], feature.t_range[1], 64)
-        P = _points(feature.curve, [values[v] for v in feature.curve.vars], t, None)
+        with np.errstate(invalid="ignore"):  # NaN where the edge's t-range leaves the curve's domain at these values
+            P = _points(feature.curve, [values[v] for v in feature.curve.vars], t, None)
         z = camera.pose.to_cam(P)[:, 2]
-        P = P[z > 0]
+        P = P[(z > 0) & np.all(np.isfinite(P), axis=1)]  # in front of the camera, and on the curve
         if len(P) < 2:
             return True
         q = camera.project(P)

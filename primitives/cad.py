@@ -479,6 +479,16 @@ def _curve_points(curve, values, t) -> np.ndarray:
     return curve.points(values, t)
 
 
+def _defined_points(curve, values, t) -> np.ndarray:
+    """:func:`_curve_points` with NaN rows, and no warning, where t is outside the curve's domain at these
+    values: a feature's t-range comes from the B-rep edge at the values it was identified with (and
+    :func:`lp.association.extend_features` widens it), while the values move during a measurement, e.g.
+    the axial line of a plane ∩ cylinder (:class:`PlaneCylinderAxialCurve`) ends where the tilted plane
+    leaves the cylinder (|cos β| > 1). NaN is the answer "no point here": callers drop those rows."""
+    with np.errstate(invalid="ignore"):
+        return _curve_points(curve, values, t)
+
+
 def _is_periodic(curve, values, scale) -> bool:
     t = np.array([0.1, 1.3, 2.9])
     try:
@@ -1050,10 +1060,10 @@ def visible_samples(part_or_shape, features, camera: Camera, spacing_px: float =
         t = np.linspace(f.t_range[0], f.t_range[1], 400)
         if f.closed:  # start at a point the part's unobservable spin does not move
             t = t + _nearest_phase(f.curve, vals, t, camera.pose.C_world)
-        P = _curve_points(f.curve, vals, t)
+        P = _defined_points(f.curve, vals, t)
         z = camera.pose.to_cam(P)[:, 2]
-        if np.any(z <= 0):
-            keep = z > 0
+        keep = (z > 0) & np.all(np.isfinite(P), axis=1)  # in front of the camera, and on the curve
+        if not np.all(keep):
             t, P, z = t[keep], P[keep], z[keep]
         if len(t) < 2:
             out.append(FeatureSamples(f, np.array([]), np.zeros((0, 2)), np.array([])))
@@ -1061,7 +1071,9 @@ def visible_samples(part_or_shape, features, camera: Camera, spacing_px: float =
         q = camera.project(P)
         idx = _spaced(q, spacing_px)
         ts = np.interp(idx, np.arange(len(t)), t)
-        Ps = _curve_points(f.curve, vals, ts) if len(ts) else np.zeros((0, 3))
+        Ps = _defined_points(f.curve, vals, ts) if len(ts) else np.zeros((0, 3))
+        on = np.all(np.isfinite(Ps), axis=1)  # samples interpolated across a gap of the curve's domain
+        ts, Ps = ts[on], Ps[on]
         qs = camera.project(Ps) if len(ts) else np.zeros((0, 2))
         if f.closed and len(ts):  # back into the t-range, in t order
             lo, span = f.t_range[0], f.t_range[1] - f.t_range[0]

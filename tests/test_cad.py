@@ -377,6 +377,37 @@ def test_closed_edges_are_sampled_where_the_spin_of_their_leaf_does_not_move_the
     assert checked >= 1
 
 
+def test_samples_where_an_edge_t_range_leaves_its_curve_are_dropped_without_a_warning(t11, cams):
+    """A feature's t-range is the B-rep edge's at the values it was identified with (widened by
+    lp.association.extend_features), and the values move during a measurement: in the "complex
+    cluttered" case of tests/test_measure.py a round tilts cylinder1 by 10° (R 189 mm), and the axial
+    line where the cube's -x face cuts it ends at s ≈ 210 mm (|cos β| > 1 beyond), inside the range
+    (-20.6, 226.6). Those samples have no point: visible() and visible_samples() drop them and keep the
+    rest of the edge; they printed "invalid value encountered in sqrt", lost the whole edge in that view
+    (the NaN made its arc length NaN) and, under -W error, _plausible swallowed the warning and dropped it."""
+    import warnings
+    from dataclasses import replace
+    from lp.association import _plausible
+    part, variables, values, shape, report = t11
+    cube, cyl = variables["cube"], variables["cylinder1"]
+    tilt = np.radians(10.0)
+    moved = values.copy()
+    moved[cyl] = CylinderVar.value_from(base_center=(0, 0, 0), axis=(np.sin(tilt), 0, np.cos(tilt)),
+                                        radius=189.3, height=200.0)
+    axial = [f for f in report.features if "axial" in f.curve.name and "cylinder1" in f.curve.name
+             and "-x" in f.curve.name]
+    assert axial
+    cam = cams[0]
+    for f in axial:
+        g = replace(f, t_range=(-20.6, 226.6), curve_values=[moved[v] for v in f.curve.vars])
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")
+            assert _plausible(g, cam, moved)
+            fs = cad.visible_samples(shape, [g], cam, spacing_px=5.0).edges[0]
+        t = np.concatenate([fs.t, fs.t_hidden])
+        assert len(t) > 10 and np.all(np.isfinite(fs.q)) and t.max() < 210.0, (f.curve.name, len(t), t.max())
+
+
 # --------------------------------------------------------------------------------------------
 # Export
 
