@@ -35,7 +35,7 @@ import lp.solution  # noqa: E402,F401  (solve() imports it, and scipy.stats, on 
 from lp.rotations import exp_so3  # noqa: E402
 from lp.simulate import stereo_cameras  # noqa: E402
 from lp.variables import (  # noqa: E402
-    IntrinsicsVar, PoseVar, Values, Var, _flat3, _mat3, _orthonormalize, _skew_sym, frame_from_axis,
+    IntrinsicsVar, PoseVar, Values, Var, flat3, frame_from_axis, mat3, orthonormalize, skew_sym,
 )
 
 # ------------------------------------------------------------------------------------------------
@@ -82,7 +82,7 @@ class CylinderVar(Var):
 
     def check_value(self, value):
         v = super().check_value(value)
-        v[:9] = _orthonormalize(v[:9].reshape(3, 3)).reshape(9)
+        v[:9] = orthonormalize(v[:9].reshape(3, 3)).reshape(9)
         if v[12] <= 0 or v[13] <= 0:
             raise ValueError(f"{self.label}: radius and height must be positive")
         return v
@@ -93,12 +93,12 @@ class CylinderVar(Var):
         return np.concatenate([Rn.reshape(9), value[9:12] + delta[:3], [value[12] + delta[5], value[13] + delta[6]]])
 
     def retract_sym(self, value, delta):
-        Rw = _mat3(value)
-        Rn = Rw @ (ca.SX.eye(3) + _skew_sym(ca.vertcat(delta[3], delta[4], 0)))
-        return ca.vertcat(_flat3(Rn), value[9:12] + delta[0:3], value[12] + delta[5], value[13] + delta[6])
+        Rw = mat3(value)
+        Rn = Rw @ (ca.SX.eye(3) + skew_sym(ca.vertcat(delta[3], delta[4], 0)))
+        return ca.vertcat(flat3(Rn), value[9:12] + delta[0:3], value[12] + delta[5], value[13] + delta[6])
 
     def present_sym(self, value, chart=None):
-        Rw = _mat3(value)
+        Rw = mat3(value)
         return ca.vertcat(value[9], value[10], value[11], Rw[0, 2], Rw[1, 2], Rw[2, 2], value[12], value[13])
 
     def point_sym(self, value):

@@ -502,7 +502,7 @@ def visible(part, features, camera, spacing_px: float, values, check_rays: bool 
     owners = [(v, np.asarray(x, float)) for v, x in values.items() if hasattr(v, "outlines")]
     if vis.hlr.outline_visible and any(id(v) not in known for v, _ in owners):
         rays = cad.RayCaster(shape) if check_rays else None
-        vis.outlines = cad._outline_samples(vis.hlr, camera, owners, spacing_px, shape, rays, 0.5)
+        vis.outlines = cad.outline_samples(vis.hlr, camera, owners, spacing_px, shape, rays, 0.5)
     return vis
 
 

@@ -10,11 +10,10 @@ written); 2 bad input or an ill-posed problem (usage errors too, as argparse doe
 from __future__ import annotations
 
 import argparse
-import re
 import sys
 from pathlib import Path
 
-from .errors import InputError, LpError
+from .errors import InputError, LpError, one_line
 from .outputs import STDOUT, claim_stdout, note_written, write_output
 
 PROG = "lp"
@@ -76,14 +75,10 @@ errors are printed as one line 'lp: error: FILE: KEY: PROBLEM' and exit with cod
 """
 
 
-def _one_line(text: str) -> str:
-    return re.sub(r"\s*\n\s*", " ", str(text)).strip()
-
-
 def error_message(exc: BaseException, scene_path=None) -> str:
     """The one-line message printed for an error (``InputError`` already names its file; other
     errors of a scene are prefixed with the scene path)."""
-    msg = _one_line(str(exc)) or type(exc).__name__
+    msg = one_line(str(exc)) or type(exc).__name__
     if scene_path is not None and not isinstance(exc, InputError):
         msg = f"{scene_path}: {msg}"
     return msg

@@ -5,6 +5,8 @@ message and exits with code 2. Anything else is a bug and keeps its traceback.
 """
 from __future__ import annotations
 
+import re
+
 
 class LpError(Exception):
     """Base class of the errors the CLI reports in one line with exit code 2."""
@@ -36,3 +38,9 @@ class UndeterminedError(ProblemError):
         self.sentences = list(sentences)
         self.components = list(components)
         super().__init__("undetermined parameters: " + "; ".join(self.sentences))
+
+
+def one_line(text) -> str:
+    """``str(text)`` on one line: every line break with the blanks around it becomes one space,
+    and the ends are stripped (for error messages printed on one line)."""
+    return re.sub(r"\s*\n\s*", " ", str(text)).strip()

@@ -134,7 +134,7 @@ from .variables import Values
 
 __all__ = ["MeasureOptions", "MeasureResult", "MeasureError", "Round", "measure", "held_components", "lost_leaves",
            "shared_edges", "WEAK_SENSITIVITY",
-           "perturb_part_values", "model_polylines", "draw_overlay"]
+           "perturb_part_values", "model_polylines", "draw_overlay", "with_rotation_of"]
 
 
 class MeasureError(LpError):
@@ -462,8 +462,8 @@ def perturb_part_values(part, values, rng, angle_deg: float = 3.0, fraction: flo
     from lp.primitives import cad, csg
     from .rotations import exp_so3
 
-    leaves = cad._resolve(part, values)
-    size = float(cad._Topo(cad.build_solid(part, values)).size())
+    leaves = cad.resolve_leaves(part, values)
+    size = float(cad.Topology(cad.build_solid(part, values)).size())
     origin = np.mean([lf.t for lf in leaves], axis=0) if center is None else np.asarray(center, float)
 
     def motion():
@@ -486,7 +486,7 @@ def perturb_part_values(part, values, rng, angle_deg: float = 3.0, fraction: flo
         shape = {k: sg * v for k, v in lf.shape.items()}
         pl = csg.PlacedLeaf(lf.placed.name, lf.kind, shape, R, t, lf.placed.subtracted, lf.placed.path, lf.placed.leaf)
         cls = type(lf.var)
-        val = csg._value_from(cls, pl)
+        val = csg.leaf_value(cls, pl)
         out[lf.var] = lf.var.check_value(val)
     return out
 
@@ -972,7 +972,7 @@ def _solve_frozen(an, values, obs, ids, rejected_keys, snooping: bool, alpha0: f
     {key: reason}) stay rejected (weight 0), the others start accepted (weight 1; no reweighting, so the decisions
     cannot flip back), and data snooping may still reject a point whose w-test now fails. Returns the
     Solution with ``rejected`` as :func:`lp.robust.solve_robust` gives it."""
-    from .robust import Rejection, _row_statistics, baarda_critical, snoop
+    from .robust import Rejection, row_statistics, baarda_critical, snoop
 
     weights = {}
     for o, keys in zip(obs, ids):
@@ -984,7 +984,7 @@ def _solve_frozen(an, values, obs, ids, rejected_keys, snooping: bool, alpha0: f
     if snooping:
         limit = sum(o.n for o in obs) // 2 - sum(int((w == 0).sum()) for w in weights.values())
         sol, new = snoop(an, sol, weights, crit, limit, options)
-    owners, rows, w, labels = _row_statistics(sol)
+    owners, rows, w, labels = row_statistics(sol)
     stat = {(id(o), int(r)): (float(x), str(lb)) for o, r, x, lb in zip(owners, rows, w, labels)}
     kept = []
     for o, keys in zip(obs, ids):
@@ -1123,7 +1123,7 @@ def measure(part, cameras, images, initial=None, options: MeasureOptions | None 
                                 vals[v] = vals[v].copy()
                                 vals[v][j] = design[v][j]
                             elif (v, c) not in auto_before:  # a rotation component: the design's orientation
-                                vals[v] = _with_rotation_of(v, vals[v], design[v])
+                                vals[v] = with_rotation_of(v, vals[v], design[v])
                             allv[v] = vals[v]
                     an = analyzed()
             sol = None
@@ -1209,7 +1209,7 @@ def measure(part, cameras, images, initial=None, options: MeasureOptions | None 
                          held, rounds, converged, message, names, shared)
 
 
-def _with_rotation_of(var, value, design):
+def with_rotation_of(var, value, design):
     """``value`` with the rotation (the non-additive part of the ambient value) of ``design``."""
     out = np.asarray(design, float).copy()
     for j in range(var.tangent_dim):

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .measure import MeasureOptions, _with_rotation_of, measure
+from .measure import MeasureOptions, with_rotation_of, measure
 from .association import AssociationOptions
 from .variables import Values
 
@@ -111,8 +111,8 @@ def _scene_section(path: Path, key: str, hint: str):
     from . import scene as sc
     from .errors import InputError
 
-    ctx = sc._Ctx(path)
-    doc = ctx.table(sc._read_document(path), "")
+    ctx = sc.ParseContext(path)
+    doc = ctx.table(sc.read_document(path), "")
     if key not in doc:
         raise InputError(path, key, f"missing ({hint})")
     return ctx, {key: doc[key]}
@@ -126,7 +126,7 @@ def _cameras_from_scene(path: Path, images: list):
 
     ctx, section = _scene_section(path, "cameras", "give [cameras.NAME] tables, OpenCV YAML files or a directory of them")
     initial, true = Values(), Values()
-    entries = sc._parse_cameras(ctx, section, initial, true, {}, [])
+    entries = sc.parse_cameras(ctx, section, initial, true, {}, [])
     cams = {}
     for name, e in entries.items():
         intr = Intrinsics.from_vector(initial[e.view.intrinsics], width=e.view.width, height=e.view.height)
@@ -304,7 +304,7 @@ def run_cli(args) -> int:
             for c in comps:
                 j = var.additive[var.tangent_names.index(c)]
                 if j is None and var in initial and not np.allclose(initial[var], design[var]):
-                    initial[var] = _with_rotation_of(var, initial[var], design[var])
+                    initial[var] = with_rotation_of(var, initial[var], design[var])
     names = [c.name or p.stem for c, p in zip(cams, images)]
     res = measure(entry.node, cams, imgs, initial, opt, names=names, progress=not args.quiet)
     report = res.report(truth=truth, scale_by_sigma0=not args.apriori)

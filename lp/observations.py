@@ -27,7 +27,7 @@ import numpy as np
 
 from .camera import project_cam
 from .curves import Curve
-from .variables import IntrinsicsVar, PoseVar, Point3Var, Var, _mat3
+from .variables import IntrinsicsVar, PoseVar, Point3Var, Var, mat3
 
 
 @dataclass(frozen=True, eq=False)
@@ -47,7 +47,7 @@ class View:
 
 def project_sym(intr, pose, p_world):
     """casadi pixel (2-vector) of a world point through intrinsics and a pose (ambient values)."""
-    R = _mat3(pose)
+    R = mat3(pose)
     p_cam = R @ (p_world - pose[9:12])
     u, v = project_cam(p_cam, intr)
     return ca.vertcat(u, v)

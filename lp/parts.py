@@ -243,7 +243,7 @@ def _leaf_value(ptype, name, dims, pose, var):
     if cls is not type(var):
         raise ValueError(f"these dimensions make a {cls.kind}, but the design is a {var.kind} "
                          f"(a spheroid with a = b in the design must keep a = b)")
-    return var.check_value(csg._value_from(cls, pl))
+    return var.check_value(csg.leaf_value(cls, pl))
 
 
 def _dims_and_pose(ctx, tab: dict, key: str, ptype: str, base: dict | None):

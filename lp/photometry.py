@@ -66,14 +66,14 @@ class ShadingFit:
 def lambert_layers(part, camera, values=None, supersample: int = 4, tolerance_px: float = 0.05):
     """``(coverage, S)`` of a CSG part (or cadquery shape) in ``camera``: per image pixel the covered
     fraction and the mean over its sub-samples of the Lambert factor |n·l| on the part (0 off it)."""
-    from .render import _as_shape, _downsample, mesh_shape, mesh_tolerance, rasterize
+    from .render import as_shape, downsample, mesh_shape, mesh_tolerance, rasterize
 
-    shape = _as_shape(part, values)
+    shape = as_shape(part, values)
     mesh = mesh_shape(shape, mesh_tolerance(shape, camera, tolerance_px))
     mask, shade, _ = rasterize(mesh, camera, int(supersample))
     np.minimum(shade, 1.0, out=shade)
     shade[~mask] = 0.0
-    return _downsample(mask, int(supersample)), _downsample(shade, int(supersample))
+    return downsample(mask, int(supersample)), downsample(shade, int(supersample))
 
 
 def _blur(x, sigma):

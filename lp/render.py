@@ -36,7 +36,7 @@ import numpy as np
 from .camera import Camera
 
 __all__ = ["Mesh", "Rendering", "mesh_shape", "mesh_tolerance", "render", "rasterize", "clutter_layer",
-           "visible_polylines", "write_png", "MODES"]
+           "visible_polylines", "write_png", "MODES", "as_shape", "downsample"]
 
 MODES = ("shaded", "edges")
 
@@ -68,7 +68,7 @@ class Mesh:
     weights: np.ndarray | None = None
 
 
-def _as_shape(part_or_shape, values=None):
+def as_shape(part_or_shape, values=None):
     """A cadquery Shape from a CSG part (built with ``values``) or a shape."""
     from lp.primitives import csg
 
@@ -111,9 +111,9 @@ def mesh_shape(shape, tolerance: float, angular_tolerance: float = 0.3) -> Mesh:
     from OCP.TopLoc import TopLoc_Location
     from OCP.TopoDS import TopoDS
 
-    from lp.primitives.cad import _wrapped
+    from lp.primitives.cad import occ_shape
 
-    wrapped = _wrapped(shape)
+    wrapped = occ_shape(shape)
     BRepMesh_IncrementalMesh(wrapped, float(tolerance), False, float(angular_tolerance), True)
     verts, norms, tris, weights = [], [], [], []
     offset = 0
@@ -365,7 +365,7 @@ def _raster_rows(T, X, Y, iz, g, W, H, invdepth, shade):
         start = stop
 
 
-def _downsample(canvas: np.ndarray, s: int) -> np.ndarray:
+def downsample(canvas: np.ndarray, s: int) -> np.ndarray:
     """Area averaging of s × s blocks (float64 result; bool canvases count covered samples)."""
     if s == 1:
         return canvas.astype(float)
@@ -562,7 +562,7 @@ def render(part_or_shape, camera: Camera, mode: str = "shaded", values=None, *, 
         raise ValueError(f"clutter must be a non-negative count, not {clutter}")
     s = int(supersample)
     rng_clutter, rng_noise = _rngs(seed)
-    shape = _as_shape(part_or_shape, values) if (mesh is None or mode == "edges" and visibility is None) else None
+    shape = as_shape(part_or_shape, values) if (mesh is None or mode == "edges" and visibility is None) else None
     if mesh is None:
         mesh = mesh_shape(shape, mesh_tolerance(shape, camera, tolerance_px))
     mask, shade, _ = rasterize(mesh, camera, s)
@@ -590,10 +590,10 @@ def render(part_or_shape, camera: Camera, mode: str = "shaded", values=None, *, 
                 if not isinstance(part_or_shape, csg.Node):
                     raise ValueError("edges mode needs the part's features (identify_edges) or a visibility")
                 features = cad.identify_edges(part_or_shape, values, strict=False, shape=shape).features
-            from .simulate_part import _owners, part_visibility
+            from .visibility import part_visibility
 
-            owners = (_owners(part_or_shape, values) if isinstance(part_or_shape, csg.Node)
-                      else cad._owners_of(features))
+            owners = (cad.part_owners(part_or_shape, values) if isinstance(part_or_shape, csg.Node)
+                      else cad.owners_of(features))
             visibility = part_visibility(shape, camera, edge_spacing_px, features, None, owners)
             visibility = [visibility]
         else:
@@ -609,8 +609,8 @@ def render(part_or_shape, camera: Camera, mode: str = "shaded", values=None, *, 
             cv2.polylines(ink, pts, False, 255, max(1, int(round(edge_width_px * s))), cv2.LINE_AA, sh)
         alpha = ink.astype(np.float32) * np.float32(1.0 / 255.0)
         canvas = canvas * (1 - alpha) + np.float32(edge_gray) * alpha
-    img = _downsample(canvas, s)
-    coverage = _downsample(mask, s)
+    img = downsample(canvas, s)
+    coverage = downsample(mask, s)
     if blur_px > 0:
         img = cv2.GaussianBlur(img, (0, 0), sigmaX=float(blur_px), sigmaY=float(blur_px),
                                borderType=cv2.BORDER_REPLICATE)

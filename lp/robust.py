@@ -57,7 +57,7 @@ def baarda_critical(alpha0: float = 0.001) -> float:
     return float(stats.norm.ppf(1 - alpha0 / 2))
 
 
-def _row_statistics(sol):
+def row_statistics(sol):
     """(observation, row, w, label) arrays of every image row, in the order of the statistics."""
     st = sol.observation_statistics()
     an = sol.analyzed
@@ -104,7 +104,7 @@ def solve_robust(analyzed, values, estimator=None, snooping: bool = True, alpha0
     crit = baarda_critical(alpha0)
     if estimator is not None:
         for _ in range(max_reweightings):
-            owners, rows, w, labels = _row_statistics(sol)
+            owners, rows, w, labels = row_statistics(sol)
             spread = max(1.4826 * float(np.median(w)), 1.0)
             new = {o: np.ones(o.n) for o in obs_list}
             rw = estimator.weight(w / spread)
@@ -117,7 +117,7 @@ def solve_robust(analyzed, values, estimator=None, snooping: bool = True, alpha0
             sol = an.solve(sol.values, opt, latents=sol.latents)
             if change < 1e-3:
                 break
-        owners, rows, w, labels = _row_statistics(sol)
+        owners, rows, w, labels = row_statistics(sol)
         spread = max(1.4826 * float(np.median(w)), 1.0)
         name = type(estimator).__name__
         for o in obs_list:
@@ -146,7 +146,7 @@ def snoop(an, sol, weights: dict, crit: float, limit: int, options=None):
     re-solve ``an`` from ``sol``; at most ``limit`` rows. Returns ``(solution, [Rejection])``."""
     new = []
     while len(new) < limit:
-        owners, rows, w, labels = _row_statistics(sol)
+        owners, rows, w, labels = row_statistics(sol)
         kept = np.array([weights[o][r] > 0 for o, r in zip(owners, rows)], bool)
         if not kept.any():
             break

@@ -30,7 +30,7 @@ import yaml
 from .camera import INTRINSIC_NAMES, Camera, Intrinsics, Pose
 from .curves import CircleCurve, Curve, LineCurve
 from .csvlines import csv_lines
-from .errors import InputError
+from .errors import InputError, one_line
 from .observations import (ControlPoints, CurvePoints, DistancePrior, ImagedPoints, TiePoints,
                            ValuePrior, View)
 from .opencv_io import read_camera_yaml
@@ -45,6 +45,9 @@ __all__ = [
     "ReportOptions",
     "SimulateOptions",
     "load_scene",
+    "ParseContext",
+    "read_document",
+    "parse_cameras",
     "scene_from_dict",
     "read_csv_table",
     "CURVE_TYPES",
@@ -294,7 +297,7 @@ def _type_name(v) -> str:
     return f"a {type(v).__name__}"
 
 
-class _Ctx:
+class ParseContext:
     """Parsing context: the scene file's path, for error messages and relative file names."""
 
     def __init__(self, path: Path | None):
@@ -393,7 +396,7 @@ class _Ctx:
         return s
 
 
-def _expand(ctx: _Ctx, names, key, kind: str, tangent: tuple) -> set:
+def _expand(ctx: ParseContext, names, key, kind: str, tangent: tuple) -> set:
     """Component names of a free/fixed list (tangent names or aliases) as a set of tangent names."""
     aliases = ALIASES.get(kind, {})
     out = set()
@@ -413,11 +416,9 @@ def _expand(ctx: _Ctx, names, key, kind: str, tangent: tuple) -> set:
 # ---------------------------------------------------------------------------------------------
 
 
-def _one_line(text: str) -> str:
-    return re.sub(r"\s*\n\s*", " ", str(text)).strip()
-
-
-def _read_document(path: Path) -> dict:
+def read_document(path: Path) -> dict:
+    """The parsed document (a dict) of the scene file ``path`` (TOML or JSON by its extension).
+    Unknown extension, missing file or a parse error raise :class:`lp.errors.InputError`."""
     fmt = SCENE_EXTENSIONS.get(path.suffix.lower())
     if fmt is None:
         raise InputError(path, None, f"unknown scene file extension '{path.suffix}'; expected "
@@ -438,7 +439,7 @@ def _read_document(path: Path) -> dict:
         try:
             data = tomllib.loads(text)
         except tomllib.TOMLDecodeError as exc:
-            msg = _one_line(exc)
+            msg = one_line(exc)
             m = re.search(r"\s*\(at (line \d+, column \d+)\)\s*$", msg)
             if m:
                 raise InputError(path, m.group(1), f"TOML syntax error: {msg[: m.start()]}") from None
@@ -449,10 +450,10 @@ def _read_document(path: Path) -> dict:
         except yaml.MarkedYAMLError as exc:
             mark = exc.problem_mark or exc.context_mark
             where = f"line {mark.line + 1}, column {mark.column + 1}" if mark else None
-            what = _one_line(" ".join(s for s in (exc.context, exc.problem) if s)) or "invalid YAML"
+            what = one_line(" ".join(s for s in (exc.context, exc.problem) if s)) or "invalid YAML"
             raise InputError(path, where, f"YAML syntax error: {what}") from None
         except yaml.YAMLError as exc:
-            raise InputError(path, None, f"YAML syntax error: {_one_line(exc)}") from None
+            raise InputError(path, None, f"YAML syntax error: {one_line(exc)}") from None
         if data is None:
             data = {}
     if not isinstance(data, dict):
@@ -518,7 +519,7 @@ def read_csv_table(path, columns: tuple, text_columns: tuple = (), optional: tup
 # ---------------------------------------------------------------------------------------------
 
 
-def _parse_intrinsics(ctx: _Ctx, tab: dict, key: str, base: Intrinsics | None = None):
+def _parse_intrinsics(ctx: ParseContext, tab: dict, key: str, base: Intrinsics | None = None):
     """(Intrinsics, single_f) from inline keys; ``base`` gives defaults for every missing key."""
     vals = {}
     single_f = False
@@ -558,7 +559,7 @@ def _parse_intrinsics(ctx: _Ctx, tab: dict, key: str, base: Intrinsics | None = 
     return Intrinsics(**full, width=size["width"], height=size["height"]), single_f
 
 
-def _parse_pose(ctx: _Ctx, tab: dict, key: str, required: bool, fallback: Pose | None = None) -> Pose | None:
+def _parse_pose(ctx: ParseContext, tab: dict, key: str, required: bool, fallback: Pose | None = None) -> Pose | None:
     """Pose from ``rvec``+``tvec``, ``center``+``phi_omega_kappa_deg`` or ``center``+``look_at`` (+``up``)."""
     present = [k for k in POSE_KEYS if k in tab]
     if not present:
@@ -603,7 +604,10 @@ def _parse_pose(ctx: _Ctx, tab: dict, key: str, required: bool, fallback: Pose |
         raise ctx.error(key, str(exc)) from None
 
 
-def _parse_cameras(ctx: _Ctx, data: dict, initial: Values, true: Values, fixed_sets: dict, equal: list):
+def parse_cameras(ctx: ParseContext, data: dict, initial: Values, true: Values, fixed_sets: dict, equal: list):
+    """Parse the ``[cameras.NAME]`` tables of ``data`` into camera entries, filling ``initial`` and
+    ``true`` with their variables' values and ``fixed_sets`` / ``equal`` with their fixed components
+    and equality groups; errors raise :class:`lp.errors.InputError` located with ``ctx``."""
     cams_tab = ctx.table(ctx.require(data, "", "cameras", "at least one [cameras.NAME]"), "cameras")
     if not cams_tab:
         raise ctx.error("cameras", "no camera defined (add a [cameras.NAME] table)")
@@ -711,7 +715,7 @@ def _parse_cameras(ctx: _Ctx, data: dict, initial: Values, true: Values, fixed_s
 # ---------------------------------------------------------------------------------------------
 
 
-def _curve_value(ctx: _Ctx, ctype: str, tab, key: str) -> np.ndarray:
+def _curve_value(ctx: ParseContext, ctype: str, tab, key: str) -> np.ndarray:
     tab = ctx.table(tab, key)
     names = CURVE_VALUE_KEYS[ctype]
     ctx.keys(tab, key, names, f"a {ctype}")
@@ -725,7 +729,7 @@ def _curve_value(ctx: _Ctx, ctype: str, tab, key: str) -> np.ndarray:
     return CircleVar.value_from(c, n, r)
 
 
-def _parse_curves(ctx: _Ctx, data: dict, initial: Values, true: Values, fixed_sets: dict, need_truth: bool):
+def _parse_curves(ctx: ParseContext, data: dict, initial: Values, true: Values, fixed_sets: dict, need_truth: bool):
     out = {}
     tab_all = ctx.table(data.get("curves", {}), "curves")
     for name, tab in tab_all.items():
@@ -765,7 +769,7 @@ def _parse_curves(ctx: _Ctx, data: dict, initial: Values, true: Values, fixed_se
     return out
 
 
-def _parse_points(ctx: _Ctx, data: dict, initial: Values, true: Values, fixed_sets: dict):
+def _parse_points(ctx: ParseContext, data: dict, initial: Values, true: Values, fixed_sets: dict):
     out = {}
     for name, tab in ctx.table(data.get("points", {}), "points").items():
         key = _join("points", name)
@@ -786,7 +790,7 @@ def _parse_points(ctx: _Ctx, data: dict, initial: Values, true: Values, fixed_se
 # ---------------------------------------------------------------------------------------------
 
 
-def _ref(ctx: _Ctx, tab: dict, key: str, name: str, pool: dict, what: str):
+def _ref(ctx: ParseContext, tab: dict, key: str, name: str, pool: dict, what: str):
     ref = ctx.string(ctx.require(tab, key, name), _join(key, name))
     if ref not in pool:
         known = ", ".join(pool) if pool else "none defined"
@@ -794,7 +798,7 @@ def _ref(ctx: _Ctx, tab: dict, key: str, name: str, pool: dict, what: str):
     return ref, pool[ref]
 
 
-def _rows(ctx: _Ctx, tab: dict, key: str, columns: tuple, text_columns: tuple = ()):
+def _rows(ctx: ParseContext, tab: dict, key: str, columns: tuple, text_columns: tuple = ()):
     """Columns of an observation set from ``file`` (CSV) or inline ``rows``; plus a where-function."""
     if "file" in tab and "rows" in tab:
         raise ctx.error(_join(key, "rows"), "give either file or rows, not both")
@@ -824,7 +828,7 @@ def _rows(ctx: _Ctx, tab: dict, key: str, columns: tuple, text_columns: tuple = 
     return data, (lambda i, c=None: (ctx.path, _join(rkey, i) + (f"[{columns.index(c)}]" if c else "")))
 
 
-def _sigma(ctx: _Ctx, tab: dict, key: str, data: dict | None = None, where=None):
+def _sigma(ctx: ParseContext, tab: dict, key: str, data: dict | None = None, where=None):
     s = ctx.number(tab["sigma"], _join(key, "sigma"), positive=True) if "sigma" in tab else DEFAULT_SIGMA_PX
     if data is not None and "sigma" in data:
         col = np.asarray(data["sigma"], float)
@@ -836,7 +840,7 @@ def _sigma(ctx: _Ctx, tab: dict, key: str, data: dict | None = None, where=None)
     return s
 
 
-def _part_edge(ctx: _Ctx, tab: dict, key: str, parts: dict):
+def _part_edge(ctx: ParseContext, tab: dict, key: str, parts: dict):
     """(label, curve) of a ``curve_points`` set on a part's edge (``part`` and ``edge`` keys)."""
     from .parts import part_curve
 
@@ -854,7 +858,7 @@ def _part_edge(ctx: _Ctx, tab: dict, key: str, parts: dict):
                               f"known: {', '.join(entry.edges)}") from None
 
 
-def _parse_observations(ctx: _Ctx, data: dict, cameras: dict, curves: dict, points: dict,
+def _parse_observations(ctx: ParseContext, data: dict, cameras: dict, curves: dict, points: dict,
                         parts: dict | None = None) -> list:
     raw = data.get("observations", [])
     if not isinstance(raw, list):
@@ -925,7 +929,7 @@ def _parse_observations(ctx: _Ctx, data: dict, cameras: dict, curves: dict, poin
     return out
 
 
-def _parse_simulate(ctx: _Ctx, tab, cameras: dict, curves: dict, true: Values, parts: dict | None = None):
+def _parse_simulate(ctx: ParseContext, tab, cameras: dict, curves: dict, true: Values, parts: dict | None = None):
     key = "simulate"
     parts = parts or {}
     tab = ctx.table(tab, key)
@@ -987,7 +991,7 @@ def _parse_simulate(ctx: _Ctx, tab, cameras: dict, curves: dict, true: Values, p
 # ---------------------------------------------------------------------------------------------
 
 
-def _var_by_name(ctx: _Ctx, name: str, key: str, cameras, curves, points, quantity: str | None = None,
+def _var_by_name(ctx: ParseContext, name: str, key: str, cameras, curves, points, quantity: str | None = None,
                  primitives: dict | None = None) -> Var:
     primitives = primitives or {}
     if name in curves:
@@ -1011,7 +1015,7 @@ def _var_by_name(ctx: _Ctx, name: str, key: str, cameras, curves, points, quanti
     raise ctx.error(key, f"unknown variable '{name}'; known: {', '.join(known) or 'none'}")
 
 
-def _parse_priors(ctx: _Ctx, data: dict, cameras, curves, points, primitives: dict | None = None) -> list:
+def _parse_priors(ctx: ParseContext, data: dict, cameras, curves, points, primitives: dict | None = None) -> list:
     raw = data.get("priors", [])
     if not isinstance(raw, list):
         raise ctx.error("priors", f"must be an array of tables ([[priors]]), not {_type_name(raw)}")
@@ -1050,7 +1054,7 @@ def _parse_priors(ctx: _Ctx, data: dict, cameras, curves, points, primitives: di
     return out
 
 
-def _components(ctx: _Ctx, ref: str, key: str, cameras, curves, points, primitives: dict | None = None) -> list:
+def _components(ctx: ParseContext, ref: str, key: str, cameras, curves, points, primitives: dict | None = None) -> list:
     """``NAME`` or ``NAME.PARAM`` -> list of (var, set of tangent names)."""
     primitives = primitives or {}
     name, _, comp = ref.partition(".")
@@ -1082,7 +1086,7 @@ def _components(ctx: _Ctx, ref: str, key: str, cameras, curves, points, primitiv
     raise ctx.error(key, f"unknown name '{name}'; known: {', '.join(known)}")
 
 
-def _parse_fixed_equal(ctx: _Ctx, data: dict, cameras, curves, points, fixed_sets: dict, equal: list,
+def _parse_fixed_equal(ctx: ParseContext, data: dict, cameras, curves, points, fixed_sets: dict, equal: list,
                        primitives: dict | None = None):
     for i, ref in enumerate(ctx.strings(data.get("fixed", []), "fixed")):
         for var, comps in _components(ctx, ref, _join("fixed", i), cameras, curves, points, primitives):
@@ -1113,7 +1117,7 @@ def _parse_fixed_equal(ctx: _Ctx, data: dict, cameras, curves, points, fixed_set
         equal.append(tuple(sides))
 
 
-def _parse_solver(ctx: _Ctx, tab) -> SolveOptions:
+def _parse_solver(ctx: ParseContext, tab) -> SolveOptions:
     tab = ctx.table(tab, "solver")
     ctx.keys(tab, "solver", SOLVER_KEYS, "[solver]")
     kw = {}
@@ -1127,7 +1131,7 @@ def _parse_solver(ctx: _Ctx, tab) -> SolveOptions:
     return SolveOptions(**kw)
 
 
-def _parse_report(ctx: _Ctx, tab) -> ReportOptions:
+def _parse_report(ctx: ParseContext, tab) -> ReportOptions:
     tab = ctx.table(tab, "report")
     ctx.keys(tab, "report", REPORT_KEYS, "[report]")
     opt = ReportOptions()
@@ -1162,7 +1166,7 @@ def _to_problem_fixed(fixed_sets: dict) -> list:
 
 def scene_from_dict(data: dict, path=None) -> Scene:
     """Build a :class:`Scene` from an already parsed document (``path``: for messages and relative files)."""
-    ctx = _Ctx(Path(path) if path is not None else None)
+    ctx = ParseContext(Path(path) if path is not None else None)
     data = ctx.table(data, "")
     ctx.keys(data, "", TOP_KEYS, "a scene")
     title = ctx.string(data["title"], "title") if "title" in data else (ctx.path.stem if ctx.path else "scene")
@@ -1173,7 +1177,7 @@ def scene_from_dict(data: dict, path=None) -> Scene:
     initial, true = Values(), Values()
     fixed_sets: dict = {}
     equal: list = []
-    cameras = _parse_cameras(ctx, data, initial, true, fixed_sets, equal)
+    cameras = parse_cameras(ctx, data, initial, true, fixed_sets, equal)
     curves = _parse_curves(ctx, data, initial, true, fixed_sets, need_truth=has_sim)
     points = _parse_points(ctx, data, initial, true, fixed_sets)
     seen = {}
@@ -1243,7 +1247,7 @@ def load_scene(path, simulate_overrides: dict | None = None) -> Scene:
     docs/scene-format.md for the schema.
     """
     path = Path(path)
-    data = _read_document(path)
+    data = read_document(path)
     if simulate_overrides:
         if not isinstance(data.get("simulate"), dict):
             raise InputError(path, "simulate", "the scene has no [simulate] block to re-simulate")

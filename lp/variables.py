@@ -31,7 +31,8 @@ from .rotations import exp_so3
 _counter = itertools.count()
 
 
-def _skew_sym(w):
+def skew_sym(w):
+    """The 3 x 3 casadi skew-symmetric matrix [w]× of the 3-vector ``w`` ([w]× v = w × v)."""
     return ca.vertcat(
         ca.horzcat(0, -w[2], w[1]),
         ca.horzcat(w[2], 0, -w[0]),
@@ -39,16 +40,19 @@ def _skew_sym(w):
     )
 
 
-def _mat3(v, offset=0):
+def mat3(v, offset=0):
     """3x3 casadi matrix from 9 row-major entries of ``v`` starting at ``offset``."""
     return ca.vertcat(*[ca.horzcat(*[v[offset + 3 * i + j] for j in range(3)]) for i in range(3)])
 
 
-def _flat3(M):
+def flat3(M):
+    """The 9 row-major entries of the 3 x 3 matrix ``M`` as a casadi column (inverse of :func:`mat3`)."""
     return ca.vertcat(*[M[i, j] for i in range(3) for j in range(3)])
 
 
-def _orthonormalize(R):
+def orthonormalize(R):
+    """The rotation nearest to the 3 x 3 numpy matrix ``R`` (SVD, U Vᵀ); raises ValueError when
+    that has a negative determinant."""
     u, _, vt = np.linalg.svd(R)
     R = u @ vt
     if np.linalg.det(R) < 0:  # pragma: no cover - guarded by construction
@@ -212,7 +216,7 @@ class PoseVar(Var):
         R = v[:9].reshape(3, 3)
         if np.abs(R @ R.T - np.eye(3)).max() > 1e-6 or np.linalg.det(R) < 0:
             raise ValueError(f"{self.label}: R_cam_world is not a rotation matrix")
-        v[:9] = _orthonormalize(R).reshape(9)
+        v[:9] = orthonormalize(R).reshape(9)
         return v
 
     def retract(self, value, delta):
@@ -220,12 +224,12 @@ class PoseVar(Var):
         return self.value_from(exp_so3(delta[:3]) @ R, C + delta[3:6])
 
     def retract_sym(self, value, delta):
-        R = _mat3(value)
-        Rn = (ca.SX.eye(3) + _skew_sym(delta[0:3])) @ R
-        return ca.vertcat(_flat3(Rn), value[9:12] + delta[3:6])
+        R = mat3(value)
+        Rn = (ca.SX.eye(3) + skew_sym(delta[0:3])) @ R
+        return ca.vertcat(flat3(Rn), value[9:12] + delta[3:6])
 
     def present_sym(self, value, chart=None):
-        R = _mat3(value)
+        R = mat3(value)
         # R_world_photo = R_cam_world^T F, F = diag(1,-1,-1)  (docs/conventions.md)
         Rwp = R.T @ ca.diag(ca.vertcat(1, -1, -1))
         deg = 180.0 / np.pi
@@ -274,7 +278,7 @@ class LineVar(Var):
 
     def check_value(self, value):
         v = super().check_value(value)
-        v[:9] = _orthonormalize(v[:9].reshape(3, 3)).reshape(9)
+        v[:9] = orthonormalize(v[:9].reshape(3, 3)).reshape(9)
         return v
 
     def retract(self, value, delta):
@@ -284,10 +288,10 @@ class LineVar(Var):
         return np.concatenate([Rn.reshape(9), C])
 
     def retract_sym(self, value, delta):
-        R = _mat3(value)
+        R = mat3(value)
         C = value[9:12] + R[:, 0] * delta[0] + R[:, 1] * delta[1]
-        Rn = R @ (ca.SX.eye(3) + _skew_sym(ca.vertcat(delta[2], delta[3], 0)))
-        return ca.vertcat(_flat3(Rn), C)
+        Rn = R @ (ca.SX.eye(3) + skew_sym(ca.vertcat(delta[2], delta[3], 0)))
+        return ca.vertcat(flat3(Rn), C)
 
     def chart(self, value):
         return int(np.argmax(np.abs(np.asarray(value)[[2, 5, 8]])))
@@ -300,7 +304,7 @@ class LineVar(Var):
         return (f"{a} at {k}=0", f"{b} at {k}=0", f"d{a}/d{k}", f"d{b}/d{k}"), ("mm", "mm", "", "")
 
     def present_sym(self, value, chart=None):
-        R = _mat3(value)
+        R = mat3(value)
         C, d = value[9:12], R[:, 2]
         if chart is None:
             return ca.vertcat(C[0], C[1], C[2], d[0], d[1], d[2])
@@ -354,7 +358,7 @@ class CircleVar(Var):
 
     def check_value(self, value):
         v = super().check_value(value)
-        v[:9] = _orthonormalize(v[:9].reshape(3, 3)).reshape(9)
+        v[:9] = orthonormalize(v[:9].reshape(3, 3)).reshape(9)
         if v[12] <= 0:
             raise ValueError(f"{self.label}: radius must be positive")
         return v
@@ -365,9 +369,9 @@ class CircleVar(Var):
         return np.concatenate([Rn.reshape(9), value[9:12] + delta[:3], [value[12] + delta[5]]])
 
     def retract_sym(self, value, delta):
-        R = _mat3(value)
-        Rn = R @ (ca.SX.eye(3) + _skew_sym(ca.vertcat(delta[3], delta[4], 0)))
-        return ca.vertcat(_flat3(Rn), value[9:12] + delta[0:3], value[12] + delta[5])
+        R = mat3(value)
+        Rn = R @ (ca.SX.eye(3) + skew_sym(ca.vertcat(delta[3], delta[4], 0)))
+        return ca.vertcat(flat3(Rn), value[9:12] + delta[0:3], value[12] + delta[5])
 
     def chart(self, value):
         return int(np.argmax(np.abs(np.asarray(value)[[2, 5, 8]])))
@@ -379,7 +383,7 @@ class CircleVar(Var):
         return ("X", "Y", "Z", "n" + "xyz"[a], "n" + "xyz"[b], "radius"), ("mm", "mm", "mm", "", "", "mm")
 
     def present_sym(self, value, chart=None):
-        R = _mat3(value)
+        R = mat3(value)
         if chart is None:
             return ca.vertcat(value[9], value[10], value[11], R[0, 2], R[1, 2], R[2, 2], value[12])
         a, b = [i for i in range(3) if i != chart]

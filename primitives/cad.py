@@ -45,7 +45,7 @@ from . import csg
 from .curves import (CylinderCylinderCurve, PlaneConeCurve, PlaneCylinderCurve, PlanePlaneLine, PlaneSphereCircle,
                      SphereSphereCircle, SurfaceCurve, ray_line_t, ray_plane)
 from .solids import CylinderVar, FrustumVar, PlaneVar, SphereVar
-from .surfaces import Surface, _ops, frame_around, vadd, vcomb, vcross, vdot, vperp, vscale, vsub
+from .surfaces import Surface, ops, frame_around, vadd, vcomb, vcross, vdot, vperp, vscale, vsub
 
 __all__ = [
     "EdgeFeature", "EdgeReport", "UnsupportedEdge", "UnsupportedFace", "PlaneCylinderAxialCurve",
@@ -53,6 +53,8 @@ __all__ = [
     "build_solid", "identify_edges", "visible_samples", "hlr", "export_step", "export_stl",
     "from_cadquery", "CadModel", "Visibility", "FeatureSamples", "OutlineSamples",
     "ON_SURFACE_REL_TOL", "AGREEMENT_TOL",
+    "make_trsf", "resolve_leaves", "occ_shape", "Topology", "curve_points_at", "is_periodic",
+    "part_owners", "owners_of", "outline_samples",
 ]
 
 #: an edge (or face) lies on a primitive surface when its sampled points are within this fraction of
@@ -114,11 +116,11 @@ class PlaneCylinderAxialCurve(SurfaceCurve):
         n, p0 = P["normal"], P["point"]
         c, a, R = C["point"], C["axis"], C["radius"]
         npp = vperp(n, a)
-        rho = _ops.sqrt(vdot(npp, npp))
+        rho = ops.sqrt(vdot(npp, npp))
         m = vscale(1.0 / rho, npp)
         b = vcross(a, m)
         cb = (vdot(n, vsub(p0, c)) - t * vdot(n, a)) / (R * rho)
-        sb = _ops.sqrt(1.0 - cb * cb)
+        sb = ops.sqrt(1.0 - cb * cb)
         return vcomb((1.0, c), (t, a), (R * cb, m), (self.branch * R * sb, b))
 
     def init_t(self, values, origin, directions):
@@ -153,16 +155,16 @@ class PlaneEllipsoidCurve(SurfaceCurve):
         n, p0 = P["normal"], P["point"]
         c, cols, sm = E["center"], E["R"], E["semi"]
         mt = tuple(sm[i] * vdot(cols[i], n) for i in range(3))  # Mᵀ n
-        L = _ops.sqrt(vdot(mt, mt))
+        L = ops.sqrt(vdot(mt, mt))
         m = vscale(1.0 / L, mt)
         delta = vdot(n, vsub(p0, c)) / L
-        rho = _ops.sqrt(1.0 - delta * delta)
+        rho = ops.sqrt(1.0 - delta * delta)
         u, v = frame_around(m)
         return c, cols, sm, m, delta, rho, u, v
 
     def _point(self, values, t, center=None):
         c, cols, sm, m, delta, rho, u, v = self._sphere_space(values)
-        x = vcomb((delta, m), (rho * _ops.cos(t), u), (rho * _ops.sin(t), v))
+        x = vcomb((delta, m), (rho * ops.cos(t), u), (rho * ops.sin(t), v))
         return vadd(c, vcomb((sm[0] * x[0], cols[0]), (sm[1] * x[1], cols[1]), (sm[2] * x[2], cols[2])))
 
     def init_t(self, values, origin, directions):
@@ -180,7 +182,8 @@ class PlaneEllipsoidCurve(SurfaceCurve):
 # ================================================================================================
 
 
-def _trsf(R, t) -> gp_Trsf:
+def make_trsf(R, t) -> gp_Trsf:
+    """An OpenCascade ``gp_Trsf`` of the rigid motion ``p -> R p + t`` (``R`` 3 x 3 rotation, ``t`` 3-vector)."""
     R = np.asarray(R, float)
     t = np.asarray(t, float)
     tr = gp_Trsf()
@@ -206,7 +209,7 @@ def _leaf_shape(kind: str, shape: dict, R, t):
         s = BRepBuilderAPI_GTransform(s, g, True).Shape()
     else:  # pragma: no cover - guarded by csg
         raise ValueError(f"unknown primitive kind {kind!r}")
-    return BRepBuilderAPI_Transform(s, _trsf(R, t), True).Shape()
+    return BRepBuilderAPI_Transform(s, make_trsf(R, t), True).Shape()
 
 
 _SHAPE_KEYS = {"down radius": "down_radius", "up radius": "up_radius", "A": "a", "C": "c", "B": "b"}
@@ -235,7 +238,7 @@ class _Leaf:
     t: np.ndarray
 
 
-def _resolve(part: csg.Node, values=None) -> list:
+def resolve_leaves(part: csg.Node, values=None) -> list:
     """Every leaf of ``part`` with its solid variable and value.
 
     ``values``: None (design values of the tree, fresh variables), a :class:`Values` holding solid
@@ -314,7 +317,7 @@ def build_solid(part: csg.Node, values=None) -> cq.Shape:
     result), they are redone as fuzzy booleans with ``FUZZY_TOLERANCE``. Raises ValueError for an
     empty result or a B-rep that is invalid (``BRepCheck_Analyzer``) either way.
     """
-    leaves = _resolve(part, values)
+    leaves = resolve_leaves(part, values)
     shapes = {lf.placed.leaf.name: cq.Shape.cast(_leaf_shape(lf.kind, lf.shape, lf.R, lf.t)) for lf in leaves}
     shape = _build(part, shapes)
     if not BRepCheck_Analyzer(shape.wrapped).IsValid():  # retry with fuzzy booleans
@@ -329,7 +332,10 @@ def build_solid(part: csg.Node, values=None) -> cq.Shape:
 # ================================================================================================
 
 
-def _wrapped(shape):
+def occ_shape(shape):
+    """The OpenCascade ``TopoDS_Shape`` of ``shape``: a cadquery Shape's wrapped shape, a Workplane's
+    shape (a compound when it holds several), anything else unchanged. A Workplane without a shape
+    raises ValueError."""
     if isinstance(shape, cq.Workplane):
         vals = [v for v in shape.vals() if isinstance(v, cq.Shape)]
         if not vals:
@@ -338,11 +344,11 @@ def _wrapped(shape):
     return shape.wrapped if isinstance(shape, cq.Shape) else shape
 
 
-class _Topo:
+class Topology:
     """Indexed faces and edges (1-based, TopExp.MapShapes order) and the edge → faces map."""
 
     def __init__(self, shape):
-        self.shape = _wrapped(shape)
+        self.shape = occ_shape(shape)
         self.fmap = TopTools_IndexedMapOfShape()
         TopExp.MapShapes_s(self.shape, TopAbs_FACE, self.fmap)
         self.emap = TopTools_IndexedMapOfShape()
@@ -449,7 +455,7 @@ class EdgeFeature:
     def points(self, n: int = 50, values=None) -> np.ndarray:
         """n points of the curve over its t-range (numpy)."""
         t = np.linspace(self.t_range[0], self.t_range[1], n)
-        return _curve_points(self.curve, self.curve_values if values is None else values, t)
+        return curve_points_at(self.curve, self.curve_values if values is None else values, t)
 
 
 @dataclass
@@ -473,17 +479,21 @@ class EdgeReport:
         return self.features[i]
 
 
-def _curve_points(curve, values, t) -> np.ndarray:
+def curve_points_at(curve, values, t) -> np.ndarray:
+    """Points (N x 3, numpy) of ``curve`` at the parameters ``t`` for its ``values`` (a
+    :class:`SurfaceCurve` through its numpy path, any other curve through ``points``)."""
     if isinstance(curve, SurfaceCurve):
         return curve.points_np(values, t)
     return curve.points(values, t)
 
 
-def _is_periodic(curve, values, scale) -> bool:
+def is_periodic(curve, values, scale) -> bool:
+    """True when ``curve`` repeats with period 2π in t for ``values`` (three probe parameters agree to
+    1e-9 × ``scale``, the part's size); False when it does not or cannot be evaluated there."""
     t = np.array([0.1, 1.3, 2.9])
     try:
-        a = _curve_points(curve, values, t)
-        b = _curve_points(curve, values, t + 2 * np.pi)
+        a = curve_points_at(curve, values, t)
+        b = curve_points_at(curve, values, t + 2 * np.pi)
     except Exception:  # pragma: no cover - defensive
         return False
     return bool(np.all(np.isfinite(a)) and np.max(np.linalg.norm(a - b, axis=1)) < 1e-9 * scale)
@@ -494,15 +504,15 @@ def _refine_t(curve, values, p, t, iters: int = 12):
     t = np.asarray(t, float).copy()
     for _ in range(iters):
         h = 1e-6 * np.maximum(1.0, np.abs(t))
-        P = _curve_points(curve, values, t)
-        dP = (_curve_points(curve, values, t + h) - _curve_points(curve, values, t - h)) / (2 * h)[:, None]
+        P = curve_points_at(curve, values, t)
+        dP = (curve_points_at(curve, values, t + h) - curve_points_at(curve, values, t - h)) / (2 * h)[:, None]
         g = np.einsum("ij,ij->i", dP, dP)
         step = np.einsum("ij,ij->i", P - p, dP) / np.where(g > 0, g, 1.0)
         step = np.where(np.isfinite(step), step, 0.0)
         t -= step
         if np.all(np.abs(step) < 1e-13 * np.maximum(1.0, np.abs(t))):
             break
-    d = np.linalg.norm(_curve_points(curve, values, t) - p, axis=1)
+    d = np.linalg.norm(curve_points_at(curve, values, t) - p, axis=1)
     return t, np.where(np.isfinite(d), d, np.inf)
 
 
@@ -562,7 +572,7 @@ def _fit_curve_inner(curve, values, edge, scale, normals_fn):
         return None
     if not np.all(np.isfinite(t)) or np.max(d) > 1e3 * AGREEMENT_TOL + 1e-9 * scale:
         return None
-    periodic = _is_periodic(curve, values, scale)
+    periodic = is_periodic(curve, values, scale)
     if periodic:
         t = np.concatenate([[t[0]], t[0] + np.cumsum((np.diff(t) + np.pi) % (2 * np.pi) - np.pi)])
     dt = np.diff(t)
@@ -575,7 +585,7 @@ def _fit_curve_inner(curve, values, edge, scale, normals_fn):
     # reverse direction: curve points over the t-range must lie on the edge
     ad = BRepAdaptor_Curve(edge)
     tr = np.linspace(lo, hi, AGREEMENT_SAMPLES)
-    Q = _curve_points(curve, values, tr)
+    Q = curve_points_at(curve, values, tr)
     ts = t if t[-1] > t[0] else t[::-1]
     us = u if t[-1] > t[0] else u[::-1]
     u_guess = np.interp(tr, ts, us)
@@ -702,12 +712,12 @@ def identify_edges(part_or_shape, values=None, strict: bool = True, shape=None,
     """
     if isinstance(part_or_shape, csg.Node):
         part = part_or_shape
-        leaves = _resolve(part, values)
+        leaves = resolve_leaves(part, values)
         if shape is None:
             shape = build_solid(part, values)
     else:
         raise TypeError("identify_edges needs an lp.primitives.csg part (use from_cadquery for a cadquery shape)")
-    topo = _Topo(shape)
+    topo = Topology(shape)
     scale = topo.size()
     tol = ON_SURFACE_REL_TOL * scale
     index = _SurfaceIndex([(lf.var, lf.value) for lf in leaves], scale)
@@ -803,7 +813,7 @@ def _projector(camera: Camera, focus: float):
     C = camera.pose.C_world
     M = np.diag([1.0, -1.0, -1.0]) @ R
     shift = M.T @ np.array([0.0, 0.0, focus]) - C
-    return HLRAlgo_Projector(_trsf(M, np.zeros(3)), True, float(focus)), shift
+    return HLRAlgo_Projector(make_trsf(M, np.zeros(3)), True, float(focus)), shift
 
 
 def _compound_edges(c) -> list:
@@ -849,7 +859,7 @@ def hlr(shape, camera: Camera, focus: float | None = None) -> HLRResult:
     """
     focus = float(camera.intrinsics.fx if focus is None else focus)
     projector, shift = _projector(camera, focus)
-    moved = BRepBuilderAPI_Transform(_wrapped(shape), _trsf(np.eye(3), shift), True).Shape()
+    moved = BRepBuilderAPI_Transform(occ_shape(shape), make_trsf(np.eye(3), shift), True).Shape()
     algo = HLRBRep_Algo()
     algo.Add(moved)
     algo.Projector(projector)
@@ -903,7 +913,7 @@ class RayCaster:
 
     def __init__(self, shape, tol: float = 1e-7):
         self.inter = IntCurvesFace_ShapeIntersector()
-        self.inter.Load(_wrapped(shape), tol)
+        self.inter.Load(occ_shape(shape), tol)
 
     def occluded(self, C, P, eps) -> np.ndarray:
         C = np.asarray(C, float)
@@ -987,7 +997,7 @@ def _nearest_phase(curve, values, t, center) -> float:
     curve's shape and place, not on where its parametrisation starts: the t = 0 of a circle turns with
     the spin of a cylinder about its axis, which no image observes, so samples laid from t = 0 would
     sit elsewhere on the rim for every start and lead the adjustment to a different result."""
-    P = _curve_points(curve, values, t)
+    P = curve_points_at(curve, values, t)
     d2 = np.sum((P - np.asarray(center, float).reshape(1, 3)) ** 2, axis=1)
     n = len(t) - 1  # the last grid point closes the loop onto the first
     i = int(np.argmin(d2[:n]))
@@ -1032,7 +1042,7 @@ def visible_samples(part_or_shape, features, camera: Camera, spacing_px: float =
     outlines); a part is
     built with them, a shape is used as it is. The features' curves are assumed to lie on the shape.
     """
-    owners = _owners_of(features, values)
+    owners = owners_of(features, values)
     if isinstance(values, Values):  # primitives without edge features (a lone sphere) still have outlines
         seen = {id(v) for v, _ in owners}
         owners += [(v, np.asarray(x, float)) for v, x in values.items() if id(v) not in seen]
@@ -1050,7 +1060,7 @@ def visible_samples(part_or_shape, features, camera: Camera, spacing_px: float =
         t = np.linspace(f.t_range[0], f.t_range[1], 400)
         if f.closed:  # start at a point the part's unobservable spin does not move
             t = t + _nearest_phase(f.curve, vals, t, camera.pose.C_world)
-        P = _curve_points(f.curve, vals, t)
+        P = curve_points_at(f.curve, vals, t)
         z = camera.pose.to_cam(P)[:, 2]
         if np.any(z <= 0):
             keep = z > 0
@@ -1061,7 +1071,7 @@ def visible_samples(part_or_shape, features, camera: Camera, spacing_px: float =
         q = camera.project(P)
         idx = _spaced(q, spacing_px)
         ts = np.interp(idx, np.arange(len(t)), t)
-        Ps = _curve_points(f.curve, vals, ts) if len(ts) else np.zeros((0, 3))
+        Ps = curve_points_at(f.curve, vals, ts) if len(ts) else np.zeros((0, 3))
         qs = camera.project(Ps) if len(ts) else np.zeros((0, 2))
         if f.closed and len(ts):  # back into the t-range, in t order
             lo, span = f.t_range[0], f.t_range[1] - f.t_range[0]
@@ -1079,7 +1089,7 @@ def visible_samples(part_or_shape, features, camera: Camera, spacing_px: float =
         vis = by_hlr & by_ray & inside
         out.append(FeatureSamples(f, ts[vis], qs[vis], ts[~vis & inside], int(np.sum(by_hlr & ~by_ray & inside)),
                                   int(np.sum(~by_hlr & by_ray & inside))))
-    outlines = _outline_samples(res, camera, owners, spacing_px, shape, rays, tol_px) if res.outline_visible else []
+    outlines = outline_samples(res, camera, owners, spacing_px, shape, rays, tol_px) if res.outline_visible else []
     return Visibility(out, outlines, res)
 
 
@@ -1092,7 +1102,17 @@ def _value_for(values, var):
     raise KeyError(f"no value for {var.label}")
 
 
-def _owners_of(features, values=None) -> list:
+def part_owners(part: csg.Node, values=None) -> list:
+    """(var, value) of every primitive of the CSG ``part``, in :func:`resolve_leaves` order.
+
+    ``values``: as for :func:`resolve_leaves` (None, a :class:`Values` or {leaf name: value}).
+    The list is what :func:`visible_samples` and :func:`lp.simulate_part.part_visibility` take as
+    ``owners``.
+    """
+    return [(lf.var, lf.value) for lf in resolve_leaves(part, values)]
+
+
+def owners_of(features, values=None) -> list:
     """(var, value) of every variable the features' curves use (values from ``values`` if given)."""
     out, seen = [], set()
     for f in features:
@@ -1103,8 +1123,11 @@ def _owners_of(features, values=None) -> list:
     return out
 
 
-def _outline_samples(res: HLRResult, camera: Camera, owners, spacing_px: float, shape, rays, tol_px) -> list:
-    size = _Topo(shape).size()
+def outline_samples(res: HLRResult, camera: Camera, owners, spacing_px: float, shape, rays, tol_px) -> list:
+    """The samples of the visible outlines (silhouettes) of the curved primitives of ``owners`` in
+    ``camera``: each visible HLR outline polyline of ``res`` is matched to the primitive it lies on and
+    sampled every ``spacing_px`` pixels (``rays``, ``tol_px``: the ray test of :func:`visible_samples`)."""
+    size = Topology(shape).size()
     index = _SurfaceIndex(owners, size)
     curved = [(s, var, prm) for s, var, prm in index.items if s.kind != "plane"]
     out = []
@@ -1295,7 +1318,7 @@ def from_cadquery(shape, parameter_map: dict | None = None, strict: bool = True,
     :mod:`lp.primitives.csg` part for that), and a cylinder's height or position along its axis (a
     frustum's too) are not determined by its side surface — fix them in the Problem.
     """
-    topo = _Topo(shape)
+    topo = Topology(shape)
     size = topo.size()
     tol = ON_SURFACE_REL_TOL * size
     surfaces, face_names, variables, values = {}, {}, {}, Values()

@@ -43,7 +43,7 @@ from lp.rotations import R_world_photo_from_phi_omega_kappa, exp_so3
 __all__ = [
     "Node", "Leaf", "Box", "Cylinder", "Frustum", "Sphere", "Spheroid",
     "Translate", "Rotate", "Scale", "Union", "Intersection", "Difference", "PlacedLeaf",
-    "rotation_from_phi_omega_kappa_deg",
+    "rotation_from_phi_omega_kappa_deg", "leaf_value",
 ]
 
 
@@ -385,10 +385,12 @@ def solid_var_and_value(pl: PlacedLeaf):
     """``(Var, initial ambient value)`` of a placed leaf, through the solid class's ``value_from``."""
     cls = solid_var_class(pl)
     var = cls(pl.name)
-    return var, _value_from(cls, pl)
+    return var, leaf_value(cls, pl)
 
 
-def _value_from(cls, pl: PlacedLeaf):
+def leaf_value(cls, pl: PlacedLeaf):
+    """Ambient value of the solid variable class ``cls`` for the placed leaf ``pl`` (its world pose
+    ``pl.R``, ``pl.t`` and shape parameters, per ``pl.kind``)."""
     sh = pl.shape
     R, t = pl.R, pl.t
     if pl.kind == "box":

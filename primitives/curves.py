@@ -26,10 +26,10 @@ import numpy as np
 
 from lp.curves import Curve
 from lp.rotations import exp_so3
-from lp.variables import Var, _flat3, _mat3, _orthonormalize, _skew_sym
+from lp.variables import Var, flat3, mat3, orthonormalize, skew_sym
 
-from .solids import _Solid, _chart_axes
-from .surfaces import (REF_DIRECTION, Surface, _ops, col, frame_around, pack, tup, vadd, vcomb, vcross, vdot,
+from .solidbase import Solid, chart_axes
+from .surfaces import (REF_DIRECTION, Surface, ops, col, frame_around, pack, tup, vadd, vcomb, vcross, vdot,
                        vec, vperp, vscale, vsub, vunit)
 
 TWO_PI = 2.0 * np.pi
@@ -137,7 +137,7 @@ class SurfaceCurve(Curve):
         return (0.0, TWO_PI)
 
 
-def _limits_range(limits, values_of, base, g):
+def limits_range(limits, values_of, base, g):
     """t-interval of a line base + t·g between two bounding planes (numpy)."""
     ts = []
     for s in limits:
@@ -191,7 +191,7 @@ class PlanePlaneLine(SurfaceCurve):
         if self.limits is None:
             raise ValueError(f"line '{self.name}' is unbounded: give limits=(plane, plane)")
         x0, d = self.line(values)
-        return _limits_range(self.limits, lambda s: s.params(values[self.vars.index(s.owner)]), x0, d)
+        return limits_range(self.limits, lambda s: s.params(values[self.vars.index(s.owner)]), x0, d)
 
 
 class PlaneCylinderCurve(SurfaceCurve):
@@ -214,7 +214,7 @@ class PlaneCylinderCurve(SurfaceCurve):
         n, p0 = P["normal"], P["point"]
         c, a, u, v, R = C["point"], C["axis"], C["u"], C["v"], C["radius"]
         na = vdot(n, a)
-        ct, st = _ops.cos(t), _ops.sin(t)
+        ct, st = ops.cos(t), ops.sin(t)
         h = (vdot(n, vsub(p0, c)) - R * (ct * vdot(n, u) + st * vdot(n, v))) / na
         return vcomb((1.0, c), (R * ct, u), (R * st, v), (h, a))
 
@@ -251,7 +251,7 @@ class PlaneConeCurve(SurfaceCurve):
         P, K = self._sp(values, 0), self._sp(values, 1)
         n, p0 = P["normal"], P["point"]
         c, a, u, v, r0, k = K["point"], K["axis"], K["u"], K["v"], K["r0"], K["slope"]
-        ct, st = _ops.cos(t), _ops.sin(t)
+        ct, st = ops.cos(t), ops.sin(t)
         g = ct * vdot(n, u) + st * vdot(n, v)
         h = (vdot(n, vsub(p0, c)) - r0 * g) / (vdot(n, a) + k * g)
         r = r0 + k * h
@@ -276,7 +276,7 @@ class _SurfaceCircle(SurfaceCurve):
 
     def _point(self, values, t, center=None):
         centre, rho, u, v, _ = self._circle(values)
-        return vcomb((1.0, centre), (rho * _ops.cos(t), u), (rho * _ops.sin(t), v))
+        return vcomb((1.0, centre), (rho * ops.cos(t), u), (rho * ops.sin(t), v))
 
     def circle(self, values):
         """(centre, unit normal, radius) (numpy)."""
@@ -303,7 +303,7 @@ class PlaneSphereCircle(_SurfaceCircle):
         n = P["normal"]
         delta = vdot(n, vsub(S["center"], P["point"]))
         centre = vsub(S["center"], vscale(delta, n))
-        rho = _ops.sqrt(S["radius"] * S["radius"] - delta * delta)
+        rho = ops.sqrt(S["radius"] * S["radius"] - delta * delta)
         return centre, rho, P["u"], P["v"], n
 
 
@@ -329,8 +329,8 @@ class SphereSphereCircle(_SurfaceCircle):
         d2 = vdot(w, w)
         lam = (d2 + S1["radius"] ** 2 - S2["radius"] ** 2) / (2.0 * d2)
         centre = vadd(S1["center"], vscale(lam, w))
-        rho = _ops.sqrt(S1["radius"] ** 2 - lam * lam * d2)
-        m = vscale(1.0 / _ops.sqrt(d2), w)
+        rho = ops.sqrt(S1["radius"] ** 2 - lam * lam * d2)
+        m = vscale(1.0 / ops.sqrt(d2), w)
         u, v = frame_around(m, self.ref)
         return centre, rho, u, v, m
 
@@ -373,7 +373,7 @@ class CylinderCylinderCurve(SurfaceCurve):
     def _quadratic(self, values, t):
         B1, S = self._sp(values, 0), self._sp(values, 1)
         a1, r = B1["axis"], S["radius"]
-        base = vcomb((1.0, S["point"]), (r * _ops.cos(t), S["u"]), (r * _ops.sin(t), S["v"]))
+        base = vcomb((1.0, S["point"]), (r * ops.cos(t), S["u"]), (r * ops.sin(t), S["v"]))
         wp = vperp(vsub(base, B1["point"]), a1)
         ap = vperp(S["axis"], a1)
         A = vdot(ap, ap)
@@ -383,7 +383,7 @@ class CylinderCylinderCurve(SurfaceCurve):
 
     def _point(self, values, t, center=None):
         base, a2, A, B, C = self._quadratic(values, t)
-        s = (-B + self.branch * _ops.sqrt(B * B - A * C)) / A
+        s = (-B + self.branch * ops.sqrt(B * B - A * C)) / A
         return vadd(base, vscale(s, a2))
 
     def discriminant(self, values, t):
@@ -486,7 +486,7 @@ class EllipseVar(Var):
 
     def check_value(self, value):
         v = super().check_value(value)
-        v[:9] = _orthonormalize(v[:9].reshape(3, 3)).reshape(9)
+        v[:9] = orthonormalize(v[:9].reshape(3, 3)).reshape(9)
         if v[12] <= 0 or v[13] <= 0:
             raise ValueError(f"{self.label}: semi-axes must be positive")
         return v
@@ -497,8 +497,8 @@ class EllipseVar(Var):
         return np.concatenate([R.reshape(9), value[9:12] + delta[:3], value[12:14] + delta[6:8]])
 
     def retract_sym(self, value, delta):
-        Rn = _mat3(value) @ (ca.SX.eye(3) + _skew_sym(delta[3:6]))
-        return ca.vertcat(_flat3(Rn), value[9:12] + delta[0:3], value[12:14] + delta[6:8])
+        Rn = mat3(value) @ (ca.SX.eye(3) + skew_sym(delta[3:6]))
+        return ca.vertcat(flat3(Rn), value[9:12] + delta[0:3], value[12:14] + delta[6:8])
 
     def chart(self, value):
         return int(np.argmax(np.abs(np.asarray(value)[[2, 5, 8]])))
@@ -506,16 +506,16 @@ class EllipseVar(Var):
     def present_names_for(self, chart=None):
         if chart is None:
             return self.present_names, self.present_units
-        a, b = _chart_axes(chart)
+        a, b = chart_axes(chart)
         return (("X", "Y", "Z", "n" + "xyz"[a], "n" + "xyz"[b], "major axis angle", "a", "b"),
                 ("mm",) * 3 + ("", "", "deg", "mm", "mm"))
 
     def present_sym(self, value, chart=None):
-        R = _mat3(value)
+        R = mat3(value)
         u, n = R[:, 0], R[:, 2]
         if chart is None:
             return ca.vertcat(value[9:12], n, u, value[12], value[13])
-        i, j = _chart_axes(chart)
+        i, j = chart_axes(chart)
         sgn = ca.sign(n[chart])
         nn = sgn * n
         ref = ca.DM(np.eye(3)[(chart + 1) % 3])
@@ -541,7 +541,7 @@ class EllipseCurve(Curve):
 
     def _point(self, values, t, center=None):
         v = values[0]
-        return vcomb((1.0, vec(v, 9)), (v[12] * _ops.cos(t), col(v, 0)), (v[13] * _ops.sin(t), col(v, 1)))
+        return vcomb((1.0, vec(v, 9)), (v[12] * ops.cos(t), col(v, 0)), (v[13] * ops.sin(t), col(v, 1)))
 
     def point_sym(self, values, t, center=None):
         return pack(self._point(values, t))
@@ -612,7 +612,7 @@ class PlaneCylinderVar(Var):
 
     def check_value(self, value):
         v = super().check_value(value)
-        v[:9] = _orthonormalize(v[:9].reshape(3, 3)).reshape(9)
+        v[:9] = orthonormalize(v[:9].reshape(3, 3)).reshape(9)
         if v[12] <= 0:
             raise ValueError(f"{self.label}: R must be positive")
         return v
@@ -625,10 +625,10 @@ class PlaneCylinderVar(Var):
         return np.concatenate([Rn.reshape(9), o, value[12:16] + delta[4:8]])
 
     def retract_sym(self, value, delta):
-        R = _mat3(value)
+        R = mat3(value)
         o = value[9:12] + R[:, 0] * delta[0] + R[:, 1] * delta[1]
-        Rn = R @ (ca.SX.eye(3) + _skew_sym(ca.vertcat(delta[2], delta[3], 0)))
-        return ca.vertcat(_flat3(Rn), o, value[12:16] + delta[4:8])
+        Rn = R @ (ca.SX.eye(3) + skew_sym(ca.vertcat(delta[2], delta[3], 0)))
+        return ca.vertcat(flat3(Rn), o, value[12:16] + delta[4:8])
 
     def chart(self, value):
         return int(np.argmax(np.abs(np.asarray(value)[[2, 5, 8]])))
@@ -637,19 +637,19 @@ class PlaneCylinderVar(Var):
         if chart is None:
             return self.present_names, self.present_units
         k = "xyz"[chart]
-        i, j = ("xyz"[m] for m in _chart_axes(chart))
+        i, j = ("xyz"[m] for m in chart_axes(chart))
         return ((f"{i} at {k}=0", f"{j} at {k}=0", f"d{i}/d{k}", f"d{j}/d{k}", "R", "A'", "B'", "D'"),
                 ("mm", "mm", "", "", "mm", "", "", "mm"))
 
     def present_sym(self, value, chart=None):
-        R = _mat3(value)
+        R = mat3(value)
         o = value[9:12]
         e1, e2, a = R[:, 0], R[:, 1], R[:, 2]
         rad, Ap, Bp, Dp = value[12], value[13], value[14], value[15]
         if chart is None:
             return ca.vertcat(o, a, rad, Ap, Bp, Dp)
         k = chart
-        i, j = _chart_axes(k)
+        i, j = chart_axes(k)
         ac = ca.sign(a[k]) * a
         oc = o - (o[k] / a[k]) * a
         ref = ca.DM(np.eye(3)[(k + 1) % 3])
@@ -690,7 +690,7 @@ class PlaneCylinderVar(Var):
 
 
 @dataclass(frozen=True, eq=False)
-class CylinderCylinderVar(_Solid):
+class CylinderCylinderVar(Solid):
     """Two perpendicular cylinders (seed 002 Fig. 21, Table 10) as one variable; 9 parameters.
 
     In its frame the big cylinder is X = R cos u, Y = R sin u, Z = t (axis z through the origin) and

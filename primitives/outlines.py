@@ -17,8 +17,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .curves import SurfaceCurve, _limits_range, angle_in_frame, ray_line_t, ray_plane
-from .surfaces import REF_DIRECTION, Surface, _ops, frame_around, tup, vadd, vcomb, vcross, vdot, vperp, vscale, vsub
+from .curves import SurfaceCurve, limits_range, angle_in_frame, ray_line_t, ray_plane
+from .surfaces import REF_DIRECTION, Surface, ops, frame_around, tup, vadd, vcomb, vcross, vdot, vperp, vscale, vsub
 
 
 class _Outline(SurfaceCurve):
@@ -58,16 +58,16 @@ class SphereOutline(_Outline):
         c, R = S["center"], S["radius"]
         w = vsub(C, c)
         d2 = vdot(w, w)
-        d = _ops.sqrt(d2)
+        d = ops.sqrt(d2)
         m = vscale(1.0 / d, w)
         centre = vadd(c, vscale(R * R / d2, w))
-        rho = R * _ops.sqrt(d2 - R * R) / d
+        rho = R * ops.sqrt(d2 - R * R) / d
         u, v = frame_around(m, self.ref)
         return centre, rho, u, v, m
 
     def _point(self, values, t, center=None):
         centre, rho, u, v, _ = self._circle(values, self._centre_tuple(center))
-        return vcomb((1.0, centre), (rho * _ops.cos(t), u), (rho * _ops.sin(t), v))
+        return vcomb((1.0, centre), (rho * ops.cos(t), u), (rho * ops.sin(t), v))
 
     def circle(self, values, center):
         """(centre, unit normal (towards C), radius) of the contour circle (numpy)."""
@@ -105,16 +105,16 @@ class EllipsoidOutline(_Outline):
         w = vsub(C, c)
         Cp = tuple(vdot(cols[i], w) / s[i] for i in range(3))
         d2 = vdot(Cp, Cp)
-        d = _ops.sqrt(d2)
+        d = ops.sqrt(d2)
         m = vscale(1.0 / d, Cp)
         centre = vscale(1.0 / d2, Cp)
-        rho = _ops.sqrt(d2 - 1.0) / d
+        rho = ops.sqrt(d2 - 1.0) / d
         u, v = frame_around(m, self.ref)
         return c, cols, s, Cp, centre, rho, u, v
 
     def _point(self, values, t, center=None):
         c, cols, s, _, centre, rho, u, v = self._sphere_space(values, self._centre_tuple(center))
-        x = vcomb((1.0, centre), (rho * _ops.cos(t), u), (rho * _ops.sin(t), v))
+        x = vcomb((1.0, centre), (rho * ops.cos(t), u), (rho * ops.sin(t), v))
         return vadd(c, vcomb((s[0] * x[0], cols[0]), (s[1] * x[1], cols[1]), (s[2] * x[2], cols[2])))
 
     def plane(self, values, center):
@@ -167,7 +167,7 @@ class _SideOutline(_Outline):
         if self.limits is None:
             raise ValueError(f"outline '{self.name}' is unbounded: give limits=(plane, plane)")
         base, g = self.line(values, center)
-        return _limits_range(self.limits, lambda s: s.params(values[self.vars.index(s.owner)]), base, g)
+        return limits_range(self.limits, lambda s: s.params(values[self.vars.index(s.owner)]), base, g)
 
 
 class CylinderOutline(_SideOutline):
@@ -186,10 +186,10 @@ class CylinderOutline(_SideOutline):
         S = self._sp(values, 0)
         c, a, R = S["point"], S["axis"], S["radius"]
         wp = vperp(vsub(C, c), a)
-        delta = _ops.sqrt(vdot(wp, wp))
+        delta = ops.sqrt(vdot(wp, wp))
         w = vscale(1.0 / delta, wp)
         b = vcross(a, w)
-        q = vadd(c, vscale(R / delta, vcomb((R, w), (self.side * _ops.sqrt(delta * delta - R * R), b))))
+        q = vadd(c, vscale(R / delta, vcomb((R, w), (self.side * ops.sqrt(delta * delta - R * R), b))))
         return q, a
 
 
@@ -212,10 +212,10 @@ class ConeOutline(_SideOutline):
         wv = vsub(C, c)
         zeta = vdot(a, wv)
         wp = vperp(wv, a)
-        delta = _ops.sqrt(vdot(wp, wp))
+        delta = ops.sqrt(vdot(wp, wp))
         w = vscale(1.0 / delta, wp)
         b = vcross(a, w)
         cb = (r0 + k * zeta) / delta
-        sb = _ops.sqrt(1.0 - cb * cb)
+        sb = ops.sqrt(1.0 - cb * cb)
         e = vcomb((cb, w), (self.side * sb, b))
         return vadd(c, vscale(r0, e)), vadd(a, vscale(k, e))

@@ -47,7 +47,7 @@ import numpy as np
 from lp.curves import Curve
 from lp.observations import CurvePoints, ImageObservations, View, project_sym
 from lp.rotations import exp_so3
-from lp.variables import Var, _flat3, _mat3, _orthonormalize, _skew_sym
+from lp.variables import Var, flat3, mat3, orthonormalize, skew_sym
 
 _DEG = 180.0 / np.pi
 
@@ -176,7 +176,7 @@ class PolyhedronVar(Var):
 
     def check_value(self, value):
         v = super().check_value(value)
-        v[:9] = _orthonormalize(v[:9].reshape(3, 3)).reshape(9)
+        v[:9] = orthonormalize(v[:9].reshape(3, 3)).reshape(9)
         return v
 
     def retract(self, value, delta):
@@ -193,9 +193,9 @@ class PolyhedronVar(Var):
     def retract_sym(self, value, delta):
         nt, nr = self.n_trans, self.n_rot
         w = ca.vertcat(*([0] * (3 - nr) + [delta[nt + j] for j in range(nr)]))
-        R = _mat3(value) @ (ca.SX.eye(3) + _skew_sym(w))
+        R = mat3(value) @ (ca.SX.eye(3) + skew_sym(w))
         t = ca.vertcat(*[value[9 + j] + (delta[j] if j < nt else 0) for j in range(3)])
-        parts = [_flat3(R), t]
+        parts = [flat3(R), t]
         if self.model.n_dims:
             parts.append(value[12:] + delta[nt + nr:])
         return ca.vertcat(*parts)
@@ -203,7 +203,7 @@ class PolyhedronVar(Var):
     def present_sym(self, value, chart=None):
         # seed 002's angles of R_world_obj = R_y(−φ) R_x(ω) R_z(κ) (as lp.primitives.solids); with the
         # ground pose and an upright start φ = ω = 0 and κ is the heading
-        R = _mat3(value)
+        R = mat3(value)
         ang = ca.vertcat(ca.atan2(-R[0, 2], R[2, 2]), ca.asin(-R[1, 2]), ca.atan2(R[1, 0], R[1, 1])) * _DEG
         return ca.vertcat(value[9], value[10], value[11], ang, value[12:])
 
@@ -219,7 +219,7 @@ class PolyhedronVar(Var):
 
     def vertices_sym(self, value) -> list:
         """World vertices as casadi 3-vectors of a symbolic ambient value."""
-        R = _mat3(value)
+        R = mat3(value)
         t = value[9:12]
         return [R @ p + t for p in self.model.vertices_sym([value[12 + i] for i in range(self.model.n_dims)])]
 

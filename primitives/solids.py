@@ -34,191 +34,11 @@ from typing import ClassVar
 import casadi as ca
 import numpy as np
 
-from lp.rotations import R_world_photo_from_phi_omega_kappa, exp_so3
-from lp.variables import Var, _flat3, _mat3, _orthonormalize, _skew_sym, frame_from_axis
+from lp.rotations import exp_so3
+from lp.variables import Var, flat3, frame_from_axis, mat3, orthonormalize, skew_sym
 
+from .solidbase import Solid, angles_from_rotation, chart_axes, rotation_from_angles  # noqa: F401 (re-exported)
 from .surfaces import Surface, col, vadd, vcomb, vec, vscale
-
-_DEG = 180.0 / np.pi
-
-
-def rotation_from_angles(phi_deg: float, omega_deg: float, kappa_deg: float) -> np.ndarray:
-    """``R_world_prim = R_y(−φ) R_x(ω) R_z(κ)`` from seed 002's angles in degrees (Table 11)."""
-    return R_world_photo_from_phi_omega_kappa(np.radians(phi_deg), np.radians(omega_deg), np.radians(kappa_deg))
-
-
-def angles_from_rotation(R) -> tuple:
-    """(φ, ω, κ) in degrees of ``R_world_prim`` (inverse of :func:`rotation_from_angles`, ω in [−90, 90])."""
-    R = np.asarray(R, float)
-    phi = np.arctan2(-R[0, 2], R[2, 2])
-    omega = np.arcsin(np.clip(-R[1, 2], -1, 1))
-    kappa = np.arctan2(R[1, 0], R[1, 1])
-    return float(phi * _DEG), float(omega * _DEG), float(kappa * _DEG)
-
-
-def _angles_sym(R):
-    return ca.vertcat(ca.atan2(-R[0, 2], R[2, 2]), ca.asin(-R[1, 2]), ca.atan2(R[1, 0], R[1, 1])) * _DEG
-
-
-def _chart_axes(k):
-    return [i for i in range(3) if i != k]
-
-
-@dataclass(frozen=True, eq=False)
-class _Solid(Var):
-    """Common machinery of the solids: ambient (R_world_prim, t_world_prim, shape), tangent
-    (translation, rotation or tilts, shape). Subclasses set ``rotation`` ("full", "axis", "none"),
-    ``shape_names`` and ``surface_spec``, and implement :meth:`surface_params`."""
-
-    kind = "solid"
-    rotation: ClassVar[str] = "full"
-    shape_names: ClassVar[tuple] = ()
-    positive_shapes: ClassVar[tuple] = ()  # indices of shape parameters that must be > 0 (default all)
-    surface_spec: ClassVar[tuple] = ()  # (kind, name) per surface
-    symmetric_axis_sign: ClassVar[bool] = False  # axis and its opposite are the same solid (spheroid)
-
-    def __init_subclass__(cls, **kw):
-        super().__init_subclass__(**kw)
-        rot = {"full": ("rot_x", "rot_y", "rot_z"), "axis": ("tilt_x", "tilt_y"), "none": ()}[cls.rotation]
-        cls.n_rot = len(rot)
-        cls.t_off = 0 if cls.rotation == "none" else 9
-        cls.s_off = cls.t_off + 3
-        cls.ambient_dim = cls.s_off + len(cls.shape_names)
-        cls.tangent_names = ("X0", "Y0", "Z0") + rot + tuple(cls.shape_names)
-        cls.tangent_units = ("mm",) * 3 + ("rad",) * len(rot) + ("mm",) * len(cls.shape_names)
-        cls.additive = (cls.t_off, cls.t_off + 1, cls.t_off + 2) + (None,) * len(rot) + tuple(
-            cls.s_off + i for i in range(len(cls.shape_names)))
-        if cls.rotation == "full":
-            cls.present_names = ("X0", "Y0", "Z0", "phi", "omega", "kappa") + tuple(cls.shape_names)
-            cls.present_units = ("mm",) * 3 + ("deg",) * 3 + ("mm",) * len(cls.shape_names)
-        elif cls.rotation == "axis":
-            cls.present_names = ("X0", "Y0", "Z0", "ax", "ay", "az") + tuple(cls.shape_names)
-            cls.present_units = ("mm",) * 3 + ("",) * 3 + ("mm",) * len(cls.shape_names)
-        else:
-            cls.present_names, cls.present_units = cls.tangent_names, cls.tangent_units
-        if not cls.positive_shapes:
-            cls.positive_shapes = tuple(range(len(cls.shape_names)))
-
-    # -- description ------------------------------------------------------------------------
-    def describe(self, i):
-        if i < 3:
-            return f"the position {self.tangent_names[i]} of {self.label}"
-        if i < 3 + self.n_rot:
-            j = i - 3
-            if self.rotation == "full":
-                return f"the rotation of {self.label} about its {'xyz'[j]} axis"
-            return f"the axis of {self.label} (tilt about its {'xy'[j]} axis)"
-        return f"the {self.tangent_names[i]} of {self.label}"
-
-    # -- values -----------------------------------------------------------------------------
-    def check_value(self, value):
-        v = super().check_value(value)
-        if self.rotation != "none":
-            v[:9] = _orthonormalize(v[:9].reshape(3, 3)).reshape(9)
-        for i in self.positive_shapes:
-            if v[self.s_off + i] <= 0:
-                raise ValueError(f"{self.label}: {self.shape_names[i]} must be positive")
-        return v
-
-    def retract(self, value, delta):
-        value = np.asarray(value, float)
-        delta = np.asarray(delta, float)
-        out = value.copy()
-        out[self.t_off:self.t_off + 3] += delta[:3]
-        nr = self.n_rot
-        out[self.s_off:] += delta[3 + nr:]
-        if nr:
-            w = np.zeros(3)
-            w[:nr] = delta[3:3 + nr]
-            out[:9] = (value[:9].reshape(3, 3) @ exp_so3(w)).reshape(9)
-        return out
-
-    def retract_sym(self, value, delta):
-        nr = self.n_rot
-        parts = []
-        if nr:
-            w = ca.vertcat(*[delta[3 + j] if j < nr else 0 for j in range(3)])
-            parts.append(_flat3(_mat3(value) @ (ca.SX.eye(3) + _skew_sym(w))))
-        parts.append(value[self.t_off:self.t_off + 3] + delta[0:3])
-        if self.shape_names:
-            parts.append(value[self.s_off:] + delta[3 + nr:])
-        return ca.vertcat(*parts)
-
-    # -- presentation -----------------------------------------------------------------------
-    def chart(self, value):
-        if self.rotation != "axis":
-            return None
-        return int(np.argmax(np.abs(np.asarray(value)[[2, 5, 8]])))
-
-    def present_names_for(self, chart=None):
-        if self.rotation != "axis" or chart is None:
-            return self.present_names, self.present_units
-        a, b = _chart_axes(chart)
-        names = ("X0", "Y0", "Z0", "a" + "xyz"[a], "a" + "xyz"[b]) + tuple(self.shape_names)
-        return names, ("mm",) * 3 + ("", "") + ("mm",) * len(self.shape_names)
-
-    def present_sym(self, value, chart=None):
-        t = value[self.t_off:self.t_off + 3]
-        shape = [value[self.s_off + i] for i in range(len(self.shape_names))]
-        if self.rotation == "none":
-            return ca.vertcat(t, *shape)
-        R = _mat3(value)
-        if self.rotation == "full":
-            return ca.vertcat(t, _angles_sym(R), *shape)
-        if chart is None:
-            return ca.vertcat(t, R[0, 2], R[1, 2], R[2, 2], *shape)
-        a, b = _chart_axes(chart)
-        sgn = ca.sign(R[chart, 2]) if self.symmetric_axis_sign else 1
-        return ca.vertcat(t, sgn * R[a, 2], sgn * R[b, 2], *shape)
-
-    def point_sym(self, value):
-        """The primitive frame's origin (for distance priors)."""
-        return value[self.t_off:self.t_off + 3]
-
-    # -- geometry helpers -------------------------------------------------------------------
-    def _frame(self, value):
-        """(columns of R_world_prim, t_world_prim) as 3-tuples (backend-agnostic)."""
-        t = vec(value, self.t_off)
-        if self.rotation == "none":
-            return ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0)), t
-        return (col(value, 0), col(value, 1), col(value, 2)), t
-
-    def _shape(self, value, name):
-        return value[self.s_off + self.shape_names.index(name)]
-
-    def _to_world(self, value, x):
-        cols, t = self._frame(value)
-        return vadd(t, vcomb((x[0], cols[0]), (x[1], cols[1]), (x[2], cols[2])))
-
-    def split(self, value):
-        """(R_world_prim (None for a sphere), t_world_prim, {shape name: value}) of an ambient value (numpy)."""
-        value = np.asarray(value, float)
-        R = None if self.rotation == "none" else value[:9].reshape(3, 3)
-        t = value[self.t_off:self.t_off + 3]
-        return R, t, {n: float(value[self.s_off + i]) for i, n in enumerate(self.shape_names)}
-
-    # -- surfaces, edges, outlines ----------------------------------------------------------
-    def surfaces(self) -> list:
-        """The solid's surfaces (:class:`lp.primitives.surfaces.Surface`), in ``surface_spec`` order."""
-        return [Surface(self, i, kind, name) for i, (kind, name) in enumerate(self.surface_spec)]
-
-    def surface(self, name: str) -> Surface:
-        """The surface called ``name`` (e.g. "top", "+x", "side")."""
-        for s in self.surfaces():
-            if s.name == name:
-                return s
-        raise KeyError(f"{self.label} has no surface {name!r}; it has {', '.join(n for _, n in self.surface_spec)}")
-
-    def surface_params(self, index: int, value) -> dict:
-        raise NotImplementedError
-
-    def edges(self) -> list:
-        """The solid's own B-rep edges as curves (none for smooth solids)."""
-        return []
-
-    def outlines(self) -> list:
-        """The solid's apparent contours (view-dependent curves)."""
-        return []
 
 
 def _axis_value(center, axis, R_world_prim=None):
@@ -240,7 +60,7 @@ def _plane(point, normal, u, v):
 
 
 @dataclass(frozen=True, eq=False)
-class BoxVar(_Solid):
+class BoxVar(Solid):
     """A box: x ∈ [−L/2, L/2], y ∈ [−W/2, W/2], z ∈ [0, H] in its frame; 9 parameters."""
 
     kind = "box"
@@ -327,7 +147,7 @@ class _SidedSolid:
 
 
 @dataclass(frozen=True, eq=False)
-class CylinderVar(_SidedSolid, _Solid):
+class CylinderVar(_SidedSolid, Solid):
     """A circular cylinder: axis +z of its frame, base circle at z = 0, top at z = H; 7 parameters."""
 
     kind = "cylinder"
@@ -357,7 +177,7 @@ class CylinderVar(_SidedSolid, _Solid):
 
 
 @dataclass(frozen=True, eq=False)
-class FrustumVar(_SidedSolid, _Solid):
+class FrustumVar(_SidedSolid, Solid):
     """A frustum of a cone: axis +z, down radius R1 at z = 0, up radius R2 at z = H; 8 parameters."""
 
     kind = "frustum"
@@ -388,7 +208,7 @@ class FrustumVar(_SidedSolid, _Solid):
 
 
 @dataclass(frozen=True, eq=False)
-class SphereVar(_Solid):
+class SphereVar(Solid):
     """A sphere: centre and radius, 4 parameters (no rotation at all)."""
 
     kind = "sphere"
@@ -410,7 +230,7 @@ class SphereVar(_Solid):
 
 
 @dataclass(frozen=True, eq=False)
-class EllipsoidVar(_Solid):
+class EllipsoidVar(Solid):
     """A tri-axial ellipsoid: semi-axes A (x), B (y), C (z) of its frame, full rotation; 9 parameters.
 
     With two equal semi-axes the spin about the third is not determined (use :class:`SpheroidVar`).
@@ -441,7 +261,7 @@ class EllipsoidVar(_Solid):
 
 
 @dataclass(frozen=True, eq=False)
-class SpheroidVar(_Solid):
+class SpheroidVar(Solid):
     """An ellipsoid of revolution: A = B (equatorial) and C (along the axis +z); 7 parameters."""
 
     kind = "spheroid"
@@ -498,7 +318,7 @@ class PlaneVar(Var):
 
     def check_value(self, value):
         v = super().check_value(value)
-        v[:9] = _orthonormalize(v[:9].reshape(3, 3)).reshape(9)
+        v[:9] = orthonormalize(v[:9].reshape(3, 3)).reshape(9)
         return v
 
     def retract(self, value, delta):
@@ -508,9 +328,9 @@ class PlaneVar(Var):
         return np.concatenate([(R @ exp_so3(np.array([delta[0], delta[1], 0.0]))).reshape(9), p])
 
     def retract_sym(self, value, delta):
-        R = _mat3(value)
-        Rn = R @ (ca.SX.eye(3) + _skew_sym(ca.vertcat(delta[0], delta[1], 0)))
-        return ca.vertcat(_flat3(Rn), value[9:12] + delta[2] * R[:, 2])
+        R = mat3(value)
+        Rn = R @ (ca.SX.eye(3) + skew_sym(ca.vertcat(delta[0], delta[1], 0)))
+        return ca.vertcat(flat3(Rn), value[9:12] + delta[2] * R[:, 2])
 
     def chart(self, value):
         return int(np.argmax(np.abs(np.asarray(value)[[2, 5, 8]])))
@@ -519,16 +339,16 @@ class PlaneVar(Var):
         if chart is None:
             return self.present_names, self.present_units
         k = "xyz"[chart]
-        a, b = ("xyz"[i] for i in _chart_axes(chart))
+        a, b = ("xyz"[i] for i in chart_axes(chart))
         return (f"d{k}/d{a}", f"d{k}/d{b}", f"{k} at {a}={b}=0"), ("", "", "mm")
 
     def present_sym(self, value, chart=None):
-        R = _mat3(value)
+        R = mat3(value)
         n = R[:, 2]
         d = ca.dot(n, value[9:12])
         if chart is None:
             return ca.vertcat(n[0], n[1], n[2], d)
-        a, b = _chart_axes(chart)
+        a, b = chart_axes(chart)
         return ca.vertcat(-n[a] / n[chart], -n[b] / n[chart], d / n[chart])
 
     def surfaces(self):

@@ -2,7 +2,7 @@
 
 A :class:`Surface` is a *view* on one of its owner variable's surfaces (a box face, a cylinder's
 side...): it has no value of its own. Its parameters are a function of the owner's ambient value,
-written once with the small backend shim :class:`_ops` and plain arithmetic on 3-tuples, so the same
+written once with the small backend shim :class:`ops` and plain arithmetic on 3-tuples, so the same
 code gives casadi SX expressions (the adjustment differentiates them) and numpy numbers (starting
 values, sampling, tests).
 
@@ -37,7 +37,7 @@ def _is_sym(*xs) -> bool:
     return any(isinstance(x, (ca.SX, ca.MX)) for x in xs)
 
 
-class _ops:
+class ops:
     """sqrt / cos / sin / atan2 / sign dispatching on casadi vs numpy; vectors are 3-tuples."""
 
     @staticmethod
@@ -87,7 +87,7 @@ def vcross(a, b):
 
 
 def vnorm(a):
-    return _ops.sqrt(vdot(a, a))
+    return ops.sqrt(vdot(a, a))
 
 
 def vunit(a):

@@ -183,7 +183,7 @@ def test_table11_solid_is_valid_and_connected(t11):
 
 def test_table11_every_edge_identified_and_agrees(t11):
     part, variables, values, shape, report = t11
-    topo = cad._Topo(shape)
+    topo = cad.Topology(shape)
     assert report.n_edges == 25
     assert report.errors == []
     assert len(report.features) == 22
@@ -225,7 +225,7 @@ def test_adjusted_values_rebuild_and_reidentify(t11):
     adjusted = cad.build_solid(part, v)
     rep = cad.identify_edges(part, v, shape=adjusted)
     assert rep.errors == [] and len(rep.features) + len(rep.seams) == rep.n_edges
-    worst = _by_type(rep, cad._Topo(adjusted))
+    worst = _by_type(rep, cad.Topology(adjusted))
     assert all(x <= TOL for x in worst.values())
     assert adjusted.Volume() != pytest.approx(shape.Volume(), rel=1e-3)
     # the features' curves evaluate the adjusted values
@@ -239,7 +239,7 @@ def test_tilted_part_intersection_curves():
     part = tilted_part()
     shape = cad.build_solid(part)
     report = cad.identify_edges(part, shape=shape)
-    topo = cad._Topo(shape)
+    topo = cad.Topology(shape)
     assert report.errors == []
     assert len(report.features) + len(report.seams) + len(report.degenerated) == report.n_edges == 35
     types = {f.edge_type for f in report.features}
@@ -262,7 +262,7 @@ def test_ellipsoid_on_a_box():
     rep = cad.identify_edges(part, shape=shape)
     cuts = [f for f in rep.features if type(f.curve).__name__ == "PlaneEllipsoidCurve"]
     assert len(cuts) == 2 and all(f.edge_type == "GeomAbs_BSplineCurve" for f in cuts)
-    worst = max(_agreement(cad._Topo(shape), f) for f in cuts)
+    worst = max(_agreement(cad.Topology(shape), f) for f in cuts)
     print(f"plane ∩ ellipsoid agreement {worst:.1e} mm")
     assert worst <= TOL
     equator = Box("b", 100, 100, 50) | Spheroid("s", 40, 40, 70).translate((0, 0, 50))

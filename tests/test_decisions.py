@@ -82,7 +82,7 @@ def test_the_shading_does_not_depend_on_the_diagonals_the_mesher_chose():
     at two sets of values 1e-12 apart, on either side of the mesher's ties: the tessellations differ
     (the triangles of the side's rectangles run along the other diagonal) but the shading does not."""
     from lp.photometry import lambert_layers
-    from lp.render import _as_shape, mesh_shape, mesh_tolerance
+    from lp.render import as_shape, mesh_shape, mesh_tolerance
     from test_measure import scene_of
 
     part, cams = scene_of("cylinder")
@@ -103,7 +103,7 @@ def test_the_shading_does_not_depend_on_the_diagonals_the_mesher_chose():
     for v in (x, y):
         w = vals.copy()
         w[var] = v
-        shape = _as_shape(part, w)
+        shape = as_shape(part, w)
         mesh = mesh_shape(shape, mesh_tolerance(shape, cam, 0.05))
         tris.append({tuple(sorted(t)) for t in mesh.triangles})
         layers.append(lambert_layers(part, cam, w))

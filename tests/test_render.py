@@ -117,7 +117,7 @@ def box_edges():
     part = box_part()
     shape = cad.build_solid(part)
     feats = cad.identify_edges(part, shape=shape).features
-    vis = part_visibility(shape, cam, 1.0, feats, owners=[(v, x) for v, x in cad._owners_of(feats)])
+    vis = part_visibility(shape, cam, 1.0, feats, owners=[(v, x) for v, x in cad.owners_of(feats)])
     r = render.render(part, cam, "edges", visibility=vis)
     return cam, part, feats, vis, r
 

@@ -362,7 +362,7 @@ def _plane_cut_cylinder(R, A, B, D, z0=0.0):
     L = 10.0 * R
     box = cq.Solid.makeBox(L, L, L, cq.Vector(-L / 2, -L / 2, 0.0))
     Rm = frame_from_axis(n)
-    moved = cq.Shape.cast(BRepBuilderAPI_Transform(box.wrapped, cad._trsf(Rm, [0.0, 0.0, D]), True).Shape())
+    moved = cq.Shape.cast(BRepBuilderAPI_Transform(box.wrapped, cad.make_trsf(Rm, [0.0, 0.0, D]), True).Shape())
     return cyl.cut(moved).clean()
 
 
