@@ -14,7 +14,7 @@ import os
 import platform
 from importlib import metadata
 
-__all__ = ["environment", "PACKAGES"]
+__all__ = ["environment", "PACKAGES", "BLAS_VARIABLES"]
 
 #: key in ``environment()["packages"]`` -> distribution names tried in order (first installed wins)
 PACKAGES = {
@@ -70,7 +70,15 @@ def _blas() -> list:
     except ImportError:
         return []
     keys = ("user_api", "internal_api", "prefix", "version", "num_threads", "threading_layer", "architecture")
-    return [{k: info.get(k) for k in keys} for info in threadpool_info()]
+    rows = [{k: info.get(k) for k in keys} for info in threadpool_info()]
+    # in a fixed order: threadpoolctl lists the libraries in the order they were loaded, which differs
+    # between runs of the same command
+    return sorted(rows, key=lambda r: tuple(str(r[k]) for k in ("user_api", "internal_api", "prefix", "version")))
+
+
+#: environment variables that change which BLAS kernel runs or how many threads it uses (and so the
+#: last digits of a result): OPENBLAS_CORETYPE picks OpenBLAS's kernel regardless of the CPU
+BLAS_VARIABLES = ("OPENBLAS_CORETYPE", "OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
 
 
 @functools.lru_cache(maxsize=1)
@@ -83,6 +91,7 @@ def _environment() -> dict:
         "cpu": _cpu_model(),
         "cores": _cores(),
         "blas": _blas(),
+        "blas_variables": {k: os.environ[k] for k in BLAS_VARIABLES if k in os.environ},
         "packages": {k: _version(v) for k, v in PACKAGES.items()},
     }
 
@@ -95,7 +104,8 @@ def environment() -> dict:
     /proc/cpuinfo, else ``platform.processor()``, else ``None``), ``cores`` (``{"logical": os.cpu_count(),
     "usable": cores this process may run on}``), ``blas`` (one object per BLAS/OpenMP library loaded, from
     threadpoolctl: ``user_api``, ``internal_api`` (e.g. ``"openblas"``), ``prefix``, ``version``,
-    ``num_threads``, ``threading_layer``, ``architecture``; empty when threadpoolctl is missing) and
+    ``num_threads``, ``threading_layer``, ``architecture``; empty when threadpoolctl is missing; sorted by
+    library), ``blas_variables`` (those of :data:`BLAS_VARIABLES` that are set, name -> value) and
     ``packages`` (version string or ``None`` when not installed, for every key of :data:`PACKAGES`).
     Computed once per process (the thread counts are those of the first call).
     """

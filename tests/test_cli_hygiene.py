@@ -292,6 +292,13 @@ def test_environment_record():
     assert env["python"] == ".".join(map(str, sys.version_info[:3]))
     assert env["cores"]["logical"] >= 1
     assert any(b["user_api"] == "blas" for b in env["blas"])
+    keys = [(b["user_api"], b["internal_api"], b["prefix"], b["version"]) for b in env["blas"]]
+    assert keys == sorted(keys, key=lambda k: tuple(map(str, k)))  # one order, whatever loaded first
+    import os
+
+    from lp.environment import BLAS_VARIABLES
+
+    assert env["blas_variables"] == {k: os.environ[k] for k in BLAS_VARIABLES if k in os.environ}
     json.dumps(env)
     env["packages"]["numpy"] = "changed"
     assert environment()["packages"]["numpy"] == metadata.version("numpy")  # a fresh copy each call
