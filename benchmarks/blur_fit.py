@@ -1,4 +1,4 @@
-"""The blur fit of lp.photometry with Tukey's biweight against least squares, at the true values (the
+"""The blur fit of lp.image.photometry with Tukey's biweight against least squares, at the true values (the
 figures of docs/photometry.md, step 4).
 
 Renders a scene of tests/test_measure.py (both cameras) for each seed, fits the photometry at the
@@ -24,8 +24,8 @@ sys.path.insert(0, str(TESTS))
 
 import test_measure as tm  # noqa: E402  (the rendered scenes of the tests)
 
-from lp.photometry import fit_shading, lambert_layers  # noqa: E402
-from lp.render import render  # noqa: E402
+from lp.image.photometry import fit_shading, lambert_layers  # noqa: E402
+from lp.sim.render import render  # noqa: E402
 
 
 def main(argv=None) -> int:

@@ -33,7 +33,7 @@ from lp.observations import CurvePoints, View  # noqa: E402
 from lp.problem import Problem, SolveOptions  # noqa: E402
 import lp.solution  # noqa: E402,F401  (solve() imports it, and scipy.stats, on first use: keep that out of the timing)
 from lp.rotations import exp_so3  # noqa: E402
-from lp.simulate import stereo_cameras  # noqa: E402
+from lp.sim.curves import stereo_cameras  # noqa: E402
 from lp.variables import (  # noqa: E402
     IntrinsicsVar, PoseVar, Values, Var, flat3, frame_from_axis, mat3, orthonormalize, skew_sym,
 )

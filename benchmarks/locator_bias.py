@@ -3,7 +3,7 @@ mean offset per feature (the bias figures of docs/tutorial-measure.md, "Limits")
 
 Renders the cylinder of tests/test_measure.py (the fixture's first camera, 512 px) K times with fresh
 noise, searches it at the true values (range 4 px), corrects each search by the fitted photometry's
-synthesis (lp.photometry.FittedShading), and compares every found point with the true projected
+synthesis (lp.image.photometry.FittedShading), and compares every found point with the true projected
 curve. Per feature it prints the median predicted σ, the median empirical σ over the realisations,
 their median ratio, and the mean offset over all samples and realisations with its standard error
 (sign: along the model's normal).
@@ -28,10 +28,10 @@ sys.path.insert(0, str(TESTS))
 import test_measure as tm  # noqa: E402  (the rendered scenes of the tests)
 from helpers import normal_offsets  # noqa: E402
 
-from lp.association import AssociationOptions, ImageEvidence, associate, extend_features, visible  # noqa: E402
-from lp.measure import _correct_by_synthesis  # noqa: E402
-from lp.photometry import FittedShading  # noqa: E402
-from lp.render import render  # noqa: E402
+from lp.image.association import AssociationOptions, ImageEvidence, associate, extend_features, visible  # noqa: E402
+from lp.image.measure import _correct_by_synthesis  # noqa: E402
+from lp.image.photometry import FittedShading  # noqa: E402
+from lp.sim.render import render  # noqa: E402
 from lp.primitives import cad  # noqa: E402
 
 

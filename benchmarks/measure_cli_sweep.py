@@ -27,8 +27,8 @@ sys.path.insert(0, str(TESTS))
 
 import test_measure as tm  # noqa: E402  (the scene and the renderer settings of the test)
 from lp.cli import main as lp_main  # noqa: E402
-from lp.measure_cli import _cameras_from_scene, _part_from_scene  # noqa: E402
-from lp.render import render  # noqa: E402
+from lp.cli.measure import _cameras_from_scene, _part_from_scene  # noqa: E402
+from lp.sim.render import render  # noqa: E402
 
 TRUTH = {"radius": 300.0, "height": 400.0}
 

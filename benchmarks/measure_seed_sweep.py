@@ -13,7 +13,7 @@ corrects with the renderer's own photometry and blur instead of the fitted one; 
     .venv/bin/python benchmarks/measure_seed_sweep.py complex 16 56 --set near_lost_px=None
 
 Cases: the keys of tests/test_measure.py's CASES (scene, blur, noise, clutter); the photometry is
-fitted to each image (lp.photometry.FittedShading), the start is 3° / 3 % off. About 5 s a seed for
+fitted to each image (lp.image.photometry.FittedShading), the start is 3° / 3 % off. About 5 s a seed for
 the cylinder and the sphere, 20 s for the complex object.
 """
 from __future__ import annotations
@@ -53,7 +53,7 @@ def main(argv=None) -> int:
         options[name] = float(value) if value in ("inf", "-inf") else ast.literal_eval(value)
     synthesize = True  # fitted
     if args.known_photometry:
-        from lp.measure_cli import _shaded_synthesizer
+        from lp.cli.measure import _shaded_synthesizer
 
         synthesize = _shaded_synthesizer(tm.scene_of(scene)[0], blur)
     for seed in range(args.first, args.stop):

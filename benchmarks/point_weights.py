@@ -26,10 +26,10 @@ sys.path.insert(0, str(HERE.parent / "tests"))
 import test_measure as tm  # noqa: E402  (the rendered scenes of the tests)
 from helpers import normal_offsets  # noqa: E402
 
-from lp.association import AssociationOptions, ImageEvidence, associate, extend_features, visible  # noqa: E402
-from lp.measure import _correct_by_synthesis  # noqa: E402
-from lp.photometry import FittedShading  # noqa: E402
-from lp.render import render  # noqa: E402
+from lp.image.association import AssociationOptions, ImageEvidence, associate, extend_features, visible  # noqa: E402
+from lp.image.measure import _correct_by_synthesis  # noqa: E402
+from lp.image.photometry import FittedShading  # noqa: E402
+from lp.sim.render import render  # noqa: E402
 from lp.primitives import cad  # noqa: E402
 
 

@@ -12,17 +12,17 @@ core's camera (lp.camera), all refinable by the core's bundle adjustment (docs/c
 | :mod:`lp.calibration.compare` | every method on the same data, in the form of seed 002's Tables 1-3 |
 | :mod:`lp.calibration.data` | CSV input (points, lines, known 3D lines) and OpenCV pattern detection |
 | :mod:`lp.calibration.simulate` | the simulated cube of Table 1, random cameras, planar views, chessboard images |
-| :mod:`lp.calibration.command` | ``lp calibrate`` |
+| :mod:`lp.cli.calibrate` | ``lp calibrate`` |
 """
-from .common import CalibrationError, CalibrationResult
-from .compare import METHODS, compare, run_method
-from .data import CalibrationData, Segment, ViewPoints
-from .dlt import calibrate_dlt
-from .lines import calibrate_lines
-from .refine import refine, refine_result
-from .tsai import calibrate_tsai
-from .yakimovsky import calibrate_yakimovsky
-from .zhang import calibrate_zhang
+from lp.calibration.common import CalibrationError, CalibrationResult
+from lp.calibration.compare import METHODS, compare, run_method
+from lp.calibration.data import CalibrationData, Segment, ViewPoints
+from lp.calibration.dlt import calibrate_dlt
+from lp.calibration.lines import calibrate_lines
+from lp.calibration.refine import refine, refine_result
+from lp.calibration.tsai import calibrate_tsai
+from lp.calibration.yakimovsky import calibrate_yakimovsky
+from lp.calibration.zhang import calibrate_zhang
 
 __all__ = [
     "CalibrationError", "CalibrationResult", "CalibrationData", "Segment", "ViewPoints",

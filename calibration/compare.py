@@ -15,8 +15,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .common import CalibrationError, CalibrationResult
-from .data import CalibrationData
+from lp.calibration.common import CalibrationError, CalibrationResult
+from lp.calibration.data import CalibrationData
 
 METHODS = ("lines", "dlt", "tsai", "zhang", "yakimovsky")
 
@@ -39,12 +39,12 @@ def run_method(method: str, data: CalibrationData, model=None, equal_f: bool = F
 
     ``line_terms``: the plumb-line terms of the line method (default the seed's k1, p1, p2).
     """
-    from .dlt import calibrate_dlt
-    from .lines import SEED_TERMS, calibrate_lines
-    from .refine import parse_model, refine_result
-    from .tsai import calibrate_tsai
-    from .yakimovsky import calibrate_yakimovsky
-    from .zhang import calibrate_zhang
+    from lp.calibration.dlt import calibrate_dlt
+    from lp.calibration.lines import SEED_TERMS, calibrate_lines
+    from lp.calibration.refine import parse_model, refine_result
+    from lp.calibration.tsai import calibrate_tsai
+    from lp.calibration.yakimovsky import calibrate_yakimovsky
+    from lp.calibration.zhang import calibrate_zhang
 
     terms = None if model is None else parse_model(model)
     if method == "lines":
@@ -56,7 +56,7 @@ def run_method(method: str, data: CalibrationData, model=None, equal_f: bool = F
     elif method == "yakimovsky":
         res = calibrate_yakimovsky(data)
     elif method == "zhang":
-        from .refine import line_points_of
+        from lp.calibration.refine import line_points_of
 
         lines = line_points_of(data, list(data.points)) if (terms is not None and use_lines) else None
         return calibrate_zhang(data, terms=("k1", "k2") if terms is None else terms, equal_f=equal_f,

@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from lp.csvlines import csv_lines
+from lp.scene.csvlines import csv_lines
 from lp.errors import InputError
 
 POINT_COLUMNS = ("view", "X", "Y", "Z", "u", "v")

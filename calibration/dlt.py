@@ -18,9 +18,9 @@ import numpy as np
 
 from lp.camera import Camera
 
-from .common import (projective_null_vector, COPLANAR_TOL, CalibrationError, CalibrationResult, check_points, decompose_projection,
+from lp.calibration.common import (projective_null_vector, COPLANAR_TOL, CalibrationError, CalibrationResult, check_points, decompose_projection,
                      hartley_normalization, homogeneous, median_intrinsics, planarity, with_size)
-from .data import CalibrationData
+from lp.calibration.data import CalibrationData
 
 
 def dlt_matrix(X, q) -> np.ndarray:

@@ -43,8 +43,8 @@ import scipy.optimize
 
 from lp.camera import Intrinsics, Pose, undistort_normalized
 
-from .common import CalibrationError, CalibrationResult, median_intrinsics, nearest_rotation
-from .data import AXES, CalibrationData, Segment
+from lp.calibration.common import CalibrationError, CalibrationResult, median_intrinsics, nearest_rotation
+from lp.calibration.data import AXES, CalibrationData, Segment
 
 #: a vanishing point counts as at infinity when ``|w| <= INFINITY_TOL * |(x, y)|`` in the image frame
 #: centred and scaled by the half-diagonal (farther than 10⁶ half-diagonals: the lines are parallel).

@@ -24,7 +24,7 @@ from lp.observations import ControlPoints, CurvePoints, View
 from lp.problem import Problem, SolveOptions
 from lp.variables import IntrinsicsVar, LineVar, PoseVar, Values
 
-from .common import CalibrationError
+from lp.calibration.common import CalibrationError
 
 #: terms ``--model`` may free besides fx, fy, cx, cy.
 MODEL_TERMS = ("k1", "k2", "k3", "p1", "p2", "skew")
@@ -200,7 +200,7 @@ def refine_result(result, data, model=("k1", "k2"), equal_f: bool = False, use_l
     """Refine a :class:`lp.calibration.common.CalibrationResult` on all of ``data`` (control points of its
     views and, when ``use_lines``, segment endpoints on known 3D lines); returns a new result with
     ``refinement`` set and ``rms_px`` the refined RMS over all observations."""
-    from .common import CalibrationResult
+    from lp.calibration.common import CalibrationResult
 
     lp_ = line_points_of(data, result.view_names) if use_lines else None
     rr = refine(result.intrinsics, result.poses, result.view_names, data.points, model, lp_, data.sigma_px,

@@ -20,7 +20,7 @@ import numpy as np
 from lp.camera import Camera, Intrinsics, Pose
 from lp.rotations import exp_so3
 
-from .data import AXES, CalibrationData, Segment, ViewPoints
+from lp.calibration.data import AXES, CalibrationData, Segment, ViewPoints
 
 #: the Table-1 camera: f, principal point (px), seed-002 angles (rad) and projection centre (mm).
 TABLE1 = {
@@ -282,9 +282,9 @@ def write_table1_fixture(directory, seed: int = 2, sigma: float = 0.0, quantum: 
     ``cube_lines3d.csv`` (line,X1,Y1,Z1,X2,Y2,Z2), ``cube_truth.yaml`` (the true camera, OpenCV
     FileStorage) and ``table1.toml`` (the input of ``lp calibrate compare``). Returns the paths.
     """
-    from lp.opencv_io import write_camera_yaml
+    from lp.scene.opencv import write_camera_yaml
 
-    from .data import write_lines3d_csv, write_lines_csv, write_points_csv
+    from lp.calibration.data import write_lines3d_csv, write_lines_csv, write_points_csv
 
     d = Path(directory)
     d.mkdir(parents=True, exist_ok=True)

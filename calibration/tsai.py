@@ -39,9 +39,9 @@ import scipy.optimize
 from lp.camera import Camera, Intrinsics, Pose
 from lp.rotations import exp_so3, log_so3
 
-from .common import (COPLANAR_TOL, CalibrationError, CalibrationResult, check_points, median_intrinsics,
+from lp.calibration.common import (COPLANAR_TOL, CalibrationError, CalibrationResult, check_points, median_intrinsics,
                      nearest_rotation, planarity)
-from .data import CalibrationData
+from lp.calibration.data import CalibrationData
 
 
 def _plane_frame(X):

@@ -27,9 +27,9 @@ import numpy as np
 
 from lp.camera import Camera, Intrinsics, Pose
 
-from .common import (COPLANAR_TOL, CalibrationError, CalibrationResult, check_points, median_intrinsics,
+from lp.calibration.common import (COPLANAR_TOL, CalibrationError, CalibrationResult, check_points, median_intrinsics,
                      nearest_rotation, planarity, with_size)
-from .data import CalibrationData
+from lp.calibration.data import CalibrationData
 
 
 def cahv_linear(X, q) -> dict:

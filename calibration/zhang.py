@@ -27,9 +27,9 @@ import scipy.optimize
 
 from lp.camera import Camera, Intrinsics, Pose
 
-from .common import (projective_null_vector, COPLANAR_TOL, CalibrationError, CalibrationResult, hartley_normalization, homogeneous,
+from lp.calibration.common import (projective_null_vector, COPLANAR_TOL, CalibrationError, CalibrationResult, hartley_normalization, homogeneous,
                      nearest_rotation, planarity)
-from .data import CalibrationData, ViewPoints
+from lp.calibration.data import CalibrationData, ViewPoints
 
 
 def homography(xy, q, refine: bool = True) -> np.ndarray:
@@ -213,7 +213,7 @@ def calibrate_zhang(data: CalibrationData, terms=("k1", "k2"), refine: bool = Tr
     """Zhang's method on the views of ``data`` with control points: closed form, then (``refine``) the
     maximum-likelihood refinement with ``terms`` free (skew zero; fx, fy, cx, cy and all poses free).
     ``line_points``: extra points on known 3D lines for the refinement (see :func:`lp.calibration.refine.refine`)."""
-    from .refine import refine as core_refine
+    from lp.calibration.refine import refine as core_refine
 
     names = list(views or data.points)
     if not names:

@@ -15,7 +15,7 @@ documentation is the contract.
   :class:`ValuePrior`, :class:`DistancePrior`;
 - cameras: :class:`Camera`, :class:`Intrinsics`, :class:`Pose`;
 - scenes and images: :func:`load_scene`, :class:`MeasureOptions` (the measuring loop itself is
-  ``lp.measure.measure``: the module's name is taken by the module);
+  ``lp.image.measure.measure``: the module's name is taken by the module);
 - synthetic data: :func:`stereo_cameras`, :func:`camera_variables`, :func:`curve_observations`;
 - errors: :class:`LpError`, :class:`InputError`, :class:`ProblemError`, :class:`UndeterminedError`.
 """
@@ -36,8 +36,8 @@ _API = {
     "DistancePrior": "lp.observations",
     "Camera": "lp.camera", "Intrinsics": "lp.camera", "Pose": "lp.camera",
     "load_scene": "lp.scene",
-    "MeasureOptions": "lp.measure",
-    "stereo_cameras": "lp.simulate", "camera_variables": "lp.simulate", "curve_observations": "lp.simulate",
+    "MeasureOptions": "lp.image.measure", "measure": "lp.image.measure",
+    "stereo_cameras": "lp.sim.curves", "camera_variables": "lp.sim.curves", "curve_observations": "lp.sim.curves",
     "LpError": "lp.errors", "InputError": "lp.errors", "ProblemError": "lp.errors",
     "UndeterminedError": "lp.errors",
 }

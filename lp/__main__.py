@@ -1,6 +1,6 @@
 """``python -m lp``: the command line (lp.cli)."""
 import sys
 
-from .cli import main
+from lp.cli import main
 
 sys.exit(main())

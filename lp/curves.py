@@ -14,7 +14,7 @@ import threading
 import casadi as ca
 import numpy as np
 
-from .variables import CircleVar, LineVar, Var
+from lp.variables import CircleVar, LineVar, Var
 
 
 class Curve:
@@ -61,7 +61,7 @@ class Curve:
     def points_kernel(self):
         """The compiled point function of this curve's signature, mapped over chunks (memoised;
         analyze() builds it). Called as ``f(values + [center], t)``."""
-        from .kernels import PointsKernel
+        from lp.kernels import PointsKernel
 
         key = ("points",) + self.signature + (self.cache_key(),)
         with _POINT_LOCK:

@@ -25,9 +25,9 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from .camera import project_cam
-from .curves import Curve
-from .variables import IntrinsicsVar, PoseVar, Point3Var, Var, mat3
+from lp.camera import project_cam
+from lp.curves import Curve
+from lp.variables import IntrinsicsVar, PoseVar, Point3Var, Var, mat3
 
 
 @dataclass(frozen=True, eq=False)

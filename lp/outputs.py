@@ -17,7 +17,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-from .errors import InputError
+from lp.errors import InputError
 
 __all__ = ["STDOUT", "write_output", "claim_stdout", "note_written", "roundoff", "bound_str"]
 

@@ -14,10 +14,10 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg
 
-from .errors import ProblemError, UndeterminedError
-from .kernels import BatchRunner, kernels_for, prior_function, run_buffers
-from .observations import CurvePoints, ImageObservations, TiePoints
-from .variables import PoseVar, Values, Var
+from lp.errors import ProblemError, UndeterminedError
+from lp.kernels import BatchRunner, kernels_for, prior_function, run_buffers
+from lp.observations import CurvePoints, ImageObservations, TiePoints
+from lp.variables import PoseVar, Values, Var
 
 
 #: a diagonal element of the reduced normal matrix below this fraction of the largest one carries no
@@ -286,7 +286,7 @@ class AnalyzedProblem:
     # -- state ------------------------------------------------------------------------------
     def cameras(self, values: Values) -> dict:
         """lp.camera.Camera objects for every view of the problem at the given values."""
-        from .camera import Camera, Intrinsics, Pose
+        from lp.camera import Camera, Intrinsics, Pose
 
         views = {}
         for obs in self.problem.observations:
@@ -551,7 +551,7 @@ class AnalyzedProblem:
         d = np.sqrt(np.diag(S_f))
         Q = np.linalg.inv(S_f / np.outer(d, d)) / np.outer(d, d)
         Q = 0.5 * (Q + Q.T)
-        from .solution import Solution
+        from lp.solution import Solution
 
         return Solution(self, x, lat, cost, Q, converged, it, message, log, n_evaluations=n_eval)
 

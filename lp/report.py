@@ -694,7 +694,7 @@ class Report:
         ``"observations"``. ``environment`` records the machine and the software versions
         (:func:`lp.environment.environment`), so that two reports that differ can be told apart.
         """
-        from .environment import environment
+        from lp.environment import environment
 
         params = []
         for p in self.parameters:

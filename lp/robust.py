@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import stats
 
-from .problem import SolveOptions
+from lp.problem import SolveOptions
 
 
 @dataclass(frozen=True)

@@ -4,9 +4,9 @@ from __future__ import annotations
 import numpy as np
 from scipy import stats
 
-from .kernels import present_function
-from .observations import CurvePoints, TiePoints
-from .variables import Values
+from lp.kernels import present_function
+from lp.observations import CurvePoints, TiePoints
+from lp.variables import Values
 
 
 class Solution:
@@ -186,7 +186,7 @@ class Solution:
         ``truth``: known values (simulation) to show errors and error/σ. ``scale_by_sigma0``: σ's are
         a posteriori (× σ0) when True, a priori when False; the report says which.
         """
-        from .report import ImageRow, IterationRow, ParameterRow, Report
+        from lp.report import ImageRow, IterationRow, ParameterRow, Report
 
         an = self.analyzed
         C = self.covariance(scale_by_sigma0)

@@ -26,7 +26,7 @@ from typing import ClassVar
 import casadi as ca
 import numpy as np
 
-from .rotations import exp_so3
+from lp.rotations import exp_so3
 
 _counter = itertools.count()
 

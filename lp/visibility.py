@@ -1,7 +1,7 @@
 """Visibility of a part's edges and outlines in one camera: the samples of the visible parts
 (:func:`part_visibility`, :class:`PartVisibility`, :class:`CurveSamples`), used by the simulator
-(:mod:`lp.simulate_part`) and by the renderer's edge images (:mod:`lp.render`), and the image-frame
-test :func:`in_image`. Moved from :mod:`lp.simulate_part`, which re-exports these names.
+(:mod:`lp.sim.part`) and by the renderer's edge images (:mod:`lp.sim.render`), and the image-frame
+test :func:`in_image`. Moved from :mod:`lp.sim.part`, which re-exports these names.
 """
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .camera import Camera
+from lp.camera import Camera
 
 __all__ = ["VISIBILITY_TOL_PX", "CurveSamples", "PartVisibility", "part_visibility", "feature_label", "in_image"]
 
@@ -18,9 +18,9 @@ VISIBILITY_TOL_PX = 0.5
 
 
 def feature_label(curve) -> str:
-    """Label of an identified edge curve as scene files name it (``lp.parts.edge_label``):
+    """Label of an identified edge curve as scene files name it (``lp.scene.parts.edge_label``):
     ``owner:surface/owner:surface``, with ``(+)``/``(-)`` for a two-branch curve."""
-    from .parts import edge_label
+    from lp.scene.parts import edge_label
 
     return edge_label(curve)
 

@@ -1,12 +1,12 @@
 """Parametric geometry of CAD-defined parts: surfaces, solids (as adjustment variables), the curves
 of their edges and intersections, and their outlines (docs/primitives.md)."""
-from .surfaces import KINDS, REF_DIRECTION, Surface, gradient, implicit
-from .solids import (BoxVar, CylinderVar, EllipsoidVar, FrustumVar, PlaneVar, SphereVar, SpheroidVar,
+from lp.primitives.surfaces import KINDS, REF_DIRECTION, Surface, gradient, implicit
+from lp.primitives.solids import (BoxVar, CylinderVar, EllipsoidVar, FrustumVar, PlaneVar, SphereVar, SpheroidVar,
                      angles_from_rotation, rotation_from_angles)
-from .curves import (CylinderCylinderCurve, CylinderCylinderVar, EllipseCurve, EllipseVar, PlaneConeCurve,
+from lp.primitives.curves import (CylinderCylinderCurve, CylinderCylinderVar, EllipseCurve, EllipseVar, PlaneConeCurve,
                      PlaneCylinderCurve, PlaneCylinderVar, PlanePlaneLine, PlaneSphereCircle, SphereSphereCircle,
                      SurfaceCurve)
-from .outlines import ConeOutline, CylinderOutline, EllipsoidOutline, SphereOutline
+from lp.primitives.outlines import ConeOutline, CylinderOutline, EllipsoidOutline, SphereOutline
 
 __all__ = [
     "KINDS", "REF_DIRECTION", "Surface", "gradient", "implicit",

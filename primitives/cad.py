@@ -41,11 +41,11 @@ from OCP.TopTools import TopTools_IndexedDataMapOfShapeListOfShape, TopTools_Ind
 from lp.camera import Camera, distort_normalized, affine
 from lp.variables import Values, Var
 
-from . import csg
-from .curves import (CylinderCylinderCurve, PlaneConeCurve, PlaneCylinderCurve, PlanePlaneLine, PlaneSphereCircle,
+from lp.primitives import csg
+from lp.primitives.curves import (CylinderCylinderCurve, PlaneConeCurve, PlaneCylinderCurve, PlanePlaneLine, PlaneSphereCircle,
                      SphereSphereCircle, SurfaceCurve, ray_line_t, ray_plane)
-from .solids import CylinderVar, FrustumVar, PlaneVar, SphereVar
-from .surfaces import Surface, ops, frame_around, vadd, vcomb, vcross, vdot, vperp, vscale, vsub
+from lp.primitives.solids import CylinderVar, FrustumVar, PlaneVar, SphereVar
+from lp.primitives.surfaces import Surface, ops, frame_around, vadd, vcomb, vcross, vdot, vperp, vscale, vsub
 
 __all__ = [
     "EdgeFeature", "EdgeReport", "UnsupportedEdge", "UnsupportedFace", "PlaneCylinderAxialCurve",
@@ -490,7 +490,7 @@ def curve_points_at(curve, values, t) -> np.ndarray:
 def _defined_points(curve, values, t) -> np.ndarray:
     """:func:`curve_points_at` with NaN rows, and no warning, where t is outside the curve's domain at
     these values: a feature's t-range comes from the B-rep edge at the values it was identified with (and
-    :func:`lp.association.extend_features` widens it), while the values move during a measurement, e.g.
+    :func:`lp.image.association.extend_features` widens it), while the values move during a measurement, e.g.
     the axial line of a plane ∩ cylinder (:class:`PlaneCylinderAxialCurve`) ends where the tilted plane
     leaves the cylinder (|cos β| > 1). NaN is the answer "no point here": callers drop those rows."""
     with np.errstate(invalid="ignore"):
@@ -1118,7 +1118,7 @@ def part_owners(part: csg.Node, values=None) -> list:
     """(var, value) of every primitive of the CSG ``part``, in :func:`resolve_leaves` order.
 
     ``values``: as for :func:`resolve_leaves` (None, a :class:`Values` or {leaf name: value}).
-    The list is what :func:`visible_samples` and :func:`lp.simulate_part.part_visibility` take as
+    The list is what :func:`visible_samples` and :func:`lp.sim.part.part_visibility` take as
     ``owners``.
     """
     return [(lf.var, lf.value) for lf in resolve_leaves(part, values)]

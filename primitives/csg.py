@@ -372,7 +372,7 @@ class Difference(Boolean):
 
 def solid_var_class(pl: PlacedLeaf):
     """The :mod:`lp.primitives.solids` Var class of a placed leaf."""
-    from . import solids
+    from lp.primitives import solids
 
     if pl.kind == "spheroid":
         a, b = pl.shape["a"], pl.shape["b"]

@@ -28,8 +28,8 @@ from lp.curves import Curve
 from lp.rotations import exp_so3
 from lp.variables import Var, flat3, mat3, orthonormalize, skew_sym
 
-from .solidbase import Solid, chart_axes
-from .surfaces import (REF_DIRECTION, Surface, ops, col, frame_around, pack, tup, vadd, vcomb, vcross, vdot,
+from lp.primitives.solidbase import Solid, chart_axes
+from lp.primitives.surfaces import (REF_DIRECTION, Surface, ops, col, frame_around, pack, tup, vadd, vcomb, vcross, vdot,
                        vec, vperp, vscale, vsub, vunit)
 
 TWO_PI = 2.0 * np.pi

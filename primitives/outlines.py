@@ -17,8 +17,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .curves import SurfaceCurve, limits_range, angle_in_frame, ray_line_t, ray_plane
-from .surfaces import REF_DIRECTION, Surface, ops, frame_around, tup, vadd, vcomb, vcross, vdot, vperp, vscale, vsub
+from lp.primitives.curves import SurfaceCurve, limits_range, angle_in_frame, ray_line_t, ray_plane
+from lp.primitives.surfaces import REF_DIRECTION, Surface, ops, frame_around, tup, vadd, vcomb, vcross, vdot, vperp, vscale, vsub
 
 
 class _Outline(SurfaceCurve):

@@ -18,7 +18,7 @@ import numpy as np
 from lp.rotations import R_world_photo_from_phi_omega_kappa, exp_so3
 from lp.variables import Var, flat3, mat3, orthonormalize, skew_sym
 
-from .surfaces import Surface, col, vadd, vcomb, vec
+from lp.primitives.surfaces import Surface, col, vadd, vcomb, vec
 
 _DEG = 180.0 / np.pi
 

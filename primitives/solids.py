@@ -37,8 +37,8 @@ import numpy as np
 from lp.rotations import exp_so3
 from lp.variables import Var, flat3, frame_from_axis, mat3, orthonormalize, skew_sym
 
-from .solidbase import Solid, angles_from_rotation, chart_axes, rotation_from_angles  # noqa: F401 (re-exported)
-from .surfaces import Surface, col, vadd, vcomb, vec, vscale
+from lp.primitives.solidbase import Solid, angles_from_rotation, chart_axes, rotation_from_angles  # noqa: F401 (re-exported)
+from lp.primitives.surfaces import Surface, col, vadd, vcomb, vec, vscale
 
 
 def _axis_value(center, axis, R_world_prim=None):
@@ -108,7 +108,7 @@ class BoxVar(Solid):
         """The 12 edges, each the :class:`~lp.primitives.curves.PlanePlaneLine` of its two faces, directed
         along +x, +y or +z of the box frame and bounded by the two faces across it; t is the arc length
         from the edge's midpoint."""
-        from .curves import PlanePlaneLine
+        from lp.primitives.curves import PlanePlaneLine
 
         S = self.surfaces()
         out = []
@@ -170,8 +170,8 @@ class CylinderVar(_SidedSolid, Solid):
         return _plane(c, vscale(-1.0, a), v, u)
 
     def _side_curves(self):
-        from .curves import PlaneCylinderCurve
-        from .outlines import CylinderOutline
+        from lp.primitives.curves import PlaneCylinderCurve
+        from lp.primitives.outlines import CylinderOutline
 
         return PlaneCylinderCurve, CylinderOutline
 
@@ -201,8 +201,8 @@ class FrustumVar(_SidedSolid, Solid):
         return _plane(c, vscale(-1.0, a), v, u)
 
     def _side_curves(self):
-        from .curves import PlaneConeCurve
-        from .outlines import ConeOutline
+        from lp.primitives.curves import PlaneConeCurve
+        from lp.primitives.outlines import ConeOutline
 
         return PlaneConeCurve, ConeOutline
 
@@ -224,7 +224,7 @@ class SphereVar(Solid):
         return {"center": vec(value, 0), "radius": value[3]}
 
     def outlines(self):
-        from .outlines import SphereOutline
+        from lp.primitives.outlines import SphereOutline
 
         return [SphereOutline(self.surfaces()[0], name=f"{self.name}:outline")]
 
@@ -255,7 +255,7 @@ class EllipsoidVar(Solid):
         return {"center": c, "R": cols, "semi": tuple(self._shape(value, n) for n in "ABC")}
 
     def outlines(self):
-        from .outlines import EllipsoidOutline
+        from lp.primitives.outlines import EllipsoidOutline
 
         return [EllipsoidOutline(self.surfaces()[0], name=f"{self.name}:outline")]
 
@@ -280,7 +280,7 @@ class SpheroidVar(Solid):
         return {"center": c, "R": cols, "semi": (A, A, C)}
 
     def outlines(self):
-        from .outlines import EllipsoidOutline
+        from lp.primitives.outlines import EllipsoidOutline
 
         return [EllipsoidOutline(self.surfaces()[0], name=f"{self.name}:outline")]
 

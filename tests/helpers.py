@@ -56,7 +56,7 @@ def normal_offsets(track, camera, values, q, n_dense: int = 20000):
     ``values``, by the nearest of ``n_dense`` samples of the track's t-range (± 5 %)."""
     import numpy as np
 
-    from lp.association import _points
+    from lp.image.association import _points
 
     t = track.t
     span = max(float(np.ptp(t)), 1e-9)

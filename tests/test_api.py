@@ -24,9 +24,9 @@ def test_an_unknown_name_is_an_attribute_error():
 
 
 def test_submodules_are_still_modules():
-    import lp.measure as M  # `import a.b as c` takes the attribute: the module's name must stay the module's
+    import lp.image.measure as M  # `import a.b as c` takes the attribute: the module's name must stay the module's
 
-    assert M.__name__ == "lp.measure" and callable(M.measure)
+    assert M.__name__ == "lp.image.measure" and callable(M.measure)
 
 
 def test_import_lp_and_the_core_load_no_cad_kernel_or_image_library():

@@ -1,12 +1,12 @@
-"""Model-guided association (lp.association): the 1-D edge search along projected normals, its
+"""Model-guided association (lp.image.association): the 1-D edge search along projected normals, its
 a priori σ, the rejection of ambiguous and crowded samples, and the association of a rendered part."""
 import cv2
 import numpy as np
 import pytest
 
-from lp import association as A
-from lp.render import render
-from lp.simulate import stereo_cameras
+import lp.image.association as A
+from lp.sim.render import render
+from lp.sim.curves import stereo_cameras
 from lp.primitives.csg import Box, Cylinder, Sphere
 
 from test_features import edge_image
@@ -84,7 +84,7 @@ def test_two_comparable_edges_in_the_range_are_ambiguous():
 def test_a_point_found_before_keeps_tracking_its_edge():
     """Two parallel edges 6 px apart, the second of half the contrast (not ambiguous): the search takes
     the stronger, unless told where the point was found before (``near``), then the nearer one (which
-    the stronger makes ambiguous unless accepted earlier, as lp.measure's frozen rounds do); the σ
+    the stronger makes ambiguous unless accepted earlier, as lp.image.measure's frozen rounds do); the σ
     follows the weaker contrast (about twice as large)."""
     W = H = 64
     v, u = np.mgrid[0:H, 0:W].astype(float)
@@ -122,7 +122,7 @@ def test_association_of_a_rendered_cylinder(rendered_cylinder):
     """At the true values: both rims and both outlines are found; points near the rims' junctions with
     the outlines are rejected as crowded; rim points lie within 0.15 px of the model on average;
     outline points are pulled inwards by the shading (the √d rise of a Lambert surface at grazing
-    light), which lp.measure corrects by synthesis."""
+    light), which lp.image.measure corrects by synthesis."""
     cam, part, values, feats, img = rendered_cylinder
     a = A.associate(img, cam, part, values, feats, A.AssociationOptions(range_px=6))
     kinds = {tr.kind for tr in a.tracks}
@@ -160,7 +160,7 @@ def test_anchored_samples_stay_on_their_curve_parameters(rendered_cylinder):
 
 
 def test_frozen_association_keeps_its_decisions_and_edges(rendered_cylinder):
-    """With anchors, statuses and positions of an earlier round (lp.measure's frozen rounds) and the
+    """With anchors, statuses and positions of an earlier round (lp.image.measure's frozen rounds) and the
     model moved by 0.3 px, the same samples are found or rejected as before (a found point is kept
     down to 0.75 × the threshold, 45° off the normal, and with ±1 px of its edge in its window), and
     every found point stays on the image edge it was found on: within 0.25 px across it (measured
@@ -179,7 +179,7 @@ def test_frozen_association_keeps_its_decisions_and_edges(rendered_cylinder):
         assert np.array_equal(t1.status, t2.status), t1.label
         f = t1.found
         across = np.einsum("nk,nk->n", t2.q[f] - t1.q[f], t1.normal[f])
-        # the locator's dependence on where the 1 px samples fall (lp.measure averages it in its frozen rounds)
+        # the locator's dependence on where the 1 px samples fall (lp.image.measure averages it in its frozen rounds)
         assert np.all(np.abs(across) < 0.25) and np.median(np.abs(across)) < 0.05, (t1.label, across)
 
 

@@ -10,7 +10,7 @@ from lp.experiments import breuers as B
 from lp.observations import CurvePoints
 from lp.problem import Problem, SolveOptions
 from lp.rotations import exp_so3, log_so3
-from lp.simulate import camera_variables
+from lp.sim.curves import camera_variables
 from lp.primitives.polyhedra import (CUBE, MODELS, STRUT, T_STIFFENER, PolyEdgeCurve, PolyEdgePoints, PolyhedronVar,
                                   noisy_segments, visible_segments)
 

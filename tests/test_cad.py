@@ -20,7 +20,7 @@ import numpy as np
 import pytest
 
 from lp.camera import Camera, Intrinsics
-from lp.simulate import stereo_cameras
+from lp.sim.curves import stereo_cameras
 from lp.primitives.csg import Box, Cylinder, Difference, Frustum, Rotate, Scale, Sphere, Spheroid, Translate, Union
 from lp.primitives.solids import BoxVar, CylinderVar, FrustumVar, SphereVar, SpheroidVar, rotation_from_angles
 
@@ -379,7 +379,7 @@ def test_closed_edges_are_sampled_where_the_spin_of_their_leaf_does_not_move_the
 
 def test_samples_where_an_edge_t_range_leaves_its_curve_are_dropped_without_a_warning(t11, cams):
     """A feature's t-range is the B-rep edge's at the values it was identified with (widened by
-    lp.association.extend_features), and the values move during a measurement: in the "complex
+    lp.image.association.extend_features), and the values move during a measurement: in the "complex
     cluttered" case of tests/test_measure.py a round tilts cylinder1 by 10° (R 189 mm), and the axial
     line where the cube's -x face cuts it ends at s ≈ 210 mm (|cos β| > 1 beyond), inside the range
     (-20.6, 226.6). Those samples have no point: visible() and visible_samples() drop them and keep the
@@ -387,7 +387,7 @@ def test_samples_where_an_edge_t_range_leaves_its_curve_are_dropped_without_a_wa
     (the NaN made its arc length NaN) and, under -W error, _plausible swallowed the warning and dropped it."""
     import warnings
     from dataclasses import replace
-    from lp.association import _plausible
+    from lp.image.association import _plausible
     part, variables, values, shape, report = t11
     cube, cyl = variables["cube"], variables["cylinder1"]
     tilt = np.radians(10.0)

@@ -67,7 +67,7 @@ def test_table1_cube_noise_free_every_method_recovers_the_truth(method):
 def test_table1_fixture_compare_reproduces_the_table(tmp_path):
     from lp.calibration.simulate import write_table1_fixture
 
-    from lp.calibration.command import load_data
+    from lp.cli.calibrate import load_data
 
     paths = write_table1_fixture(tmp_path)
 

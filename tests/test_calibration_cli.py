@@ -1,5 +1,5 @@
 """Tests of ``lp calibrate`` (issue 6): the fixture of Table 1, bad files (exit 2 naming the line and the
-column), the JSON keys, the YAML round trip through lp.opencv_io, and chessboard images detected by OpenCV.
+column), the JSON keys, the YAML round trip through lp.scene.opencv, and chessboard images detected by OpenCV.
 """
 from __future__ import annotations
 
@@ -14,7 +14,7 @@ from lp.calibration.data import Pattern
 from lp.calibration.simulate import planar_grid, planar_views, render_chessboard, render_circle_grid
 from lp import cli
 from lp.camera import Camera, Intrinsics
-from lp.opencv_io import read_camera_yaml
+from lp.scene.opencv import read_camera_yaml
 
 ROOT = Path(__file__).resolve().parents[1]
 FIX = ROOT / "fixtures" / "calibration"

@@ -1,4 +1,4 @@
-"""Tests of lp.camera (against cv2.projectPoints and seed 002's collinearity equations) and lp.opencv_io."""
+"""Tests of lp.camera (against cv2.projectPoints and seed 002's collinearity equations) and lp.scene.opencv."""
 
 import casadi as ca
 import cv2
@@ -16,7 +16,7 @@ from lp.camera import (
     undistort_normalized,
 )
 from lp.errors import InputError
-from lp.opencv_io import read_camera_yaml, write_camera_yaml
+from lp.scene.opencv import read_camera_yaml, write_camera_yaml
 
 RNG_SEED = 1234
 

@@ -1,4 +1,4 @@
-"""Tests of the scene files (lp.scene) and the command line (lp.cli).
+"""Tests of the scene files (lp.scene.sections) and the command line (lp.cli).
 
 The default fixture runs end to end in a subprocess (``python -m lp.cli``); the bad-input cases call
 :func:`lp.cli.main` in-process and check the exit code and the one-line message on stderr.
@@ -19,9 +19,9 @@ import yaml
 from lp import cli
 from lp.camera import Camera, Intrinsics, Pose
 from lp.errors import InputError
-from lp.opencv_io import write_camera_yaml
+from lp.scene.opencv import write_camera_yaml
 from lp.problem import Problem
-from lp.scene import load_scene
+from lp.scene.sections import load_scene
 from lp.variables import Values
 
 from helpers import assert_one_line_error

@@ -85,7 +85,7 @@ def test_montecarlo_writes_no_carriage_returns_into_a_log(tmp_path):
 
 
 def test_montecarlo_shows_its_bar_on_a_terminal(monkeypatch):
-    from lp.montecarlo import run_montecarlo
+    from lp.sim.montecarlo import run_montecarlo
 
     tty = FakeTerminal()
     monkeypatch.setattr(sys, "stderr", tty)

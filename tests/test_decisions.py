@@ -4,7 +4,7 @@ the same answer within 0.01σ").
 The case: tests/test_measure.py's "cylinder sharp" gave its radius at −2.54 σ with OpenBLAS's Haswell
 kernels and at −2.48 σ with the auto-detected ones on the same machine (other parameters up to 0.24 σ
 apart), −3.15 σ on another machine. The first divergence was the tessellation that the photometric
-synthesis (lp.photometry.FittedShading) renders: OpenCascade's mesher splits each rectangle (in the
+synthesis (lp.image.photometry.FittedShading) renders: OpenCascade's mesher splits each rectangle (in the
 surface's parameters) of the cylinder's side along one diagonal or the other, a tie that round-off
 decides (values 1e-12 apart: 596 of 964 triangles flipped), and the renderer interpolated |n·l|
 across those triangles, the part's whole height long, so the fitted gain and offset moved by 0.5
@@ -16,10 +16,10 @@ the "free" threshold (the cluttered cylinder's σ_b 0.005 px apart); a sphere's 
 was round-off pointing in or out; a cone's trapezoids, where the interpolated normal still depended
 on the diagonal (the Table 11 frustum); and the rank check's pivoted QR, which chose between exactly
 tied parameters of the hidden cylinder 1 of the Table 11 object by round-off. Now the renderer
-evaluates |n·l| per sample from the interpolated normal and light direction (lp.render.rasterize),
+evaluates |n·l| per sample from the interpolated normal and light direction (lp.sim.render.rasterize),
 the fit's interior is a distance threshold, the background's weights are continuous, the blur is
-converged to 1e-6 px (lp.photometry), and ties of the rank check go to the first listed parameter
-(lp.measure._pivot_order).
+converged to 1e-6 px (lp.image.photometry), and ties of the rank check go to the first listed parameter
+(lp.image.measure._pivot_order).
 
 The test: the same images measured with the cameras' principal points moved by 1e-9 px and with one
 BLAS thread instead of the default give the same decisions in every round (samples, statuses, points
@@ -49,8 +49,8 @@ def test_a_perturbation_far_below_the_noise_changes_no_decision_and_no_estimate(
     from threadpoolctl import threadpool_limits
 
     from lp.camera import Camera
-    from lp.measure import MeasureOptions, measure, perturb_part_values
-    from lp.photometry import FittedShading
+    from lp.image.measure import MeasureOptions, measure, perturb_part_values
+    from lp.image.photometry import FittedShading
     from test_measure import BACKGROUND, CASES, render, result, scene_of
 
     case = "cylinder sharp"
@@ -78,11 +78,11 @@ def test_a_perturbation_far_below_the_noise_changes_no_decision_and_no_estimate(
 
 
 def test_the_shading_does_not_depend_on_the_diagonals_the_mesher_chose():
-    """lp.photometry.lambert_layers of the fixtures' cylinder (one camera of tests/test_measure.py)
+    """lp.image.photometry.lambert_layers of the fixtures' cylinder (one camera of tests/test_measure.py)
     at two sets of values 1e-12 apart, on either side of the mesher's ties: the tessellations differ
     (the triangles of the side's rectangles run along the other diagonal) but the shading does not."""
-    from lp.photometry import lambert_layers
-    from lp.render import as_shape, mesh_shape, mesh_tolerance
+    from lp.image.photometry import lambert_layers
+    from lp.sim.render import as_shape, mesh_shape, mesh_tolerance
     from test_measure import scene_of
 
     part, cams = scene_of("cylinder")
@@ -116,7 +116,7 @@ def test_the_interior_of_the_shading_fit_changes_pixel_by_pixel_with_the_blur():
     """The gain and offset are fitted on the pixels more than 2 + 2σ_b px inside the part: a blur a
     hair either side of 0.5 px (where ⌈2 + 2σ_b⌉ jumped from 3 to 4 px) takes almost the same pixels
     and gives the same fit."""
-    from lp.photometry import _gain_offset
+    from lp.image.photometry import _gain_offset
 
     H = W = 120
     vv, uu = np.mgrid[0:H, 0:W]
@@ -136,7 +136,7 @@ def test_tied_parameters_of_the_rank_check_are_taken_in_the_order_listed():
     """The hidden cylinder 1 of the Table 11 object: four parameters (X0, Y0, Z0, radius) that each take
     0.75 of a 3-dimensional null space. Whatever basis of it the eigensolver returns and whatever
     round-off is added, the pivoting takes them in the order listed."""
-    from lp.measure import _pivot_order
+    from lp.image.measure import _pivot_order
 
     rng = np.random.default_rng(5)
     ones = np.ones((4, 1)) / 2.0

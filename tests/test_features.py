@@ -1,4 +1,4 @@
-"""Image features (lp.features): subpixel edges, line segments, ellipses, noise, filters.
+"""Image features (lp.image.features): subpixel edges, line segments, ellipses, noise, filters.
 
 Synthetic images are antialiased by 8 × 8 supersampling (pixel (u, v) covers [u − ½, u + ½] ×
 [v − ½, v + ½], docs/conventions.md), then blurred and given Gaussian noise.
@@ -7,9 +7,7 @@ import cv2
 import numpy as np
 import pytest
 
-from lp import features as F
-
-
+import lp.image.features as F
 def _supersampled(W, H, s, inside):
     """Area-averaged image of an indicator function inside(U, V) on the pixel grid of lp."""
     uu = (np.arange(W * s) + 0.5) / s - 0.5

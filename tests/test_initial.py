@@ -1,9 +1,9 @@
-"""Initial values from detected ellipses and line segments (lp.initial, docs/initial-values.md).
+"""Initial values from detected ellipses and line segments (lp.image.initial, docs/initial-values.md).
 
 Ground truth: exact conics and planes of synthetic circles, spheres and lines (noise-free: the
-recovery must be exact to rounding), then lp.render images (shaded, blur 1 px, noise 3 gray,
+recovery must be exact to rounding), then lp.sim.render images (shaded, blur 1 px, noise 3 gray,
 background 40 gray) of a cylinder, a sphere and a box in two 512 × 512 px cameras 3 m away, 40°
-apart, from a start 15° and 15 % off (lp.measure.perturb_part_values), and lp.measure from a start
+apart, from a start 15° and 15 % off (lp.image.measure.perturb_part_values), and lp.image.measure from a start
 so far off that it fails without the detected start.
 """
 from __future__ import annotations
@@ -11,11 +11,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from lp import initial as ini
-from lp.features import LineSegments
-from lp.measure import MeasureOptions, measure, perturb_part_values
-from lp.photometry import FittedShading
-from lp.render import render
+import lp.image.initial as ini
+from lp.image.features import LineSegments
+from lp.image.measure import MeasureOptions, measure, perturb_part_values
+from lp.image.photometry import FittedShading
+from lp.sim.render import render
 from lp.variables import frame_from_axis
 from lp.primitives.csg import Box, Cylinder, Sphere
 
@@ -278,7 +278,7 @@ def test_leaves_without_a_detector_are_left_alone():
 
 
 # ------------------------------------------------------------------------------------------------
-# End to end: lp.measure from a start too far off, with and without the detected start
+# End to end: lp.image.measure from a start too far off, with and without the detected start
 # ------------------------------------------------------------------------------------------------
 
 
@@ -289,7 +289,7 @@ def _z_max(res, truth):
 
 @pytest.mark.parametrize("name,angle,fraction", [("cylinder", 30.0, 0.30), ("box", 25.0, 0.25)])
 def test_measure_needs_the_detected_start_when_the_start_is_far_off(name, angle, fraction):
-    """From 15° / 15 % off lp.measure converges on these parts by itself (measured while writing this
+    """From 15° / 15 % off lp.image.measure converges on these parts by itself (measured while writing this
     test: seeds 3 and 4, within 2.1 σ); from 30° / 30 % (cylinder) or 25° / 25 % (box) with seed 3 it
     fails in the first round (no edge within 16 px, or a negative box length). The detected start
     puts it within 3 σ of the truth."""
@@ -350,7 +350,7 @@ def test_cli_init_detect(tmp_path, capsys):
     import json
 
     from lp.cli import main
-    from lp.measure_cli import _cameras_from_scene, _part_from_scene
+    from lp.cli.measure import _cameras_from_scene, _part_from_scene
     from pathlib import Path
 
     scene_path = tmp_path / "cyl.toml"

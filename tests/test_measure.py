@@ -1,15 +1,15 @@
-"""From images to measurements (lp.measure): the evidence of issue 5.
+"""From images to measurements (lp.image.measure): the evidence of issue 5.
 
 Raster images of the fixtures' cylinder (fixtures/cylinder.toml) and sphere (fixtures/sphere.toml) in
 their cameras (rendered at 512² px; fixtures/cameras/sphere.toml for the sphere) and of the Table 11
 complex object (the layout of docs/primitives.md, bore from below) in two 640 × 480 px cameras, are
-rendered with lp.render (shaded, Lambert light at the camera, 4 × 4 supersampling, background 40 gray)
+rendered with lp.sim.render (shaded, Lambert light at the camera, 4 × 4 supersampling, background 40 gray)
 at several blur (σ 0.5-2 px), noise (σ 2-5 gray) and clutter (0-8 background shapes) levels. The
 measurement starts 3° and 3 % off the truth (the whole part turned by 3° about a random axis, moved by
 3 % of its size and scaled by 1 ± 3 %).
 
 How "σ0 consistent with the rendered noise" is judged: every point's a priori σ is propagated from
-the image noise that lp.features.estimate_noise *measures in the image* (checked here to be within
+the image noise that lp.image.features.estimate_noise *measures in the image* (checked here to be within
 5 % of the noise the renderer added); σ0 is then the ratio of the actual residuals to that
 prediction, and tests/test_association.py shows that the propagation matches the Monte Carlo scatter
 within a few per cent. Measured σ0 (the renderer of d7a9e1e): 0.91-1.10 without clutter, 0.93-1.19
@@ -17,8 +17,8 @@ with clutter (background edges within the filter's reach bias a few points witho
 errors); over the seed sweeps of docs/tutorial-measure.md (older renderer) 0.79-1.22.
 
 Shaded renderings pull outline points inwards (a Lambert surface lit from the camera brightens like
-√d from its outline): lp.measure's analysis-by-synthesis correction (MeasureOptions.synthesize) removes it. Here it is
-lp.photometry.FittedShading: the gain, offset and blur of a Lambert model fitted to each photograph,
+√d from its outline): lp.image.measure's analysis-by-synthesis correction (MeasureOptions.synthesize) removes it. Here it is
+lp.image.photometry.FittedShading: the gain, offset and blur of a Lambert model fitted to each photograph,
 none of them told (docs/photometry.md). The test without the correction documents the bias.
 """
 from __future__ import annotations
@@ -31,12 +31,12 @@ import pytest
 
 from lp.camera import Camera, Intrinsics
 from lp.errors import UndeterminedError
-from lp.measure import MeasureOptions, measure, perturb_part_values
-from lp.measure_cli import _cameras_from_scene, _part_from_scene
+from lp.image.measure import MeasureOptions, measure, perturb_part_values
+from lp.cli.measure import _cameras_from_scene, _part_from_scene
 from lp.observations import CurvePoints
-from lp.photometry import FittedShading, fit_shading, lambert_layers
+from lp.image.photometry import FittedShading, fit_shading, lambert_layers
 from lp.problem import Problem, SolveOptions
-from lp.render import render
+from lp.sim.render import render
 from lp.robust import Tukey, solve_robust
 from lp.primitives.csg import Box, Cylinder, Frustum
 
@@ -83,7 +83,7 @@ def run_case(scene, blur, noise, clutter, seed, synthesize=True, **options):
     imgs = [render(part, c, "shaded", values=truth, blur_px=blur, noise_gray=noise, clutter=clutter,
                    background=BACKGROUND, seed=[seed, i]).image for i, c in enumerate(cams)]
     start = perturb_part_values(part, truth, np.random.default_rng(seed), angle_deg=3.0, fraction=0.03)
-    # the photometry fitted to the photographs (lp.photometry): neither albedo, light nor blur is told
+    # the photometry fitted to the photographs (lp.image.photometry): neither albedo, light nor blur is told
     synth = (synthesize if callable(synthesize) else
              FittedShading(part, {c.name: im for c, im in zip(cams, imgs)}) if synthesize else None)
     opt = MeasureOptions(**{"synthesize": synth, "held_at": "design", "max_rounds": 8, **options})
@@ -163,7 +163,7 @@ def test_held_parameters_of_the_complex_object_are_its_rank_deficiency(case):
     is regular. Among them: the boss's height (its top is inside the box) and most of cylinder 1,
     of which only a sliver of outline is visible. The bore (from below) shows no edge in these views
     and is not in the adjustment: it is held whole where it started, and the report says why."""
-    from lp.measure import held_components
+    from lp.image.measure import held_components
 
     res, truth = result(case)
     obs = res.observations
@@ -192,8 +192,8 @@ def test_a_shift_seen_once_is_held_in_the_parameter_that_would_carry_it_farthest
     the cylinder was held whole but for its tilt), the last-listed Z0 used to be the one released,
     and in seed 31 the cylinder then ran 648 mm down its axis in one round."""
     import lp.primitives as P
-    from lp.measure import held_components
-    from lp.simulate import camera_variables, sample_curve, stereo_cameras
+    from lp.image.measure import held_components
+    from lp.sim.curves import camera_variables, sample_curve, stereo_cameras
 
     cyl = P.CylinderVar("cylinder")
     tilt = np.radians(3.0)
@@ -218,10 +218,10 @@ def test_a_parameter_touched_only_by_round_off_is_held(monkeypatch):
     a direction of noise that the rank test then calls determined, and the solver took steps of
     hundreds of mm in it (Table 11, seed 49: cylinder 1, its tilt reset to the design's, ran 427 mm
     down its axis in one round and was lost, its model left next to the boss). Held by the rank
-    check since lp.measure.WEAK_SENSITIVITY; with that threshold at 0 it is not."""
+    check since lp.image.measure.WEAK_SENSITIVITY; with that threshold at 0 it is not."""
     import lp.primitives as P
-    import lp.measure as M
-    from lp.simulate import camera_variables, sample_curve, stereo_cameras
+    import lp.image.measure as M
+    from lp.sim.curves import camera_variables, sample_curve, stereo_cameras
 
     cyl = P.CylinderVar("cylinder")
     value = P.CylinderVar.value_from([0, 0, 0], [0, 0, 1], 200, 200)
@@ -288,7 +288,7 @@ def _inject(obs, sol, rng, fraction=0.10):
 def test_gross_outliers_are_found_and_do_not_move_the_solution(case):
     """10 % of the measured points moved 5-20 px across their curve: the robust solution (Tukey IRLS +
     Baarda data snooping, α0 = 0.1 %) stays within 2σ of the clean one (where the outliers leave a
-    barely seen feature undetermined, both hold what lp.measure would); snooping flags ≥ 95 % of
+    barely seen feature undetermined, both hold what lp.image.measure would); snooping flags ≥ 95 % of
     the outliers; false alarms (flagged points that are neither injected nor rejected in the clean
     solution) stay under 1 % of the inliers."""
     res, truth = result(case)
@@ -298,7 +298,7 @@ def test_gross_outliers_are_found_and_do_not_move_the_solution(case):
     present = {v for o in obs for v in o.global_vars()}
     fixed = list(dict.fromkeys(cams)) + [(v, c) for v, c in held if v in present]
     values = res.solution.values
-    lm = SolveOptions(method="lm")  # as lp.measure solves: plain Gauss-Newton can run away on 10 % gross errors
+    lm = SolveOptions(method="lm")  # as lp.image.measure solves: plain Gauss-Newton can run away on 10 % gross errors
     clean = solve_robust(Problem(obs, fixed=fixed).analyze(), values, Tukey(), snooping=True, options=lm)
     rng = np.random.default_rng(99)
     dirty, masks = _inject(obs, clean, rng)
@@ -308,7 +308,7 @@ def test_gross_outliers_are_found_and_do_not_move_the_solution(case):
             break
         except UndeterminedError as exc:
             # the outliers took a barely seen feature's last points: hold what that leaves undetermined,
-            # as lp.measure does, in both solutions
+            # as lp.image.measure does, in both solutions
             assert exc.components, exc
             fixed += [c for c in exc.components if c not in fixed]
             clean = solve_robust(Problem(obs, fixed=fixed).analyze(), values, Tukey(), snooping=True, options=lm)
@@ -345,12 +345,12 @@ def test_gross_outliers_are_found_and_do_not_move_the_solution(case):
 
 def test_with_a_synthesis_the_weights_do_not_depend_on_the_noise_that_moved_the_points():
     """Six noisy renderings of the sphere's second view, searched at the truth and corrected as
-    lp.measure does: with the σ of the photograph's noisy response, points found further inwards
+    lp.image.measure does: with the σ of the photograph's noisy response, points found further inwards
     weigh more (correlation of offset and 1/σ² about −0.2, weighted mean 0.016 px inside the
     unweighted one); the σ of the synthetic response that _correct_by_synthesis gives them is
     uncorrelated with the offsets (benchmarks/point_weights.py prints both views)."""
-    from lp.association import AssociationOptions, ImageEvidence, associate, visible
-    from lp.measure import _correct_by_synthesis
+    from lp.image.association import AssociationOptions, ImageEvidence, associate, visible
+    from lp.image.measure import _correct_by_synthesis
 
     part, cams = scene_of("sphere")
     _, truth = part.variables()
@@ -531,8 +531,8 @@ def test_points_next_to_a_leaf_the_image_shows_nowhere_near_its_model_are_reject
     "near a lost leaf" test the frustum's Z0 ends −4.0 σ off. With it, the points within the search
     range + 3 px of cylinder 1's edges and outlines in cam0 are rejected, and every parameter ends
     within 3 σ in this seed (asserted: within the Šidák threshold). The overlay of cam0 draws the lost cylinder in orange."""
-    from lp.association import NEAR_LOST
-    from lp.measure import lost_leaves
+    from lp.image.association import NEAR_LOST
+    from lp.image.measure import lost_leaves
 
     # the frustum's base is also cylinder 1's top rim: with the points of those shared edges unused
     # (test_an_edge_of_two_leaves_is_not_used) the frustum's Z0 is held, so the contrast is made
@@ -570,8 +570,8 @@ def test_an_edge_of_two_leaves_is_not_used():
     not used (the default), the frustum's Z0 is held by the rank check and every parameter ends
     within 3 σ (seeds 16-55 with the rank-check fixes: 34 of 40 within 3 σ against 31 with them in
     use; 35 with the round-off hold too)."""
-    from lp.association import SHARED
-    from lp.measure import shared_edges
+    from lp.image.association import SHARED
+    from lp.image.measure import shared_edges
 
     res, truth = run_case(scene_of("complex"), 1.0, 3.0, 0, 54)
     assert res.stable, res.message
@@ -611,7 +611,7 @@ def test_a_step_that_breaks_the_b_rep_is_shortened():
     block: the difference is empty) is not taken whole: the loop keeps the largest of 1/2, 1/4, ... of
     the step that still builds (radius 20 → 200 mm, corners at 70.7 mm: 1/4, radius 65 mm)."""
     from lp.primitives import cad
-    from lp.measure import _buildable_step
+    from lp.image.measure import _buildable_step
     from lp.variables import Values
 
     def part(r):

@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from lp.montecarlo import ratio_band, run_montecarlo
+from lp.sim.montecarlo import ratio_band, run_montecarlo
 
 from stats import binom_max, bias_threshold, std_ratio_band
 

@@ -1,4 +1,4 @@
-"""CSG parts in scene files (lp.parts, [parts.NAME]) and the Table 11 fixture end to end.
+"""CSG parts in scene files (lp.scene.parts, [parts.NAME]) and the Table 11 fixture end to end.
 
 - fixtures/table11.toml through the CLI (subprocess): exit 0, every primitive's group in the JSON,
   every free parameter within 4σ of the truth, the STEP (and STL) of the adjusted part written and
@@ -21,8 +21,8 @@ import yaml
 from lp import cli
 from lp.camera import Camera, Intrinsics, Pose
 from lp.errors import UndeterminedError
-from lp.parts import parse_csg
-from lp.scene import load_scene, scene_from_dict
+from lp.scene.parts import parse_csg
+from lp.scene.sections import load_scene, scene_from_dict
 from lp.variables import PoseVar
 
 from helpers import assert_one_line_error
@@ -232,7 +232,7 @@ translate = [10.0, 5.0, 40.0]
 
 def _rows_for(scene, part, label, cname, n=25):
     """Noise-free image points of an edge or outline of a part at its true values."""
-    from lp.parts import part_curve
+    from lp.scene.parts import part_curve
 
     entry = scene.parts[part]
     view = scene.cameras[cname].view

@@ -1,9 +1,9 @@
-"""The photometry fitted to the photograph (lp.photometry) and the bias correction it drives.
+"""The photometry fitted to the photograph (lp.image.photometry) and the bias correction it drives.
 
-The images are lp.render shadings with a photometry other than the renderer's defaults (albedo 0.6,
+The images are lp.sim.render shadings with a photometry other than the renderer's defaults (albedo 0.6,
 ambient 0.1, background 70 gray: the outline is darker than the background, where the defaults make
 it brighter) and a blur the measurement is not told. FittedShading must find the gain, offset and
-blur from the image alone, and lp.measure with it must end within 3σ of the truth where the
+blur from the image alone, and lp.image.measure with it must end within 3σ of the truth where the
 uncorrected locator is tens of σ off.
 """
 from __future__ import annotations
@@ -11,9 +11,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from lp.measure import MeasureOptions, measure, perturb_part_values
-from lp.photometry import FittedShading, fit_shading, lambert_layers
-from lp.render import render
+from lp.image.measure import MeasureOptions, measure, perturb_part_values
+from lp.image.photometry import FittedShading, fit_shading, lambert_layers
+from lp.sim.render import render
 from lp.primitives.csg import Cylinder, Sphere
 
 from helpers import ring_cameras, z_scores

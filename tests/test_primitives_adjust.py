@@ -14,7 +14,7 @@ from lp.errors import UndeterminedError
 from lp.kernels import present_function
 from lp.observations import CurvePoints
 from lp.problem import Problem, SolveOptions
-from lp.simulate import camera_variables, sample_curve, stereo_cameras
+from lp.sim.curves import camera_variables, sample_curve, stereo_cameras
 
 from stats import assert_sigma0, assert_z_within
 

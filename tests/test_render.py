@@ -1,4 +1,4 @@
-"""lp.render: raster images of CAD parts (docs/simulation.md, "Images").
+"""lp.sim.render: raster images of CAD parts (docs/simulation.md, "Images").
 
 Geometry is checked against closed forms: the coverage of a rendered sphere against the area of its
 image ellipse (the cone of rays tangent to it), a box's against the convex hull of its projected
@@ -11,9 +11,9 @@ import cv2
 import numpy as np
 import pytest
 
-from lp import render
+import lp.sim.render as render
 from lp.camera import Camera, Intrinsics, Pose
-from lp.simulate_part import part_visibility
+from lp.sim.part import part_visibility
 from lp.primitives.csg import Box, Sphere
 
 W, H = 200, 160

@@ -5,7 +5,7 @@ import pytest
 from lp.observations import CurvePoints
 from lp.problem import Problem
 from lp.robust import Huber, Tukey, baarda_critical, solve_robust
-from lp.simulate import lines_and_circles
+from lp.sim.curves import lines_and_circles
 
 from stats import assert_sigma0
 

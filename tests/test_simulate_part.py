@@ -1,4 +1,4 @@
-"""lp.simulate_part and ``lp simulate``: observations of CAD parts (docs/simulation.md).
+"""lp.sim.part and ``lp simulate``: observations of CAD parts (docs/simulation.md).
 
 The samples are checked against closed forms, independently of the code that made them: a box's
 edges project to the lines through its projected corners and an edge of a convex solid is visible
@@ -15,7 +15,7 @@ import pytest
 
 from lp.camera import Camera, Intrinsics, Pose
 from lp.cli import main
-from lp.simulate_part import (corner_vertices, run_simulate, sample_visible, segments_with_endpoint_noise,
+from lp.sim.part import (corner_vertices, run_simulate, sample_visible, segments_with_endpoint_noise,
                               toml_dumps)
 from lp.primitives import polyhedra
 from lp.primitives.csg import Box, Cylinder, Sphere
@@ -209,7 +209,7 @@ def test_vertices():
         assert len(set(vs.names)) == vs.n
     # as lp observations: one CurvePoints per edge set, the vertices seen twice as TiePoints
     from lp.observations import CurvePoints, TiePoints
-    from lp.simulate import camera_variables
+    from lp.sim.curves import camera_variables
 
     views, _ = camera_variables(CAMS)
     obs = so.observations({v.name: v for v in views})

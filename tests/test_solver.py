@@ -7,7 +7,7 @@ from lp.curves import CircleCurve, LineCurve
 from lp.errors import ProblemError, UndeterminedError
 from lp.observations import ControlPoints, CurvePoints, DistancePrior, TiePoints, ValuePrior, View
 from lp.problem import Problem, SolveOptions
-from lp.simulate import (camera_variables, curve_observations, lines_and_circles, perturb_pose_value,
+from lp.sim.curves import (camera_variables, curve_observations, lines_and_circles, perturb_pose_value,
                          perturb_values, stereo_cameras)
 from lp.variables import CircleVar, IntrinsicsVar, LineVar, PoseVar, Values
 
@@ -332,7 +332,7 @@ class _CappedCircle(CircleVar):
 
 def test_a_step_to_invalid_values_is_rejected_by_lm_and_named_by_gn():
     """A step that leaves a variable's valid values (a frustum's height below zero, in a barely
-    determined round of lp.measure) must not be taken: Levenberg-Marquardt treats it as a rise of
+    determined round of lp.image.measure) must not be taken: Levenberg-Marquardt treats it as a rise of
     the cost and damps; Gauss-Newton, which takes every step, stops with an error naming the value.
     Here the circle's radius is 100 mm, the start 90 and the valid values at most 99."""
     from lp.curves import CircleCurve

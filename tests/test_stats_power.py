@@ -3,7 +3,7 @@
 Each kind of check, at the α the suite spends on it (1e-5), must still fail on a planted error: a bias
 of 5 σ in every parameter, a σ wrong by 30 % (too small and too large). The planted errors are put
 into real data of the suite (the circle Monte Carlo of tests/test_solver.py, the adjustment of
-lp.simulate.lines_and_circles) or into synthetic honest draws. These tests test the checks, not an
+lp.sim.curves.lines_and_circles) or into synthetic honest draws. These tests test the checks, not an
 estimator: the seeds are fixed, and each states the probability (for another draw) that the planted
 error would go undetected, computed from the check's distribution: that is its own false-failure
 probability: 1.4e-5 or below each (counted in the ledger).
@@ -16,7 +16,7 @@ from scipy import stats as st
 
 from lp.curves import CircleCurve
 from lp.problem import Problem
-from lp.simulate import camera_variables, curve_observations, lines_and_circles, stereo_cameras
+from lp.sim.curves import camera_variables, curve_observations, lines_and_circles, stereo_cameras
 from lp.variables import CircleVar
 
 import stats as S
@@ -196,7 +196,7 @@ def test_binomial_count_of_rows_outside_their_band_fails_a_sigma_30_percent_wron
     too small, a row is outside with probability p1 = P(1.3 · s/σ > hi or < lo) ≈ 0.77 and the count
     ~ Binomial(30, p1) is above the limit with probability > 1 − 2e-5 (too small: p1 = 0.80; too
     large: p1 = 0.69, miss 1.4e-5)."""
-    from lp.montecarlo import ratio_band
+    from lp.sim.montecarlo import ratio_band
 
     k, n = 30, 50
     lo, hi = ratio_band(n)

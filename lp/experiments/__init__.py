@@ -36,7 +36,7 @@ def _breuers_arguments(p) -> None:
 
 
 def _breuers_run(args) -> int:
-    from .breuers import cmd_reproduce
+    from lp.experiments.breuers import cmd_reproduce
 
     return cmd_reproduce(args)
 
@@ -54,7 +54,7 @@ def _zhou_arguments(p) -> None:
 
 
 def _zhou_run(args) -> int:
-    from .zhou import cmd_reproduce
+    from lp.experiments.zhou import cmd_reproduce
 
     return cmd_reproduce(args)
 

@@ -33,14 +33,14 @@ import numpy as np
 
 from lp.primitives.polyhedra import CUBE, STRUT, T_STIFFENER, PolyEdgePoints, PolyhedronVar, noisy_segments, visible_segments
 
-from ..camera import Camera, Intrinsics, Pose
-from ..errors import LpError
-from ..outputs import roundoff
-from ..observations import View
-from ..problem import Problem, SolveOptions
-from ..rotations import Rx, Ry, Rz
-from ..simulate import camera_variables
-from ..variables import Values
+from lp.camera import Camera, Intrinsics, Pose
+from lp.errors import LpError
+from lp.outputs import roundoff
+from lp.observations import View
+from lp.problem import Problem, SolveOptions
+from lp.rotations import Rx, Ry, Rz
+from lp.sim.curves import camera_variables
+from lp.variables import Values
 
 #: image size (px), seed 000 §2.8
 WIDTH = HEIGHT = 512
@@ -443,7 +443,7 @@ def run_experiment(trials: int = TRIALS, seed: int = 2024, variances=VARIANCES, 
     objects = list(objects or sorted(OBJECTS, key=lambda o: OBJECTS[o].table))
     scenes = {o: make_scene(o, f_px) for o in objects}
     jobs = [(o, v, k) for o in objects for v in variances for k in range(trials)]
-    from ..progress import progress as progress_bar
+    from lp.progress import progress as progress_bar
 
     it = progress_bar(jobs, desc=f"reproduce breuers ({noise})", unit="trial", enabled=progress)
     results: dict = {}
@@ -533,7 +533,7 @@ def text_summary(rows: list) -> str:
 def write_json(rows: list, path, seed: int | None = None) -> None:
     """Write one JSON object to ``path``: ``experiment`` ("breuers"), ``seed``, ``rows`` (one
     :meth:`Row.to_dict` per row) and ``environment`` (:func:`lp.environment.environment`)."""
-    from ..environment import environment
+    from lp.environment import environment
 
     doc = {"experiment": "breuers", "seed": seed, "rows": [r.to_dict() for r in rows], "environment": environment()}
     Path(path).write_text(json.dumps(doc, indent=2) + "\n")
@@ -565,7 +565,7 @@ def camera_reading_evidence() -> list:
     matrix (a z-x-z matrix whose third row, the looking axis, is (sin pan sin tilt, −cos pan sin
     tilt, −cos tilt)); φ-ω-κ (F R_y(pan) R_x(swing) R_z(tilt)); and the reading used here.
     """
-    from ..rotations import R_world_ccs_from_pan_tilt_swing
+    from lp.rotations import R_world_ccs_from_pan_tilt_swing
 
     objs = sorted(OBJECTS.values(), key=lambda o: o.table)
     geo = []
@@ -1054,8 +1054,8 @@ def cmd_reproduce(args) -> int:
     when an output goes to stdout), the Markdown page only with ``--markdown PATH`` (the other reading
     of the noise is run for it too), the JSON rows of the main tables with ``--json PATH`` (``-``:
     stdout); each file written is named on stderr."""
-    from ..errors import InputError
-    from ..outputs import claim_stdout, write_output
+    from lp.errors import InputError
+    from lp.outputs import claim_stdout, write_output
 
     to_stdout = claim_stdout(**{"--json": args.json, "--markdown": args.markdown})
 

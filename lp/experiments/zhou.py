@@ -25,14 +25,14 @@ from pathlib import Path
 
 import numpy as np
 
-from ..camera import Camera, Intrinsics, Pose
-from ..errors import LpError
-from ..outputs import roundoff
-from ..observations import CurvePoints
-from ..problem import Problem, SolveOptions
-from ..rotations import Rz
-from ..simulate import camera_variables
-from ..variables import Values
+from lp.camera import Camera, Intrinsics, Pose
+from lp.errors import LpError
+from lp.outputs import roundoff
+from lp.observations import CurvePoints
+from lp.problem import Problem, SolveOptions
+from lp.rotations import Rz
+from lp.sim.curves import camera_variables
+from lp.variables import Values
 
 #: image size (px) and pixel size (mm), seed 002 §4.2 C
 WIDTH = HEIGHT = 200
@@ -573,7 +573,7 @@ def adjust(scene: Scene, run: str, seed: int) -> RunResult:
 
 
 def design_value(var, value, name) -> float:
-    from ..kernels import present_function
+    from lp.kernels import present_function
 
     names = presented_names(var, value)
     p = np.asarray(present_function(var, var.chart(value))(np.asarray(value, float))[0]).reshape(-1)
@@ -848,7 +848,7 @@ def run_table(table: int, seed: int = 2024) -> TableResult:
 def run_experiment(tables=TABLES, seed: int = 2024, progress: bool = True) -> list:
     """Every table (in order); returns the :class:`TableResult` list. With ``progress`` a bar counts
     the tables on stderr, if stderr is a terminal (:func:`lp.progress.progress`)."""
-    from ..progress import progress as progress_bar
+    from lp.progress import progress as progress_bar
 
     tables = list(tables)
     return [run_table(t, seed) for t in progress_bar(tables, desc="reproduce zhou", unit="table", enabled=progress)]
@@ -867,7 +867,7 @@ def write_json(results, path, seed: int | None = None) -> None:
     """Write one JSON object to ``path``: ``experiment`` ("zhou"), ``seed``, ``rows`` (one
     :meth:`Row.to_dict` per parameter of every table) and ``environment``
     (:func:`lp.environment.environment`)."""
-    from ..environment import environment
+    from lp.environment import environment
 
     doc = {"experiment": "zhou", "seed": seed, "rows": [r.to_dict() for r in all_rows(results)],
            "environment": environment()}
@@ -1237,8 +1237,8 @@ def cmd_reproduce(args) -> int:
     """``lp reproduce zhou``: the summary table (stderr when an output goes to stdout), the Markdown
     page only with ``--markdown PATH``, the JSON rows with ``--json PATH`` (``-``: stdout); each file
     written is named on stderr."""
-    from ..errors import InputError
-    from ..outputs import claim_stdout, write_output
+    from lp.errors import InputError
+    from lp.outputs import claim_stdout, write_output
 
     to_stdout = claim_stdout(**{"--json": args.json, "--markdown": args.markdown})
 

@@ -5,10 +5,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from .camera import Camera, Intrinsics, Pose
-from .curves import Curve
-from .rotations import exp_so3
-from .variables import PoseVar
+from lp.camera import Camera, Intrinsics, Pose
+from lp.curves import Curve
+from lp.rotations import exp_so3
+from lp.variables import PoseVar
 
 
 def stereo_cameras(target, distance: float, convergence_deg: float, f_px: float, width: int, height: int,
@@ -65,8 +65,8 @@ def random_rotation_about(R: np.ndarray, rng: np.random.Generator, angle_deg: fl
 
 def camera_variables(cameras) -> tuple[list, "Values"]:
     """A View (own IntrinsicsVar and PoseVar) per camera, and Values holding the cameras' parameters."""
-    from .observations import View
-    from .variables import IntrinsicsVar, Values
+    from lp.observations import View
+    from lp.variables import IntrinsicsVar, Values
 
     views, vals = [], Values()
     for cam in cameras:
@@ -83,7 +83,7 @@ def curve_observations(cameras, views, curves, truth, n: int, sigma: float, rng:
 
     ``t_ranges`` maps a curve to its (t_min, t_max); default (0, 2π) (circles).
     """
-    from .observations import CurvePoints
+    from lp.observations import CurvePoints
 
     obs = []
     for cam, view in zip(cameras, views):
@@ -98,8 +98,8 @@ def lines_and_circles(rng: np.random.Generator, sigma: float = 0.3, n: int = 100
     """A small synthetic part seen by a stereo pair: the four edges of a 100 x 80 mm rectangle (turned 30°) and two
     circles (r 30 at z = 0, r 20 at z = 40 with a 5° tilt). Returns (cameras, views, curves, truth, obs).
     """
-    from .curves import CircleCurve, LineCurve
-    from .variables import CircleVar, LineVar
+    from lp.curves import CircleCurve, LineCurve
+    from lp.variables import CircleVar, LineVar
 
     cameras = stereo_cameras([0, 0, 20], distance, 30.0, 1600.0, 1024, 1024)
     views, truth = camera_variables(cameras)

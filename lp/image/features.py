@@ -7,7 +7,7 @@ tests/test_features.py).
 - :class:`GradientFilter` / :func:`gradient`: derivative-of-Gaussian filters (separable, correlation
   form, normalised so that a unit ramp has gradient 1); also the second derivatives for ridges.
   The filters are explicit so that a response's sensitivity to every pixel is known: that is what
-  :mod:`lp.association` uses to give each edge point an a priori σ from the image noise.
+  :mod:`lp.image.association` uses to give each edge point an a priori σ from the image noise.
 - :func:`subpixel_edges`: Canny on those gradients, then, at every edge pixel, a quadratic fit of
   |∇I| at the pixel and its two neighbours across the edge (along the image axis closest to the
   gradient, Devernay's choice, or along the gradient with bilinear interpolation).

@@ -2,8 +2,8 @@
 
 A scene names the cameras (intrinsics, pose, what is adjusted), the curves and points of the part
 (initial and, in simulations, true values) or CSG parts made of primitives (``[parts.NAME]``,
-:mod:`lp.parts`: their B-rep edges and outlines become the curves), the observations (CSV files,
-inline rows, or simulated from the true values with :func:`lp.simulate.sample_curve` and, for parts,
+:mod:`lp.scene.parts`: their B-rep edges and outlines become the curves), the observations (CSV files,
+inline rows, or simulated from the true values with :func:`lp.sim.curves.sample_curve` and, for parts,
 OpenCascade's hidden-line removal), priors, extra fixed/equal constraints, solver and report options. :func:`load_scene` turns it into a :class:`Scene`, whose
 :meth:`Scene.problem`, :meth:`Scene.initial_values` and :meth:`Scene.truth` feed
 :class:`lp.problem.Problem` directly.
@@ -27,16 +27,16 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from .camera import INTRINSIC_NAMES, Camera, Intrinsics, Pose
-from .curves import CircleCurve, Curve, LineCurve
-from .csvlines import csv_lines
-from .errors import InputError, one_line
-from .observations import (ControlPoints, CurvePoints, DistancePrior, ImagedPoints, TiePoints,
+from lp.camera import INTRINSIC_NAMES, Camera, Intrinsics, Pose
+from lp.curves import CircleCurve, Curve, LineCurve
+from lp.scene.csvlines import csv_lines
+from lp.errors import InputError, one_line
+from lp.observations import (ControlPoints, CurvePoints, DistancePrior, ImagedPoints, TiePoints,
                            ValuePrior, View)
-from .opencv_io import read_camera_yaml
-from .problem import Problem, SolveOptions
-from .simulate import sample_curve
-from .variables import CircleVar, IntrinsicsVar, LineVar, Point3Var, PoseVar, Values, Var
+from lp.scene.opencv import read_camera_yaml
+from lp.problem import Problem, SolveOptions
+from lp.sim.curves import sample_curve
+from lp.variables import CircleVar, IntrinsicsVar, LineVar, Point3Var, PoseVar, Values, Var
 
 __all__ = [
     "Scene",
@@ -177,7 +177,7 @@ class Scene:
     """A loaded scene: everything :class:`lp.problem.Problem` needs, plus initial and true values.
 
     ``views`` and ``cameras`` are keyed by camera name, ``curves`` and ``points`` by their names, in
-    file order; ``parts`` (:class:`lp.parts.PartEntry`) by part name and ``primitives`` (their solid
+    file order; ``parts`` (:class:`lp.scene.parts.PartEntry`) by part name and ``primitives`` (their solid
     variables) by leaf name. ``variables`` maps reference paths (``cameras.left.pose``,
     ``cameras.left.intrinsics``, ``curves.rim``, ``points.P1``, ``parts.P.primitives.cube``) to variables. ``fixed`` and ``equal`` are in the form
     :class:`lp.problem.Problem` takes; :meth:`problem` drops the entries of variables that no
@@ -200,7 +200,7 @@ class Scene:
     report_options: ReportOptions
     simulate: SimulateOptions | None = None
     units: str = "mm"
-    #: ``[parts.NAME]`` (lp.parts.PartEntry) by name; their primitives' solid variables by leaf name
+    #: ``[parts.NAME]`` (lp.scene.parts.PartEntry) by name; their primitives' solid variables by leaf name
     parts: dict = field(default_factory=dict)
     primitives: dict = field(default_factory=dict)
     #: things worth telling the user that are not errors (e.g. a primitive no view sees)
@@ -250,7 +250,7 @@ class Scene:
         """Write the adjusted parts (solution values; primitives the problem left out keep their initial
         value) as STEP and/or STL with cadquery; one part to the path given, several to
         ``PATH-NAME.suffix``. Returns the paths written. InputError if the scene has no parts."""
-        from .parts import export_parts
+        from lp.scene.parts import export_parts
 
         if not self.parts:
             raise InputError(self.path, None, "--step / --stl: the scene has no [parts.NAME] to export")
@@ -842,7 +842,7 @@ def _sigma(ctx: ParseContext, tab: dict, key: str, data: dict | None = None, whe
 
 def _part_edge(ctx: ParseContext, tab: dict, key: str, parts: dict):
     """(label, curve) of a ``curve_points`` set on a part's edge (``part`` and ``edge`` keys)."""
-    from .parts import part_curve
+    from lp.scene.parts import part_curve
 
     if "curve" in tab:
         raise ctx.error(_join(key, "curve"), "give either curve or part and edge, not both")
@@ -979,7 +979,7 @@ def _parse_simulate(ctx: ParseContext, tab, cameras: dict, curves: dict, true: V
             raise ctx.error(_join("curves", kname), "no simulated point of this curve falls in any image "
                                                     "(in front of the cameras and inside width x height)")
     if opt.parts:
-        from .parts import simulate_parts
+        from lp.scene.parts import simulate_parts
 
         obs += simulate_parts(ctx, parts, opt.parts, cameras, opt.cameras, true, opt.spacing_px, opt.sigma_px,
                               opt.margin_px, rng)
@@ -1059,7 +1059,7 @@ def _components(ctx: ParseContext, ref: str, key: str, cameras, curves, points, 
     primitives = primitives or {}
     name, _, comp = ref.partition(".")
     if name in primitives:
-        from .parts import expand_components
+        from lp.scene.parts import expand_components
 
         v = primitives[name]
         return [(v, expand_components(ctx, [comp or "all"], key, v) if comp else set(v.tangent_names))]
@@ -1188,7 +1188,7 @@ def scene_from_dict(data: dict, path=None) -> Scene:
             seen[n] = group
     parts = {}
     if "parts" in data:
-        from .parts import parse_parts
+        from lp.scene.parts import parse_parts
 
         parts = parse_parts(ctx, data, initial, true, fixed_sets, seen)
     primitives = {n: v for e in parts.values() for n, v in e.variables.items()}

@@ -1,4 +1,4 @@
-"""``lp calibrate``: the command-line front end of the calibration package (registered in lp/cli.py).
+"""``lp calibrate``: the command-line front end of the calibration package (registered in lp/cli/__init__.py).
 
     lp calibrate METHOD [INPUT] [--points F] [--lines F] [--lines3d F] [--images GLOB --pattern P]
                  [--size WxH] [--model TERMS] [--json PATH] [--yaml PATH] ...
@@ -21,7 +21,7 @@ import numpy as np
 
 from lp.errors import InputError
 
-from .data import CalibrationData, parse_pattern, parse_size, points_from_images, read_lines3d_csv, \
+from lp.calibration.data import CalibrationData, parse_pattern, parse_size, points_from_images, read_lines3d_csv, \
     read_lines_csv, read_points_csv
 
 METHOD_CHOICES = ("lines", "dlt", "tsai", "zhang", "yakimovsky", "compare")
@@ -126,7 +126,7 @@ def _toml(path: Path) -> dict:
 def load_data(args) -> tuple[CalibrationData, dict]:
     """CalibrationData and the effective options (model, line_terms) from the arguments and INPUT."""
     from lp.camera import Camera
-    from lp.opencv_io import read_camera_yaml
+    from lp.scene.opencv import read_camera_yaml
 
     doc = _toml(Path(args.input)) if args.input else {}
     opt = {k: getattr(args, k, None) for k in ("points", "lines", "lines3d", "truth", "images", "pattern")}
@@ -246,10 +246,10 @@ def result_text(res) -> str:
 def run(args) -> int:
     """Execute ``lp calibrate``; returns the exit code (0, or 1 when a refinement did not converge)."""
     from lp.environment import environment
-    from lp.opencv_io import write_camera_yaml
+    from lp.scene.opencv import write_camera_yaml
     from lp.outputs import claim_stdout, write_output
 
-    from .compare import METHODS, compare, run_method
+    from lp.calibration.compare import METHODS, compare, run_method
 
     to_stdout = claim_stdout(**{"--json": args.json, "--yaml": args.yaml, "--html": args.html})
     text_out = sys.stderr if to_stdout else sys.stdout

@@ -17,10 +17,10 @@ from pathlib import Path
 import numpy as np
 from scipy import stats
 
-from .errors import LpError
-from .kernels import present_function
-from .observations import ControlPoints, CurvePoints, ImagedPoints, TiePoints
-from .problem import Problem
+from lp.errors import LpError
+from lp.kernels import present_function
+from lp.observations import ControlPoints, CurvePoints, ImagedPoints, TiePoints
+from lp.problem import Problem
 
 
 @dataclass
@@ -62,7 +62,7 @@ class MonteCarloResult:
         empirical_std, rmse, bias, ratio, band} per parameter), ``failures`` (one sentence per
         failed trial) and ``environment`` (:func:`lp.environment.environment`); written to ``path``
         when given."""
-        from .environment import environment
+        from lp.environment import environment
 
         rows = [{"name": r.name, "group": r.group, "unit": r.unit, "true_value": r.true_value,
                  "predicted_sigma": r.predicted_sigma, "empirical_std": r.empirical_std, "rmse": r.rmse,
@@ -149,7 +149,7 @@ def run_montecarlo(scene_path, trials: int, sigma_px: float | None = None, seed:
     the scatter of every free presented parameter is compared with its predicted (a priori) σ.
     With ``progress`` a bar counts the trials on stderr, if stderr is a terminal (:func:`lp.progress.progress`).
     """
-    from .scene import load_scene
+    from lp.scene.sections import load_scene
 
     if trials < 3:
         raise LpError("a Monte-Carlo study needs at least 3 trials")
@@ -161,7 +161,7 @@ def run_montecarlo(scene_path, trials: int, sigma_px: float | None = None, seed:
     if truth is None:
         raise LpError(f"{scene_path}: the scene has no true values to compare with")
     problem0 = base.problem()
-    from .progress import progress as progress_bar
+    from lp.progress import progress as progress_bar
 
     iterator = progress_bar(range(trials), desc="Monte-Carlo", unit="trial", enabled=progress)
     layout, est, pred, failures = None, [], [], []

@@ -30,8 +30,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import InputError
-from .variables import Values
+from lp.errors import InputError
+from lp.variables import Values
 
 __all__ = [
     "PRIMITIVE_TYPES", "PartEntry", "parse_csg", "parse_parts", "simulate_parts", "edge_label",
@@ -414,9 +414,9 @@ def simulate_parts(ctx, parts: dict, names, cameras: dict, camera_names, true: V
     """
     from lp.primitives import cad
 
-    from .camera import Camera, Intrinsics, Pose
-    from .observations import CurvePoints
-    from .variables import PoseVar
+    from lp.camera import Camera, Intrinsics, Pose
+    from lp.observations import CurvePoints
+    from lp.variables import PoseVar
 
     obs = []
     weight = sigma_px if sigma_px > 0 else 1.0

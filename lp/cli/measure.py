@@ -1,14 +1,14 @@
-"""``lp measure``: the command line of :mod:`lp.measure` (reading the part, cameras and images, writing
-the report, overlays and STEP). The measurement itself is :func:`lp.measure.measure`."""
+"""``lp measure``: the command line of :mod:`lp.image.measure` (reading the part, cameras and images, writing
+the report, overlays and STEP). The measurement itself is :func:`lp.image.measure.measure`."""
 from __future__ import annotations
 
 from pathlib import Path
 
 import numpy as np
 
-from .measure import MeasureOptions, with_rotation_of, measure
-from .association import AssociationOptions
-from .variables import Values
+from lp.image.measure import MeasureOptions, with_rotation_of, measure
+from lp.image.association import AssociationOptions
+from lp.variables import Values
 
 # ================================================================================================
 # The command line: lp measure --part PART --cameras CAMS IMAGE...
@@ -80,8 +80,8 @@ def add_arguments(p) -> None:
     p.add_argument("--max-rounds", type=int, default=10, metavar="N", help="most association rounds (default 10)")
     p.add_argument("--synthesize", choices=("none", "fitted", "shaded"), default="none",
                    help="correct the edge locator's photometric bias of shaded outlines by analysis by synthesis: "
-                        "'fitted' fits a Lambert model's gain, offset and blur to each photograph (lp.photometry, "
-                        "docs/photometry.md); 'shaded' uses lp.render's default photometry and --blur")
+                        "'fitted' fits a Lambert model's gain, offset and blur to each photograph (lp.image.photometry, "
+                        "docs/photometry.md); 'shaded' uses lp.sim.render's default photometry and --blur")
     p.add_argument("--blur", type=float, default=0.0, metavar="PX",
                    help="blur σ of the images, for --synthesize shaded")
     p.add_argument("--apriori", action="store_true", help="report a priori σ's (no scaling by σ0)")
@@ -89,13 +89,13 @@ def add_arguments(p) -> None:
                    help="no report text, no progress bar, no names of the files written")
     p.add_argument("--init", choices=("start", "detect"), default="start",
                    help="initial values: the part file's (start; default) or improved from ellipses and line "
-                        "segments detected in the images for cylinders, spheres and boxes (detect; lp.initial)")
+                        "segments detected in the images for cylinders, spheres and boxes (detect; lp.image.initial)")
 
 
 def _read_image(path: Path):
     import cv2
 
-    from .errors import InputError
+    from lp.errors import InputError
 
     if not path.is_file():
         raise InputError(path, None, "file not found")
@@ -108,8 +108,8 @@ def _read_image(path: Path):
 def _scene_section(path: Path, key: str, hint: str):
     """``(parse context, {key: table})`` of the top-level ``[key]`` table of a scene file; an InputError
     naming the file and the key (with ``hint``) when it has none."""
-    from . import scene as sc
-    from .errors import InputError
+    import lp.scene.sections as sc
+    from lp.errors import InputError
 
     ctx = sc.ParseContext(path)
     doc = ctx.table(sc.read_document(path), "")
@@ -119,10 +119,10 @@ def _scene_section(path: Path, key: str, hint: str):
 
 
 def _cameras_from_scene(path: Path, images: list):
-    from . import scene as sc
-    from .camera import Camera, Intrinsics, Pose
-    from .errors import InputError
-    from .variables import PoseVar
+    import lp.scene.sections as sc
+    from lp.camera import Camera, Intrinsics, Pose
+    from lp.errors import InputError
+    from lp.variables import PoseVar
 
     ctx, section = _scene_section(path, "cameras", "give [cameras.NAME] tables, OpenCV YAML files or a directory of them")
     initial, true = Values(), Values()
@@ -146,9 +146,9 @@ def _cameras_from_scene(path: Path, images: list):
 
 def _cameras(spec: str, images: list):
     """lp Cameras, one per image, from a scene file, a directory of OpenCV YAMLs or a list of them."""
-    from .errors import InputError
-    from .opencv_io import read_camera_yaml
-    from .camera import Camera
+    from lp.errors import InputError
+    from lp.scene.opencv import read_camera_yaml
+    from lp.camera import Camera
 
     def yaml_camera(p: Path):
         c = read_camera_yaml(p)
@@ -183,8 +183,8 @@ def _cameras(spec: str, images: list):
 
 def _part_from_scene(path: Path, name: str | None):
     """(part entry, initial Values of its primitives, true Values or None) of ``[parts.NAME]``."""
-    from .errors import InputError
-    from .parts import parse_parts
+    from lp.errors import InputError
+    from lp.scene.parts import parse_parts
 
     ctx, section = _scene_section(path, "parts", "give a [parts.NAME] table with csg and primitives")
     initial, true = Values(), Values()
@@ -208,7 +208,7 @@ def _part_from_scene(path: Path, name: str | None):
 def _synthesizer(kind: str, part, cams, imgs, blur_px: float):
     """The ``synthesize`` of :class:`MeasureOptions` for ``lp measure --synthesize KIND``."""
     if kind == "fitted":
-        from .photometry import FittedShading
+        from lp.image.photometry import FittedShading
 
         return FittedShading(part, {c.name: im for c, im in zip(cams, imgs)})
     if kind == "shaded":
@@ -219,7 +219,7 @@ def _synthesizer(kind: str, part, cams, imgs, blur_px: float):
 def _shaded_synthesizer(part, blur_px: float):
     import cv2
 
-    from .render import render
+    from lp.sim.render import render
 
     def synth(camera, values):
         r = render(part, camera, "shaded", values=values, blur_px=blur_px, background=0.0)
@@ -237,8 +237,8 @@ def run_cli(args) -> int:
     text to stderr."""
     import sys
 
-    from .errors import InputError
-    from .outputs import claim_stdout, note_written, write_output
+    from lp.errors import InputError
+    from lp.outputs import claim_stdout, note_written, write_output
 
     to_stdout = claim_stdout(**{"--json": args.json, "--html": args.html})
     text_out = sys.stderr if to_stdout else sys.stdout
@@ -275,8 +275,8 @@ def run_cli(args) -> int:
                          estimator=None if args.estimator == "none" else args.estimator,
                          snooping=not args.no_snooping, alpha0=args.alpha, held_at="design",
                          synthesize=_synthesizer(args.synthesize, entry.node, cams, imgs, args.blur))
-    if args.init == "detect":  # lp.initial: detected ellipses and segments give the start (docs/initial-values.md)
-        from .initial import initial_values
+    if args.init == "detect":  # lp.image.initial: detected ellipses and segments give the start (docs/initial-values.md)
+        from lp.image.initial import initial_values
 
         start = Values({v: initial[v] if v in initial else entry.design[v] for v in entry.variables.values()})
         det = initial_values(entry.node, cams, imgs, start)

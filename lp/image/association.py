@@ -6,7 +6,7 @@ Given a camera and the part at its current values, every visible edge and outlin
 ± ``range_px``, for the best edge response:
 
 - ``edge_model="step"`` (photographs, shaded renderings): the directional derivative ``∇I·n`` of the
-  image (derivative-of-Gaussian filters of :mod:`lp.features`), its absolute value (either polarity);
+  image (derivative-of-Gaussian filters of :mod:`lp.image.features`), its absolute value (either polarity);
   the gradient must point within ``max_angle_deg`` of the normal;
 - ``edge_model="ridge"`` (line drawings): the curvature across, ``|nᵀ H n|`` (Hessian of the image).
 
@@ -19,15 +19,15 @@ apart). A sample is **rejected** when
   crossing the normal further away cut the search window half-way to them;
 - a second candidate reaches ``ambiguity_ratio`` of the best (*ambiguous*);
 - no candidate passes the threshold or the orientation test (*no edge*);
-- (:mod:`lp.measure`'s correction by synthesis) the correction depends on the unknown background
+- (:mod:`lp.image.measure`'s correction by synthesis) the correction depends on the unknown background
   under the blurred outline by more than a fraction of the point's σ (*background*);
-- (:mod:`lp.measure`) it lies next to an edge or outline of a leaf that the image shows nowhere near
+- (:mod:`lp.image.measure`) it lies next to an edge or outline of a leaf that the image shows nowhere near
   its model (*near a lost leaf*);
-- (:mod:`lp.measure`) its edge lies on the surfaces of a leaf its curve does not involve, so that it
+- (:mod:`lp.image.measure`) its edge lies on the surfaces of a leaf its curve does not involve, so that it
   is that leaf's edge too (*shared by two leaves*: a frustum standing on a cylinder of its radius).
 
 Every found point gets an a priori σ (px, across the edge) by linear propagation of the image noise
-(σ of the gray levels, measured with :func:`lp.features.estimate_noise` unless given) through the
+(σ of the gray levels, measured with :func:`lp.image.features.estimate_noise` unless given) through the
 filters, the bilinear interpolation and the parabola: the offset is a function of three responses,
 each a linear combination of pixels, so its variance is σ_n² ‖Σ_k ∂δ/∂r_k w_k‖² with w_k the pixel
 weights of response k. This is the edge-localisation noise the adjustment's σ0 is compared with.
@@ -36,7 +36,7 @@ image coordinates.
 
 :func:`associate` returns a :class:`ViewAssociation` (one :class:`FeatureTrack` per visible feature)
 whose :meth:`~ViewAssociation.observations` are :class:`lp.observations.CurvePoints` with their t
-started at the model sample's t. :mod:`lp.measure` iterates association and adjustment.
+started at the model sample's t. :mod:`lp.image.measure` iterates association and adjustment.
 """
 from __future__ import annotations
 
@@ -44,8 +44,8 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from .features import GradientFilter, as_gray, bilinear, estimate_noise, gradient, hessian, parabola_peak
-from .observations import CurvePoints
+from lp.image.features import GradientFilter, as_gray, bilinear, estimate_noise, gradient, hessian, parabola_peak
+from lp.observations import CurvePoints
 
 __all__ = ["AssociationOptions", "ImageEvidence", "search", "visible", "FeatureTrack", "ViewAssociation", "associate",
            "extend_features", "STATUS", "FOUND", "CROWDED", "NO_EDGE", "AMBIGUOUS", "OUTSIDE", "BACKGROUND",
@@ -107,7 +107,7 @@ class AssociationOptions:
 class ImageEvidence:
     """One image prepared for the search: gray levels, filtered derivatives, noise σ.
 
-    ``noise_gray`` (gray levels) is measured with :func:`lp.features.estimate_noise` unless given.
+    ``noise_gray`` (gray levels) is measured with :func:`lp.image.features.estimate_noise` unless given.
     """
 
     def __init__(self, image, sigma: float = 1.0, edge_model: str = "step", noise_gray: float | None = None,
@@ -197,7 +197,7 @@ class FeatureTrack:
     normals; ``status`` per sample (:data:`STATUS`); ``q`` found points (NaN where none), ``offset``
     along the normal (px), ``strength`` (|response|), ``sigma_px`` a priori σ of the found points;
     ``q_image`` the found points as the search gave them (``q`` may be corrected afterwards, e.g. by
-    :mod:`lp.measure`'s synthesis correction).
+    :mod:`lp.image.measure`'s synthesis correction).
     """
 
     key: str

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from .errors import InputError
+from lp.errors import InputError
 
 
 def csv_lines(path, columns, shown=None) -> list:

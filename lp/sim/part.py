@@ -12,7 +12,7 @@
   (:class:`lp.primitives.polyhedra.PolyhedronVar`, seed 000) or of the straight edges of a CSG part,
   with independent noise on both endpoints.
 - :func:`run_simulate` is ``lp simulate PART CAMERAS --out DIR``: it reads the parts and cameras from
-  scene files, writes ``DIR/observations/*.csv``, ``DIR/images/CAMERA.png`` (:mod:`lp.render`) and
+  scene files, writes ``DIR/observations/*.csv``, ``DIR/images/CAMERA.png`` (:mod:`lp.sim.render`) and
   ``DIR/scene.toml``, which ``lp adjust`` runs.
 
 Everything random comes from one ``numpy.random.Generator`` (or a seed), used in a fixed order:
@@ -28,9 +28,9 @@ from pathlib import Path
 
 import numpy as np
 
-from .camera import Camera
-from .errors import InputError
-from .visibility import (VISIBILITY_TOL_PX, CurveSamples, PartVisibility, feature_label, in_image,  # noqa
+from lp.camera import Camera
+from lp.errors import InputError
+from lp.visibility import (VISIBILITY_TOL_PX, CurveSamples, PartVisibility, feature_label, in_image,  # noqa
                          part_visibility)  # noqa: F401 (re-exported)
 
 __all__ = [
@@ -122,7 +122,7 @@ class SampledObservations:
         """``lp.observations`` of the sets: one CurvePoints per edge/outline set (σ as a priori σ,
         1 px when σ = 0) and one TiePoints of the vertices seen in at least two cameras. ``views``:
         camera name -> :class:`lp.observations.View`."""
-        from .observations import CurvePoints, TiePoints
+        from lp.observations import CurvePoints, TiePoints
 
         out = []
         weight = self.sigma if self.sigma > 0 else 1.0
@@ -307,7 +307,7 @@ def sample_visible(part, values, cameras, spacing_px: float = 5.0, sigma: float 
     rays = cad.RayCaster(seen_by) if corners else None
     prefix = f"{part_name}_" if part_name else ""
     out = []
-    from .progress import progress as progress_bar
+    from lp.progress import progress as progress_bar
 
     it = progress_bar(cameras, desc="simulate", unit="camera", enabled=progress)
     for cam in it:
@@ -459,10 +459,10 @@ def _file_stem(*parts) -> str:
 
 def _load_inputs(part_path: Path, cameras_path: Path):
     """(part document, parts {name: PartEntry}, cameras {name: CameraEntry}, initial, true) read with
-    the scene parser (lp.scene / lp.parts), each error naming its own file and key."""
-    from . import scene as sc
-    from .parts import parse_parts
-    from .variables import Values
+    the scene parser (lp.scene.sections / lp.scene.parts), each error naming its own file and key."""
+    import lp.scene.sections as sc
+    from lp.scene.parts import parse_parts
+    from lp.variables import Values
 
     part_doc = sc.read_document(part_path)
     same = cameras_path.resolve() == part_path.resolve()
@@ -486,8 +486,8 @@ def _load_inputs(part_path: Path, cameras_path: Path):
 
 
 def _true_camera(entry, true) -> Camera:
-    from .camera import Intrinsics, Pose
-    from .variables import PoseVar
+    from lp.camera import Intrinsics, Pose
+    from lp.variables import PoseVar
 
     view = entry.view
     intr = Intrinsics.from_vector(true[view.intrinsics], width=view.width, height=view.height)
@@ -507,19 +507,19 @@ def run_simulate(part_file, cameras_file, out_dir, spacing_px: float = 5.0, sigm
     row per point: file, row, t, u_true, v_true, outlier), with ``vertices``
     ``DIR/observations/vertices.csv`` (tie points ``point,camera,u,v``) and ``vertices_truth.csv``
     (``point,X,Y,Z``), with ``segments`` ``DIR/observations/segments.csv``; ``DIR/images/CAMERA.png``
-    (``images`` "shaded" or "edges", :func:`lp.render.render`; "none": no images) and
+    (``images`` "shaded" or "edges", :func:`lp.sim.render.render`; "none": no images) and
     ``DIR/scene.toml``, a scene with the cameras, the parts and one ``curve_points`` observation per
     CSV file (and ``tie_points`` for vertices seen twice or more), which ``lp adjust`` runs.
 
     Random streams: the points use ``default_rng(seed)`` (cameras in file order), camera i's image
-    ``seed = (seed, i)`` in :func:`lp.render.render`, the segments ``default_rng([seed, 7])``.
+    ``seed = (seed, i)`` in :func:`lp.sim.render.render`, the segments ``default_rng([seed, 7])``.
     Bad input raises :class:`lp.errors.InputError`.
     """
     import cadquery as cq
     from lp.primitives import cad
 
-    from . import render as rd
-    from .variables import Values
+    import lp.sim.render as rd
+    from lp.variables import Values
 
     part_path, cameras_path, out = Path(part_file), Path(cameras_file), Path(out_dir)
     if images not in IMAGE_MODES:
@@ -614,7 +614,7 @@ def run_simulate(part_file, cameras_file, out_dir, spacing_px: float = 5.0, sigm
     # ---- images
     written = []
     if images != "none":
-        from .progress import progress as progress_bar
+        from lp.progress import progress as progress_bar
 
         it = progress_bar(list(enumerate(cams)), desc="render", unit="camera", enabled=progress)
         mesh = None
@@ -669,10 +669,10 @@ def _write_csv(path: Path, header, rows) -> None:
 def _camera_table(entry, initial, true, entries) -> dict:
     """A [cameras.NAME] table of the stated camera (inline intrinsics, rvec/tvec), its truth where it
     differs, and its free list."""
-    from .camera import INTRINSIC_NAMES, Intrinsics
-    from .variables import PoseVar
+    from lp.camera import INTRINSIC_NAMES, Intrinsics
+    from lp.variables import PoseVar
 
-    from .camera import Pose
+    from lp.camera import Pose
 
     view = entry.view
     tab = {}
@@ -720,7 +720,7 @@ def _parts_with_truth(parts_tab: dict) -> dict:
     (the values simulated from), so that ``lp adjust`` reports truth and err/σ."""
     import copy
 
-    from .parts import POSE_KEYS, PRIMITIVE_TYPES
+    from lp.scene.parts import POSE_KEYS, PRIMITIVE_TYPES
 
     out = copy.deepcopy(parts_tab)
     for ptab in out.values():
@@ -842,7 +842,7 @@ def check_cli_numbers(args) -> None:
 
 
 # ---------------------------------------------------------------------------------------------
-# the command line (registered in lp/cli.py)
+# the command line (registered in lp/cli/__init__.py)
 # ---------------------------------------------------------------------------------------------
 
 CLI_HELP = "simulate observations and images of CAD parts seen by cameras"
@@ -909,7 +909,7 @@ def run_cli(args) -> int:
     for w in res.warnings:
         print(f"lp: warning: {w}", file=sys.stderr)
     if not args.quiet:  # which files were written, on stderr (lp.outputs)
-        from .outputs import note_written
+        from lp.outputs import note_written
 
         if res.scene is not None:
             note_written(res.scene, "scene for lp adjust")

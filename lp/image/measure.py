@@ -3,7 +3,7 @@
 :func:`measure` takes a CSG part (:mod:`lp.primitives.csg`) with its initial (design) values, calibrated
 and oriented cameras and one image per camera, and iterates
 
-1. **association** (:func:`lp.association.associate`): the visible edges and outlines of the part at
+1. **association** (:func:`lp.image.association.associate`): the visible edges and outlines of the part at
    its current values are projected and searched for along their normals within the round's range;
 2. **adjustment** (:func:`lp.robust.solve_robust`): the found points become
    :class:`lp.observations.CurvePoints` of the features' curves (their t started at the model
@@ -47,7 +47,7 @@ round (a barely visible cylinder), so the part moved along an undetermined direc
   1/rounds.
 
 The edge features are identified once, on the initial values (:func:`lp.primitives.cad.identify_edges`),
-their open t-ranges extended a little (:func:`lp.association.extend_features`), and re-clipped by the
+their open t-ranges extended a little (:func:`lp.image.association.extend_features`), and re-clipped by the
 hidden-line removal of the current shape in every round: independent leaves of a CSG part stop being
 exactly flush as soon as they are adjusted, and re-identifying the B-rep would then add sliver faces
 and edges that no image shows.
@@ -99,7 +99,7 @@ they leave undetermined (here the frustum's Z0) is held by the rank check. The t
 initial values, where a design's coincident surfaces coincide (a start from adjusted values, whose
 leaves were moved independently, no longer shows them as shared: start from the design's layout).
 
-``MeasureOptions.synthesize`` (optional; :class:`lp.photometry.FittedShading` fits the photometry to
+``MeasureOptions.synthesize`` (optional; :class:`lp.image.photometry.FittedShading` fits the photometry to
 the photographs, docs/photometry.md) corrects the photometric bias of the edge locator by analysis by
 synthesis: an image of the model at
 its current values is synthesised, searched at the same samples, and the offsets found there (where
@@ -126,11 +126,11 @@ from pathlib import Path
 
 import numpy as np
 
-from .association import (BACKGROUND, FOUND, NEAR_LOST, NO_EDGE, SHARED, AssociationOptions, ImageEvidence, associate,
+from lp.image.association import (BACKGROUND, FOUND, NEAR_LOST, NO_EDGE, SHARED, AssociationOptions, ImageEvidence, associate,
                           extend_features, search, visible)
-from .errors import LpError, ProblemError, UndeterminedError
-from .problem import Problem, SolveOptions
-from .variables import Values
+from lp.errors import LpError, ProblemError, UndeterminedError
+from lp.problem import Problem, SolveOptions
+from lp.variables import Values
 
 __all__ = ["MeasureOptions", "MeasureResult", "MeasureError", "Round", "measure", "held_components", "lost_leaves",
            "shared_edges", "WEAK_SENSITIVITY",
@@ -251,7 +251,7 @@ class Round:
 
 
 def _estimator(name):
-    from .robust import Huber, Tukey
+    from lp.robust import Huber, Tukey
 
     return {None: None, "tukey": Tukey(), "huber": Huber()}[name]
 
@@ -374,7 +374,7 @@ def held_components(analyzed, values, rank_tol: float = 1e-9, prefer=()) -> list
 
 
 def _presented(var, value, chart):
-    from .kernels import present_function
+    from lp.kernels import present_function
 
     p, _ = present_function(var, chart)(np.asarray(value, float))
     return np.asarray(p, float).reshape(-1)
@@ -460,7 +460,7 @@ def perturb_part_values(part, values, rng, angle_deg: float = 3.0, fraction: flo
     when ``rigid`` (flush faces stay flush, the B-rep keeps its topology), or independent per leaf.
     Returns Values keyed by the same variables."""
     from lp.primitives import cad, csg
-    from .rotations import exp_so3
+    from lp.rotations import exp_so3
 
     leaves = cad.resolve_leaves(part, values)
     size = float(cad.Topology(cad.build_solid(part, values)).size())
@@ -570,7 +570,7 @@ class MeasureResult:
     ``values``: the adjusted part (Values of every leaf's variable; leaves the images do not touch
     keep their initial values); ``initial``; ``variables`` (leaf name → Var); ``solution`` (the
     final :class:`lp.solution.Solution`, ``solution.rejected`` the rejected points); ``associations``
-    (per image, the last round's :class:`lp.association.ViewAssociation`); ``observations`` and
+    (per image, the last round's :class:`lp.image.association.ViewAssociation`); ``observations`` and
     ``where`` (per observation the track and sample indices it came from); ``held``
     (``(var, component)`` held at the initial value, and why); ``rounds`` (:class:`Round`);
     ``converged``: the loop ended stable (:attr:`stable`); ``message`` says so, in how many rounds,
@@ -913,8 +913,8 @@ def _mark_shared(assoc, shared: dict) -> int:
 
 
 def _camera_variables(cameras, names):
-    from .observations import View
-    from .variables import IntrinsicsVar, PoseVar
+    from lp.observations import View
+    from lp.variables import IntrinsicsVar, PoseVar
 
     views, vals = [], Values()
     for cam, n in zip(cameras, names):
@@ -941,7 +941,7 @@ def _used_points(obs, ids, where, sol):
 
 def _sample_status(assocs) -> dict:
     """{point key: association status name} of every sample of every track."""
-    from .association import STATUS
+    from lp.image.association import STATUS
 
     out = {}
     for j, a in enumerate(assocs):
@@ -972,7 +972,7 @@ def _solve_frozen(an, values, obs, ids, rejected_keys, snooping: bool, alpha0: f
     {key: reason}) stay rejected (weight 0), the others start accepted (weight 1; no reweighting, so the decisions
     cannot flip back), and data snooping may still reject a point whose w-test now fails. Returns the
     Solution with ``rejected`` as :func:`lp.robust.solve_robust` gives it."""
-    from .robust import Rejection, row_statistics, baarda_critical, snoop
+    from lp.robust import Rejection, row_statistics, baarda_critical, snoop
 
     weights = {}
     for o, keys in zip(obs, ids):
@@ -1003,7 +1003,7 @@ def measure(part, cameras, images, initial=None, options: MeasureOptions | None 
     """Measure a CSG ``part`` in ``images`` (one per camera of ``cameras``, lp Cameras, held fixed)
     from ``initial`` values (default: the part's design). See the module docstring."""
     from lp.primitives import cad
-    from .robust import solve_robust
+    from lp.robust import solve_robust
 
     opt = options or MeasureOptions()
     cameras = list(cameras)
@@ -1043,7 +1043,7 @@ def measure(part, cameras, images, initial=None, options: MeasureOptions | None 
     corrections, history = [None] * len(images), {}
     bar = None
     if progress:  # a bar only when stderr is a terminal (lp.progress)
-        from .progress import progress as progress_bar
+        from lp.progress import progress as progress_bar
 
         bar = progress_bar(total=opt.max_rounds, desc="measure", unit="round", leave=False)
     try:

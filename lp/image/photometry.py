@@ -1,11 +1,11 @@
 """A photometric model of the part fitted to the photograph, for the edge locator's bias correction.
 
-Why: the moving-edge search (:mod:`lp.association`) puts an edge point at the gradient maximum of the
+Why: the moving-edge search (:mod:`lp.image.association`) puts an edge point at the gradient maximum of the
 image across the projected edge. For a step between two flat gray levels that maximum is the edge
 (to the locator's 0.03 px). A curved surface lit from near the camera is not flat near its outline:
 with a Lambert surface the brightness grows like √d with the distance d from the outline (|n·l| ∝ cos
 of the angle between the normal and the line of sight, which is 0 on the outline), so the blurred
-profile's steepest point moves 0.2-0.6 px into the part. :mod:`lp.measure` corrects that by analysis
+profile's steepest point moves 0.2-0.6 px into the part. :mod:`lp.image.measure` corrects that by analysis
 by synthesis: it synthesises an image of the model at its current values, searches it at the same
 samples and subtracts the offsets found there (where the true edge is the model's).
 
@@ -13,7 +13,7 @@ The synthetic image needs the photograph's photometry. :class:`FittedShading` es
 photograph itself instead of assuming it: for the model at its current values it rasterises, per
 image pixel, the part's coverage ``c`` (0..1, area of the pixel the part covers) and its summed
 Lambert factor ``S`` (the mean over the pixel's sub-samples of |n·l| on the part, 0 off it; l towards
-the projection centre, :func:`lp.render.rasterize`), and models the photograph as
+the projection centre, :func:`lp.sim.render.rasterize`), and models the photograph as
 
     I = G_σb * (a c + b S) + (1 − G_σb * c) · B,
 
@@ -37,7 +37,7 @@ unknown σ_b (the optics). Fitting:
 
 What it assumes: a matte surface lit from near the camera with a uniform albedo, and a Gaussian blur
 — not the values of albedo, light, exposure or blur, which it estimates. It needs the model within
-about a pixel of the part in the image (lp.measure calls it at the finest search range only). The
+about a pixel of the part in the image (lp.image.measure calls it at the finest search range only). The
 fitted values are kept per camera in :attr:`FittedShading.fits` for the report.
 """
 from __future__ import annotations
@@ -66,7 +66,7 @@ class ShadingFit:
 def lambert_layers(part, camera, values=None, supersample: int = 4, tolerance_px: float = 0.05):
     """``(coverage, S)`` of a CSG part (or cadquery shape) in ``camera``: per image pixel the covered
     fraction and the mean over its sub-samples of the Lambert factor |n·l| on the part (0 off it)."""
-    from .render import as_shape, downsample, mesh_shape, mesh_tolerance, rasterize
+    from lp.sim.render import as_shape, downsample, mesh_shape, mesh_tolerance, rasterize
 
     shape = as_shape(part, values)
     mesh = mesh_shape(shape, mesh_tolerance(shape, camera, tolerance_px))
@@ -203,13 +203,13 @@ def _dilate(edge, px):
 
 
 class FittedShading:
-    """A synthesiser for :class:`lp.measure.MeasureOptions` ``synthesize``: ``f(camera, values)`` returns
+    """A synthesiser for :class:`lp.image.measure.MeasureOptions` ``synthesize``: ``f(camera, values)`` returns
     ``(part_image, alpha)`` — the part alone with the photometry fitted to that camera's photograph
-    (see the module docstring) and its blurred coverage, which lp.measure composites over the
+    (see the module docstring) and its blurred coverage, which lp.image.measure composites over the
     photograph's background.
 
     ``part``: the CSG part; ``images``: ``{camera name: gray image}`` (the photographs, by the names of
-    the cameras passed to :func:`lp.measure.measure`); ``supersample``: rasteriser sub-samples per
+    the cameras passed to :func:`lp.image.measure.measure`); ``supersample``: rasteriser sub-samples per
     pixel side; ``blur_bounds``: the search interval of σ_b (px).
     """
 

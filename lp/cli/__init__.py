@@ -13,8 +13,8 @@ import argparse
 import sys
 from pathlib import Path
 
-from .errors import InputError, LpError, one_line
-from .outputs import STDOUT, claim_stdout, note_written, write_output
+from lp.errors import InputError, LpError, one_line
+from lp.outputs import STDOUT, claim_stdout, note_written, write_output
 
 PROG = "lp"
 
@@ -116,7 +116,7 @@ def cmd_adjust(args) -> int:
     """``lp adjust SCENE``: load, analyze, solve, print the report, write JSON/HTML/STEP/STL when asked
     (each file named on stderr); ``-`` as the JSON or HTML path writes it to stdout and the report
     text to stderr."""
-    from .scene import load_scene
+    from lp.scene.sections import load_scene
 
     step, stl = getattr(args, "step", None), getattr(args, "stl", None)
     for key, path in (("--step", step), ("--stl", stl)):
@@ -183,7 +183,7 @@ def _add_montecarlo(sub) -> None:
 def cmd_montecarlo(args) -> int:
     """``lp montecarlo SCENE --trials N [--sigma PX]``: the table (stderr when ``--json -`` or
     ``--html -`` takes stdout), the JSON and HTML files (each named on stderr)."""
-    from .montecarlo import run_montecarlo
+    from lp.sim.montecarlo import run_montecarlo
 
     if args.trials < 3:
         raise InputError(None, "--trials", f"needs at least 3 trials, not {args.trials}")
@@ -201,12 +201,12 @@ def cmd_montecarlo(args) -> int:
 
 
 # ---------------------------------------------------------------------------------------------
-# calibrate (issue 6; the work is done in calibration/command.py)
+# calibrate (issue 6; the work is done in lp/cli/calibrate.py)
 # ---------------------------------------------------------------------------------------------
 
 
 def _add_calibrate(sub) -> None:
-    from lp.calibration.command import DESCRIPTION as CAL_DESCRIPTION, EPILOG as CAL_EPILOG, add_arguments
+    from lp.cli.calibrate import DESCRIPTION as CAL_DESCRIPTION, EPILOG as CAL_EPILOG, add_arguments
 
     p = sub.add_parser("calibrate", help="calibrate a camera: lines (seed 002), dlt, tsai, zhang, yakimovsky, compare",
                        description=CAL_DESCRIPTION, epilog=CAL_EPILOG,
@@ -216,8 +216,8 @@ def _add_calibrate(sub) -> None:
 
 
 def cmd_calibrate(args) -> int:
-    """``lp calibrate METHOD [INPUT] [options]`` (see calibration/command.py and docs/calibration.md)."""
-    from lp.calibration.command import run
+    """``lp calibrate METHOD [INPUT] [options]`` (see lp/cli/calibrate.py and docs/calibration.md)."""
+    from lp.cli.calibrate import run
 
     return run(args)
 
@@ -228,7 +228,7 @@ def cmd_calibrate(args) -> int:
 
 
 def _add_reproduce(sub) -> None:
-    from .experiments import EXPERIMENTS
+    from lp.experiments import EXPERIMENTS
 
     p = sub.add_parser("reproduce", help="reproduce a seed's published experiment: " + ", ".join(EXPERIMENTS),
                        description="Reproduce a seed's published experiment and write its tables with the "
@@ -296,12 +296,12 @@ def main(argv=None) -> int:
 
 
 # ---------------------------------------------------------------------------------------------
-# simulate (issue 4 §1; the work is done in lp/simulate_part.py)
+# simulate (issue 4 §1; the work is done in lp/sim/part.py)
 # ---------------------------------------------------------------------------------------------
 
 
 def _add_simulate(sub) -> None:
-    from .simulate_part import CLI_DESCRIPTION, CLI_EPILOG, CLI_HELP, add_arguments
+    from lp.sim.part import CLI_DESCRIPTION, CLI_EPILOG, CLI_HELP, add_arguments
 
     p = sub.add_parser("simulate", help=CLI_HELP, description=CLI_DESCRIPTION, epilog=CLI_EPILOG,
                        formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -310,8 +310,8 @@ def _add_simulate(sub) -> None:
 
 
 def cmd_simulate(args) -> int:
-    """``lp simulate PART CAMERAS --out DIR [options]`` (lp/simulate_part.py, docs/simulation.md)."""
-    from .simulate_part import run_cli
+    """``lp simulate PART CAMERAS --out DIR [options]`` (lp/sim/part.py, docs/simulation.md)."""
+    from lp.sim.part import run_cli
 
     return run_cli(args)
 
@@ -320,12 +320,12 @@ COMMANDS = COMMANDS + (_add_simulate,)
 
 
 # ---------------------------------------------------------------------------------------------
-# measure (issue 5; the work is done in lp/measure.py, docs/tutorial-measure.md)
+# measure (issue 5; the work is done in lp/image/measure.py, docs/tutorial-measure.md)
 # ---------------------------------------------------------------------------------------------
 
 
 def _add_measure(sub) -> None:
-    from .measure_cli import CLI_DESCRIPTION, CLI_EPILOG, CLI_HELP, add_arguments
+    from lp.cli.measure import CLI_DESCRIPTION, CLI_EPILOG, CLI_HELP, add_arguments
 
     p = sub.add_parser("measure", help=CLI_HELP, description=CLI_DESCRIPTION, epilog=CLI_EPILOG,
                        formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -334,8 +334,8 @@ def _add_measure(sub) -> None:
 
 
 def cmd_measure(args) -> int:
-    """``lp measure --part PART --cameras CAMS IMAGE... [--json] [--html] [--out DIR]`` (lp/measure.py)."""
-    from .measure_cli import run_cli
+    """``lp measure --part PART --cameras CAMS IMAGE... [--json] [--html] [--out DIR]`` (lp/image/measure.py)."""
+    from lp.cli.measure import run_cli
 
     return run_cli(args)
 

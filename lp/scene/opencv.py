@@ -15,8 +15,8 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from .camera import Camera, Intrinsics, Pose, check_camera_matrix, dist5_from_opencv
-from .errors import InputError
+from lp.camera import Camera, Intrinsics, Pose, check_camera_matrix, dist5_from_opencv
+from lp.errors import InputError
 
 KEY_WIDTH = "image_width"
 KEY_HEIGHT = "image_height"

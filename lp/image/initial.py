@@ -9,7 +9,7 @@ Conics (all 3 × 3 symmetric, ``xᵀ C x = 0`` for homogeneous image points ``x`
 - :func:`fit_conic`: the algebraic conic through points (Hartley-normalised, gradient-weighted);
 - :func:`ellipse_arcs`: ellipses found in an image by RANSAC over the subpixel edge points (three
   points with their gradient directions per hypothesis), so that a rim whose edge chain runs into
-  outlines and other rims is still found (``lp.features.ellipses`` fits whole chains);
+  outlines and other rims is still found (``lp.image.features.ellipses`` fits whole chains);
 - :func:`camera_conic`: the conic of detected points in ideal normalised camera coordinates (the
   cone ``Xᵀ Q X = 0`` through the projection centre, in the camera frame).
 
@@ -43,9 +43,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .features import EdgePoints, LineSegments, line_segments, subpixel_edges
-from .rotations import exp_so3
-from .variables import Values
+from lp.image.features import EdgePoints, LineSegments, line_segments, subpixel_edges
+from lp.rotations import exp_so3
+from lp.variables import Values
 
 __all__ = ["fit_conic", "conic_center", "conic_ellipse", "ellipse_conic", "conic_distance", "EllipseArc",
            "ellipse_arcs", "camera_conic", "circle_cone", "sphere_cone", "CirclePose",
@@ -152,7 +152,7 @@ def ellipse_conic(center, axes, angle_deg) -> np.ndarray:
 @dataclass
 class EllipseArc:
     """An ellipse found by :func:`ellipse_arcs`: its conic ``C`` (pixels), ``center``, ``axes``,
-    ``angle_deg`` (as :class:`lp.features.Ellipse`), the inlier edge points ``q`` (n, 2) and their
+    ``angle_deg`` (as :class:`lp.image.features.Ellipse`), the inlier edge points ``q`` (n, 2) and their
     gradient directions ``normal``, ``rms`` distance (px) and ``coverage``: the fraction of the
     ellipse's circumference (36 sectors of its parameter) that holds points."""
 
@@ -190,7 +190,7 @@ def ellipse_arcs(image=None, edges: EdgePoints | None = None, sigma: float = 1.0
                  threshold_px: float = 1.0, min_points: int = 40, min_coverage: float = 0.3,
                  min_axis: float = 5.0, max_axis: float | None = None, iterations: int = 400,
                  seed: int = 0) -> list:
-    """Ellipses among the subpixel edge points of an image (:func:`lp.features.subpixel_edges`, or
+    """Ellipses among the subpixel edge points of an image (:func:`lp.image.features.subpixel_edges`, or
     ``edges`` given), found one after the other by RANSAC.
 
     A hypothesis is the conic through three random edge points that is also tangent to the edge there
@@ -826,7 +826,7 @@ class InitialResult:
 def _projected_ellipse(camera, center, normal, radius, m: int = 72):
     """(centre, axes) of the image of a 3D circle (by its projected points), or None if it is not fully
     in front of the camera."""
-    from .variables import frame_from_axis
+    from lp.variables import frame_from_axis
 
     F = frame_from_axis(normal)
     a = np.linspace(0, 2 * np.pi, m, endpoint=False)
@@ -879,7 +879,7 @@ def initial_values(part, cameras, images, start=None, *, max_score: float = 3.0,
                    segments=None) -> InitialResult:
     """Improved initial values for the cylinders, spheres and boxes of a CSG ``part`` from ``images``
     (one per calibrated, oriented camera), starting from rough values ``start`` (Values keyed by the
-    part's variables or by leaf name, as :func:`lp.measure.measure` takes them; default the design).
+    part's variables or by leaf name, as :func:`lp.image.measure.measure` takes them; default the design).
 
     - **cylinder**: its rims' ellipses (:func:`ellipse_arcs`) matched in each view to the rims
       projected at the start (centre distance over the major axis plus the log ratios of the axes
@@ -892,7 +892,7 @@ def initial_values(part, cameras, images, start=None, *, max_score: float = 3.0,
     - **sphere**: its outline's ellipse matched likewise (of the ellipses near the prediction the one
       with most points × coverage); the centre and radius from the cones
       (:func:`sphere_from_views`), with the start's radius when only one view shows it.
-    - **box**: line segments (:func:`lp.features.line_segments`) matched to its projected edges
+    - **box**: line segments (:func:`lp.image.features.line_segments`) matched to its projected edges
       (:func:`match_segments`, angle up to ``max_angle_deg``, distance up to ``max_dist_frac`` of the
       projected box's size), then :func:`box_from_segments`; repeated ``box_rounds`` times from the
       new values with the tolerances halved each round.
@@ -1124,7 +1124,7 @@ def box_position_search(cameras, segments_per_view, R, t0, dims0, span: float = 
 
 def box_from_image_segments(cameras, segments_per_view, R0, t0, dims0, max_angle_deg: float = 25.0,
                             max_dist_frac: float = 0.15, rounds: int = 3) -> BoxFit:
-    """A box from the line segments of calibrated views (one :class:`lp.features.LineSegments` per
+    """A box from the line segments of calibrated views (one :class:`lp.image.features.LineSegments` per
     view) and a rough start (R0, t0, dims0): the rotation from the segments' axes
     (:func:`box_rotation_from_segments`), the position and size by a vote (:func:`box_position_search`),
     then ``rounds`` times: the 12 edges projected at the

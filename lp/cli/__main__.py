@@ -1,0 +1,6 @@
+"""``python -m lp.cli``: the same as the ``lp`` command."""
+import sys
+
+from lp.cli import main
+
+sys.exit(main())
