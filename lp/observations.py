@@ -25,7 +25,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from lp.camera import project_cam
+from lp.camera import Camera, Intrinsics, Pose, project_cam
 from lp.curves import Curve
 from lp.variables import IntrinsicsVar, PoseVar, Point3Var, Var, mat3
 
@@ -42,7 +42,17 @@ class View:
 
     @property
     def vars(self) -> tuple:
+        """The view's variables: (intrinsics, pose)."""
         return (self.intrinsics, self.pose)
+
+    def camera(self, values, name: str | None = None):
+        """The :class:`lp.camera.Camera` of this view at ``values`` (which hold its intrinsics and pose).
+
+        The one place a camera is rebuilt from a view's values; ``name`` defaults to the view's name.
+        """
+        intr = Intrinsics.from_vector(values[self.intrinsics], width=self.width, height=self.height)
+        R, C = PoseVar.split(values[self.pose])
+        return Camera(intr, Pose(R_cam_world=R, C_world=C), name=self.name if name is None else name)
 
 
 def project_sym(intr, pose, p_world):

@@ -17,7 +17,7 @@ import scipy.linalg
 from lp.errors import ProblemError, UndeterminedError
 from lp.kernels import BatchRunner, kernels_for, prior_function, run_buffers
 from lp.observations import CurvePoints, ImageObservations, TiePoints
-from lp.variables import PoseVar, Values, Var
+from lp.variables import Values, Var
 
 
 #: a diagonal element of the reduced normal matrix below this fraction of the largest one carries no
@@ -286,18 +286,11 @@ class AnalyzedProblem:
     # -- state ------------------------------------------------------------------------------
     def cameras(self, values: Values) -> dict:
         """lp.camera.Camera objects for every view of the problem at the given values."""
-        from lp.camera import Camera, Intrinsics, Pose
-
         views = {}
         for obs in self.problem.observations:
             for v in (obs.views if isinstance(obs, TiePoints) else [obs.view]):
                 views.setdefault(v, None)
-        out = {}
-        for view in views:
-            intr = Intrinsics.from_vector(values[view.intrinsics], width=view.width, height=view.height)
-            R, C = PoseVar.split(values[view.pose])
-            out[view] = Camera(intr, Pose(R_cam_world=R, C_world=C), name=view.name)
-        return out
+        return {view: view.camera(values) for view in views}
 
     def check_values(self, values: Values) -> Values:
         """A validated copy of the values of every variable of the problem."""
