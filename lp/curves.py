@@ -130,6 +130,10 @@ class CircleCurve(Curve):
         c, n, r, R = CircleVar.split(values[0])
         return circle_init_t(c, R, origin, directions)
 
+    def t_range(self, values, center=None) -> tuple:
+        """The whole circle: (−π, π)."""
+        return (-np.pi, np.pi)
+
 
 def circle_init_t(center, R_world_circle, origin, directions):
     """Angle t of each ray's intersection with the circle's plane (closed form).

@@ -43,10 +43,22 @@ class SolveOptions:
     lm_lambda0: float = 1e-4
     rank_tol: float = 1e-12
     verbose: bool = False
+    #: passes of global re-association of the curve points' t allowed before convergence is declared
+    #: (:meth:`AnalyzedProblem.reassociate`; 0: t is only refined locally, as before issue 16)
+    max_reassociations: int = 10
 
     def __post_init__(self):
         if self.method not in ("gn", "lm"):
             raise ValueError(f"method must be 'gn' or 'lm', not {self.method!r}")
+
+
+#: whitened cost (σ² units) by which a curve point's cost must drop for its t to move elsewhere on its
+#: curve (:meth:`AnalyzedProblem.reassociate`); also the cost a point must exceed to be looked at
+REASSOCIATION_GAIN = 9.0
+#: largest image distance (px) between the samples of a curve searched by a re-association
+REASSOCIATION_SPACING_PX = 0.5
+#: most samples of one curve in one view per re-association
+REASSOCIATION_MAX_SAMPLES = 200_000
 
 
 @dataclass
@@ -58,6 +70,8 @@ class IterationLog:
     step_norm: float
     damping: float
     accepted: bool = True
+    #: curve points whose t was re-chosen on another part of their curve before this line's cost
+    reassociated: int = 0
 
 
 def _component_index(var: Var, comp) -> int:
@@ -337,6 +351,95 @@ class AnalyzedProblem:
                 self._check_in_front(cams[view], X[tie.point_index[rows]], tie.label)
         return lat
 
+    def reassociate(self, values: Values, latents: dict) -> tuple[dict, int]:
+        """Re-choose curve points' t globally on their curves at the given globals.
+
+        Gauss-Newton moves each t only locally, so a point whose start put it on the wrong part of
+        its curve (the hidden half of an intersection loop where it crosses the visible half in the
+        image, the far side of a closed curve) stays there even when the fitted curve passes next to
+        it. Here every active curve point whose whitened residual cost |L r|² exceeds
+        :data:`REASSOCIATION_GAIN` is compared with a dense sampling of its whole curve
+        (``curve.t_range``, both ends or the whole period; the projected samples at most
+        :data:`REASSOCIATION_SPACING_PX` apart); it takes the sample's t when that lowers its cost by
+        more than :data:`REASSOCIATION_GAIN` (3σ squared: a margin that round-off cannot cross).
+        Curves without a ``t_range`` (straight lines: their closed form is already the global choice)
+        are left alone.
+
+        Returns ``(latents, n)``: a copy of ``latents`` with the new t and the number of points moved.
+        """
+        cams = self.cameras(values)
+        out = dict(latents)
+        moved = 0
+        for part, run, _ in self.parts:
+            if not isinstance(part, CurvePoints):
+                continue
+            t_range = getattr(part.curve, "t_range", None)
+            if t_range is None:
+                continue
+            vals = [values[v] for v in part.curve.vars]
+            cam = cams[part.view]
+            C = cam.pose.C_world
+            t = latents[part][:, 0]
+            cost = self._row_costs(part, cam, vals, t, C)
+            rows = np.flatnonzero((cost > REASSOCIATION_GAIN) & (run.weights[: part.n] > 0))
+            if not rows.size:
+                continue
+            try:
+                lo, hi = t_range(vals, C)
+            except ValueError:
+                continue
+            grid, q_grid = self._curve_grid(part.curve, cam, vals, C, float(lo), float(hi))
+            if not len(grid):
+                continue
+            L = part.sqrt_info[rows]
+            best = np.full(rows.size, np.inf)
+            best_t = np.zeros(rows.size)
+            for k in range(0, len(grid), 4096):  # (rows x samples) whitened distances, in chunks
+                d = q_grid[None, k:k + 4096, :] - part.q[rows, None, :]
+                w = np.einsum("rij,rsj->rsi", L, d)
+                c = np.einsum("rsi,rsi->rs", w, w)
+                j = np.argmin(c, axis=1)
+                cj = c[np.arange(rows.size), j]
+                better = cj < best
+                best = np.where(better, cj, best)
+                best_t = np.where(better, grid[k + j], best_t)
+            take = best < cost[rows] - REASSOCIATION_GAIN
+            if take.any():
+                t_new = latents[part].copy()
+                t_new[rows[take], 0] = best_t[take]
+                out[part] = t_new
+                moved += int(take.sum())
+        return out, moved
+
+    @staticmethod
+    def _row_costs(part, cam, vals, t, C) -> np.ndarray:
+        """Whitened cost |L (q_predicted − q)|² per row (inf where the point cannot be projected)."""
+        with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+            q = cam.project(part.curve.points(vals, t, C))
+            w = np.einsum("nij,nj->ni", part.sqrt_info, q - part.q)
+            c = np.einsum("ni,ni->n", w, w)
+        return np.where(np.isfinite(c), c, np.inf)
+
+    @staticmethod
+    def _curve_grid(curve, cam, vals, C, lo: float, hi: float):
+        """Parameters and pixels of samples of a curve over [lo, hi], at most
+        :data:`REASSOCIATION_SPACING_PX` apart in the image (points behind the camera dropped)."""
+        n = 512
+        for _ in range(3):
+            t = np.linspace(lo, hi, n)
+            with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+                P = curve.points(vals, t, C)
+                z = cam.pose.to_cam(P)[:, 2]
+                q = cam.project(P)
+            ok = np.isfinite(q).all(axis=1) & (z > 0)
+            if ok.sum() < 2:
+                return np.zeros(0), np.zeros((0, 2))
+            step = np.linalg.norm(np.diff(q[ok], axis=0), axis=1).max()
+            if step <= REASSOCIATION_SPACING_PX or n >= REASSOCIATION_MAX_SAMPLES:
+                break
+            n = int(min(REASSOCIATION_MAX_SAMPLES, np.ceil(n * step / REASSOCIATION_SPACING_PX)))
+        return t[ok], q[ok]
+
     @staticmethod
     def _check_in_front(cam, p_world, label):
         z = cam.pose.to_cam(np.atleast_2d(p_world))[:, 2]
@@ -477,6 +580,7 @@ class AnalyzedProblem:
         converged, message = False, "maximum number of iterations reached"
         it = 0
         n_eval = 1
+        passes = 0  # global re-associations of the curve points' t (each one continues the iterations)
         while it < opt.max_iterations:
             it += 1
             self._check_normal_matrix(S_f, s_f, opt)
@@ -517,21 +621,33 @@ class AnalyzedProblem:
                 S_f, s_f = self._reduce(S, s)
                 if opt.method == "lm":
                     lam = max(lam / 10.0, 1e-12)
-                if step_norm < opt.xtol:
-                    converged, message = True, f"step below xtol ({step_norm:.2e} < {opt.xtol:g})"
-                    break
-                if abs(decrease) <= opt.ftol * max(cost, 1e-300) and step_norm < 1e-4:
-                    converged, message = True, f"relative cost change below ftol ({opt.ftol:g})"
-                    break
                 if not np.isfinite(cost):
                     message = "the cost is not finite"
                     break
-            else:
-                if step_norm < opt.xtol:  # the rejected step is below round-off: x is the minimum
-                    S, s, cost = self.linearize(x, lat)
-                    S_f, s_f = self._reduce(S, s)
+                if step_norm < opt.xtol:
                     converged, message = True, f"step below xtol ({step_norm:.2e} < {opt.xtol:g})"
+                elif abs(decrease) <= opt.ftol * max(cost, 1e-300) and step_norm < 1e-4:
+                    converged, message = True, f"relative cost change below ftol ({opt.ftol:g})"
+            elif step_norm < opt.xtol:  # the rejected step is below round-off: x is the minimum
+                S, s, cost = self.linearize(x, lat)
+                S_f, s_f = self._reduce(S, s)
+                converged, message = True, f"step below xtol ({step_norm:.2e} < {opt.xtol:g})"
+            if converged:
+                # convergence counts only when no curve point belongs elsewhere on its curve
+                lat_re, n_re = self.reassociate(x, lat) if passes < opt.max_reassociations else (lat, 0)
+                if not n_re:
                     break
+                passes += 1
+                lat = lat_re
+                S, s, cost = self.linearize(x, lat)
+                S_f, s_f = self._reduce(S, s)
+                n_eval += 1
+                log.append(IterationLog(it, cost, 0.0, lam, True, reassociated=n_re))
+                if opt.verbose:
+                    print(f"iter {it:3d}  cost {cost:.6e}  t of {n_re} curve points re-chosen on their curves")
+                converged, message = False, "maximum number of iterations reached"
+                continue
+            if not accepted:
                 lam = min(lam * 10.0, 1e12)
                 S, s, cost = self.linearize(x, lat)  # restore back-substitution data at x
                 S_f, s_f = self._reduce(S, s)
