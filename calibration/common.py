@@ -17,6 +17,12 @@ import scipy.linalg
 from lp.camera import INTRINSIC_NAMES, Camera, Intrinsics, Pose
 from lp.errors import ProblemError
 
+__all__ = [
+    "CalibrationError", "CalibrationResult", "hartley_normalization", "homogeneous", "nearest_rotation",
+    "decompose_projection", "median_intrinsics", "with_size", "check_points", "planarity", "COPLANAR_TOL",
+    "projective_null_vector",
+]
+
 #: the JSON ``camera`` keys, in the order of the issue (fx, fy, cx, cy, skew, k1, k2, k3, p1, p2).
 CAMERA_KEYS = INTRINSIC_NAMES
 

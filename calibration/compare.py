@@ -18,6 +18,10 @@ import numpy as np
 from lp.calibration.common import CalibrationError, CalibrationResult
 from lp.calibration.data import CalibrationData
 
+__all__ = [
+    "compare", "run_method", "METHODS", "Comparison",
+]
+
 METHODS = ("lines", "dlt", "tsai", "zhang", "yakimovsky")
 
 #: row labels, as in the seed's tables.

@@ -26,6 +26,12 @@ import numpy as np
 from lp.scene.csvlines import csv_lines
 from lp.errors import InputError
 
+__all__ = [
+    "CalibrationData", "Segment", "ViewPoints", "AXES", "read_points_csv", "read_lines_csv", "read_lines3d_csv",
+    "write_points_csv", "write_lines_csv", "write_lines3d_csv", "parse_size", "Pattern", "parse_pattern",
+    "detect_pattern", "points_from_images",
+]
+
 POINT_COLUMNS = ("view", "X", "Y", "Z", "u", "v")
 LINE_COLUMNS = ("view", "direction", "u1", "v1", "u2", "v2")
 LINE_OPTIONAL = ("line",)

@@ -22,6 +22,10 @@ from lp.calibration.common import (projective_null_vector, COPLANAR_TOL, Calibra
                      hartley_normalization, homogeneous, median_intrinsics, planarity, with_size)
 from lp.calibration.data import CalibrationData
 
+__all__ = [
+    "calibrate_dlt", "dlt_matrix",
+]
+
 
 def dlt_matrix(X, q) -> np.ndarray:
     """The 3x4 projection matrix (``P[2, :3]`` of unit norm, sign with ``det P[:, :3] > 0``) from ≥ 6

@@ -46,6 +46,12 @@ from lp.camera import Intrinsics, Pose, undistort_normalized
 from lp.calibration.common import CalibrationError, CalibrationResult, median_intrinsics, nearest_rotation
 from lp.calibration.data import AXES, CalibrationData, Segment
 
+__all__ = [
+    "calibrate_lines", "calibrate_view_lines", "ImageFrame", "SEED_TERMS", "vanishing_point",
+    "cluster_segments", "intrinsics_from_vanishing_points", "translation_from_point_and_length",
+    "plumb_line_linear", "plumb_line_refine",
+]
+
 #: a vanishing point counts as at infinity when ``|w| <= INFINITY_TOL * |(x, y)|`` in the image frame
 #: centred and scaled by the half-diagonal (farther than 10⁶ half-diagonals: the lines are parallel).
 INFINITY_TOL = 1e-6

@@ -26,6 +26,10 @@ from lp.variables import IntrinsicsVar, LineVar, PoseVar, Values
 
 from lp.calibration.common import CalibrationError
 
+__all__ = [
+    "refine", "refine_result", "RefineResult", "parse_model", "known_correlation", "line_points_of",
+]
+
 #: terms ``--model`` may free besides fx, fy, cx, cy.
 MODEL_TERMS = ("k1", "k2", "k3", "p1", "p2", "skew")
 

@@ -22,6 +22,11 @@ from lp.rotations import exp_so3
 
 from lp.calibration.data import AXES, CalibrationData, Segment, ViewPoints
 
+__all__ = [
+    "TABLE1", "table1_camera", "cube_data", "random_cube_camera", "planar_grid", "planar_views",
+    "render_chessboard", "render_circle_grid", "write_table1_fixture",
+]
+
 #: the Table-1 camera: f, principal point (px), seed-002 angles (rad) and projection centre (mm).
 TABLE1 = {
     "f": 320.5, "cx": 102.5, "cy": 101.5, "width": 200, "height": 200, "pixel_mm": 0.05,

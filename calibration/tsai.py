@@ -43,6 +43,10 @@ from lp.calibration.common import (COPLANAR_TOL, CalibrationError, CalibrationRe
                      nearest_rotation, planarity)
 from lp.calibration.data import CalibrationData
 
+__all__ = [
+    "calibrate_tsai", "tsai_stage1", "tsai_stage2", "tsai_refine", "tsai_project",
+]
+
 
 def _plane_frame(X):
     """(origin O, rotation E with columns e1, e2, n) of coplanar points: local = Eᵀ (X − O)."""

@@ -31,6 +31,10 @@ from lp.calibration.common import (COPLANAR_TOL, CalibrationError, CalibrationRe
                      nearest_rotation, planarity, with_size)
 from lp.calibration.data import CalibrationData
 
+__all__ = [
+    "calibrate_yakimovsky", "cahv_linear", "cahv_to_camera", "camera_to_cahv",
+]
+
 
 def cahv_linear(X, q) -> dict:
     """CAHV vectors ``{"C", "A", "H", "V"}`` from ≥ 6 non-coplanar control points by the linear method."""

@@ -31,6 +31,11 @@ from lp.calibration.common import (projective_null_vector, COPLANAR_TOL, Calibra
                      nearest_rotation, planarity)
 from lp.calibration.data import CalibrationData, ViewPoints
 
+__all__ = [
+    "calibrate_zhang", "zhang_closed_form", "homography", "intrinsics_from_homographies",
+    "extrinsics_from_homography",
+]
+
 
 def homography(xy, q, refine: bool = True) -> np.ndarray:
     """The 3x3 homography ``q̃ ~ H (x, y, 1)`` of ≥ 4 plane points ``xy`` (N, 2) to pixels ``q`` (N, 2):

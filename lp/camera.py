@@ -20,6 +20,11 @@ import numpy as np
 
 from lp import rotations as rot
 
+__all__ = [
+    "Intrinsics", "Pose", "Camera", "INTRINSIC_NAMES", "distort_normalized", "affine", "project_cam",
+    "undistort_normalized", "check_camera_matrix", "dist5_from_opencv",
+]
+
 #: order of the intrinsics vector everywhere in lp.
 INTRINSIC_NAMES = ("fx", "fy", "cx", "cy", "skew", "k1", "k2", "k3", "p1", "p2")
 

@@ -16,6 +16,10 @@ import numpy as np
 
 from lp.variables import CircleVar, LineVar, Var
 
+__all__ = [
+    "Curve", "LineCurve", "CircleCurve", "circle_init_t",
+]
+
 
 class Curve:
     """Base class: a parametric curve in the world frame.

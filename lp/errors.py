@@ -7,6 +7,10 @@ from __future__ import annotations
 
 import re
 
+__all__ = [
+    "LpError", "InputError", "ProblemError", "UndeterminedError", "one_line",
+]
+
 
 class LpError(Exception):
     """Base class of the errors the CLI reports in one line with exit code 2."""

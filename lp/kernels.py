@@ -36,6 +36,11 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
+__all__ = [
+    "RowKernels", "kernels_for", "run_buffers", "PointsKernel", "BatchRunner", "prior_function",
+    "present_function",
+]
+
 CHUNK = 512
 
 _LOCK = threading.Lock()

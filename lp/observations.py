@@ -29,6 +29,11 @@ from lp.camera import Camera, Intrinsics, Pose, project_cam
 from lp.curves import Curve
 from lp.variables import IntrinsicsVar, PoseVar, Point3Var, Var, mat3
 
+__all__ = [
+    "View", "project_sym", "ImageObservations", "ControlPoints", "ImagedPoints", "CurvePoints", "TiePoints",
+    "Prior", "ValuePrior", "DistancePrior",
+]
+
 
 @dataclass(frozen=True, eq=False)
 class View:

@@ -19,6 +19,10 @@ from lp.kernels import BatchRunner, kernels_for, prior_function, run_buffers
 from lp.observations import CurvePoints, ImageObservations, TiePoints
 from lp.variables import Values, Var
 
+__all__ = [
+    "Problem", "SolveOptions", "AnalyzedProblem", "IterationLog",
+]
+
 
 #: a diagonal element of the reduced normal matrix below this fraction of the largest one carries no
 #: information (the relative round-off of a sum of squares with ~1e8 dynamic range of parameter units)

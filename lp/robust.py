@@ -18,6 +18,10 @@ from scipy import stats
 
 from lp.problem import SolveOptions
 
+__all__ = [
+    "solve_robust", "Huber", "Tukey", "Rejection", "baarda_critical", "row_statistics", "snoop",
+]
+
 
 @dataclass(frozen=True)
 class Huber:

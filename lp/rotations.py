@@ -17,6 +17,13 @@ from __future__ import annotations
 
 import numpy as np
 
+__all__ = [
+    "F_CAM_PHOTO", "G_CAM_CCS", "as_vec3", "check_rotation", "skew", "exp_so3", "log_so3", "R_from_rvec",
+    "rvec_from_R", "Rx", "Ry", "Rz", "R_world_photo_from_phi_omega_kappa", "R_cam_world_from_phi_omega_kappa",
+    "phi_omega_kappa_from_R_cam_world", "R_world_ccs_from_pan_tilt_swing", "R_cam_world_from_pan_tilt_swing",
+    "pan_tilt_swing_from_R_cam_world", "pose_from_rt", "rt_from_pose",
+]
+
 #: photo frame (x right, y up, looking along -z) -> OpenCV camera frame: ``p_cam = F_CAM_PHOTO p_photo``.
 F_CAM_PHOTO = np.diag([1.0, -1.0, -1.0])
 

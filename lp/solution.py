@@ -8,6 +8,10 @@ from lp.kernels import present_function
 from lp.observations import CurvePoints, TiePoints
 from lp.variables import Values
 
+__all__ = [
+    "Solution",
+]
+
 
 class Solution:
     """Adjusted values with their covariance.

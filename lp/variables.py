@@ -28,6 +28,11 @@ import numpy as np
 
 from lp.rotations import exp_so3
 
+__all__ = [
+    "Var", "IntrinsicsVar", "PoseVar", "Point3Var", "LineVar", "CircleVar", "Values", "skew_sym", "mat3",
+    "flat3", "orthonormalize", "frame_from_axis",
+]
+
 _counter = itertools.count()
 
 

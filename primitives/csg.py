@@ -41,9 +41,9 @@ import numpy as np
 from lp.rotations import R_world_photo_from_phi_omega_kappa, exp_so3
 
 __all__ = [
-    "Node", "Leaf", "Box", "Cylinder", "Frustum", "Sphere", "Spheroid",
-    "Translate", "Rotate", "Scale", "Union", "Intersection", "Difference", "PlacedLeaf",
-    "rotation_from_phi_omega_kappa_deg", "leaf_value",
+    "Node", "Leaf", "Box", "Cylinder", "Frustum", "Sphere", "Spheroid", "Transform", "Translate", "Rotate",
+    "Scale", "Boolean", "Union", "Intersection", "Difference", "PlacedLeaf",
+    "rotation_from_phi_omega_kappa_deg", "leaf_value", "solid_var_class",
 ]
 
 

@@ -32,6 +32,12 @@ from lp.primitives.solidbase import Solid, chart_axes
 from lp.primitives.surfaces import (REF_DIRECTION, Surface, ops, col, frame_around, pack, tup, vadd, vcomb, vcross, vdot,
                        vec, vperp, vscale, vsub, vunit)
 
+__all__ = [
+    "SurfaceCurve", "PlanePlaneLine", "PlaneCylinderCurve", "PlaneConeCurve", "PlaneSphereCircle",
+    "SphereSphereCircle", "CylinderCylinderCurve", "EllipseVar", "EllipseCurve", "PlaneCylinderVar",
+    "CylinderCylinderVar", "ray_plane", "ray_line_t", "angle_in_frame", "limits_range",
+]
+
 TWO_PI = 2.0 * np.pi
 
 

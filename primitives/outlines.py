@@ -20,6 +20,10 @@ import numpy as np
 from lp.primitives.curves import SurfaceCurve, limits_range, angle_in_frame, ray_line_t, ray_plane
 from lp.primitives.surfaces import REF_DIRECTION, Surface, ops, frame_around, tup, vadd, vcomb, vcross, vdot, vperp, vscale, vsub
 
+__all__ = [
+    "SphereOutline", "EllipsoidOutline", "CylinderOutline", "ConeOutline",
+]
+
 
 class _Outline(SurfaceCurve):
     view_dependent = True

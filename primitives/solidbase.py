@@ -20,6 +20,10 @@ from lp.variables import Var, flat3, mat3, orthonormalize, skew_sym
 
 from lp.primitives.surfaces import Surface, col, vadd, vcomb, vec
 
+__all__ = [
+    "Solid", "rotation_from_angles", "angles_from_rotation", "chart_axes",
+]
+
 _DEG = 180.0 / np.pi
 
 

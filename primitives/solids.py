@@ -40,6 +40,10 @@ from lp.variables import Var, flat3, frame_from_axis, mat3, orthonormalize, skew
 from lp.primitives.solidbase import Solid, angles_from_rotation, chart_axes, rotation_from_angles  # noqa: F401 (re-exported)
 from lp.primitives.surfaces import Surface, col, vadd, vcomb, vec, vscale
 
+__all__ = [
+    "BoxVar", "CylinderVar", "FrustumVar", "SphereVar", "EllipsoidVar", "SpheroidVar", "PlaneVar",
+]
+
 
 def _axis_value(center, axis, R_world_prim=None):
     """R_world_prim (row-major) of an axis-symmetric solid from its axis (or a given full frame)."""

@@ -26,6 +26,12 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
+__all__ = [
+    "Surface", "KINDS", "REF_DIRECTION", "implicit", "gradient", "frame_around", "ops", "vadd", "vsub",
+    "vscale", "vdot", "vcross", "vunit", "vcomb", "vperp", "col", "vec", "pack", "tup", "vnorm", "frame_apply",
+    "frame_apply_T",
+]
+
 KINDS = ("plane", "cylinder", "cone", "sphere", "ellipsoid")
 
 

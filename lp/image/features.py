@@ -24,8 +24,10 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-__all__ = ["GradientFilter", "gradient", "EdgePoints", "subpixel_edges", "LineSegments", "line_segments",
-           "Ellipse", "ellipses", "estimate_noise", "bilinear", "as_gray", "parabola_peak"]
+__all__ = [
+    "GradientFilter", "gradient", "hessian", "EdgePoints", "subpixel_edges", "LineSegments", "line_segments",
+    "available_line_detectors", "Ellipse", "ellipses", "estimate_noise", "bilinear", "as_gray", "parabola_peak",
+]
 
 
 # ================================================================================================

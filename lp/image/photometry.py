@@ -46,7 +46,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["ShadingFit", "FittedShading", "lambert_layers", "fit_shading", "tukey_loss"]
+__all__ = [
+    "ShadingFit", "FittedShading", "lambert_layers", "fit_shading", "tukey_loss", "BLUR_XATOL",
+]
 
 
 @dataclass(frozen=True)

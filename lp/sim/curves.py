@@ -10,6 +10,11 @@ from lp.curves import Curve
 from lp.rotations import exp_so3
 from lp.variables import PoseVar
 
+__all__ = [
+    "stereo_cameras", "camera_variables", "curve_observations", "lines_and_circles", "sample_curve",
+    "perturb_pose_value", "perturb_values",
+]
+
 
 def stereo_cameras(target, distance: float, convergence_deg: float, f_px: float, width: int, height: int,
                    up=(0.0, 0.0, 1.0), elevation_deg: float = 30.0, names=("left", "right")) -> list:

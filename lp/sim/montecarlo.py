@@ -22,6 +22,10 @@ from lp.kernels import present_function
 from lp.observations import ControlPoints, CurvePoints, ImagedPoints, TiePoints
 from lp.problem import Problem
 
+__all__ = [
+    "run_montecarlo", "MonteCarloResult", "MonteCarloRow", "ratio_band",
+]
+
 
 @dataclass
 class MonteCarloRow:
