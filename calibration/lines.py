@@ -110,6 +110,7 @@ class LineGroup:
 
     @property
     def n(self) -> int:
+        """Number of points on the line."""
         return len(self.points)
 
 

@@ -99,10 +99,13 @@ class LineCurve(Curve):
         self.name = name or line.name
 
     def point_sym(self, values, t, center=None):
+        """``C + d·t`` (casadi 3-vector) from the line's ambient value; ``center`` is ignored."""
         v = values[0]
         return v[9:12] + ca.vertcat(v[2], v[5], v[8]) * t
 
     def init_t(self, values, origin, directions):
+        """Per ray, the t of the line's point closest to it (the t of C's foot point for rays parallel to the
+        line)."""
         C, d = LineVar.split(values[0])
         # closest approach between the ray o + s·r and the line C + t·d
         w0 = origin - C
@@ -125,12 +128,15 @@ class CircleCurve(Curve):
         self.name = name or circle.name
 
     def point_sym(self, values, t, center=None):
+        """``c + r (cos t u + sin t v)`` (casadi 3-vector, t in radians) from the circle's ambient value;
+        ``center`` is ignored."""
         v = values[0]
         u = ca.vertcat(v[0], v[3], v[6])
         w = ca.vertcat(v[1], v[4], v[7])
         return v[9:12] + v[12] * (ca.cos(t) * u + ca.sin(t) * w)
 
     def init_t(self, values, origin, directions):
+        """Per ray, the angle (radians) of its crossing of the circle's plane (:func:`circle_init_t`)."""
         c, n, r, R = CircleVar.split(values[0])
         return circle_init_t(c, R, origin, directions)
 

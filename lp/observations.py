@@ -164,9 +164,12 @@ class ControlPoints(ImageObservations):
             raise ValueError(f"{self.label}: p_world must be a finite (N, 3) array matching the pixels")
 
     def data(self):
+        """(N, 5): the observed pixel (px) and the known world point of each row."""
         return np.hstack([self.q, self.p_world])
 
     def residual_sym(self, gvals, latent, data):
+        """``project(intr, pose, p_world) − q`` (casadi 2-vector, px) of one row; ``gvals = (intrinsics,
+        pose)``."""
         intr, pose = gvals
         return project_sym(intr, pose, data[2:5]) - data[0:2]
 
@@ -182,12 +185,15 @@ class ImagedPoints(ControlPoints):
         self.point = point
 
     def global_vars(self):
+        """(intrinsics, pose, the unknown point)."""
         return self.view.vars + (self.point,)
 
     def data(self):
+        """(N, 2): the observed pixels (px)."""
         return self.q
 
     def residual_sym(self, gvals, latent, data):
+        """``project(intr, pose, p) − q`` (casadi 2-vector, px) of one row, p the unknown point's value."""
         intr, pose, p = gvals
         return project_sym(intr, pose, p) - data[0:2]
 
@@ -206,13 +212,17 @@ class CurvePoints(ImageObservations):
         self.t0 = None if t0 is None else np.asarray(t0, float).reshape(self.n, 1)
 
     def global_vars(self):
+        """(intrinsics, pose, then the curve's variables in its order)."""
         return self.view.vars + tuple(self.curve.vars)
 
     @property
     def signature(self):
+        """Key of the symbolic form: this class and the curve's signature."""
         return (type(self).__name__,) + self.curve.signature
 
     def residual_sym(self, gvals, latent, data):
+        """``project(intr, pose, P(t)) − q`` (casadi 2-vector, px) of one row, t its latent; an outline's point
+        also gets the view's projection centre."""
         intr, pose = gvals[0], gvals[1]
         if self.curve.view_dependent:
             p = self.curve.point_sym(list(gvals[2:]), latent[0], pose[9:12])
@@ -255,6 +265,7 @@ class TiePoints:
 
     @property
     def n(self) -> int:
+        """Number of image points (rows) over all views."""
         return len(self.q)
 
     def parts(self):
@@ -336,6 +347,7 @@ class ValuePrior(Prior):
         self.label = f"{name} of {var.label} = {value:g} ± {sigma:g}"
 
     def residual_sym(self, values):
+        """``(quantity − value)/σ`` of the presented quantity (casadi scalar)."""
         return (self.vars[0].present_sym(values[0])[self.index] - self.value) / self.sigma
 
 
@@ -354,5 +366,6 @@ class DistancePrior(Prior):
         self.label = f"distance {a.label} – {b.label} = {distance:g} ± {sigma:g}"
 
     def residual_sym(self, values):
+        """``(|a − b| − distance)/σ`` of the two reference points (casadi scalar)."""
         d = self.vars[0].point_sym(values[0]) - self.vars[1].point_sym(values[1])
         return (ca.norm_2(d) - self.distance) / self.sigma

@@ -30,6 +30,7 @@ class Huber:
     k: float = 1.345
 
     def weight(self, z):
+        """IRLS weights of standardised residuals ``z`` (array): 1 for |z| ≤ k, k/|z| beyond."""
         a = np.abs(z)
         return np.where(a <= self.k, 1.0, self.k / np.maximum(a, 1e-300))
 
@@ -41,6 +42,7 @@ class Tukey:
     c: float = 4.685
 
     def weight(self, z):
+        """IRLS weights of standardised residuals ``z`` (array): (1 − (z/c)²)² for |z| < c, 0 beyond."""
         u = np.abs(z) / self.c
         return np.where(u < 1.0, (1.0 - u * u) ** 2, 0.0)
 

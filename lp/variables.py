@@ -196,6 +196,8 @@ class PoseVar(Var):
     present_units = ("mm", "mm", "mm", "deg", "deg", "deg")
 
     def describe(self, i):
+        """A phrase naming tangent component ``i``: a rotation about the camera's x, y or z axis (0-2) or a
+        coordinate of the projection centre (3-5)."""
         if i < 3:
             return f"the rotation of {self.label} about its {'xyz'[i]} axis"
         return f"the {self.tangent_names[i]} (projection centre) of {self.label}"
@@ -217,6 +219,8 @@ class PoseVar(Var):
         return value[:9].reshape(3, 3), value[9:12]
 
     def check_value(self, value):
+        """A float copy of ``value`` (12,) with R_cam_world re-orthonormalised; raises ValueError when it has
+        the wrong size, is not finite or R is not a rotation (|R Rᵀ − I| > 1e-6 or det < 0)."""
         v = super().check_value(value)
         R = v[:9].reshape(3, 3)
         if np.abs(R @ R.T - np.eye(3)).max() > 1e-6 or np.linalg.det(R) < 0:
@@ -225,15 +229,19 @@ class PoseVar(Var):
         return v
 
     def retract(self, value, delta):
+        """``R ← Exp(δω) R``, ``C ← C + δC`` for ``delta = (δω (rad, camera frame), δC (world))``."""
         R, C = self.split(value)
         return self.value_from(exp_so3(delta[:3]) @ R, C + delta[3:6])
 
     def retract_sym(self, value, delta):
+        """casadi version of :meth:`retract`, with ``Exp(δω) ≈ I + [δω]×`` (exact to first order)."""
         R = mat3(value)
         Rn = (ca.SX.eye(3) + skew_sym(delta[0:3])) @ R
         return ca.vertcat(flat3(Rn), value[9:12] + delta[3:6])
 
     def present_sym(self, value, chart=None):
+        """casadi (X0, Y0, Z0 (mm), φ, ω, κ (degrees)) of seed 002's angles of ``R_world_photo = R_cam_worldᵀ
+        F``, F = diag(1, −1, −1); ``chart`` is ignored."""
         R = mat3(value)
         # R_world_photo = R_cam_world^T F, F = diag(1,-1,-1)  (docs/conventions.md)
         Rwp = R.T @ ca.diag(ca.vertcat(1, -1, -1))
@@ -263,6 +271,7 @@ class LineVar(Var):
     # reports use a minimal chart: crossing of the plane normal to the dominant axis, and slopes
 
     def describe(self, i):
+        """A phrase naming tangent component ``i``: a shift across the direction (u, v) or a tilt of it."""
         return [
             f"the position of {self.label} across its direction (u)",
             f"the position of {self.label} across its direction (v)",
@@ -282,26 +291,34 @@ class LineVar(Var):
         return value[9:12], value[:9].reshape(3, 3)[:, 2]
 
     def check_value(self, value):
+        """A float copy of ``value`` (12,) with the frame re-orthonormalised; raises ValueError when it has the
+        wrong size or is not finite."""
         v = super().check_value(value)
         v[:9] = orthonormalize(v[:9].reshape(3, 3)).reshape(9)
         return v
 
     def retract(self, value, delta):
+        """``C ← C + δu e1 + δv e2`` and ``R ← R Exp((δtilt_u, δtilt_v, 0))`` (tilts in radians, in the line's
+        frame)."""
         R = value[:9].reshape(3, 3)
         C = value[9:12] + R[:, 0] * delta[0] + R[:, 1] * delta[1]
         Rn = R @ exp_so3(np.array([delta[2], delta[3], 0.0]))
         return np.concatenate([Rn.reshape(9), C])
 
     def retract_sym(self, value, delta):
+        """casadi version of :meth:`retract`, exact to first order at delta = 0."""
         R = mat3(value)
         C = value[9:12] + R[:, 0] * delta[0] + R[:, 1] * delta[1]
         Rn = R @ (ca.SX.eye(3) + skew_sym(ca.vertcat(delta[2], delta[3], 0)))
         return ca.vertcat(flat3(Rn), C)
 
     def chart(self, value):
+        """The world axis (0, 1, 2) along which the direction has its largest component."""
         return int(np.argmax(np.abs(np.asarray(value)[[2, 5, 8]])))
 
     def present_names_for(self, chart=None):
+        """(names, units): ``Cx Cy Cz dx dy dz`` without a chart; with chart k the crossing of the plane p_k = 0
+        and the slopes, e.g. ``x at z=0``, ``dx/dz``."""
         if chart is None:
             return self.present_names, self.present_units
         k = "xyz"[chart]
@@ -309,6 +326,7 @@ class LineVar(Var):
         return (f"{a} at {k}=0", f"{b} at {k}=0", f"d{a}/d{k}", f"d{b}/d{k}"), ("mm", "mm", "", "")
 
     def present_sym(self, value, chart=None):
+        """casadi vector of the presented quantities of :meth:`present_names_for` (mm and slopes)."""
         R = mat3(value)
         C, d = value[9:12], R[:, 2]
         if chart is None:
@@ -343,6 +361,8 @@ class CircleVar(Var):
     # the normal is presented by its two components across its dominant world axis (a minimal chart)
 
     def describe(self, i):
+        """A phrase naming tangent component ``i``: a coordinate of the centre, a tilt of the normal or the
+        radius."""
         if i < 3:
             return f"the centre {self.tangent_names[i]} of {self.label}"
         if i < 5:
@@ -362,6 +382,8 @@ class CircleVar(Var):
         return value[9:12], R[:, 2], value[12], R
 
     def check_value(self, value):
+        """A float copy of ``value`` (13,) with the frame re-orthonormalised; raises ValueError when it has the
+        wrong size, is not finite or the radius is not positive."""
         v = super().check_value(value)
         v[:9] = orthonormalize(v[:9].reshape(3, 3)).reshape(9)
         if v[12] <= 0:
@@ -369,25 +391,32 @@ class CircleVar(Var):
         return v
 
     def retract(self, value, delta):
+        """centre and radius added, ``R ← R Exp((δtilt_u, δtilt_v, 0))`` (radians, in the circle's frame)."""
         R = value[:9].reshape(3, 3)
         Rn = R @ exp_so3(np.array([delta[3], delta[4], 0.0]))
         return np.concatenate([Rn.reshape(9), value[9:12] + delta[:3], [value[12] + delta[5]]])
 
     def retract_sym(self, value, delta):
+        """casadi version of :meth:`retract`, exact to first order at delta = 0."""
         R = mat3(value)
         Rn = R @ (ca.SX.eye(3) + skew_sym(ca.vertcat(delta[3], delta[4], 0)))
         return ca.vertcat(flat3(Rn), value[9:12] + delta[0:3], value[12] + delta[5])
 
     def chart(self, value):
+        """The world axis (0, 1, 2) along which the normal has its largest component."""
         return int(np.argmax(np.abs(np.asarray(value)[[2, 5, 8]])))
 
     def present_names_for(self, chart=None):
+        """(names, units): centre, normal (all three components without a chart, the two across axis k with
+        chart k) and radius."""
         if chart is None:
             return self.present_names, self.present_units
         a, b = [i for i in range(3) if i != chart]
         return ("X", "Y", "Z", "n" + "xyz"[a], "n" + "xyz"[b], "radius"), ("mm", "mm", "mm", "", "", "mm")
 
     def present_sym(self, value, chart=None):
+        """casadi vector of the presented quantities of :meth:`present_names_for`; in a chart the normal is
+        signed so that its component along k is positive."""
         R = mat3(value)
         if chart is None:
             return ca.vertcat(value[9], value[10], value[11], R[0, 2], R[1, 2], R[2, 2], value[12])
@@ -413,4 +442,5 @@ class Values(dict):
         return self
 
     def copy(self) -> "Values":
+        """A new Values holding copies of the arrays (the Var keys are shared)."""
         return Values({k: v.copy() for k, v in self.items()})

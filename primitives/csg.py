@@ -91,12 +91,16 @@ class Node:
         return Difference(self, other)
 
     def translate(self, xyz) -> "Translate":
+        """``Translate(self, xyz)``: this node moved by the 3-vector ``xyz`` (part units, parent frame)."""
         return Translate(self, xyz)
 
     def rotate(self, *args) -> "Rotate":
+        """``Rotate(self, *args)``: ``(phi, omega, kappa)`` in degrees, or ``axis, angle_deg`` (see :class:`Rotate`)."""
         return Rotate(self, *args)
 
     def scale(self, s) -> "Scale":
+        """``Scale(self, s)``: uniform factor ``s`` (> 0), or a 3-tuple on a sphere/spheroid leaf
+        (see :class:`Scale`)."""
         return Scale(self, s)
 
     # ---- flattening ------------------------------------------------------------------------
@@ -140,6 +144,7 @@ class Node:
         return variables, values
 
     def describe(self, indent: int = 0) -> str:  # pragma: no cover - cosmetic
+        """The tree as indented text, ``indent`` blanks deep (for reading, not parsing)."""
         return " " * indent + repr(self)
 
 
@@ -251,6 +256,7 @@ class Translate(Transform):
             raise ValueError("Translate: non-finite translation")
 
     def local(self):
+        """``(1, I, xyz)``."""
         return 1.0, np.eye(3), self.xyz
 
     def __repr__(self):
@@ -277,6 +283,7 @@ class Rotate(Transform):
             raise TypeError("Rotate(node, (phi, omega, kappa)) or Rotate(node, axis, angle_deg)")
 
     def local(self):
+        """``(1, R_parent_child, 0)``."""
         return 1.0, self.R, np.zeros(3)
 
     def __repr__(self):
@@ -304,6 +311,7 @@ class Scale(Transform):
             raise ValueError("Scale factors must be positive")
 
     def local(self):
+        """``(s, I, 0)`` (a per-axis scale acts on the leaf's shape instead, in :meth:`_walk`)."""
         return self.s, np.eye(3), np.zeros(3)
 
     def _walk(self, s, R, t, subtracted, path):
@@ -330,6 +338,9 @@ class Scale(Transform):
 
 
 class Boolean(Node):
+    """A boolean of two nodes ``a``, ``b`` (:class:`Union`, :class:`Intersection`, :class:`Difference`);
+    raises TypeError when either is not a :class:`Node`."""
+
     op = "?"
 
     def __init__(self, a: Node, b: Node):

@@ -123,6 +123,8 @@ class SurfaceCurve(Curve):
         raise NotImplementedError
 
     def point_sym(self, values, t, center=None):
+        """The point at ``t`` (casadi 3-vector) of the curve's own formula, from the surfaces' variables'
+        ambient values (``center``: the camera's projection centre, for outlines)."""
         return pack(self._point(list(values), t, None if center is None else tup(center)))
 
     def points_np(self, values, t, center=None) -> np.ndarray:
@@ -133,6 +135,8 @@ class SurfaceCurve(Curve):
         return np.broadcast_to(pack(self._point(vals, t, c)), (t.size, 3)).copy()
 
     def cache_key(self):
+        """(surface indices and kinds, variable positions) plus the subclass's extra key: what changes the
+        symbolic form."""
         return (tuple((s.index, s.kind) for s in self.surfaces), self._pos) + self._extra_key()
 
     def _extra_key(self):
@@ -190,10 +194,12 @@ class PlanePlaneLine(SurfaceCurve):
         return np.array(x0, float), np.array(d, float)
 
     def init_t(self, values, origin, directions):
+        """Per ray, the t of the line's point closest to it."""
         x0, d = self.line(values)
         return ray_line_t(origin, directions, x0, d)
 
     def t_range(self, values, center=None):
+        """The t interval between the two ``limits`` planes; raises ValueError when the line has none."""
         if self.limits is None:
             raise ValueError(f"line '{self.name}' is unbounded: give limits=(plane, plane)")
         x0, d = self.line(values)
@@ -232,6 +238,7 @@ class PlaneCylinderCurve(SurfaceCurve):
                 P["normal"] @ (P["point"] - C["point"]) / na)
 
     def init_t(self, values, origin, directions):
+        """Per ray, the angle (radians, in the cylinder's (u, v)) of its crossing of the plane."""
         P, C = self._np(values, 0), self._np(values, 1)
         X = ray_plane(origin, directions, P["point"], P["normal"], C["point"])
         return angle_in_frame(X, C["point"], C["u"], C["v"])
@@ -264,11 +271,13 @@ class PlaneConeCurve(SurfaceCurve):
         return vcomb((1.0, c), (h, a), (r * ct, u), (r * st, v))
 
     def init_t(self, values, origin, directions):
+        """Per ray, the angle (radians, in the cone's (u, v)) of its crossing of the plane."""
         P, K = self._np(values, 0), self._np(values, 1)
         X = ray_plane(origin, directions, P["point"], P["normal"], K["point"])
         return angle_in_frame(X, K["point"], K["u"], K["v"])
 
     def t_range(self, values, center=None):
+        """(0, 2π); raises ValueError when the plane does not cut every generator (the section is not closed)."""
         P, K = self._np(values, 0), self._np(values, 1)
         n, a = P["normal"], K["axis"]
         if abs(n @ a) <= abs(K["slope"]) * np.linalg.norm(n - (n @ a) * a):
@@ -342,6 +351,8 @@ class SphereSphereCircle(_SurfaceCircle):
 
 
     def init_t(self, values, origin, directions):
+        """As the other circles' (the angle of the ray's crossing of the circle's plane); raises ValueError when
+        the centre line is parallel to ``ref`` (no frame for t)."""
         n = self.circle(values)[1]
         if np.linalg.norm(np.cross(self.ref, n)) < 1e-3:
             raise ValueError(f"{self.name}: the centre line is parallel to the reference direction; pass another ref")
@@ -398,6 +409,8 @@ class CylinderCylinderCurve(SurfaceCurve):
         return B * B - A * C
 
     def t_range(self, values, center=None):
+        """(0, 2π) when the branch exists all round, else the arc where B² − A C ≥ 0, one sample (0.05°) in from
+        each end; raises ValueError when the cylinders do not meet."""
         phi = np.linspace(0.0, TWO_PI, 7200, endpoint=False)
         ok = self.discriminant(values, phi) >= 0
         if ok.all():
@@ -411,6 +424,8 @@ class CylinderCylinderCurve(SurfaceCurve):
         return (float(phi[start] + step), float(phi[start] + (n - 2) * step))
 
     def init_t(self, values, origin, directions):
+        """Per ray, the φ of its crossing of the small cylinder: of the two crossings, the one whose point on
+        this branch is nearer the ray."""
         S = self._np(values, 1)
         c2, a2, r = S["point"], S["axis"], S["radius"]
         q = np.asarray(origin, float) - c2
@@ -461,6 +476,8 @@ class EllipseVar(Var):
     present_units = ("mm",) * 3 + ("",) * 6 + ("mm", "mm")
 
     def describe(self, i):
+        """A phrase naming tangent component ``i``: a centre coordinate, a tilt of the normal, the spin or a
+        semi-axis."""
         if i < 3:
             return f"the centre {self.tangent_names[i]} of {self.label}"
         if i < 5:
@@ -491,6 +508,8 @@ class EllipseVar(Var):
         return value[9:12], value[:9].reshape(3, 3), float(value[12]), float(value[13])
 
     def check_value(self, value):
+        """A float copy of ``value`` (14,) with the frame re-orthonormalised; raises ValueError when it has the
+        wrong size, is not finite or a semi-axis is not positive."""
         v = super().check_value(value)
         v[:9] = orthonormalize(v[:9].reshape(3, 3)).reshape(9)
         if v[12] <= 0 or v[13] <= 0:
@@ -498,18 +517,23 @@ class EllipseVar(Var):
         return v
 
     def retract(self, value, delta):
+        """centre and semi-axes added, ``R ← R Exp((δtilt_u, δtilt_v, δspin))`` (radians, ellipse frame)."""
         value = np.asarray(value, float)
         R = value[:9].reshape(3, 3) @ exp_so3(np.asarray(delta[3:6], float))
         return np.concatenate([R.reshape(9), value[9:12] + delta[:3], value[12:14] + delta[6:8]])
 
     def retract_sym(self, value, delta):
+        """casadi version of :meth:`retract`, exact to first order at delta = 0."""
         Rn = mat3(value) @ (ca.SX.eye(3) + skew_sym(delta[3:6]))
         return ca.vertcat(flat3(Rn), value[9:12] + delta[0:3], value[12:14] + delta[6:8])
 
     def chart(self, value):
+        """The world axis (0, 1, 2) along which the normal has its largest component."""
         return int(np.argmax(np.abs(np.asarray(value)[[2, 5, 8]])))
 
     def present_names_for(self, chart=None):
+        """(names, units): all of ``present_names`` without a chart; in chart k the centre, the normal's two
+        components across k, the major axis angle (degrees) and a, b."""
         if chart is None:
             return self.present_names, self.present_units
         a, b = chart_axes(chart)
@@ -517,6 +541,7 @@ class EllipseVar(Var):
                 ("mm",) * 3 + ("", "", "deg", "mm", "mm"))
 
     def present_sym(self, value, chart=None):
+        """casadi vector of the presented quantities of :meth:`present_names_for`."""
         R = mat3(value)
         u, n = R[:, 0], R[:, 2]
         if chart is None:
@@ -533,6 +558,7 @@ class EllipseVar(Var):
         return ca.vertcat(value[9:12], nn[i], nn[j], ang, value[12], value[13])
 
     def point_sym(self, value):
+        """The ellipse's centre (for distance priors)."""
         return value[9:12]
 
 
@@ -550,19 +576,24 @@ class EllipseCurve(Curve):
         return vcomb((1.0, vec(v, 9)), (v[12] * ops.cos(t), col(v, 0)), (v[13] * ops.sin(t), col(v, 1)))
 
     def point_sym(self, values, t, center=None):
+        """``c + a cos t u + b sin t v`` (casadi 3-vector, t the eccentric anomaly in radians); ``center`` is
+        ignored."""
         return pack(self._point(values, t))
 
     def points_np(self, values, t, center=None):
+        """Points (N, 3) at eccentric anomalies ``t`` (radians), in numpy; ``center`` is ignored."""
         t = np.asarray(t, float).reshape(-1)
         return np.broadcast_to(pack(self._point([np.asarray(values[0], float)], t)), (t.size, 3)).copy()
 
     def init_t(self, values, origin, directions):
+        """Per ray, the eccentric anomaly (radians) of its crossing of the ellipse's plane."""
         c, R, a, b = EllipseVar.split(values[0])
         X = ray_plane(origin, directions, c, R[:, 2], c)
         d = X - c
         return np.arctan2((d @ R[:, 1]) / b, (d @ R[:, 0]) / a)
 
     def t_range(self, values, center=None):
+        """(0, 2π): the ellipse is closed."""
         return (0.0, TWO_PI)
 
 
@@ -590,6 +621,8 @@ class PlaneCylinderVar(Var):
     present_units = ("mm", "mm", "mm", "", "", "", "mm", "", "", "mm")
 
     def describe(self, i):
+        """A phrase naming tangent component ``i``: a shift or a tilt of the cylinder axis, R, or a plane
+        coefficient."""
         if i < 2:
             return f"the position of the cylinder axis of {self.label} across it ({'uv'[i]})"
         if i < 4:
@@ -617,6 +650,8 @@ class PlaneCylinderVar(Var):
         return np.concatenate([Rm.reshape(9), np.asarray(origin, float).reshape(3), [R, A, B, D]]).astype(float)
 
     def check_value(self, value):
+        """A float copy of ``value`` (16,) with the frame re-orthonormalised; raises ValueError when it has the
+        wrong size, is not finite or R is not positive."""
         v = super().check_value(value)
         v[:9] = orthonormalize(v[:9].reshape(3, 3)).reshape(9)
         if v[12] <= 0:
@@ -624,6 +659,7 @@ class PlaneCylinderVar(Var):
         return v
 
     def retract(self, value, delta):
+        """``o ← o + δu e1 + δv e2``, ``R ← R Exp((δtilt_u, δtilt_v, 0))`` (radians), R, A', B', D' added."""
         value = np.asarray(value, float)
         R = value[:9].reshape(3, 3)
         o = value[9:12] + R[:, 0] * delta[0] + R[:, 1] * delta[1]
@@ -631,15 +667,19 @@ class PlaneCylinderVar(Var):
         return np.concatenate([Rn.reshape(9), o, value[12:16] + delta[4:8]])
 
     def retract_sym(self, value, delta):
+        """casadi version of :meth:`retract`, exact to first order at delta = 0."""
         R = mat3(value)
         o = value[9:12] + R[:, 0] * delta[0] + R[:, 1] * delta[1]
         Rn = R @ (ca.SX.eye(3) + skew_sym(ca.vertcat(delta[2], delta[3], 0)))
         return ca.vertcat(flat3(Rn), o, value[12:16] + delta[4:8])
 
     def chart(self, value):
+        """The world axis (0, 1, 2) along which the cylinder axis has its largest component."""
         return int(np.argmax(np.abs(np.asarray(value)[[2, 5, 8]])))
 
     def present_names_for(self, chart=None):
+        """(names, units): ``present_names`` without a chart; in chart k the axis's crossing of p_k = 0 and
+        slopes, then R, A', B', D' in the chart's canonical frame."""
         if chart is None:
             return self.present_names, self.present_units
         k = "xyz"[chart]
@@ -648,6 +688,7 @@ class PlaneCylinderVar(Var):
                 ("mm", "mm", "", "", "mm", "", "", "mm"))
 
     def present_sym(self, value, chart=None):
+        """casadi vector of the presented quantities of :meth:`present_names_for`."""
         R = mat3(value)
         o = value[9:12]
         e1, e2, a = R[:, 0], R[:, 1], R[:, 2]
@@ -670,17 +711,22 @@ class PlaneCylinderVar(Var):
 
     # -- surfaces and curve -----------------------------------------------------------------
     def surfaces(self):
+        """Its two surfaces: [plane, cylinder]."""
         return [Surface(self, 0, "plane", "plane"), Surface(self, 1, "cylinder", "cylinder")]
 
     @property
     def plane(self) -> Surface:
+        """The plane (surface 0)."""
         return self.surfaces()[0]
 
     @property
     def cylinder(self) -> Surface:
+        """The cylinder (surface 1)."""
         return self.surfaces()[1]
 
     def surface_params(self, index, value):
+        """Plane (0) ``point, normal, u, v`` or cylinder (1) ``point, axis, radius, u, v`` at ``value``, keyed as
+        :func:`lp.primitives.surfaces.implicit` takes them."""
         e1, e2, a = col(value, 0), col(value, 1), col(value, 2)
         o = vec(value, 9)
         if index == 1:
@@ -715,10 +761,13 @@ class CylinderCylinderVar(Solid):
 
     @staticmethod
     def value_from(R_world_prim, t_world_prim, big_radius, small_radius, height_offset=0.0) -> np.ndarray:
+        """Ambient value (15,) from the frame (R_world_prim 3 x 3, origin t_world_prim on the big axis),
+        the two radii and the height offset e (mm)."""
         return np.concatenate([np.asarray(R_world_prim, float).reshape(9), np.asarray(t_world_prim, float).reshape(3),
                                [float(big_radius), float(small_radius), float(height_offset)]])
 
     def surface_params(self, index, value):
+        """The big (0) or the small (1) cylinder's ``point, axis, radius, u, v`` at ``value``."""
         (e1, e2, e3), t = self._frame(value)
         if index == 0:
             return {"point": t, "axis": e3, "radius": self._shape(value, "big radius"), "u": e1, "v": e2}

@@ -79,6 +79,7 @@ class SphereOutline(_Outline):
         return np.array(centre), np.array(m), float(rho)
 
     def init_t(self, values, origin, directions):
+        """Per ray, the angle (radians) of its crossing of the contour circle's plane seen from ``origin``."""
         centre, rho, u, v, m = (np.array(x, float) for x in
                                 self._circle([np.asarray(x, float) for x in values], tup(np.asarray(origin, float))))
         X = ray_plane(origin, directions, centre, m, centre)
@@ -129,6 +130,7 @@ class EllipsoidOutline(_Outline):
         return c + N / (N @ N), N / np.linalg.norm(N)
 
     def init_t(self, values, origin, directions):
+        """Per ray, the angle (radians) of its crossing of the contour's plane seen from ``origin``."""
         vals = [np.asarray(x, float) for x in values]
         c, cols, s, Cp, centre, rho, u, v = self._sphere_space(vals, tup(np.asarray(origin, float)))
         p0, n = self.plane(vals, origin)

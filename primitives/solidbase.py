@@ -88,6 +88,8 @@ class Solid(Var):
 
     # -- description ------------------------------------------------------------------------
     def describe(self, i):
+        """A phrase naming tangent component ``i``: a coordinate of the position, a rotation (full) or tilt
+        (axis-symmetric) of the frame, or a shape parameter."""
         if i < 3:
             return f"the position {self.tangent_names[i]} of {self.label}"
         if i < 3 + self.n_rot:
@@ -99,6 +101,8 @@ class Solid(Var):
 
     # -- values -----------------------------------------------------------------------------
     def check_value(self, value):
+        """A float copy of ``value`` with the rotation re-orthonormalised; raises ValueError when it has the
+        wrong size, is not finite or a shape parameter of ``positive_shapes`` is not positive."""
         v = super().check_value(value)
         if self.rotation != "none":
             v[:9] = orthonormalize(v[:9].reshape(3, 3)).reshape(9)
@@ -108,6 +112,8 @@ class Solid(Var):
         return v
 
     def retract(self, value, delta):
+        """Position and shape added; ``R_world_prim ← R_world_prim Exp(δθ)`` with δθ the rotation increments
+        (radians, primitive frame; the tilts' z component 0)."""
         value = np.asarray(value, float)
         delta = np.asarray(delta, float)
         out = value.copy()
@@ -121,6 +127,7 @@ class Solid(Var):
         return out
 
     def retract_sym(self, value, delta):
+        """casadi version of :meth:`retract`, exact to first order at delta = 0."""
         nr = self.n_rot
         parts = []
         if nr:
@@ -133,11 +140,15 @@ class Solid(Var):
 
     # -- presentation -----------------------------------------------------------------------
     def chart(self, value):
+        """For an axis-symmetric solid the world axis (0, 1, 2) along which its axis has its largest component;
+        None otherwise."""
         if self.rotation != "axis":
             return None
         return int(np.argmax(np.abs(np.asarray(value)[[2, 5, 8]])))
 
     def present_names_for(self, chart=None):
+        """(names, units): X0 Y0 Z0, then (full rotation) φ ω κ in degrees or (axis, in chart k) the axis's two
+        components across k, then the shape parameters."""
         if self.rotation != "axis" or chart is None:
             return self.present_names, self.present_units
         a, b = chart_axes(chart)
@@ -145,6 +156,7 @@ class Solid(Var):
         return names, ("mm",) * 3 + ("", "") + ("mm",) * len(self.shape_names)
 
     def present_sym(self, value, chart=None):
+        """casadi vector of the presented quantities of :meth:`present_names_for`."""
         t = value[self.t_off:self.t_off + 3]
         shape = [value[self.s_off + i] for i in range(len(self.shape_names))]
         if self.rotation == "none":
@@ -197,6 +209,10 @@ class Solid(Var):
         raise KeyError(f"{self.label} has no surface {name!r}; it has {', '.join(n for _, n in self.surface_spec)}")
 
     def surface_params(self, index: int, value) -> dict:
+        """The parameters of surface ``index`` (``surface_spec`` order) at the ambient ``value`` (numpy or
+        casadi; vectors as 3-tuples), keyed as :func:`lp.primitives.surfaces.implicit` takes them for its
+        kind: plane ``point, normal, u, v``; cylinder ``point, axis, radius, u, v``; cone ``point, axis,
+        r0, slope, u, v``; sphere ``center, radius``; ellipsoid ``center, R`` (columns), ``semi``."""
         raise NotImplementedError
 
     def edges(self) -> list:

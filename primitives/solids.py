@@ -87,6 +87,8 @@ class BoxVar(Solid):
         return BoxVar.value_from(rotation_from_angles(phi_deg, omega_deg, kappa_deg), t_world_prim, length, width, height)
 
     def surface_params(self, index, value):
+        """``point, normal, u, v`` of face ``index`` (``surface_spec`` order: +x, −x, +y, −y, top, bottom),
+        normal outwards."""
         cols, t = self._frame(value)
         L, W, H = (self._shape(value, n) for n in self.shape_names)
         ax, sg, iu, iv = self._FACES[index]
@@ -165,6 +167,7 @@ class CylinderVar(_SidedSolid, Solid):
         return np.concatenate([_axis_value(base_center, axis, R_world_prim), [float(radius), float(height)]])
 
     def surface_params(self, index, value):
+        """The side (0: ``point, axis, radius, u, v``), the top (1) or the bottom (2) plane, normals outwards."""
         (u, v, a), c = self._frame(value)
         R, H = self._shape(value, "radius"), self._shape(value, "height")
         if index == 0:
@@ -196,6 +199,8 @@ class FrustumVar(_SidedSolid, Solid):
                                [float(down_radius), float(up_radius), float(height)]])
 
     def surface_params(self, index, value):
+        """The side (0: cone ``point, axis, r0, slope, u, v``), the top (1) or the bottom (2) plane, normals
+        outwards."""
         (u, v, a), c = self._frame(value)
         R1, R2, H = (self._shape(value, n) for n in self.shape_names)
         if index == 0:
@@ -222,12 +227,15 @@ class SphereVar(Solid):
 
     @staticmethod
     def value_from(center, radius) -> np.ndarray:
+        """Ambient value (4,) from the centre (world) and the radius."""
         return np.concatenate([np.asarray(center, float).reshape(3), [float(radius)]])
 
     def surface_params(self, index, value):
+        """``center, radius`` of the sphere."""
         return {"center": vec(value, 0), "radius": value[3]}
 
     def outlines(self):
+        """[its :class:`lp.primitives.outlines.SphereOutline`]."""
         from lp.primitives.outlines import SphereOutline
 
         return [SphereOutline(self.surfaces()[0], name=f"{self.name}:outline")]
@@ -247,18 +255,22 @@ class EllipsoidVar(Solid):
 
     @staticmethod
     def value_from(R_world_prim, center, A, B, C) -> np.ndarray:
+        """Ambient value (15,) from the rotation R_world_prim (3 x 3), the centre and the semi-axes A, B, C."""
         return np.concatenate([np.asarray(R_world_prim, float).reshape(9), np.asarray(center, float).reshape(3),
                                [float(A), float(B), float(C)]])
 
     @staticmethod
     def value_from_angles(center, phi_deg, omega_deg, kappa_deg, A, B, C) -> np.ndarray:
+        """Ambient value from the centre, seed 002's φ, ω, κ (degrees, as in Table 11) and A, B, C."""
         return EllipsoidVar.value_from(rotation_from_angles(phi_deg, omega_deg, kappa_deg), center, A, B, C)
 
     def surface_params(self, index, value):
+        """``center, R`` (frame columns), ``semi`` (A, B, C)."""
         cols, c = self._frame(value)
         return {"center": c, "R": cols, "semi": tuple(self._shape(value, n) for n in "ABC")}
 
     def outlines(self):
+        """[its :class:`lp.primitives.outlines.EllipsoidOutline`]."""
         from lp.primitives.outlines import EllipsoidOutline
 
         return [EllipsoidOutline(self.surfaces()[0], name=f"{self.name}:outline")]
@@ -276,14 +288,18 @@ class SpheroidVar(Solid):
 
     @staticmethod
     def value_from(center, axis, A, C, R_world_prim=None) -> np.ndarray:
+        """Ambient value from the centre, the axis (any length; or the full frame ``R_world_prim``),
+        the equatorial semi-axis A and the polar one C."""
         return np.concatenate([_axis_value(center, axis, R_world_prim), [float(A), float(C)]])
 
     def surface_params(self, index, value):
+        """``center, R`` (frame columns), ``semi`` (A, A, C)."""
         cols, c = self._frame(value)
         A, C = self._shape(value, "A"), self._shape(value, "C")
         return {"center": c, "R": cols, "semi": (A, A, C)}
 
     def outlines(self):
+        """[its :class:`lp.primitives.outlines.EllipsoidOutline`]."""
         from lp.primitives.outlines import EllipsoidOutline
 
         return [EllipsoidOutline(self.surfaces()[0], name=f"{self.name}:outline")]
@@ -312,34 +328,44 @@ class PlaneVar(Var):
     surface_spec = (("plane", "plane"),)
 
     def describe(self, i):
+        """A phrase naming tangent component ``i``: a tilt of the normal (0, 1) or the shift along it (2)."""
         if i < 2:
             return f"the orientation of {self.label} (tilt about its {'uv'[i]} axis)"
         return f"the position of {self.label} along its normal"
 
     @staticmethod
     def value_from(point, normal) -> np.ndarray:
+        """Ambient value (12,) from a point of the plane and its normal (any length; the frame's u, v
+        from :func:`lp.variables.frame_from_axis`)."""
         return np.concatenate([frame_from_axis(normal).reshape(9), np.asarray(point, float).reshape(3)])
 
     def check_value(self, value):
+        """A float copy of ``value`` (12,) with the frame re-orthonormalised; raises ValueError when it has the
+        wrong size or is not finite."""
         v = super().check_value(value)
         v[:9] = orthonormalize(v[:9].reshape(3, 3)).reshape(9)
         return v
 
     def retract(self, value, delta):
+        """``R ← R Exp((δtilt_u, δtilt_v, 0))`` (radians) and ``p0 ← p0 + δoffset n``."""
         value = np.asarray(value, float)
         R = value[:9].reshape(3, 3)
         p = value[9:12] + delta[2] * R[:, 2]
         return np.concatenate([(R @ exp_so3(np.array([delta[0], delta[1], 0.0]))).reshape(9), p])
 
     def retract_sym(self, value, delta):
+        """casadi version of :meth:`retract`, exact to first order at delta = 0."""
         R = mat3(value)
         Rn = R @ (ca.SX.eye(3) + skew_sym(ca.vertcat(delta[0], delta[1], 0)))
         return ca.vertcat(flat3(Rn), value[9:12] + delta[2] * R[:, 2])
 
     def chart(self, value):
+        """The world axis (0, 1, 2) along which the normal has its largest component."""
         return int(np.argmax(np.abs(np.asarray(value)[[2, 5, 8]])))
 
     def present_names_for(self, chart=None):
+        """(names, units): ``nx ny nz distance`` without a chart; in chart k ``dk/da``, ``dk/db``, ``k at
+        a=b=0``."""
         if chart is None:
             return self.present_names, self.present_units
         k = "xyz"[chart]
@@ -347,6 +373,7 @@ class PlaneVar(Var):
         return (f"d{k}/d{a}", f"d{k}/d{b}", f"{k} at {a}={b}=0"), ("", "", "mm")
 
     def present_sym(self, value, chart=None):
+        """casadi vector of the presented quantities of :meth:`present_names_for`."""
         R = mat3(value)
         n = R[:, 2]
         d = ca.dot(n, value[9:12])
@@ -356,12 +383,15 @@ class PlaneVar(Var):
         return ca.vertcat(-n[a] / n[chart], -n[b] / n[chart], d / n[chart])
 
     def surfaces(self):
+        """The one surface, "plane"."""
         return [Surface(self, 0, "plane", "plane")]
 
     def surface(self, name="plane"):
+        """The plane's one surface (whatever ``name``)."""
         return self.surfaces()[0]
 
     def surface_params(self, index, value):
+        """``point, normal, u, v`` of the plane (as :meth:`lp.primitives.solidbase.Solid.surface_params`)."""
         return _plane(vec(value, 9), col(value, 2), col(value, 0), col(value, 1))
 
     @staticmethod

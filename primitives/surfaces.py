@@ -48,26 +48,32 @@ class ops:
 
     @staticmethod
     def sqrt(x):
+        """√x: casadi for a symbolic argument, numpy otherwise."""
         return ca.sqrt(x) if _is_sym(x) else np.sqrt(x)
 
     @staticmethod
     def cos(x):
+        """cos x (x in radians): casadi for a symbolic argument, numpy otherwise."""
         return ca.cos(x) if _is_sym(x) else np.cos(x)
 
     @staticmethod
     def sin(x):
+        """sin x (x in radians): casadi for a symbolic argument, numpy otherwise."""
         return ca.sin(x) if _is_sym(x) else np.sin(x)
 
     @staticmethod
     def atan2(y, x):
+        """atan2(y, x) in radians, (−π, π]: casadi for a symbolic argument, numpy otherwise."""
         return ca.atan2(y, x) if _is_sym(y, x) else np.arctan2(y, x)
 
     @staticmethod
     def asin(x):
+        """asin x in radians, [−π/2, π/2]: casadi for a symbolic argument, numpy otherwise."""
         return ca.asin(x) if _is_sym(x) else np.arcsin(x)
 
     @staticmethod
     def sign(x):
+        """sign x: −1, 0 or 1: casadi for a symbolic argument, numpy otherwise."""
         return ca.sign(x) if _is_sym(x) else np.sign(x)
 
 
@@ -77,26 +83,32 @@ def vadd(*vs):
 
 
 def vsub(a, b):
+    """a − b of 3-tuples."""
     return (a[0] - b[0], a[1] - b[1], a[2] - b[2])
 
 
 def vscale(s, a):
+    """s · a of a scalar and a 3-tuple."""
     return (s * a[0], s * a[1], s * a[2])
 
 
 def vdot(a, b):
+    """a · b of 3-tuples (a scalar)."""
     return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
 
 
 def vcross(a, b):
+    """a × b of 3-tuples (right-handed)."""
     return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
 
 
 def vnorm(a):
+    """|a| of a 3-tuple."""
     return ops.sqrt(vdot(a, a))
 
 
 def vunit(a):
+    """a / |a| of a 3-tuple (no guard against |a| = 0)."""
     n = vnorm(a)
     return (a[0] / n, a[1] / n, a[2] / n)
 
@@ -204,6 +216,7 @@ class Surface:
 
     @property
     def label(self) -> str:
+        """``name of owner-label``, e.g. "side of cylinder 'bore'", as used in reports."""
         return f"{self.name} of {self.owner.label}"
 
     def tparams(self, value) -> dict:

@@ -64,6 +64,7 @@ class GradientFilter:
 
     @property
     def radius(self) -> int:
+        """Half-width r (px) of the kernels: ⌈3σ⌉, at least 1 (1 for the Sobel filters)."""
         return 1 if self.sigma <= 0 else max(1, int(np.ceil(3.0 * self.sigma)))
 
     def kernels(self):
@@ -250,6 +251,7 @@ class LineSegments:
 
     @property
     def length(self) -> np.ndarray:
+        """Lengths (N,) in px."""
         return np.linalg.norm(self.p1 - self.p0, axis=1)
 
     def direction(self) -> np.ndarray:

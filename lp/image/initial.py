@@ -167,6 +167,7 @@ class EllipseArc:
 
     @property
     def n(self) -> int:
+        """Number of inlier edge points."""
         return len(self.q)
 
 
