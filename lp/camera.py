@@ -146,17 +146,26 @@ class Intrinsics:
     Fields in :data:`INTRINSIC_NAMES` order, then ``width``, ``height`` (int or None if unknown).
     """
 
+    #: focal length along u (px)
     fx: float
+    #: focal length along v (px)
     fy: float
+    #: principal point u (px; the centre of the top-left pixel is 0)
     cx: float
+    #: principal point v (px)
     cy: float
+    #: skew s (px): ``u = fx x_d + s y_d + cx``
     skew: float = 0.0
+    #: radial distortion coefficients (dimensionless, on normalised coordinates, OpenCV's)
     k1: float = 0.0
     k2: float = 0.0
     k3: float = 0.0
+    #: tangential distortion coefficients (dimensionless, OpenCV's)
     p1: float = 0.0
     p2: float = 0.0
+    #: image width (px), None if unknown
     width: int | None = None
+    #: image height (px), None if unknown
     height: int | None = None
 
     def __post_init__(self):

@@ -39,10 +39,15 @@ __all__ = [
 class View:
     """One image: the camera variables that form it. Views may share an IntrinsicsVar."""
 
+    #: the image's name, as in reports
     name: str
+    #: its interior orientation (may be shared with other views)
     intrinsics: IntrinsicsVar
+    #: its exterior orientation
     pose: PoseVar
+    #: image width (px), None if unknown
     width: int | None = None
+    #: image height (px), None if unknown
     height: int | None = None
 
     @property

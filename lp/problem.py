@@ -31,21 +31,22 @@ ZERO_INFORMATION = 1e-16
 
 @dataclass
 class SolveOptions:
-    """Solver settings.
+    """Solver settings (one comment per field). Raises ValueError for an unknown ``method``."""
 
-    ``method``: "gn" (Gauss-Newton, every step taken) or "lm" (Levenberg-Marquardt: damped steps,
-    rejected when the cost rises). ``xtol``: stop when the largest step, measured as its effect on the
-    whitened residuals (σ units), is below this. ``ftol``: stop when the relative decrease of the cost
-    is below this. ``rank_tol``: relative eigenvalue of the scaled normal matrix under which a
-    direction counts as undetermined.
-    """
-
+    #: "gn" (Gauss-Newton, every step taken) or "lm" (Levenberg-Marquardt: damped steps, rejected
+    #: when the cost rises)
     method: str = "gn"
+    #: at most this many iterations; the solution then says it did not converge
     max_iterations: int = 50
+    #: stop when the largest step, measured as its effect on the whitened residuals (σ units), is below this
     xtol: float = 1e-3
+    #: stop when the relative decrease of the cost is below this
     ftol: float = 1e-14
+    #: Levenberg-Marquardt's initial damping λ (relative to the normal matrix's diagonal); "lm" only
     lm_lambda0: float = 1e-4
+    #: relative eigenvalue of the scaled normal matrix under which a direction counts as undetermined
     rank_tol: float = 1e-12
+    #: print one line per iteration (to stdout)
     verbose: bool = False
 
     def __post_init__(self):
@@ -57,10 +58,15 @@ class SolveOptions:
 class IterationLog:
     """One line of the iteration log."""
 
+    #: 0 for the start, then 1, 2, ...
     iteration: int
+    #: vᵀPv after the step (at the start: before any)
     cost: float
+    #: the step's size as its largest effect on the whitened residuals (σ units)
     step_norm: float
+    #: the damping λ of the step (0 for Gauss-Newton)
     damping: float
+    #: False for a Levenberg-Marquardt step rejected (the cost rose, or the step left the valid values)
     accepted: bool = True
 
 

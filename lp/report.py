@@ -277,29 +277,51 @@ class Report:
     fixed rows skipped. The constructor validates shapes and raises ``ValueError`` on mismatch.
     """
 
+    #: True when the solver met its stopping criterion
     converged: bool
+    #: number of iterations taken
     iterations: int
+    #: the solver's one-line account of how it stopped
     message: str
+    #: a posteriori σ0 = sqrt(vᵀPv / dof) (NaN when dof = 0)
     sigma0: float
+    #: redundancy: equations (2 per image observation, plus priors) − free parameters + constraints
     dof: int
+    #: vᵀPv, the weighted sum of squared residuals at the solution
     cost: float
+    #: True: the σ's of ``parameters`` are a priori σ × σ0 (intervals with Student's t); False: a priori
     sigma0_scaled: bool
+    #: every parameter, adjusted or fixed, in the solver's order (angles in degrees)
     parameters: list[ParameterRow]
+    #: (F, F) correlations of the F free parameters, in their order in ``parameters``
     correlation: np.ndarray
+    #: one row per image (view)
     images: list[ImageRow]
+    #: one row per iteration
     iteration_log: list[IterationRow]
+    #: (M,) int: index into ``images`` of each of the M image observations
     obs_image: np.ndarray
+    #: (M,) str: the observation's kind ("curve point", "control point", "tie point", ...)
     obs_kind: np.ndarray
+    #: (M,) str: what was observed, e.g. "line 'edge1' #17"
     obs_label: np.ndarray
+    #: (M, 2) observed pixels (px)
     q_obs: np.ndarray
+    #: (M, 2) residuals predicted − observed (px)
     residual_px: np.ndarray
+    #: (M, 2) redundancy numbers in [0, 1]
     redundancy: np.ndarray
+    #: (M, 2) standardized residuals (Baarda's w, with the a priori σ)
     w_test: np.ndarray
+    #: (M,) a priori σ of each observation (px, isotropic equivalent)
     sigma_px: np.ndarray
+    #: one ``{"label", "residual", "sigma", "w_test"}`` per prior (residual in the prior quantity's unit)
     prior_rows: list[dict] = field(default_factory=list)
+    #: one sentence per undetermined direction (empty when the problem is determined)
     undetermined: list[str] = field(default_factory=list)
+    #: significance level of the two-sided χ² test of σ0
     alpha: float = 0.05
-    # observations rejected by robust estimation / data snooping: {"label", "w", "reason"}
+    #: observations rejected by robust estimation / data snooping: {"label", "w", "reason"}
     rejected: list[dict] = field(default_factory=list)
 
     # ---------------------------------------------------------------- validation

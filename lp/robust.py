@@ -51,10 +51,15 @@ class Tukey:
 class Rejection:
     """One rejected image row."""
 
+    #: the observation batch (an :class:`lp.observations.ImageObservations` or a TiePoints) it belongs to
     observation: object
+    #: its row in that batch
     row: int
+    #: its label, as in reports
     label: str
+    #: its standardized residual (Baarda's w) when it was rejected
     w: float
+    #: why, one phrase: e.g. "Tukey weight 0", "|w| = 4.10 > 3.29"
     reason: str
 
 

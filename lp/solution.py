@@ -22,17 +22,29 @@ class Solution:
     """
 
     def __init__(self, analyzed, values, latents, cost, Q, converged, iterations, message, log, n_evaluations=0):
+        #: the :class:`lp.problem.AnalyzedProblem` that was solved
         self.analyzed = analyzed
+        #: the adjusted values (a new Values; the start is unchanged)
         self.values: Values = values
+        #: the adjusted latents (e.g. each curve point's t), per observation batch
         self.latents = latents
+        #: vᵀPv at the solution
         self.cost = float(cost)
+        #: cofactor matrix of the free parameters (inverse reduced normal matrix, tangent units)
         self.Q = Q
+        #: True when the solver met its stopping criterion
         self.converged = bool(converged)
+        #: number of iterations taken
         self.iterations = int(iterations)
+        #: the solver's one-line account of how it stopped
         self.message = message
+        #: the iteration log, a list of :class:`lp.problem.IterationLog`
         self.log = log
+        #: how many times the residuals and Jacobians were evaluated
         self.n_evaluations = n_evaluations
+        #: redundancy (degrees of freedom) of the adjustment
         self.dof = analyzed.effective_dof()
+        #: per image observation batch, the weight of each row (1, or the robust weight; 0 = rejected)
         self.weights = {obs: analyzed.weights(obs) for obs in analyzed.problem.observations}
 
     @property

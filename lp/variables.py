@@ -83,16 +83,25 @@ def frame_from_axis(n):
 class Var:
     """A typed key for one block of global parameters. Compared and hashed by identity."""
 
+    #: the name reports use (``kind 'name'``)
     name: str
+    #: a unique serial number per variable (variables compare and hash by identity, not by it)
     uid: int = field(default_factory=lambda: next(_counter), repr=False)
 
     # -- class-level description, overridden by subclasses ------------------------------------
+    #: what the variable is, in words ("camera", "circle", ...)
     kind = "variable"
+    #: length of the stored (ambient) value vector
     ambient_dim = 0
+    #: names of the tangent (increment) components, the minimal parametrisation
     tangent_names: ClassVar[tuple] = ()
+    #: their units ("mm", "px", "rad", "" for dimensionless)
     tangent_units: ClassVar[tuple] = ()
-    additive: ClassVar[tuple] = ()  # per tangent component: ambient index when additive, else None
+    #: per tangent component: the ambient index it adds to when additive, else None
+    additive: ClassVar[tuple] = ()
+    #: names of the presented quantities (reports, priors), without a chart
     present_names: ClassVar[tuple] = ()
+    #: their units (angles in "deg")
     present_units: ClassVar[tuple] = ()
 
     @property
