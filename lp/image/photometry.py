@@ -28,12 +28,7 @@ unknown σ_b (the optics). Fitting:
 2. σ_b by a bounded scalar minimisation of the misfit in a band of ±4 px around the silhouette's
    boundary (where blur shows), with ``a`` and ``b`` refitted at the new σ_b; twice. The misfit is
    Tukey's biweight (c = 4 interior residual σ) of the band's residuals rather than their squares:
-   background clutter next to the outline is not in the model (the background under the blur is a
-   smoothed extension), and with squares its residuals pulled σ_b low (blur 2 px behind 8 clutter
-   shapes, fitted at the true values: 1.84 ± 0.09 px over 8 images of the cylinder of
-   tests/test_measure.py, 1.68 ± 0.29 over 12 of the sphere; with the biweight 1.98 ± 0.01 and
-   1.89 ± 0.09; without clutter the two differ by at most 0.003 px at blur 1, noise 3 and 0.03 px
-   at blur 2, noise 5, over 6 images each, within their scatter; benchmarks/blur_fit.py).
+   background clutter next to the outline is not in the model (why, and the figures: docs/photometry.md).
 
 What it assumes: a matte surface lit from near the camera with a uniform albedo, and a Gaussian blur
 — not the values of albedo, light, exposure or blur, which it estimates. It needs the model within
@@ -106,10 +101,8 @@ def _inside(mask):
 def _gain_offset(observed, cover, S, sigma, interior_base, depth=None):
     """Linear LS of observed ≈ a·G*c + b·G*S on the interior pixels (one rejection round): those more
     than 2 px + 2σ inside ``interior_base`` (``depth``: its :func:`_inside` distances, computed here
-    if not given). A distance rather than an erosion by ⌈2 + 2σ⌉ px: at a blur σ of 0.5 px that radius
-    jumped from 3 to 4 px and 1,400 pixels of "cylinder sharp" (tests/test_measure.py) left the fit at
-    once when the fitted σ went from 0.4999 to 0.5001 (on the disk of tests/test_decisions.py, σ
-    0.5 ± 1e-9 px: 253 pixels and 0.12 gray of offset); a distance threshold moves them one by one."""
+    if not given). Returns ``(a, b, rms, n_kept)``; raises ValueError when fewer than 3 pixels are
+    inside. Why a distance and not an erosion: docs/photometry.md (step 2)."""
     depth = _inside(interior_base) if depth is None else depth
     inner = depth > 2.0 + 2.0 * sigma
     if inner.sum() < 20:
@@ -177,16 +170,10 @@ def fit_shading(observed, cover, S, blur_bounds=(0.0, 4.0), band_px: float = 4.0
 
 
 def _smooth_background(image, alpha, sigma_px: float = 3.0, free: float = 0.02):
-    """The background smoothed everywhere (normalised convolution of the pixels with ``alpha`` below
-    ``free``). Smoothed also where the raw pixels are free: with the raw pixels there, a blur that
-    frees more pixels would lower the misfit by their noise and bias σ_b low. A pixel's weight falls
-    linearly from 1 at ``alpha`` 0 to 0 at ``free`` rather than dropping there: a threshold made the
-    blur's misfit jump each time a pixel crossed it, and next to clutter the scalar minimisation of
-    :func:`fit_shading`, converged tightly, stopped on one step or another of that staircase by
-    round-off (a 1e-9 px shift of the camera moved σ_b by 0.005 px). Fitted at the true values
-    (blur 2 px, noise 5, 8 clutter shapes; 8 images each of the cylinder and the sphere of
-    tests/test_measure.py) the blur is 1.974 ± 0.012 and 1.906 ± 0.055 px, against 1.981 ± 0.013
-    and 1.893 ± 0.070 with the threshold."""
+    """The background smoothed everywhere (normalised convolution, Gaussian of ``sigma_px``, of the
+    pixels with ``alpha`` below ``free``), also where the raw pixels are free. A pixel's weight falls
+    linearly from 1 at ``alpha`` 0 to 0 at ``free`` rather than dropping there (why: docs/photometry.md,
+    step 3)."""
     import cv2
 
     m = np.clip(1.0 - np.asarray(alpha, float) / free, 0.0, 1.0)
