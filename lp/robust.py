@@ -18,6 +18,10 @@ from scipy import stats
 
 from lp.problem import SolveOptions
 
+__all__ = [
+    "solve_robust", "Huber", "Tukey", "Rejection", "baarda_critical", "row_statistics", "snoop",
+]
+
 
 @dataclass(frozen=True)
 class Huber:
@@ -26,6 +30,7 @@ class Huber:
     k: float = 1.345
 
     def weight(self, z):
+        """IRLS weights of standardised residuals ``z`` (array): 1 for |z| ≤ k, k/|z| beyond."""
         a = np.abs(z)
         return np.where(a <= self.k, 1.0, self.k / np.maximum(a, 1e-300))
 
@@ -37,6 +42,7 @@ class Tukey:
     c: float = 4.685
 
     def weight(self, z):
+        """IRLS weights of standardised residuals ``z`` (array): (1 − (z/c)²)² for |z| < c, 0 beyond."""
         u = np.abs(z) / self.c
         return np.where(u < 1.0, (1.0 - u * u) ** 2, 0.0)
 
@@ -45,10 +51,15 @@ class Tukey:
 class Rejection:
     """One rejected image row."""
 
+    #: the observation batch (an :class:`lp.observations.ImageObservations` or a TiePoints) it belongs to
     observation: object
+    #: its row in that batch
     row: int
+    #: its label, as in reports
     label: str
+    #: its standardized residual (Baarda's w) when it was rejected
     w: float
+    #: why, one phrase: e.g. "Tukey weight 0", "|w| = 4.10 > 3.29"
     reason: str
 
 

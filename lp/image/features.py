@@ -24,8 +24,10 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-__all__ = ["GradientFilter", "gradient", "EdgePoints", "subpixel_edges", "LineSegments", "line_segments",
-           "Ellipse", "ellipses", "estimate_noise", "bilinear", "as_gray", "parabola_peak"]
+__all__ = [
+    "GradientFilter", "gradient", "hessian", "EdgePoints", "subpixel_edges", "LineSegments", "line_segments",
+    "available_line_detectors", "Ellipse", "ellipses", "estimate_noise", "bilinear", "as_gray", "parabola_peak",
+]
 
 
 # ================================================================================================
@@ -62,6 +64,7 @@ class GradientFilter:
 
     @property
     def radius(self) -> int:
+        """Half-width r (px) of the kernels: ⌈3σ⌉, at least 1 (1 for the Sobel filters)."""
         return 1 if self.sigma <= 0 else max(1, int(np.ceil(3.0 * self.sigma)))
 
     def kernels(self):
@@ -248,6 +251,7 @@ class LineSegments:
 
     @property
     def length(self) -> np.ndarray:
+        """Lengths (N,) in px."""
         return np.linalg.norm(self.p1 - self.p0, axis=1)
 
     def direction(self) -> np.ndarray:
