@@ -14,6 +14,7 @@ The last line printed is JSON (see benchmarks/README.md).
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import os
 import sys
@@ -132,6 +133,10 @@ class CylinderRim(Curve):
     def init_t(self, values, origin, directions):
         base, n, _, H, Rw = CylinderVar.split(values[0])
         return circle_init_t(base + self.end * H * n, Rw, origin, directions)
+
+    def t_range(self, values, center=None):
+        """The whole circle (the solver's global re-association searches it)."""
+        return (-np.pi, np.pi)
 
 
 # ------------------------------------------------------------------------------------------------
@@ -344,6 +349,13 @@ def run_one(n, repeats, seed, lp_options):
         lp_times.append(time.perf_counter() - t0)
         sols.append(sol)
     sol = sols[-1]
+    # the same solves without the global re-association of t (issue 16): its cost, in the same run
+    local = dataclasses.replace(lp_options, max_reassociations=0)
+    local_times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        an.solve(init, local)
+        local_times.append(time.perf_counter() - t0)
     sp = ScipyCylinder(start, blocks)
     sp_times = []
     for _ in range(repeats):
@@ -357,6 +369,7 @@ def run_one(n, repeats, seed, lp_options):
     return {
         "n": n, "analyze_s": t_analyze,
         "lp_s": float(np.median(lp_times)), "scipy_s": float(np.median(sp_times)),
+        "lp_local_s": float(np.median(local_times)),
         "lp_times": lp_times, "scipy_times": sp_times,
         "lp_it": sol.iterations, "lp_converged": sol.converged, "lp_msg": sol.message,
         "sp_it": int(res.njev), "sp_nfev": int(res.nfev), "sp_status": int(res.status),
@@ -382,16 +395,18 @@ def main(argv=None):
         rows.append(run_one(n, args.repeats, args.seed + n, lp_options))
     hdr = (f"{'N':>7} {'lp s':>8} {'scipy s':>8} {'ratio':>6} {'it lp':>5} {'it sp':>5} "
            f"{'dR lp':>9} {'dR sp':>9} {'dH lp':>9} {'dH sp':>9} {'dc lp':>8} {'dc sp':>8} "
-           f"{'ax° lp':>8} {'ax° sp':>8} {'|ΔR|/R':>8}")
+           f"{'ax° lp':>8} {'ax° sp':>8} {'|ΔR|/R':>8} {'re-assoc':>8}")
     print(hdr)
     print("-" * len(hdr))
     for r in rows:
         a, b = r["e_lp"], r["e_sp"]
         print(f"{r['n']:>7d} {r['lp_s']:8.4f} {r['scipy_s']:8.4f} {r['scipy_s'] / r['lp_s']:6.1f} "
               f"{r['lp_it']:>5d} {r['sp_it']:>5d} {a['dR']:9.5f} {b['dR']:9.5f} {a['dH']:9.5f} {b['dH']:9.5f} "
-              f"{a['dc']:8.5f} {b['dc']:8.5f} {a['dax_deg']:8.5f} {b['dax_deg']:8.5f} {r['R_rel_diff']:8.1e}")
+              f"{a['dc']:8.5f} {b['dc']:8.5f} {a['dax_deg']:8.5f} {b['dax_deg']:8.5f} {r['R_rel_diff']:8.1e} "
+              f"{r['lp_s'] / r['lp_local_s']:8.2f}")
     print("errors against the truth: dR, dH mm (signed), dc = |base centre error| mm, ax° = axis angle error;")
-    print("it sp = scipy Jacobian evaluations (its iterations), |ΔR|/R = relative lp - scipy difference of R")
+    print("it sp = scipy Jacobian evaluations (its iterations), |ΔR|/R = relative lp - scipy difference of R;")
+    print("re-assoc = lp's time / lp's time without the global re-association of t (max_reassociations = 0)")
     for r in rows:
         extra = f"  analyze {r['analyze_s']:.2f} s, lp times {['%.4f' % t for t in r['lp_times']]}, " \
                 f"scipy times {['%.3f' % t for t in r['scipy_times']]}, cost lp {r['cost_lp']:.6g} scipy {r['cost_sp']:.6g}, " \
@@ -409,6 +424,7 @@ def main(argv=None):
     last = max(rows, key=lambda r: r["n"])
     print(json.dumps({"n": last["n"], "lp_s": round(last["lp_s"], 5), "scipy_s": round(last["scipy_s"], 5),
                       "ratio": round(last["scipy_s"] / last["lp_s"], 2), "lp_iterations": last["lp_it"],
+                      "reassociation_ratio": round(last["lp_s"] / last["lp_local_s"], 3),
                       "linear_fit_exponent": round(slope, 3) if np.isfinite(slope) else None}))
 
 

@@ -57,11 +57,20 @@ class SolveOptions:
             raise ValueError(f"method must be 'gn' or 'lm', not {self.method!r}")
 
 
-#: whitened cost (σ² units) by which a curve point's cost must drop for its t to move elsewhere on its
-#: curve (:meth:`AnalyzedProblem.reassociate`); also the cost a point must exceed to be looked at
-REASSOCIATION_GAIN = 9.0
+#: whitened cost (σ² units) by which a curve point's cost must drop, beyond 1e-9 of its cost, for its
+#: t to move to another part of its curve (:meth:`AnalyzedProblem.reassociate`): above round-off
+REASSOCIATION_MARGIN = 1e-10
 #: largest image distance (px) between the samples of a curve searched by a re-association
 REASSOCIATION_SPACING_PX = 0.5
+#: samples nearest to a curve point (in pixels) among which another part of its curve is looked for
+REASSOCIATION_NEIGHBOURS = 8
+#: a curve point is searched when it is farther than this (px) from its foot, or its foot is this close
+#: to another part of the curve in the image; "another part" is more than twice this away along the
+#: curve in the image
+REASSOCIATION_CROWD_PX = 3.0
+#: during the iterations (not only at convergence) the curve points are re-associated after accepted
+#: steps while the cost exceeds this many times the redundancy (a fit that many points may spoil)
+REASSOCIATION_COST_RATIO = 1.5
 #: most samples of one curve in one view per re-association
 REASSOCIATION_MAX_SAMPLES = 200_000
 
@@ -156,6 +165,7 @@ class AnalyzedProblem:
         self.n_rows = 2 * sum(o.n for o in problem.observations) + len(problem.priors)
         self.dof = self.n_rows - self.n_free - self.n_latent
         self._tie_active = {t: np.ones(t.n_points, bool) for t in self.ties}
+        self._grid_sizes = {}  # samples per curve observation in the last re-association (reassociate)
 
     # -- row weights (robust estimation, rejected observations) ------------------------------
     def runners_of(self, obs) -> list:
@@ -367,74 +377,119 @@ class AnalyzedProblem:
         Gauss-Newton moves each t only locally, so a point whose start put it on the wrong part of
         its curve (the hidden half of an intersection loop where it crosses the visible half in the
         image, the far side of a closed curve) stays there even when the fitted curve passes next to
-        it. Here every active curve point whose whitened residual cost |L r|² exceeds
-        :data:`REASSOCIATION_GAIN` is compared with a dense sampling of its whole curve
-        (``curve.t_range``, both ends or the whole period; the projected samples at most
-        :data:`REASSOCIATION_SPACING_PX` apart); it takes the sample's t when that lowers its cost by
-        more than :data:`REASSOCIATION_GAIN` (3σ squared: a margin that round-off cannot cross).
-        Curves without a ``t_range`` (straight lines: their closed form is already the global choice)
-        are left alone.
+        it. Here the whole curve (``curve.t_range``: both ends, or the whole period) is sampled
+        densely in each view (samples at most :data:`REASSOCIATION_SPACING_PX` apart); every active
+        curve point finds its nearest sample (a k-d tree in pixels), that sample's t is refined by a
+        parabola through its neighbours' whitened costs, and the point takes it when
+
+        - its whitened cost |L r|² drops by more than :data:`REASSOCIATION_MARGIN` plus 1e-9 of the
+          current cost (above round-off, so the same data decide the same way on any CPU; a tie
+          that close changes the cost by nothing), and
+        - the new t is more than two samples from the old along the curve (cyclically on a closed
+          curve): another part of the curve, not the same minimum found again.
+        Curves without a ``t_range`` (straight lines: their closed form is already the global
+        choice) are left alone.
 
         Returns ``(latents, n)``: a copy of ``latents`` with the new t and the number of points moved.
         """
+        from scipy.spatial import cKDTree
+
         cams = self.cameras(values)
         out = dict(latents)
         moved = 0
         for part, run, _ in self.parts:
-            if not isinstance(part, CurvePoints):
-                continue
-            t_range = getattr(part.curve, "t_range", None)
+            t_range = getattr(part.curve, "t_range", None) if isinstance(part, CurvePoints) else None
             if t_range is None:
+                continue
+            rows = np.flatnonzero(run.weights[: part.n] > 0)
+            if not rows.size:
                 continue
             vals = [values[v] for v in part.curve.vars]
             cam = cams[part.view]
             C = cam.pose.C_world
-            t = latents[part][:, 0]
-            cost = self._row_costs(part, cam, vals, t, C)
-            rows = np.flatnonzero((cost > REASSOCIATION_GAIN) & (run.weights[: part.n] > 0))
-            if not rows.size:
-                continue
             try:
-                lo, hi = t_range(vals, C)
+                lo, hi = (float(x) for x in t_range(vals, C))
             except ValueError:
                 continue
-            grid, q_grid = self._curve_grid(part.curve, cam, vals, C, float(lo), float(hi))
-            if not len(grid):
+            grid, q_grid, grid_index = self._curve_grid(part.curve, cam, vals, C, lo, hi,
+                                                        self._grid_sizes.get(part, 512))
+            if len(grid) < 3:
                 continue
-            L = part.sqrt_info[rows]
-            best = np.full(rows.size, np.inf)
-            best_t = np.zeros(rows.size)
-            for k in range(0, len(grid), 4096):  # (rows x samples) whitened distances, in chunks
-                d = q_grid[None, k:k + 4096, :] - part.q[rows, None, :]
-                w = np.einsum("rij,rsj->rsi", L, d)
-                c = np.einsum("rsi,rsi->rs", w, w)
-                j = np.argmin(c, axis=1)
-                cj = c[np.arange(rows.size), j]
-                better = cj < best
-                best = np.where(better, cj, best)
-                best_t = np.where(better, grid[k + j], best_t)
-            take = best < cost[rows] - REASSOCIATION_GAIN
+            self._grid_sizes[part] = grid_index.n  # the next pass starts from this sampling
+            t_now = latents[part][rows, 0]
+            n_g = len(grid)
+            closed = bool(np.linalg.norm(q_grid[0] - q_grid[-1]) < 1e-6) and hi - lo > 0
+            j_now = grid_index(lo + np.mod(t_now - lo, hi - lo) if closed else t_now)
+            tree = cKDTree(q_grid)
+            # only points that could belong elsewhere are searched: those farther than
+            # REASSOCIATION_CROWD_PX from their foot, and those whose foot lies where another part of
+            # the curve comes that close in the image (a crossing of the visible and hidden halves)
+            arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(q_grid, axis=0), axis=1))])
+
+            def along(i, k):  # image arc length between samples i and k (the shorter way if closed)
+                d = np.abs(arc[i] - arc[k])
+                return np.minimum(d, arc[-1] - d) if closed else d
+
+            pairs = tree.query_pairs(REASSOCIATION_CROWD_PX, output_type="ndarray")
+            crowded = np.zeros(n_g, bool)
+            if len(pairs):
+                far = pairs[along(pairs[:, 0], pairs[:, 1]) > 2 * REASSOCIATION_CROWD_PX]
+                crowded[far.ravel()] = True
+            # (the sample at the current t stands for the current foot: within half a sample spacing)
+            d_now = part.q[rows] - q_grid[j_now]
+            off_curve = ~(np.einsum("ni,ni->n", d_now, d_now) <= REASSOCIATION_CROWD_PX ** 2)
+            look = np.flatnonzero(off_curve | crowded[j_now])
+            if not look.size:
+                continue
+            _, jk = tree.query(part.q[rows[look]], k=min(REASSOCIATION_NEIGHBOURS, n_g))
+            jk = jk.reshape(look.size, -1)
+            # another part of the curve: more than 2 REASSOCIATION_CROWD_PX away along it in the image
+            elsewhere = along(jk, j_now[look, None]) > 2 * REASSOCIATION_CROWD_PX
+            hit = elsewhere.any(axis=1)
+            cand = look[hit]
+            if not cand.size:
+                continue
+            jk, elsewhere = jk[hit], elsewhere[hit]
+            # the nearest sample elsewhere, refined by a parabola through its neighbours' costs
+            j = np.clip(jk[np.arange(cand.size), np.argmax(elsewhere, axis=1)], 1, n_g - 2)
+            rc = rows[cand]
+            m = cand.size
+            t5 = np.concatenate([t_now[cand], grid[j - 1], grid[j], grid[j + 1]])
+            _, c5 = self._row_costs(part, np.tile(rc, 4), cam, vals, t5, C)
+            c_now, cm, c0, cp = c5[:m], c5[m:2 * m], c5[2 * m:3 * m], c5[3 * m:]
+            curv = cm - 2 * c0 + cp
+            with np.errstate(invalid="ignore", divide="ignore"):
+                off = np.where(curv > 0, 0.5 * (cm - cp) / curv, 0.0)
+            off = np.clip(np.nan_to_num(off), -1.0, 1.0)
+            t_new = grid[j] + off * np.where(off < 0, grid[j] - grid[j - 1], grid[j + 1] - grid[j])
+            _, c_new = self._row_costs(part, rc, cam, vals, t_new, C)
+            fallback = ~(c_new <= c0)  # the parabola overshot (or NaN): keep the sample itself
+            t_new = np.where(fallback, grid[j], t_new)
+            c_new = np.where(fallback, c0, c_new)
+            take = c_new < c_now - REASSOCIATION_MARGIN - 1e-9 * c_now
             if take.any():
-                t_new = latents[part].copy()
-                t_new[rows[take], 0] = best_t[take]
-                out[part] = t_new
+                t = latents[part].copy()
+                t[rc[take], 0] = t_new[take]
+                out[part] = t
                 moved += int(take.sum())
         return out, moved
 
     @staticmethod
-    def _row_costs(part, cam, vals, t, C) -> np.ndarray:
-        """Whitened cost |L (q_predicted − q)|² per row (inf where the point cannot be projected)."""
+    def _row_costs(part, rows, cam, vals, t, C):
+        """Predicted pixels and whitened costs |L (q_predicted − q)|² of the given rows at curve
+        parameters t (cost inf where a point cannot be projected)."""
         with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
             q = cam.project(part.curve.points(vals, t, C))
-            w = np.einsum("nij,nj->ni", part.sqrt_info, q - part.q)
+            w = np.einsum("nij,nj->ni", part.sqrt_info[rows], q - part.q[rows])
             c = np.einsum("ni,ni->n", w, w)
-        return np.where(np.isfinite(c), c, np.inf)
+        return q, np.where(np.isfinite(c), c, np.inf)
 
     @staticmethod
-    def _curve_grid(curve, cam, vals, C, lo: float, hi: float):
-        """Parameters and pixels of samples of a curve over [lo, hi], at most
-        :data:`REASSOCIATION_SPACING_PX` apart in the image (points behind the camera dropped)."""
-        n = 512
+    def _curve_grid(curve, cam, vals, C, lo: float, hi: float, n: int = 512):
+        """Samples of a curve over [lo, hi], at most :data:`REASSOCIATION_SPACING_PX` apart in the
+        image, starting from ``n`` uniform samples: ``(t, q, index)`` with the parameters and pixels of
+        the samples in front of the camera and ``index(t)``, the sample at or just below each parameter
+        t (in [lo, hi]). ``index.n`` is the number of uniform samples used."""
         for _ in range(3):
             t = np.linspace(lo, hi, n)
             with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
@@ -443,12 +498,20 @@ class AnalyzedProblem:
                 q = cam.project(P)
             ok = np.isfinite(q).all(axis=1) & (z > 0)
             if ok.sum() < 2:
-                return np.zeros(0), np.zeros((0, 2))
+                return np.zeros(0), np.zeros((0, 2)), None
             step = np.linalg.norm(np.diff(q[ok], axis=0), axis=1).max()
             if step <= REASSOCIATION_SPACING_PX or n >= REASSOCIATION_MAX_SAMPLES:
                 break
             n = int(min(REASSOCIATION_MAX_SAMPLES, np.ceil(n * step / REASSOCIATION_SPACING_PX)))
-        return t[ok], q[ok]
+        slot = np.maximum(np.cumsum(ok) - 1, 0)  # uniform sample -> kept sample at or below it
+        dt = (hi - lo) / (n - 1) if hi > lo else 1.0
+
+        def index(tt):
+            k = np.clip(np.nan_to_num(np.floor((np.asarray(tt, float) - lo) / dt)), 0, n - 1)
+            return slot[k.astype(int)]
+
+        index.n = n
+        return t[ok], q[ok], index
 
     @staticmethod
     def _check_in_front(cam, p_world, label):
@@ -591,6 +654,7 @@ class AnalyzedProblem:
         it = 0
         n_eval = 1
         passes = 0  # global re-associations of the curve points' t (each one continues the iterations)
+        searching = True  # re-associate after accepted steps while the last pass moved points
         while it < opt.max_iterations:
             it += 1
             self._check_normal_matrix(S_f, s_f, opt)
@@ -642,11 +706,17 @@ class AnalyzedProblem:
                 S, s, cost = self.linearize(x, lat)
                 S_f, s_f = self._reduce(S, s)
                 converged, message = True, f"step below xtol ({step_norm:.2e} < {opt.xtol:g})"
-            if converged:
-                # convergence counts only when no curve point belongs elsewhere on its curve
+            if converged or (accepted and searching and passes < opt.max_reassociations
+                             and cost > REASSOCIATION_COST_RATIO * max(self.dof, 1)):
+                # the curve points' t re-chosen on their whole curves after every accepted step while the
+                # fit is poor and the last pass moved points, and at convergence, which counts only when
+                # that changes nothing
                 lat_re, n_re = self.reassociate(x, lat) if passes < opt.max_reassociations else (lat, 0)
+                searching = n_re > 0
                 if not n_re:
-                    break
+                    if converged:
+                        break
+                    continue
                 passes += 1
                 lat = lat_re
                 S, s, cost = self.linearize(x, lat)

@@ -115,13 +115,16 @@ class ImageRow:
 
 @dataclass
 class IterationRow:
-    """One iteration of the solver: cost vᵀPv after the step, step norm, damping (λ), accepted or not."""
+    """One iteration of the solver: cost vᵀPv after the step, step norm, damping (λ), accepted or not;
+    or a re-association (``reassociated`` > 0: that many curve points took a t on another part of their
+    curve, and ``cost`` is the cost after it)."""
 
     iteration: int
     cost: float
     step_norm: float
     damping: float
     accepted: bool = True
+    reassociated: int = 0
 
 
 # --------------------------------------------------------------------------------------------
@@ -586,12 +589,20 @@ class Report:
                 f"[{_fmt_g(t['lower'], 5)}, {_fmt_g(t['upper'], 5)}], "
                 f"p = {_fmt_g(t['p_value'], 3)} (upper tail)")
 
+    def _reassociation_note(self) -> str:
+        """" (t of N curve points re-chosen on their curves in K passes)", or "" when none moved."""
+        moves = [r.reassociated for r in self.iteration_log if r.reassociated]
+        if not moves:
+            return ""
+        return (f" (t of {sum(moves)} curve points re-chosen on their curves in {len(moves)} "
+                f"pass{'' if len(moves) == 1 else 'es'})")
+
     def _summary_items(self) -> list[tuple[str, str]]:
         n_fixed = sum(1 for p in self.parameters if p.fixed)
         m = self.n_observations
         items = [
             ("converged", str(bool(self.converged))),
-            ("iterations", str(self.iterations)),
+            ("iterations", str(self.iterations) + self._reassociation_note()),
             ("message", str(self.message)),
             ("observations", f"{m} image points ({2 * m} equations), "
                              f"{len(self.prior_rows)} prior{'' if len(self.prior_rows) == 1 else 's'}"),
@@ -760,7 +771,7 @@ class Report:
             ],
             "iteration_log": [
                 {"iteration": it.iteration, "cost": it.cost, "step_norm": it.step_norm,
-                 "damping": it.damping, "accepted": bool(it.accepted)}
+                 "damping": it.damping, "accepted": bool(it.accepted), "reassociated": int(it.reassociated)}
                 for it in self.iteration_log
             ],
             "largest_residuals": self.largest_residuals(n_residuals),
@@ -1061,10 +1072,10 @@ class Report:
         cv = self._fig_convergence()
         if cv:
             P.append(img(cv, "Cost per iteration"))
-        P.append(table(["iteration", "cost", "step norm", "damping", "accepted"],
+        P.append(table(["iteration", "cost", "step norm", "damping", "accepted", "re-associated"],
                        [[str(r.iteration), _fmt_g(r.cost, 8), _fmt_g(r.step_norm, 4),
-                         _fmt_g(r.damping, 3), "yes" if r.accepted else "no"]
-                        for r in self.iteration_log], ">>>><"))
+                         _fmt_g(r.damping, 3), "yes" if r.accepted else "no", str(r.reassociated or "")]
+                        for r in self.iteration_log], ">>>><>"))
 
         doc = (
             "<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\"/>"

@@ -251,7 +251,7 @@ class Solution:
             sel = obs_image == i
             rms = float(np.sqrt(np.mean(st["r_px"][sel] ** 2))) if sel.any() else 0.0
             images.append(ImageRow(name=v.name, n=int(sel.sum()), rms_px=rms, width=v.width, height=v.height))
-        log = [IterationRow(l.iteration, l.cost, l.step_norm, l.damping, l.accepted) for l in self.log]
+        log = [IterationRow(l.iteration, l.cost, l.step_norm, l.damping, l.accepted, l.reassociated) for l in self.log]
         und = []
         return Report(
             converged=self.converged, iterations=self.iterations, message=self.message,

@@ -23,7 +23,7 @@ from lp.observations import ControlPoints, CurvePoints, ImagedPoints, TiePoints
 from lp.problem import Problem
 
 __all__ = [
-    "run_montecarlo", "MonteCarloResult", "MonteCarloRow", "ratio_band",
+    "run_montecarlo", "MonteCarloResult", "MonteCarloRow", "ratio_band", "renoised",
 ]
 
 
@@ -171,7 +171,7 @@ def run_montecarlo(scene_path, trials: int, sigma_px: float | None = None, seed:
     layout, est, pred, failures = None, [], [], []
     for k in iterator:
         rng = np.random.default_rng(seed + k)
-        obs = [_renoised(o, rng, sigma) for o in problem0.observations]
+        obs = [renoised(o, rng, sigma) for o in problem0.observations]
         problem = Problem(obs, problem0.priors, fixed=problem0.fixed, equal=problem0.equal)
         try:
             sol = problem.analyze().solve(base.initial_values(), base.solver)
@@ -203,8 +203,10 @@ def run_montecarlo(scene_path, trials: int, sigma_px: float | None = None, seed:
                             rows=rows, estimates=est, failures=failures)
 
 
-def _renoised(obs, rng, sigma):
-    """A copy of an image observation batch with Gaussian noise σ added to its (noise-free) pixels."""
+def renoised(obs, rng, sigma):
+    """A copy of an image observation batch (curve, imaged, control or tie points) with Gaussian noise
+    of σ ``sigma`` px drawn from ``rng`` added to its (noise-free) pixels, weighted with that σ.
+    Raises LpError for another observation type."""
     q = obs.q + rng.normal(0.0, sigma, size=obs.q.shape)
     if isinstance(obs, CurvePoints):
         return CurvePoints(obs.view, obs.curve, q, sigma, label=obs.label)
