@@ -5,9 +5,9 @@
 - :func:`identify_edges` names every B-rep edge by the primitive surfaces it lies on and gives its
   parametric curve (:mod:`lp.primitives.curves`) with the t-range the edge covers, checked against
   OpenCascade's own edge geometry;
-- :func:`visible_samples` runs OpenCascade's exact hidden-line removal (``HLRBRep_Algo``) for an
-  ``lp`` camera and keeps the curve samples on visible edge parts; it also reports which curved
-  surfaces show an outline (apparent contour) in that view;
+- :func:`hlr` runs OpenCascade's exact hidden-line removal (``HLRBRep_Algo``) for an ``lp`` camera
+  (visible and hidden edge and outline pieces, 3D polylines) and :class:`RayCaster` the exact ray test;
+  the visible samples of a part built on them are :mod:`lp.primitives.visibility`'s;
 - :func:`export_step`, :func:`export_stl` write the (adjusted) part;
 - :func:`from_cadquery` reads a user's own cadquery part made of planes, cylinders, cones and spheres.
 
@@ -50,11 +50,11 @@ from lp.primitives.surfaces import Surface, ops, frame_around, vadd, vcomb, vcro
 __all__ = [
     "EdgeFeature", "EdgeReport", "UnsupportedEdge", "UnsupportedFace", "PlaneCylinderAxialCurve",
     "PlaneEllipsoidCurve", "RayCaster", "pixels_from_normalized",
-    "build_solid", "identify_edges", "visible_samples", "hlr", "export_step", "export_stl",
-    "from_cadquery", "CadModel", "Visibility", "FeatureSamples", "OutlineSamples",
+    "build_solid", "identify_edges", "hlr", "HLRResult", "export_step", "export_stl",
+    "from_cadquery", "CadModel",
     "ON_SURFACE_REL_TOL", "AGREEMENT_TOL",
     "make_trsf", "resolve_leaves", "occ_shape", "Topology", "curve_points_at", "is_periodic",
-    "part_owners", "owners_of", "outline_samples",
+    "part_owners", "owners_of", "value_for", "curved_surface_of",
 ]
 
 #: an edge (or face) lies on a primitive surface when its sampled points are within this fraction of
@@ -890,22 +890,6 @@ def hlr(shape, camera: Camera, focus: float | None = None) -> HLRResult:
                      get((T.HLRBRep_OutLine,), False, True), get((T.HLRBRep_Sharp,), True, False), focus)
 
 
-def _dist_to_polylines(p: np.ndarray, polylines: list) -> np.ndarray:
-    """Distance of each point p (N, d) to the union of polylines (each (K, d))."""
-    best = np.full(len(p), np.inf)
-    for pl in polylines:
-        if len(pl) < 2:
-            continue
-        a, b = pl[:-1], pl[1:]
-        ab = b - a
-        L2 = np.einsum("ij,ij->i", ab, ab)
-        w = p[:, None, :] - a[None, :, :]
-        s = np.clip(np.einsum("nkj,kj->nk", w, ab) / np.where(L2 > 0, L2, 1.0), 0.0, 1.0)
-        d = np.linalg.norm(w - s[..., None] * ab[None], axis=-1).min(axis=1)
-        best = np.minimum(best, d)
-    return best
-
-
 def pixels_from_normalized(camera: Camera, x, y) -> np.ndarray:
     """Pixels of ideal normalised image coordinates (distortion then affine, as lp.camera)."""
     I = camera.intrinsics
@@ -940,172 +924,9 @@ class RayCaster:
         return out
 
 
-@dataclass
-class FeatureSamples:
-    """The samples of one edge feature in one view: visible ones (t, q) and hidden ones (t_hidden).
-
-    ``n_hlr_only``: samples HLR called visible that the exact ray test found occluded;
-    ``n_ray_only``: samples the ray test found free that HLR called hidden (both are rejected).
-    """
-
-    feature: EdgeFeature
-    t: np.ndarray
-    q: np.ndarray
-    t_hidden: np.ndarray
-    n_hlr_only: int = 0
-    n_ray_only: int = 0
-
-
-@dataclass
-class OutlineSamples:
-    """A visible outline (apparent contour) piece that HLR found on a curved primitive surface:
-    points on it (p, world) and their pixels (q), spaced about ``spacing_px``; ``curve`` is the
-    matching outline of :mod:`lp.primitives.outlines` (from the solid's ``outlines()``) when there is one,
-    and ``t`` its parameters at the samples."""
-
-    surface: Surface
-    p: np.ndarray
-    q: np.ndarray
-    curve: object = None
-    t: np.ndarray = None
-    residual: float = float("nan")
-
-
-@dataclass
-class Visibility:
-    """Result of :func:`visible_samples`."""
-
-    edges: list
-    outlines: list
-    hlr: HLRResult
-
-    def outline_surfaces(self) -> list:
-        """The primitive surfaces showing an outline in this view (each once)."""
-        out = []
-        for o in self.outlines:
-            if o.surface not in out:
-                out.append(o.surface)
-        return out
-
-
-def _spaced(q: np.ndarray, spacing: float) -> np.ndarray:
-    """Fractional indices along a polyline q (N, 2) at about ``spacing`` arc length apart (centred)."""
-    seg = np.linalg.norm(np.diff(q, axis=0), axis=1)
-    s = np.concatenate([[0.0], np.cumsum(seg)])
-    L = s[-1]
-    if not L > 0:
-        return np.array([])
-    n = max(1, int(L // spacing))
-    target = (np.arange(n) + 0.5) * L / n
-    return np.interp(target, s, np.arange(len(q)))
-
-
-def _nearest_phase(curve, values, t, center) -> float:
-    """The shift of the grid ``t`` (uniform, over one period of a closed curve) that starts it at the
-    curve's point nearest to ``center`` (the projection centre): a parabola through the squared
-    distances of the nearest grid point and its two (cyclic) neighbours. That point depends on the
-    curve's shape and place, not on where its parametrisation starts: the t = 0 of a circle turns with
-    the spin of a cylinder about its axis, which no image observes, so samples laid from t = 0 would
-    sit elsewhere on the rim for every start and lead the adjustment to a different result."""
-    P = curve_points_at(curve, values, t)
-    d2 = np.sum((P - np.asarray(center, float).reshape(1, 3)) ** 2, axis=1)
-    n = len(t) - 1  # the last grid point closes the loop onto the first
-    i = int(np.argmin(d2[:n]))
-    a, b, c = d2[(i - 1) % n], d2[i], d2[(i + 1) % n]
-    den = a - 2.0 * b + c
-    frac = 0.5 * (a - c) / den if den > 0 else 0.0
-    dt = t[1] - t[0]
-    return float((i + float(np.clip(frac, -0.5, 0.5))) * dt)
-
-
-def visible_samples(part_or_shape, features, camera: Camera, spacing_px: float = 5.0, values=None,
-                    tol_px: float = 0.5, focus: float | None = None, check_rays: bool = True) -> Visibility:
-    """Curve samples of the edge features that the camera sees, and the outlines it sees.
-
-    Each feature's curve is sampled over its t-range about ``spacing_px`` apart in the image (lp's
-    projection), keeping points in front of the camera and inside the image when its size is known.
-    A closed curve is sampled from its point nearest to the projection centre (:func:`_nearest_phase`),
-    so that its samples do not turn with a spin of the part that no image can observe.
-    A sample is kept when
-
-    1. OpenCascade's HLR (:func:`hlr`: ``HLRBRep_Algo`` with a perspective ``HLRAlgo_Projector`` built
-       from the camera — projection centre ``pose.C_world``, viewing direction the camera's z, focal
-       length fx) puts it on a visible part of a B-rep edge: within ``tol_px`` pixels of it, measured
-       along the edge in 3D (tol_px × depth / f) — 0.5 px in the image, without the false matches a
-       purely 2D test gives where a hidden edge crosses a visible one in the image; and
-    2. (``check_rays``, default) an independent exact ray test (:class:`RayCaster`) finds no face
-       between the projection centre and the sample (faces within that same tolerance excepted).
-
-    The two agree except within about a sample of a visibility transition once the shape is moved so
-    that OpenCascade's perspective projector is a pure rotation (:func:`_projector`; without that
-    OpenCascade hides edges for a wrong eye position: a frustum's base circle behind the frustum's
-    outline stayed "visible" 0.18 rad, ~11 px, too long). ``FeatureSamples.n_hlr_only`` /
-    ``n_ray_only`` count disagreements; both kinds are rejected.
-
-    Visible outline pieces (HLR's ``OutLine`` edges, in 3D) are assigned to the curved primitive
-    surface they lie on, sampled about ``spacing_px`` apart, ray-checked, and matched to the solid's
-    outline curve of :mod:`lp.primitives.outlines` when it has one: :meth:`Visibility.outline_surfaces`
-    says which surfaces show an outline in this view.
-
-    ``values``: the variables' values (default: those the features were identified with; a
-    :class:`~lp.variables.Values` also contributes the primitives no edge feature uses, for their
-    outlines); a part is
-    built with them, a shape is used as it is. The features' curves are assumed to lie on the shape.
-    """
-    owners = owners_of(features, values)
-    if isinstance(values, Values):  # primitives without edge features (a lone sphere) still have outlines
-        seen = {id(v) for v, _ in owners}
-        owners += [(v, np.asarray(x, float)) for v, x in values.items() if id(v) not in seen]
-    if isinstance(part_or_shape, csg.Node):
-        shape = build_solid(part_or_shape, Values({v: x for v, x in owners}))
-    else:
-        shape = part_or_shape
-    res = hlr(shape, camera, focus)
-    rays = RayCaster(shape) if check_rays else None
-    fmin = min(camera.intrinsics.fx, camera.intrinsics.fy)
-    W, H = camera.intrinsics.width, camera.intrinsics.height
-    out = []
-    for f in features:
-        vals = f.curve_values if values is None else [_value_for(values, v) for v in f.curve.vars]
-        t = np.linspace(f.t_range[0], f.t_range[1], 400)
-        if f.closed:  # start at a point the part's unobservable spin does not move
-            t = t + _nearest_phase(f.curve, vals, t, camera.pose.C_world)
-        P = _defined_points(f.curve, vals, t)
-        z = camera.pose.to_cam(P)[:, 2]
-        keep = (z > 0) & np.all(np.isfinite(P), axis=1)  # in front of the camera, and on the curve
-        if not np.all(keep):
-            t, P, z = t[keep], P[keep], z[keep]
-        if len(t) < 2:
-            out.append(FeatureSamples(f, np.array([]), np.zeros((0, 2)), np.array([])))
-            continue
-        q = camera.project(P)
-        idx = _spaced(q, spacing_px)
-        ts = np.interp(idx, np.arange(len(t)), t)
-        Ps = _defined_points(f.curve, vals, ts) if len(ts) else np.zeros((0, 3))
-        on = np.all(np.isfinite(Ps), axis=1)  # samples interpolated across a gap of the curve's domain
-        ts, Ps = ts[on], Ps[on]
-        qs = camera.project(Ps) if len(ts) else np.zeros((0, 2))
-        if f.closed and len(ts):  # back into the t-range, in t order
-            lo, span = f.t_range[0], f.t_range[1] - f.t_range[0]
-            ts = lo + np.mod(ts - lo, span)
-            o = np.argsort(ts)
-            ts, Ps, qs = ts[o], Ps[o], qs[o]
-        zs = camera.pose.to_cam(Ps)[:, 2] if len(ts) else np.zeros(0)
-        inside = np.ones(len(ts), bool)
-        if W and H and len(ts):
-            inside = (qs[:, 0] >= -0.5) & (qs[:, 0] <= W - 0.5) & (qs[:, 1] >= -0.5) & (qs[:, 1] <= H - 0.5)
-        d = _dist_to_polylines(Ps, res.visible) if len(ts) else np.zeros(0)
-        tol3 = tol_px * zs / fmin
-        by_hlr = d <= tol3
-        by_ray = ~rays.occluded(camera.pose.C_world, Ps, tol3) if (check_rays and len(ts)) else np.ones(len(ts), bool)
-        vis = by_hlr & by_ray & inside
-        out.append(FeatureSamples(f, ts[vis], qs[vis], ts[~vis & inside], int(np.sum(by_hlr & ~by_ray & inside)),
-                                  int(np.sum(~by_hlr & by_ray & inside))))
-    outlines = outline_samples(res, camera, owners, spacing_px, shape, rays, tol_px) if res.outline_visible else []
-    return Visibility(out, outlines, res)
-
-
-def _value_for(values, var):
+def value_for(values, var):
+    """The value of ``var`` in ``values`` (a :class:`Values` or a dict keyed by variables or by their names);
+    KeyError when it has none."""
     if var in values:
         return values[var]
     for k, v in values.items():
@@ -1118,8 +939,8 @@ def part_owners(part: csg.Node, values=None) -> list:
     """(var, value) of every primitive of the CSG ``part``, in :func:`resolve_leaves` order.
 
     ``values``: as for :func:`resolve_leaves` (None, a :class:`Values` or {leaf name: value}).
-    The list is what :func:`visible_samples` and :func:`lp.sim.part.part_visibility` take as
-    ``owners``.
+    The list is what :func:`lp.primitives.visibility.visible_samples` and
+    :func:`lp.primitives.visibility.part_visibility` take as ``owners``.
     """
     return [(lf.var, lf.value) for lf in resolve_leaves(part, values)]
 
@@ -1131,63 +952,27 @@ def owners_of(features, values=None) -> list:
         for v, x in zip(f.curve.vars, f.curve_values):
             if id(v) not in seen:
                 seen.add(id(v))
-                out.append((v, np.asarray(x, float) if values is None else np.asarray(_value_for(values, v), float)))
+                out.append((v, np.asarray(x, float) if values is None else np.asarray(value_for(values, v), float)))
     return out
 
 
-def outline_samples(res: HLRResult, camera: Camera, owners, spacing_px: float, shape, rays, tol_px) -> list:
-    """The samples of the visible outlines (silhouettes) of the curved primitives of ``owners`` in
-    ``camera``: each visible HLR outline polyline of ``res`` is matched to the primitive it lies on and
-    sampled every ``spacing_px`` pixels (``rays``, ``tol_px``: the ray test of :func:`visible_samples`)."""
-    size = Topology(shape).size()
+def curved_surface_of(polylines, owners, size: float) -> list:
+    """For each polyline (K, 3) of ``polylines``: (d, surface, var, value) of the curved (not plane)
+    primitive surface of ``owners`` ((var, value) pairs) nearest to it, d its largest distance (mm) from
+    the polyline's points; None for a polyline of fewer than 2 points or when no owner has a curved
+    surface. ``size``: the part's size (:meth:`Topology.size`), the scale of the surface index."""
     index = _SurfaceIndex(owners, size)
     curved = [(s, var, prm) for s, var, prm in index.items if s.kind != "plane"]
     out = []
-    for pl in res.outline_visible:
-        if len(pl) < 2:
-            continue
+    for pl in polylines:
         best = None
-        for s, var, prm in curved:
-            d = float(np.max(_distance_to_surface(s, prm, pl)))
-            if best is None or d < best[0]:
-                best = (d, s, var)
-        if best is None or best[0] > 1e-4 * size:
-            continue
-        d, s, var = best
-        q = camera.project(pl)
-        idx = _spaced(q, spacing_px)
-        ar = np.arange(len(pl))
-        p = np.stack([np.interp(idx, ar, pl[:, k]) for k in range(3)], axis=1) if len(idx) else np.zeros((0, 3))
-        if rays is not None and len(p):
-            z = camera.pose.to_cam(p)[:, 2]
-            p = p[~rays.occluded(camera.pose.C_world, p, tol_px * z / min(camera.intrinsics.fx, camera.intrinsics.fy))]
-        if not len(p):
-            continue
-        qs = camera.project(p)
-        curve, tt = _match_outline(var, index.value_of[id(var)], s, p, camera)
-        out.append(OutlineSamples(s, p, qs, curve, tt, d))
+        if len(pl) >= 2:
+            for s, var, prm in curved:
+                d = float(np.max(_distance_to_surface(s, prm, pl)))
+                if best is None or d < best[0]:
+                    best = (d, s, var)
+        out.append(None if best is None else (*best, index.value_of[id(best[2])]))
     return out
-
-
-def _match_outline(var, value, surface, p, camera):
-    """The solid's outline curve (outlines.py) through the HLR outline points, with their t."""
-    try:
-        curves = [c for c in var.outlines() if c.surfaces[0] == surface]
-    except Exception:
-        return None, None
-    C = camera.pose.C_world
-    best = (None, None, np.inf)
-    for c in curves:
-        try:
-            d = (p - C) / np.linalg.norm(p - C, axis=1)[:, None]
-            t = c.init_t([value], C, d)
-            P = c.points_np([value], t, C)
-            err = float(np.max(np.linalg.norm(camera.project(P) - camera.project(p), axis=1)))
-        except Exception:
-            continue
-        if err < best[2]:
-            best = (c, t, err)
-    return best[0], best[1]
 
 
 # ================================================================================================

@@ -31,13 +31,13 @@ TOL = 1e-6  # mm
 def _cad_modules():
     """cadquery and OpenCascade (1-2 s to import) are imported when these tests run, not when pytest
     collects them (docs/testing.md, "Running the tests")."""
-    global cq, cad, BRepAdaptor_Curve, BRepBuilderAPI_MakeVertex, BRepExtrema_DistShapeShape, gp_Pnt
+    global cq, cad, visibility, BRepAdaptor_Curve, BRepBuilderAPI_MakeVertex, BRepExtrema_DistShapeShape, gp_Pnt
     import cadquery as cq
     from OCP.BRepAdaptor import BRepAdaptor_Curve
     from OCP.BRepBuilderAPI import BRepBuilderAPI_MakeVertex
     from OCP.BRepExtrema import BRepExtrema_DistShapeShape
     from OCP.gp import gp_Pnt
-    from lp.primitives import cad
+    from lp.primitives import cad, visibility
 
 
 def table11_part():
@@ -289,7 +289,7 @@ def test_hlr_projector_matches_lp_camera(t11):
     # approximation of the projected curve (which is why visibility is decided on the 3D pieces)
     lines, curves = [], []
     for pl3, pl2 in zip(res.visible, q2):
-        d = cad._dist_to_polylines(cam.project(pl3), [pl2]).max()
+        d = visibility.dist_to_polylines(cam.project(pl3), [pl2]).max()
         (lines if len(pl3) == 2 else curves).append(d)
     print(f"HLR 2D vs lp projection: lines {max(lines):.1e} px, curves {max(curves):.2f} px")
     assert len(lines) >= 5 and max(lines) < 1e-6
@@ -306,7 +306,7 @@ def test_hlr_visibility_front_and_rear(t11, cams):
     front = by_name[("cube:-y", "cube:top")]     # the front top edge
     rays = cad.RayCaster(shape)
     for cam in cams:
-        vis = cad.visible_samples(part, report.features, cam, spacing_px=5.0)
+        vis = visibility.visible_samples(part, report.features, cam, spacing_px=5.0)
         samples = {fs.feature.edge_index: fs for fs in vis.edges}
         assert len(samples[rear.edge_index].t) == 0 and len(samples[rear.edge_index].t_hidden) > 20
         fr = samples[front.edge_index]
@@ -317,7 +317,7 @@ def test_hlr_visibility_front_and_rear(t11, cams):
         # and an independent ray cast (IntCurvesFace_ShapeIntersector) agrees
         mid = rear.curve.points_np(rear.curve_values, [0.0])[0]
         assert rays.occluded(cam.pose.C_world, mid[None], 1e-3)[0]
-        one = cad.visible_samples(shape, [cad.EdgeFeature(rear.curve, (-1.0, 1.0), rear.edge_type, rear.surfaces,
+        one = visibility.visible_samples(shape, [cad.EdgeFeature(rear.curve, (-1.0, 1.0), rear.edge_type, rear.surfaces,
                                                           "middle", rear.edge_index, rear.faces, rear.on, 0.0,
                                                           False, rear.curve_values)], cam, spacing_px=0.5)
         assert len(one.edges[0].t) == 0 and len(one.edges[0].t_hidden) > 0
@@ -361,8 +361,8 @@ def test_closed_edges_are_sampled_where_the_spin_of_their_leaf_does_not_move_the
     for f in report.features:
         if not f.closed or var not in f.curve.vars:
             continue
-        a = cad.visible_samples(part, [f], cam, spacing_px=8.0, values=values).edges[0]
-        b = cad.visible_samples(part, [f], cam, spacing_px=8.0, values=spun).edges[0]
+        a = visibility.visible_samples(part, [f], cam, spacing_px=8.0, values=values).edges[0]
+        b = visibility.visible_samples(part, [f], cam, spacing_px=8.0, values=spun).edges[0]
         if len(a.t) < 10:
             continue
         assert len(a.t) == len(b.t)
@@ -403,7 +403,7 @@ def test_samples_where_an_edge_t_range_leaves_its_curve_are_dropped_without_a_wa
         with warnings.catch_warnings():
             warnings.simplefilter("error")
             assert _plausible(g, cam, moved)
-            fs = cad.visible_samples(shape, [g], cam, spacing_px=5.0).edges[0]
+            fs = visibility.visible_samples(shape, [g], cam, spacing_px=5.0).edges[0]
         t = np.concatenate([fs.t, fs.t_hidden])
         assert len(t) > 10 and np.all(np.isfinite(fs.q)) and t.max() < 210.0, (f.curve.name, len(t), t.max())
 

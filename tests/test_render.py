@@ -13,7 +13,7 @@ import pytest
 
 import lp.sim.render as render
 from lp.camera import Camera, Intrinsics, Pose
-from lp.sim.part import part_visibility
+from lp.primitives.visibility import part_visibility
 from lp.primitives.csg import Box, Sphere
 
 W, H = 200, 160

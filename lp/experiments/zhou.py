@@ -183,45 +183,22 @@ def _occluder(shape):
     return RayCaster(shape) if shape is not None else None
 
 
-def _stratified(L: float, spacing: float, rng) -> np.ndarray:
-    """About L/spacing positions in [0, L], one uniformly random in each of n equal strata."""
-    n = int(L // spacing)
-    if n < 1:
-        return np.zeros(0)
-    return (np.arange(n) + rng.uniform(0.0, 1.0, n)) * (L / n)
-
-
 def sample_feature(camera: Camera, feature: Feature, values: Values, spacing: float, rng, occluder,
                    tol_px: float = 0.5, dense: int = 4001):
     """Visible image points of a feature: positions stratified-random along the projected curve
-    (about ``spacing`` px apart), kept when in front of the camera, inside the image and not hidden
-    (an exact ray cast against the part, faces within ``tol_px`` of the point excepted).
-    Returns (t, q) of the kept points (exact projections)."""
+    (about ``spacing`` px apart, :func:`lp.primitives.visibility.sample_curve` with placement
+    ``"stratified"`` on ``dense`` points), kept when in front of the camera, inside the image and not
+    hidden (an exact ray cast against the part, faces within ``tol_px`` of the point excepted; no
+    hidden-line removal). Returns (t, q) of the kept points (exact projections)."""
+    from lp.primitives.visibility import sample_curve
+
     curve = feature.curve
     vals = [values[v] for v in curve.vars]
     C = camera.pose.C_world
-    t0, t1 = feature.range_for(values, C)
-    t = np.linspace(t0, t1, dense)
-    P = curve.points(vals, t, C)
-    z = camera.pose.to_cam(P)[:, 2]
-    ok = np.isfinite(P).all(axis=1) & (z > 0)
-    t, P = t[ok], P[ok]
-    if len(t) < 2:
-        return np.zeros(0), np.zeros((0, 2))
-    q = camera.project(P)
-    s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(q, axis=0), axis=1))])
-    ts = np.interp(_stratified(s[-1], spacing, rng), s, t)
-    if not len(ts):
-        return np.zeros(0), np.zeros((0, 2))
-    Ps = curve.points(vals, ts, C)
-    qs = camera.project(Ps)
-    zs = camera.pose.to_cam(Ps)[:, 2]
-    keep = (qs[:, 0] >= -0.5) & (qs[:, 0] <= WIDTH - 0.5) & (qs[:, 1] >= -0.5) & (qs[:, 1] <= HEIGHT - 0.5) & (zs > 0)
-    if occluder is not None and keep.any():
-        idx = np.flatnonzero(keep)
-        occ = occluder.occluded(C, Ps[idx], tol_px * zs[idx] / camera.intrinsics.fx)
-        keep[idx[occ]] = False
-    return ts[keep], qs[keep]
+    r = sample_curve(lambda t: curve.points(vals, t, C), feature.range_for(values, C), camera, spacing,
+                     "stratified", dense=dense, rays=occluder, tol_px=tol_px, rng=rng)
+    vis = r.visible
+    return r.t[vis], r.q[vis]
 
 
 def simulate(scene: Scene, seed: int, spacing: float = SPACING_PX) -> None:
@@ -654,7 +631,7 @@ def scene_complex() -> Scene:
                       "variable per primitive (`BoxVar`, `FrustumVar`, `CylinderVar` × 3); features: every B-rep edge "
                       "identified as its parametric curve (`lp.primitives.cad.identify_edges`) and the outlines, sampled "
                       "where OpenCascade's hidden-line removal and a ray cast both find them visible "
-                      "(`lp.primitives.cad.visible_samples`)")
+                      "(`lp.primitives.visibility.visible_samples`)")
     return sc
 
 
@@ -709,14 +686,14 @@ def _pick(t, q, spacing, fine, rng):
 
 
 def simulate_complex(scene: Scene, seed: int, spacing: float = SPACING_PX, fine: float = 0.5) -> None:
-    """The Table 11 samples: ``lp.primitives.cad.visible_samples`` every ``fine`` px (HLR + ray cast), then
+    """The Table 11 samples: ``lp.primitives.visibility.visible_samples`` every ``fine`` px (HLR + ray cast), then
     one random sample per ``spacing`` px (see :func:`_pick`)."""
-    from lp.primitives import cad
+    from lp.primitives import visibility
 
     scene.samples = []
     for k, cam in enumerate(scene.cameras):
         rng = np.random.default_rng([seed, scene.table, k, 1])
-        vis = cad.visible_samples(scene.shape, scene.report.features, cam, spacing_px=fine)
+        vis = visibility.visible_samples(scene.shape, scene.report.features, cam, spacing_px=fine)
         per = []
         for fs in vis.edges:
             t, q = _pick(fs.t, fs.q, spacing, fine, rng)
@@ -1167,7 +1144,7 @@ projection with one point at a uniformly random position in each {SPACING_PX:g} 
 in front of the camera, inside the image and visible: for Tables 4-10 an exact ray cast against the
 object's B-rep (OpenCascade, `lp.primitives.cad.RayCaster`; faces within 0.5 px of the point excepted),
 which removes hidden edges, the parts of outlines inside the other primitive of a union and the parts
-behind it; for Table 11 `lp.primitives.cad.visible_samples` (OpenCascade's hidden-line removal confirmed
+behind it; for Table 11 `lp.primitives.visibility.visible_samples` (OpenCascade's hidden-line removal confirmed
 by the ray cast) every 0.5 px, of which one random sample per {SPACING_PX:g} px is kept.
 
 **Runs.** *Noise-free*: the exact projections. *Quantised*: the same points rounded to the nearest

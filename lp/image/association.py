@@ -1,7 +1,7 @@
 """Model-guided association of image edges to the features of a CAD part (moving-edges style).
 
 Given a camera and the part at its current values, every visible edge and outline is projected
-(:func:`lp.primitives.cad.visible_samples`: exact hidden-line removal) and sampled about
+(:func:`lp.primitives.visibility.visible_samples`: exact hidden-line removal) and sampled about
 ``spacing_px`` apart. At each sample the image is searched along the projected normal, within
 ± ``range_px``, for the best edge response:
 
@@ -491,19 +491,19 @@ def _plausible(feature, camera, values, factor: float = 20.0) -> bool:
 
 
 def visible(part, features, camera, spacing_px: float, values, check_rays: bool = True):
-    """:func:`lp.primitives.cad.visible_samples` of the part built with ``values``, with the outlines of
+    """:func:`lp.primitives.visibility.visible_samples` of the part built with ``values``, with the outlines of
     *every* solid of the part (visible_samples only knows the solids the edge features use: a sphere
     alone has no edge)."""
-    from lp.primitives import cad
+    from lp.primitives import cad, visibility
 
     shape = cad.build_solid(part, values)
     features = [f for f in features if _plausible(f, camera, values)]
-    vis = cad.visible_samples(shape, features, camera, spacing_px, values=values, check_rays=check_rays)
+    vis = visibility.visible_samples(shape, features, camera, spacing_px, values=values, check_rays=check_rays)
     known = {id(v) for f in features for v in f.curve.vars}
     owners = [(v, np.asarray(x, float)) for v, x in values.items() if hasattr(v, "outlines")]
     if vis.hlr.outline_visible and any(id(v) not in known for v, _ in owners):
         rays = cad.RayCaster(shape) if check_rays else None
-        vis.outlines = cad.outline_samples(vis.hlr, camera, owners, spacing_px, shape, rays, 0.5)
+        vis.outlines = visibility.outline_samples(vis.hlr, camera, owners, spacing_px, shape, rays, 0.5)
     return vis
 
 
@@ -537,7 +537,7 @@ def associate(image, camera, part, values, features, options: AssociationOptions
     ``image``: an array or an :class:`ImageEvidence` (reuse it across rounds); ``features``: edge
     features (:func:`lp.primitives.cad.identify_edges`, typically :func:`extend_features` of those of the
     initial values); ``values``: the part's solid variables (:class:`lp.variables.Values`);
-    ``visibility``: a ready :func:`lp.primitives.cad.visible_samples` result (computed here otherwise);
+    ``visibility``: a ready :func:`lp.primitives.visibility.visible_samples` result (computed here otherwise);
     ``anchors``: {track key: t} sample parameters to reuse (those of an earlier round,
     :meth:`ViewAssociation.anchors`): the samples then stay on the same points of the curves while the
     model converges (and on the same image noise), as long as they are still visible;

@@ -13,12 +13,12 @@ Loading a part
    :mod:`lp.primitives.csg` tree and one solid variable per primitive (:meth:`lp.primitives.csg.Node.variables`);
 2. builds the B-rep of the **design** part and identifies its edges (:func:`lp.primitives.cad.identify_edges`):
    every edge becomes a parametric curve of the primitives' variables, so an adjustment moves it;
-3. gives every edge feature a label (:func:`edge_label`, e.g. ``cube:top/frustum:side``) and every
+3. gives every edge feature a label (:func:`lp.primitives.visibility.edge_label`, e.g. ``cube:top/frustum:side``) and every
    curved primitive its outline curves (``frustum:outline+``), which ``curve_points`` observations
    name with ``part`` and ``edge``.
 
 ``[simulate]`` samples the visible edges and outlines of the **true** part in every camera with
-OpenCascade's hidden-line removal (:func:`lp.primitives.cad.visible_samples`) and adds Gaussian noise:
+OpenCascade's hidden-line removal (:func:`lp.primitives.visibility.visible_samples`) and adds Gaussian noise:
 one :class:`lp.observations.CurvePoints` per (feature or outline, view). cadquery is imported only
 when a scene has parts.
 """
@@ -31,10 +31,11 @@ from pathlib import Path
 import numpy as np
 
 from lp.errors import InputError
+from lp.primitives.visibility import edge_label
 from lp.variables import Values
 
 __all__ = [
-    "PRIMITIVE_TYPES", "PartEntry", "parse_csg", "parse_parts", "simulate_parts", "edge_label",
+    "PRIMITIVE_TYPES", "PartEntry", "parse_csg", "parse_parts", "simulate_parts",
     "part_curve", "export_parts", "primitive_components",
 ]
 
@@ -185,17 +186,6 @@ def parse_csg(text: str, leaves: dict):
 # ---------------------------------------------------------------------------------------------
 # labels
 # ---------------------------------------------------------------------------------------------
-
-
-def edge_label(curve) -> str:
-    """Label of an identified edge curve: its two surfaces ``owner:surface`` joined by ``/`` (in the
-    curve's order, e.g. ``cube:top/frustum:side``), with ``(+)``/``(-)`` for a curve with two branches
-    (``cube:-x/cylinder1:side(-)``, the vertical lines where a cylinder leaves a box side)."""
-    s = "/".join(f"{surf.owner.name}:{surf.name}" for surf in curve.surfaces)
-    branch = getattr(curve, "branch", None)
-    if branch is not None:
-        s += "(+)" if branch > 0 else "(-)"
-    return s
 
 
 def _label_aliases(label: str) -> list:
@@ -408,11 +398,11 @@ def simulate_parts(ctx, parts: dict, names, cameras: dict, camera_names, true: V
                    sigma_px: float, margin_px: float, rng) -> list:
     """CurvePoints of the visible edges and outlines of every selected part in every selected camera.
 
-    The true part is built and hidden lines removed per camera (:func:`lp.primitives.cad.visible_samples`,
+    The true part is built and hidden lines removed per camera (:func:`lp.primitives.visibility.visible_samples`,
     samples about ``spacing_px`` apart); noise N(0, sigma_px²) is added to u and v (sigma 0: none, the
     points weighted with σ = 1 px). Points within ``margin_px`` of the image border are dropped.
     """
-    from lp.primitives import cad
+    from lp.primitives import visibility
 
     from lp.camera import Camera, Intrinsics, Pose
     from lp.observations import CurvePoints
@@ -430,7 +420,7 @@ def simulate_parts(ctx, parts: dict, names, cameras: dict, camera_names, true: V
             R, C = PoseVar.split(true[view.pose])
             cam = Camera(intr, Pose(R, C), name=cname)
             try:
-                vis = cad.visible_samples(entry.node, entry.features, cam, spacing_px=spacing_px, values=tvals)
+                vis = visibility.visible_samples(entry.node, entry.features, cam, spacing_px=spacing_px, values=tvals)
             except ValueError as exc:
                 raise ctx.error(f"parts.{pname}", f"the true part cannot be built: {exc}") from None
             # (label, curve, visible pixels): every edge feature, then every outline piece HLR found

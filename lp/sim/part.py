@@ -3,7 +3,7 @@
 - :func:`sample_visible` samples the **visible** edges and outlines of a CSG part
   (:mod:`lp.primitives.csg`, B-rep through :mod:`lp.primitives.cad`) in every camera, about ``spacing_px``
   apart in the image, with OpenCascade's exact hidden-line removal
-  (:func:`lp.primitives.cad.visible_samples`), then adds Gaussian noise σ (px), optional gross
+  (:func:`lp.primitives.visibility.part_visibility`), then adds Gaussian noise σ (px), optional gross
   outliers and, optionally, the visible corner vertices of the B-rep. The result holds, per (feature,
   camera), the noisy and the exact pixels, the curve parameter of each sample, the outlier flags and
   the curve (an :class:`lp.curves.Curve` of the part's solid variables), so it converts directly into
@@ -30,12 +30,11 @@ import numpy as np
 
 from lp.camera import Camera
 from lp.errors import InputError
-from lp.visibility import (VISIBILITY_TOL_PX, CurveSamples, PartVisibility, feature_label, in_image,  # noqa
-                         part_visibility)  # noqa: F401 (re-exported)
+from lp.primitives.visibility import VISIBILITY_TOL_PX, edge_label, in_image, part_visibility
 
 __all__ = [
     "SampledSet", "SampledObservations", "Segment", "sample_visible", "segments_with_endpoint_noise",
-    "part_visibility", "corner_vertices", "feature_label", "run_simulate", "SimulateResult",
+    "corner_vertices", "run_simulate", "SimulateResult",
     "IMAGE_MODES", "DEFAULT_OUTLIER_PX",
 ]
 
@@ -271,7 +270,7 @@ def sample_visible(part, values, cameras, spacing_px: float = 5.0, sigma: float 
     value}) — the part is built with them (:func:`lp.primitives.cad.build_solid`); ``cameras``: list of
     :class:`lp.camera.Camera` (with image sizes, so that samples stay inside the images).
 
-    Per camera (:func:`part_visibility`): exact hidden-line removal and ray test; every edge feature
+    Per camera (:func:`lp.primitives.visibility.part_visibility`): exact hidden-line removal and ray test; every edge feature
     (``features``, default :func:`lp.primitives.cad.identify_edges` of the part with ``values``) and
     every outline curve of the curved primitives is sampled ``spacing_px`` apart along its
     projection, and the visible samples are kept. Their pixels are the exact projections of the
@@ -281,7 +280,7 @@ def sample_visible(part, values, cameras, spacing_px: float = 5.0, sigma: float 
     ``vertices``: also the visible corners of the B-rep (:func:`corner_vertices`), one ``"vertex"``
     set per camera, with the same noise and outliers.
 
-    ``labels``: one label per feature (default :func:`feature_label`); features sharing a label (one
+    ``labels``: one label per feature (default :func:`lp.primitives.visibility.edge_label`); features sharing a label (one
     curve split into several B-rep edges) are merged. ``rng``: a Generator or a seed. ``shape``: the
     part's built solid (default: built here); ``occluders``: the shape that hides things (default the
     part itself; e.g. a compound of several parts, so that they hide each other); ``part_name``:
@@ -300,7 +299,7 @@ def sample_visible(part, values, cameras, spacing_px: float = 5.0, sigma: float 
         features = cad.identify_edges(part, values, strict=False, shape=shape).features
     features = list(features)
     if labels is None:
-        labels = [feature_label(f.curve) for f in features]
+        labels = [edge_label(f.curve) for f in features]
     owners = cad.part_owners(part, values)
     seen_by = shape if occluders is None else occluders
     corners = corner_vertices(shape) if vertices else []
@@ -391,7 +390,7 @@ def segments_with_endpoint_noise(model, value, cameras, sigma: float, rng=None, 
     if features is None:
         features = cad.identify_edges(model, value, strict=False, shape=shape).features
     if labels is None:
-        labels = [feature_label(f.curve) for f in features]
+        labels = [edge_label(f.curve) for f in features]
     lines = [(lab, f) for lab, f in zip(labels, features) if f.edge_type == "GeomAbs_Line"]
     if not lines:
         return out

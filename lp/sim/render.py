@@ -10,7 +10,7 @@ Two modes:
   light at the projection centre plus an ambient term (per-vertex normals of the exact B-rep surfaces,
   perspective-correct interpolation). The canvas is reduced to the image by averaging each
   ``supersample × supersample`` block (area averaging): that is the antialiasing.
-- ``"edges"``: the visible parts of the edges and outlines that :func:`lp.sim.part.part_visibility`
+- ``"edges"``: the visible parts of the edges and outlines that :func:`lp.primitives.visibility.part_visibility`
   finds (OpenCascade's exact hidden-line removal and ray test, samples 1 px apart) are drawn as
   antialiased lines (``cv2.polylines`` with ``cv2.LINE_AA`` on the supersampled canvas,
   ``edge_width_px`` wide in the image) over the part's silhouette.
@@ -478,13 +478,13 @@ def _chains(q: np.ndarray, order_key: np.ndarray, visible: np.ndarray, max_step:
 
 def visible_polylines(visibility, camera: Camera, spacing_px: float, values=None) -> list:
     """Image polylines (each (K, 2) px) of the visible parts of the edges and outlines of a
-    :class:`lp.sim.part.PartVisibility` (or a :class:`lp.primitives.cad.Visibility`) computed with
+    :class:`lp.primitives.visibility.PartVisibility` (or a :class:`lp.primitives.visibility.Visibility`) computed with
     ``spacing_px``: consecutive visible samples of a curve (in t order, its other samples breaking the
     runs) closer than 2.5 × spacing are joined; a closed curve's last run joins its first."""
     out = []
     step = 2.5 * spacing_px
     curves = getattr(visibility, "curves", None)
-    if curves is None:  # lp.primitives.cad.Visibility
+    if curves is None:  # lp.primitives.visibility.Visibility
         curves = [(fs.t, fs.q, fs.t_hidden, fs.feature.closed) for fs in visibility.edges]
         curves += [(np.arange(len(o.q), dtype=float), o.q, np.array([]), False) for o in visibility.outlines]
     else:
@@ -540,7 +540,7 @@ def render(part_or_shape, camera: Camera, mode: str = "shaded", values=None, *, 
     ``"edges"`` (visible edges and outlines, ``edge_gray`` on the part's silhouette filled with
     ``fill_gray``, default the background). Edges mode needs the part's edge features: ``features``
     (from :func:`lp.primitives.cad.identify_edges`, computed here for a CSG part) or a ready
-    ``visibility`` (:func:`lp.sim.part.part_visibility` / :func:`lp.primitives.cad.visible_samples` of
+    ``visibility`` (:func:`lp.primitives.visibility.part_visibility` / :func:`lp.primitives.visibility.visible_samples` of
     this camera at any spacing, or a list of them for several parts; otherwise computed here with
     ``edge_spacing_px``).
 
@@ -590,7 +590,7 @@ def render(part_or_shape, camera: Camera, mode: str = "shaded", values=None, *, 
                 if not isinstance(part_or_shape, csg.Node):
                     raise ValueError("edges mode needs the part's features (identify_edges) or a visibility")
                 features = cad.identify_edges(part_or_shape, values, strict=False, shape=shape).features
-            from lp.visibility import part_visibility
+            from lp.primitives.visibility import part_visibility
 
             owners = (cad.part_owners(part_or_shape, values) if isinstance(part_or_shape, csg.Node)
                       else cad.owners_of(features))
