@@ -51,9 +51,9 @@ DENSE_SAMPLES = 400
 #:
 #: - ``"fit"``: n = max(1, ⌊L/spacing⌋) equal steps of L/n (≥ spacing, < 2 spacing), the first and
 #:   last sample half a step from the ends; open and closed curves alike;
-#: - ``"exact"``: open curves exactly ``spacing`` apart, centred (the end gaps equal, each < spacing/2
-#:   + ... i.e. (L − (n−1) spacing)/2 with n = ⌊L/spacing⌋ + 1); closed ones n = max(1, round(L/spacing))
-#:   equal steps, half a step from the start;
+#: - ``"exact"``: open curves exactly ``spacing`` apart, n = ⌊L/spacing⌋ + 1 samples, centred (both end
+#:   gaps (L − (n−1) spacing)/2 < spacing/2); closed ones n = max(1, round(L/spacing)) equal steps, half
+#:   a step from the start;
 #: - ``"stratified"``: n = ⌊L/spacing⌋ strata of L/n, one uniformly random position in each (needs ``rng``).
 PLACEMENTS = ("fit", "exact", "stratified")
 
