@@ -7,6 +7,13 @@ from __future__ import annotations
 
 import re
 
+#: exit codes of the ``lp`` commands (lp.cli): success; the adjustment ran but did not converge (the
+#: report is still printed and written); bad input or an ill-posed problem (an :class:`LpError`) or
+#: a usage error, as argparse gives.
+EXIT_OK = 0
+EXIT_NOT_CONVERGED = 1
+EXIT_ERROR = 2
+
 
 class LpError(Exception):
     """Base class of the errors the CLI reports in one line with exit code 2."""

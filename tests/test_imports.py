@@ -1,6 +1,7 @@
 """Issue 15 (8): the library's imports (tools/check_imports.py): no private name of one module is
-used by another, no import circle (lazy imports inside functions count), and ``import lp`` loads
-neither cadquery, OpenCascade (OCP) nor OpenCV (cv2): they load on first use."""
+used by another, no import circle (lazy imports inside functions count), no module outside lp.cli
+imports the command line (but ``python -m lp``, lp/__main__.py), and ``import lp`` loads neither
+cadquery, OpenCascade (OCP) nor OpenCV (cv2): they load on first use."""
 import importlib.util
 import subprocess
 import sys
@@ -30,6 +31,13 @@ def test_no_import_cycles():
     found = _checker().check()
     assert found.cycles_all == []
     assert found.cycles_top == []
+
+
+def test_no_library_module_imports_the_command_line():
+    found = _checker().check()
+    assert found.cli_users == []
+    # the check sees such an import: lp/__main__.py is the one allowed, and it is found as an edge
+    assert "lp.cli" in found.edges_all["lp.__main__"]
 
 
 def test_import_lp_is_light():

@@ -1,4 +1,5 @@
-"""Check the library's imports: private names imported across modules, and import circles.
+"""Check the library's imports: private names imported across modules, import circles, and imports
+of the command line (lp.cli) by the library.
 
 Parses every module of ``lp/``, ``primitives/`` (``lp.primitives``) and ``calibration/``
 (``lp.calibration``) with :mod:`ast` (nothing is imported) and reports
@@ -8,7 +9,10 @@ Parses every module of ``lp/``, ``primitives/`` (``lp.primitives``) and ``calibr
   bound by an import;
 - (b) the cycles of the module import graph, once counting every import (those inside functions,
   the lazy ones, too) and once counting top-level imports only (imports under ``if TYPE_CHECKING:``
-  are not edges in either).
+  are not edges in either);
+- (c) every module outside the command line (:data:`CLI`, ``lp.cli`` and its submodules) that imports
+  it, lazily or not, except :data:`CLI_ENTRY_POINTS` (``python -m lp``): the library does not depend
+  on its command lines.
 
 An import of a package's submodule (``from lp.primitives import curves``) is an edge to the
 submodule; ``from lp.primitives import Sphere`` is an edge to the package ``lp.primitives``.
@@ -28,6 +32,9 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 #: directory -> the package name it is installed as
 PACKAGES = {"lp": "lp", "primitives": "lp.primitives", "calibration": "lp.calibration"}
+#: the package of the command lines, and the modules outside it that may import it
+CLI = "lp.cli"
+CLI_ENTRY_POINTS = ("lp.__main__",)
 
 
 @dataclass
@@ -37,6 +44,7 @@ class Findings:
     private: list[tuple[str, int, str]] = field(default_factory=list)  # (module, line, "from x import _y")
     cycles_all: list[list[str]] = field(default_factory=list)          # with lazy imports
     cycles_top: list[list[str]] = field(default_factory=list)          # top-level imports only
+    cli_users: list[tuple[str, str]] = field(default_factory=list)     # (module, the lp.cli module it imports)
     edges_all: dict[str, set[str]] = field(default_factory=dict)
     edges_top: dict[str, set[str]] = field(default_factory=dict)
 
@@ -91,8 +99,13 @@ def _private(name: str) -> bool:
     return name.startswith("_") and not (name.startswith("__") and name.endswith("__"))
 
 
+def _in_cli(module: str) -> bool:
+    return module == CLI or module.startswith(CLI + ".")
+
+
 def check(root: Path = ROOT) -> Findings:
-    """Parse the library and return its private cross-module imports and import cycles."""
+    """Parse the library and return its private cross-module imports, import cycles and the modules
+    outside the command line that import it."""
     mods = modules(root)
     out = Findings(edges_all={m: set() for m in mods}, edges_top={m: set() for m in mods})
     for mod, path in mods.items():
@@ -130,6 +143,8 @@ def check(root: Path = ROOT) -> Findings:
                     and aliases[node.value.id] != mod):
                 out.private.append((mod, node.lineno, f"{aliases[node.value.id]}.{node.attr}"))
     out.private = sorted(set(out.private))
+    out.cli_users = sorted((m, t) for m, targets in out.edges_all.items() if not _in_cli(m) and m not in CLI_ENTRY_POINTS
+                           for t in targets if _in_cli(t))
     out.cycles_all = cycles(out.edges_all)
     out.cycles_top = cycles(out.edges_top)
     return out
@@ -182,10 +197,13 @@ def main() -> int:
         for comp in cyc:
             inner = sorted(f"{a} -> {b}" for a in comp for b in edges[a] if b in comp)
             print(f"cycle ({label}): {' , '.join(comp)}\n    " + "\n    ".join(inner))
+    for mod, target in f.cli_users:
+        print(f"command line imported: {mod} imports {target}")
     print(f"private imports across modules: {len(f.private)}")
     print(f"import cycles with lazy imports: {len(f.cycles_all)}")
     print(f"import cycles, top-level only: {len(f.cycles_top)}")
-    return 1 if (f.private or f.cycles_all or f.cycles_top) else 0
+    print(f"library modules importing the command line: {len(f.cli_users)}")
+    return 1 if (f.private or f.cycles_all or f.cycles_top or f.cli_users) else 0
 
 
 if __name__ == "__main__":

@@ -1,4 +1,4 @@
-"""``lp calibrate``: the command-line front end of the calibration package (registered in lp/cli/__init__.py).
+"""``lp calibrate``: the command-line front end of the calibration package :mod:`lp.calibration`.
 
     lp calibrate METHOD [INPUT] [--points F] [--lines F] [--lines3d F] [--images GLOB --pattern P]
                  [--size WxH] [--model TERMS] [--json PATH] [--yaml PATH] ...
@@ -9,6 +9,9 @@
 (an OpenCV camera YAML with rvec/tvec: the true camera of the first view), ``images``, ``pattern``,
 ``size = [W, H]``, ``pixel_size_mm``, ``sigma_px``, ``model``, ``line_terms``; file names relative to
 the TOML file); options given on the command line override it.
+
+Module contract (every ``lp.cli`` command module): :data:`HELP`, :data:`DESCRIPTION`, :data:`EPILOG`,
+:func:`add_arguments` and :func:`run`.
 """
 from __future__ import annotations
 
@@ -19,12 +22,11 @@ from pathlib import Path
 
 import numpy as np
 
-from lp.errors import InputError
-
-from lp.calibration.data import CalibrationData, parse_pattern, parse_size, points_from_images, read_lines3d_csv, \
-    read_lines_csv, read_points_csv
+from lp.errors import EXIT_NOT_CONVERGED, EXIT_OK, InputError
 
 METHOD_CHOICES = ("lines", "dlt", "tsai", "zhang", "yakimovsky", "compare")
+
+HELP = "calibrate a camera: lines (seed 002), dlt, tsai, zhang, yakimovsky, compare"
 
 DESCRIPTION = """\
 Calibrate a camera from control points (--points CSV view,X,Y,Z,u,v), image line segments (--lines CSV
@@ -60,7 +62,7 @@ errors are printed as one line 'lp: error: FILE: line N, column C: PROBLEM' and 
 
 
 def add_arguments(p) -> None:
-    """The options of ``lp calibrate`` on an argparse parser."""
+    """Add the options of ``lp calibrate`` to the argparse parser ``p``."""
     p.add_argument("method", metavar="METHOD", choices=METHOD_CHOICES,
                    help="lines, dlt, tsai, zhang, yakimovsky or compare")
     p.add_argument("input", metavar="INPUT", nargs="?", help="TOML file naming the data (required for compare "
@@ -125,6 +127,8 @@ def _toml(path: Path) -> dict:
 
 def load_data(args) -> tuple[CalibrationData, dict]:
     """CalibrationData and the effective options (model, line_terms) from the arguments and INPUT."""
+    from lp.calibration.data import CalibrationData, parse_pattern, parse_size, points_from_images, \
+        read_lines3d_csv, read_lines_csv, read_points_csv
     from lp.camera import Camera
     from lp.scene.opencv import read_camera_yaml
 
@@ -244,7 +248,9 @@ def result_text(res) -> str:
 
 
 def run(args) -> int:
-    """Execute ``lp calibrate``; returns the exit code (0, or 1 when a refinement did not converge)."""
+    """Run ``lp calibrate`` for the parsed ``args``; returns :data:`lp.errors.EXIT_OK`, or
+    :data:`lp.errors.EXIT_NOT_CONVERGED` (with a warning on stderr) when a refinement did not
+    converge. Bad options and data raise :class:`lp.errors.InputError`."""
     from lp.environment import environment
     from lp.scene.opencv import write_camera_yaml
     from lp.outputs import claim_stdout, write_output
@@ -271,7 +277,7 @@ def run(args) -> int:
                          args.quiet)
         if args.html:
             write_output(args.html, lambda p: table.to_html(p), "HTML comparison", args.quiet)
-        return 0
+        return EXIT_OK
     res = run_method(args.method, data, opt["model"], args.square_pixels, opt["line_terms"])
     if not args.quiet:
         text_out.write(result_text(res))
@@ -288,5 +294,5 @@ def run(args) -> int:
         write_output(args.yaml, lambda p: write_camera_yaml(p, obj), "camera YAML", args.quiet, suffix=".yaml")
     if res.refinement is not None and not res.refinement.converged:
         print(f"lp: warning: the refinement did not converge: {res.refinement.solution.message}", file=sys.stderr)
-        return 1
-    return 0
+        return EXIT_NOT_CONVERGED
+    return EXIT_OK

@@ -1,22 +1,22 @@
-"""``lp measure``: the command line of :mod:`lp.image.measure` (reading the part, cameras and images, writing
-the report, overlays and STEP). The measurement itself is :func:`lp.image.measure.measure`."""
+"""``lp measure --part PART --cameras CAMS IMAGE...``: the command line of :mod:`lp.image.measure`
+(reading the part, cameras and images, writing the report, overlays and STEP). The measurement
+itself is :func:`lp.image.measure.measure`.
+
+Module contract (every ``lp.cli`` command module): :data:`HELP`, :data:`DESCRIPTION`, :data:`EPILOG`,
+:func:`add_arguments` and :func:`run`; the measurement modules are imported inside :func:`run`.
+"""
 from __future__ import annotations
 
 from pathlib import Path
 
 import numpy as np
 
-from lp.image.measure import MeasureOptions, with_rotation_of, measure
-from lp.image.association import AssociationOptions
+from lp.errors import EXIT_NOT_CONVERGED, EXIT_OK
 from lp.variables import Values
 
-# ================================================================================================
-# The command line: lp measure --part PART --cameras CAMS IMAGE...
-# ================================================================================================
+HELP = "measure a CAD part in images: association of edges, robust adjustment, overlays, STEP"
 
-CLI_HELP = "measure a CAD part in images: association of edges, robust adjustment, overlays, STEP"
-
-CLI_DESCRIPTION = """\
+DESCRIPTION = """\
 Measure the part of PART (a scene file with [parts.NAME] tables: its CSG expression, design
 dimensions and, as `initial`, the starting values) in the IMAGEs taken by the calibrated and oriented
 cameras of CAMS (held fixed). Each round projects the visible edges and outlines of the part at its
@@ -42,7 +42,7 @@ writes that report to stdout instead of a file; the report text then goes to std
 it), so stdout holds the document alone.
 """
 
-CLI_EPILOG = """\
+EPILOG = """\
 examples:
   lp simulate fixtures/cylinder.toml fixtures/cylinder.toml --out sim --blur 1 --noise 3
   lp measure --part fixtures/cylinder.toml --cameras fixtures/cylinder.toml --synthesize fitted \\
@@ -54,7 +54,7 @@ errors are printed as one line 'lp: error: FILE: KEY: PROBLEM' and exit with cod
 
 
 def add_arguments(p) -> None:
-    """The options of ``lp measure``."""
+    """Add the options of ``lp measure`` to the argparse parser ``p``."""
     p.add_argument("images", nargs="+", metavar="IMAGE", help="one image per camera (PNG, JPEG, TIFF...)")
     p.add_argument("--part", required=True, metavar="PART", help="scene file with [parts.NAME] (.toml, .yaml, .yml)")
     p.add_argument("--name", metavar="NAME", help="which [parts.NAME] (needed when PART has several)")
@@ -206,7 +206,7 @@ def _part_from_scene(path: Path, name: str | None):
 
 
 def _synthesizer(kind: str, part, cams, imgs, blur_px: float):
-    """The ``synthesize`` of :class:`MeasureOptions` for ``lp measure --synthesize KIND``."""
+    """The ``synthesize`` of :class:`lp.image.measure.MeasureOptions` for ``lp measure --synthesize KIND``."""
     if kind == "fitted":
         from lp.image.photometry import FittedShading
 
@@ -231,13 +231,20 @@ def _shaded_synthesizer(part, blur_px: float):
     return synth
 
 
-def run_cli(args) -> int:
-    """``lp measure``: read the inputs, run :func:`measure`, write the report, overlays and STEP
-    (each file named on stderr); ``-`` as the JSON or HTML path writes that report to stdout and the
-    text to stderr."""
+def run(args) -> int:
+    """Run ``lp measure`` for the parsed ``args``: read the inputs, run
+    :func:`lp.image.measure.measure`, write the report, overlays and STEP (each file named on
+    stderr); ``-`` as the JSON or HTML path writes that report to stdout and the text to stderr.
+
+    Returns :data:`lp.errors.EXIT_OK`, or :data:`lp.errors.EXIT_NOT_CONVERGED` (with a warning on
+    stderr) when the final adjustment did not converge; bad options, files and images raise
+    :class:`lp.errors.InputError`.
+    """
     import sys
 
     from lp.errors import InputError
+    from lp.image.association import AssociationOptions
+    from lp.image.measure import MeasureOptions, measure, with_rotation_of
     from lp.outputs import claim_stdout, note_written, write_output
 
     to_stdout = claim_stdout(**{"--json": args.json, "--html": args.html})
@@ -332,5 +339,5 @@ def run_cli(args) -> int:
         print(f"lp: warning: {res.message}", file=sys.stderr)
     if not res.solution.converged:
         print(f"lp: warning: the adjustment did not converge: {res.solution.message}", file=sys.stderr)
-        return 1
-    return 0
+        return EXIT_NOT_CONVERGED
+    return EXIT_OK

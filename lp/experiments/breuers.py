@@ -25,7 +25,6 @@ Setup (docs/experiments-breuers.md says why each choice was made):
 from __future__ import annotations
 
 import json
-import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -1047,32 +1046,3 @@ general pan/tilt/swing convention stays as written until a cleaner source settle
 errors depend on the viewing geometry, so a different reading would change our numbers (not the
 paper's).
 """
-
-
-def cmd_reproduce(args) -> int:
-    """``lp reproduce breuers``: the main tables with ``--noise`` (default: variance) on stdout (stderr
-    when an output goes to stdout), the Markdown page only with ``--markdown PATH`` (the other reading
-    of the noise is run for it too), the JSON rows of the main tables with ``--json PATH`` (``-``:
-    stdout); each file written is named on stderr."""
-    from lp.errors import InputError
-    from lp.outputs import claim_stdout, write_output
-
-    to_stdout = claim_stdout(**{"--json": args.json, "--markdown": args.markdown})
-
-    if args.trials < 1:
-        raise InputError(None, "--trials", f"needs at least 1 trial, not {args.trials}")
-    noise = getattr(args, "noise", "variance")
-    rows = run_experiment(trials=args.trials, seed=args.seed, progress=not args.quiet, noise=noise)
-    if not args.quiet:
-        out = sys.stderr if to_stdout else sys.stdout
-        out.write(f"noise: {noise} reading (sigma = {'sqrt(number)' if noise == 'variance' else 'number'} px)\n")
-        out.write(text_summary(rows))
-        out.flush()
-    if args.markdown:
-        other = "std" if noise == "variance" else "variance"
-        alt = run_experiment(trials=args.trials, seed=args.seed, progress=not args.quiet, noise=other)
-        page = markdown_page(rows, args.trials, args.seed, alt, noise)
-        write_output(args.markdown, lambda p: p.write_text(page), "Markdown page", args.quiet)
-    if args.json:
-        write_output(args.json, lambda p: write_json(rows, p, args.seed), "JSON rows", args.quiet)
-    return 0

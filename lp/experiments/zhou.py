@@ -19,7 +19,6 @@ is written by :func:`markdown_page` and says why each choice was made.
 from __future__ import annotations
 
 import json
-import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -1231,36 +1230,6 @@ hold every one below 10⁻⁹ × max(|design|, 1)).
 - The seed's own image-point extraction (which pixels of its rasters it measured, how densely) is not
   described; our points are a simulation of it, so our σ say what its images allowed, not what it did.
 """
-
-
-def cmd_reproduce(args) -> int:
-    """``lp reproduce zhou``: the summary table (stderr when an output goes to stdout), the Markdown
-    page only with ``--markdown PATH``, the JSON rows with ``--json PATH`` (``-``: stdout); each file
-    written is named on stderr."""
-    from lp.errors import InputError
-    from lp.outputs import claim_stdout, write_output
-
-    to_stdout = claim_stdout(**{"--json": args.json, "--markdown": args.markdown})
-
-    tables = TABLES
-    if getattr(args, "tables", None):
-        try:
-            tables = tuple(int(x) for x in str(args.tables).split(",") if x.strip())
-        except ValueError:
-            raise InputError(None, "--tables", f"expected a comma-separated list of table numbers, not {args.tables!r}")
-        bad = [t for t in tables if t not in TABLES]
-        if bad or not tables:
-            raise InputError(None, "--tables",
-                             f"tables must be among {', '.join(map(str, TABLES))}, not {args.tables!r}")
-    results = run_experiment(tables, seed=args.seed, progress=not args.quiet)
-    if not args.quiet:
-        (sys.stderr if to_stdout else sys.stdout).write(text_summary(results))
-    if args.markdown:
-        page = markdown_page(results, args.seed)
-        write_output(args.markdown, lambda p: p.write_text(page), "Markdown page", args.quiet)
-    if args.json:
-        write_output(args.json, lambda p: write_json(results, p, args.seed), "JSON rows", args.quiet)
-    return 0
 
 
 def undetermined(scene: Scene, seed: int = 2024) -> list:
