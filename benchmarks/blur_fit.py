@@ -1,7 +1,7 @@
 """The blur fit of lp.image.photometry with Tukey's biweight against least squares, at the true values (the
 figures of docs/photometry.md, step 4).
 
-Renders a scene of tests/test_measure.py (both cameras) for each seed, fits the photometry at the
+Renders a scene of lp.sim.cases (the rendered scenes of tests/test_measure.py, both cameras) for each seed, fits the photometry at the
 true values with ``fit_shading`` (biweight, the default) and with ``tukey_c=None`` (least squares),
 and prints the blur estimates and their mean ± sd.
 
@@ -14,18 +14,12 @@ About 1 s an image.
 from __future__ import annotations
 
 import argparse
-import sys
-from pathlib import Path
 
 import numpy as np
 
-TESTS = Path(__file__).resolve().parent.parent / "tests"
-sys.path.insert(0, str(TESTS))
-
-import test_measure as tm  # noqa: E402  (the rendered scenes of the tests)
-
-from lp.image.photometry import fit_shading, lambert_layers  # noqa: E402
-from lp.sim.render import render  # noqa: E402
+from lp.image.photometry import fit_shading, lambert_layers
+from lp.sim import cases
+from lp.sim.render import render
 
 
 def main(argv=None) -> int:
@@ -36,13 +30,13 @@ def main(argv=None) -> int:
     p.add_argument("clutter", type=int, help="background shapes per image")
     p.add_argument("seeds", type=int, nargs="+")
     args = p.parse_args(argv)
-    part, cams = tm.scene_of(args.scene)
+    part, cams = cases.scene_of(args.scene)
     _, truth = part.variables()
     robust, squares = [], []
     for seed in args.seeds:
         for i, c in enumerate(cams):
             img = render(part, c, "shaded", values=truth, blur_px=args.blur, noise_gray=args.noise,
-                         clutter=args.clutter, background=tm.BACKGROUND, seed=[seed, i]).image
+                         clutter=args.clutter, background=cases.BACKGROUND, seed=[seed, i]).image
             cover, S = lambert_layers(part, c, truth)
             robust.append(fit_shading(img, cover, S).blur_px)
             squares.append(fit_shading(img, cover, S, tukey_c=None).blur_px)

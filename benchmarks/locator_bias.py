@@ -1,7 +1,7 @@
 """Edge-locator calibration at the true values: predicted point σ against Monte-Carlo scatter, and the
 mean offset per feature (the bias figures of docs/tutorial-measure.md, "Limits").
 
-Renders the cylinder of tests/test_measure.py (the fixture's first camera, 512 px) K times with fresh
+Renders the cylinder of lp.sim.cases (that of tests/test_measure.py, the fixture's first camera, 512 px) K times with fresh
 noise, searches it at the true values (range 4 px), corrects each search by the fitted photometry's
 synthesis (lp.image.photometry.FittedShading), and compares every found point with the true projected
 curve. Per feature it prints the median predicted σ, the median empirical σ over the realisations,
@@ -17,22 +17,16 @@ About 2 s a realisation.
 from __future__ import annotations
 
 import argparse
-import sys
-from pathlib import Path
 
 import numpy as np
 
-TESTS = Path(__file__).resolve().parent.parent / "tests"
-sys.path.insert(0, str(TESTS))
-
-import test_measure as tm  # noqa: E402  (the rendered scenes of the tests)
-from helpers import normal_offsets  # noqa: E402
-
-from lp.image.association import AssociationOptions, ImageEvidence, associate, extend_features, visible  # noqa: E402
-from lp.image.measure import _correct_by_synthesis  # noqa: E402
-from lp.image.photometry import FittedShading  # noqa: E402
-from lp.sim.render import render  # noqa: E402
-from lp.primitives import cad  # noqa: E402
+from lp.image.association import AssociationOptions, ImageEvidence, associate, extend_features, visible
+from lp.image.measure import _correct_by_synthesis
+from lp.image.photometry import FittedShading
+from lp.sim import cases
+from lp.sim.cases import normal_offsets
+from lp.sim.render import render
+from lp.primitives import cad
 
 
 def main(argv=None) -> int:
@@ -48,7 +42,7 @@ def main(argv=None) -> int:
     p.add_argument("--background-tolerance", type=float, default=None,
                    help="the background test (MeasureOptions.background_tolerance; default off)")
     args = p.parse_args(argv)
-    part, cams = tm.scene_of(args.scene)
+    part, cams = cases.scene_of(args.scene)
     _, truth = part.variables()
     feats = extend_features(cad.identify_edges(part, truth, strict=False).features, 0.1)
     opt = AssociationOptions(range_px=4.0)
@@ -57,7 +51,7 @@ def main(argv=None) -> int:
     err, sig = {}, {}
     for k in range(args.realisations):
         img = render(part, cam, "shaded", values=truth, blur_px=args.blur, noise_gray=args.noise,
-                     background=tm.BACKGROUND, seed=[1000 + k, args.view]).image
+                     background=cases.BACKGROUND, seed=[1000 + k, args.view]).image
         ev = ImageEvidence(img, opt.sigma, opt.edge_model)
         a = associate(ev, cam, part, truth, feats, opt, name=cam.name, visibility=vis)
         _correct_by_synthesis(a, FittedShading(part, {cam.name: img})(cam, truth), ev, opt,

@@ -16,31 +16,26 @@ import argparse
 import contextlib
 import io
 import json
-import sys
 import tempfile
 from pathlib import Path
 
 import numpy as np
 
-TESTS = Path(__file__).resolve().parent.parent / "tests"
-sys.path.insert(0, str(TESTS))
-
-import test_measure as tm  # noqa: E402  (the scene and the renderer settings of the test)
-from lp.cli import main as lp_main  # noqa: E402
-from lp.cli.measure import _cameras_from_scene, _part_from_scene  # noqa: E402
-from lp.sim.render import render  # noqa: E402
+from lp.cli import main as lp_main
+from lp.sim import cases  # the scene and the renderer settings of the test
+from lp.sim.render import render
 
 TRUTH = {"radius": 300.0, "height": 400.0}
 
 
 def one(seed: int, d: Path, synth: list[str]) -> dict:
     scene = d / "cyl.toml"
-    scene.write_text(tm.SMALL_SCENE)
-    entry, _, _ = _part_from_scene(scene, None)
-    cams = _cameras_from_scene(scene, [Path("left"), Path("right")])
+    scene.write_text(cases.SMALL_CYLINDER_SCENE)
+    entry = cases.scene_part(scene)
+    cams = cases.scene_cameras(scene)  # left, right
     for i, c in enumerate(cams):
         render(entry.node, c, "shaded", values=entry.design, blur_px=1.0, noise_gray=3.0,
-               background=tm.BACKGROUND, seed=[seed, i]).write(d / f"{c.name}.png")
+               background=cases.BACKGROUND, seed=[seed, i]).write(d / f"{c.name}.png")
     out = d / "out"
     with contextlib.redirect_stdout(io.StringIO()):
         code = lp_main(["measure", "--part", str(scene), "--cameras", str(scene), str(d / "left.png"),

@@ -12,7 +12,7 @@ corrects with the renderer's own photometry and blur instead of the fitted one; 
     .venv/bin/python benchmarks/measure_seed_sweep.py "complex cluttered" 18 24
     .venv/bin/python benchmarks/measure_seed_sweep.py complex 16 56 --set near_lost_px=None
 
-Cases: the keys of tests/test_measure.py's CASES (scene, blur, noise, clutter); the photometry is
+Cases: the keys of lp.sim.cases.CASES (those of tests/test_measure.py) (scene, blur, noise, clutter); the photometry is
 fitted to each image (lp.image.photometry.FittedShading), the start is 3° / 3 % off. About 5 s a seed for
 the cylinder and the sphere, 20 s for the complex object.
 """
@@ -20,21 +20,16 @@ from __future__ import annotations
 
 import argparse
 import ast
-import sys
-from pathlib import Path
 
 import numpy as np
 
-TESTS = Path(__file__).resolve().parent.parent / "tests"
-sys.path.insert(0, str(TESTS))
-
-import test_measure as tm  # noqa: E402  (the rendered scenes of the tests)
-from helpers import z_scores  # noqa: E402
+from lp.sim import cases
+from lp.sim.cases import z_scores
 
 
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("case", choices=sorted(tm.CASES), help="a rendered case of tests/test_measure.py")
+    p.add_argument("case", choices=sorted(cases.CASES), help="a rendered case of lp.sim.cases (tests/test_measure.py)")
     p.add_argument("first", type=int, help="first seed")
     p.add_argument("stop", type=int, help="one past the last seed")
     p.add_argument("--known-photometry", action="store_true",
@@ -44,7 +39,7 @@ def main(argv=None) -> int:
     p.add_argument("--show", default="", metavar="LEAF.PARAM,...",
                    help="also print these parameters' z per seed, e.g. frustum.X0,frustum.ax")
     args = p.parse_args(argv)
-    scene, blur, noise, clutter, _ = tm.CASES[args.case]
+    scene, blur, noise, clutter, _ = cases.CASES[args.case]
     worst, stable, s0, zs = [], 0, [], {}
     shown = [key for key in args.show.split(",") if key]
     options = {}
@@ -55,10 +50,10 @@ def main(argv=None) -> int:
     if args.known_photometry:
         from lp.cli.measure import _shaded_synthesizer
 
-        synthesize = _shaded_synthesizer(tm.scene_of(scene)[0], blur)
+        synthesize = _shaded_synthesizer(cases.scene_of(scene)[0], blur)
     for seed in range(args.first, args.stop):
         try:
-            res, truth = tm.run_case(tm.scene_of(scene), blur, noise, clutter, seed, synthesize=synthesize, **options)
+            res, truth = cases.run_case(cases.scene_of(scene), blur, noise, clutter, seed, synthesize=synthesize, **options)
         except Exception as exc:  # a failed measurement is a result of the sweep, not its end
             print(f"seed {seed}: failed: {exc}", flush=True)
             worst.append(np.inf)

@@ -1,6 +1,6 @@
 """Do the points' weights depend on the noise that moved them? Offsets and σ at the true values.
 
-Renders the sphere (or the cylinder) of tests/test_measure.py K times per view with fresh noise,
+Renders the sphere (or the cylinder) of lp.sim.cases (those of tests/test_measure.py) K times per view with fresh noise,
 searches it at the truth (range 4 px) and corrects it by the fitted photometry's synthesis as
 ``lp measure`` does (4 noisy copies, the background test). Per view and feature it prints the mean
 offset of the found points from the true curve (px, along the model's normal) unweighted and
@@ -15,22 +15,16 @@ About 4 s a realisation and view.
 from __future__ import annotations
 
 import argparse
-import sys
-from pathlib import Path
 
 import numpy as np
 
-HERE = Path(__file__).resolve().parent
-sys.path.insert(0, str(HERE.parent / "tests"))
-
-import test_measure as tm  # noqa: E402  (the rendered scenes of the tests)
-from helpers import normal_offsets  # noqa: E402
-
-from lp.image.association import AssociationOptions, ImageEvidence, associate, extend_features, visible  # noqa: E402
-from lp.image.measure import _correct_by_synthesis  # noqa: E402
-from lp.image.photometry import FittedShading  # noqa: E402
-from lp.sim.render import render  # noqa: E402
-from lp.primitives import cad  # noqa: E402
+from lp.image.association import AssociationOptions, ImageEvidence, associate, extend_features, visible
+from lp.image.measure import _correct_by_synthesis
+from lp.image.photometry import FittedShading
+from lp.sim import cases
+from lp.sim.cases import normal_offsets
+from lp.sim.render import render
+from lp.primitives import cad
 
 
 def _line(name, e, s):
@@ -47,7 +41,7 @@ def main(argv=None) -> int:
     p.add_argument("noise", type=float, help="noise σ (gray levels)")
     p.add_argument("realisations", type=int, help="noise realisations per view")
     args = p.parse_args(argv)
-    part, cams = tm.scene_of(args.scene)
+    part, cams = cases.scene_of(args.scene)
     _, truth = part.variables()
     feats = extend_features(cad.identify_edges(part, truth, strict=False).features, 0.1)
     opt = AssociationOptions(range_px=4.0)
@@ -56,7 +50,7 @@ def main(argv=None) -> int:
         vis = visible(part, feats, cam, opt.spacing, truth, True)
         for k in range(args.realisations):
             img = render(part, cam, "shaded", values=truth, blur_px=args.blur, noise_gray=args.noise,
-                         background=tm.BACKGROUND, seed=[2000 + k, ci]).image
+                         background=cases.BACKGROUND, seed=[2000 + k, ci]).image
             ev = ImageEvidence(img, opt.sigma, opt.edge_model)
             a = associate(ev, cam, part, truth, feats, opt, name=cam.name, visibility=vis)
             photo = {tr.key: tr.sigma_px.copy() for tr in a.tracks}

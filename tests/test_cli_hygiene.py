@@ -19,7 +19,8 @@ from lp.environment import environment
 from lp.outputs import bound_str, claim_stdout, roundoff, write_output
 from lp.progress import NoProgress, progress
 
-from helpers import SMALL_CYLINDER_SCENE, assert_one_line_error
+from helpers import assert_one_line_error
+from lp.sim.cases import SMALL_CYLINDER_SCENE
 
 ROOT = Path(__file__).resolve().parents[1]
 DEFAULT = ROOT / "fixtures" / "default.toml"

@@ -31,7 +31,7 @@ from dataclasses import replace
 
 import numpy as np
 
-from helpers import z_scores
+from lp.sim.cases import z_scores
 
 
 def _decisions(res):

@@ -19,7 +19,7 @@ from lp.sim.render import render
 from lp.variables import frame_from_axis
 from lp.primitives.csg import Box, Cylinder, Sphere
 
-from helpers import ring_cameras, z_scores
+from lp.sim.cases import ring_cameras, z_scores
 from stats import assert_sigma0, assert_z_within
 
 

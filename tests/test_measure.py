@@ -6,7 +6,8 @@ complex object (the layout of docs/primitives.md, bore from below) in two 640 ×
 rendered with lp.sim.render (shaded, Lambert light at the camera, 4 × 4 supersampling, background 40 gray)
 at several blur (σ 0.5-2 px), noise (σ 2-5 gray) and clutter (0-8 background shapes) levels. The
 measurement starts 3° and 3 % off the truth (the whole part turned by 3° about a random axis, moved by
-3 % of its size and scaled by 1 ± 3 %).
+3 % of its size and scaled by 1 ± 3 %). The scenes, the cases and the renderer settings are
+lp.sim.cases (shared with benchmarks/).
 
 How "σ0 consistent with the rendered noise" is judged: every point's a priori σ is propagated from
 the image noise that lp.image.features.estimate_noise *measures in the image* (checked here to be within
@@ -29,86 +30,19 @@ import cv2
 import numpy as np
 import pytest
 
-from lp.camera import Camera, Intrinsics
 from lp.errors import UndeterminedError
-from lp.image.measure import MeasureOptions, measure, perturb_part_values
 from lp.cli.measure import _cameras_from_scene, _part_from_scene
 from lp.observations import CurvePoints
 from lp.image.photometry import FittedShading, fit_shading, lambert_layers
 from lp.problem import Problem, SolveOptions
 from lp.sim.render import render
 from lp.robust import Tukey, solve_robust
-from lp.primitives.csg import Box, Cylinder, Frustum
+from lp.primitives.csg import Box, Cylinder
 
-from helpers import SMALL_CYLINDER_SCENE, normal_offsets, ring_cameras, z_scores
+from lp.sim.cases import BACKGROUND, CASES, SMALL_CYLINDER_SCENE, normal_offsets, run_case, scene_of, z_scores
 from stats import assert_sigma0, assert_z_within, binom_max, z_threshold
 
-FIXTURES = Path(__file__).resolve().parent.parent / "fixtures"
-BACKGROUND = 40.0
-
-
-def _scaled(cam, k):
-    I = cam.intrinsics
-    W, H = int(I.width * k), int(I.height * k)
-    return Camera(Intrinsics(fx=I.fx * k, fy=I.fy * k, cx=(W - 1) / 2, cy=(H - 1) / 2, width=W, height=H),
-                  cam.pose, name=cam.name)
-
-
-def fixture_scene(name):
-    entry, _, _ = _part_from_scene(FIXTURES / f"{name}.toml", None)
-    # the fixture's cameras (the cylinder: the paper's 200² px, f 320 px), or fixtures/cameras/NAME.toml
-    # where that file says why (the sphere), rendered at 512² px: the same poses, finer pixels
-    cam_file = FIXTURES / "cameras" / f"{name}.toml"
-    cam_file = cam_file if cam_file.exists() else FIXTURES / f"{name}.toml"
-    cams = [_scaled(c, 512 / c.intrinsics.width) for c in _cameras_from_scene(cam_file, [Path("left"), Path("right")])]
-    return entry.node, cams
-
-
-def table11_part():
-    cube = Box("cube", 600, 400, 200).translate((150, 150, 0))
-    cylinder1 = Cylinder("cylinder1", 200, 200).translate((0, 0, 0))
-    frustum = Frustum("frustum", 200, 100, 300).translate((0, 0, 200))
-    hole = Cylinder("hole", 100, 300).translate((0, 0, -50))
-    cylinder2 = Cylinder("cylinder2", 100, 200).translate((200, 200, -200))
-    return (cube | cylinder1 | frustum | cylinder2) - hole
-
-
-def complex_scene():
-    return table11_part(), ring_cameras([150, 100, 50], 2900, [20, 65], 30, 1100, 640, 480)
-
-
-def run_case(scene, blur, noise, clutter, seed, synthesize=True, **options):
-    part, cams = scene
-    _, truth = part.variables()
-    imgs = [render(part, c, "shaded", values=truth, blur_px=blur, noise_gray=noise, clutter=clutter,
-                   background=BACKGROUND, seed=[seed, i]).image for i, c in enumerate(cams)]
-    start = perturb_part_values(part, truth, np.random.default_rng(seed), angle_deg=3.0, fraction=0.03)
-    # the photometry fitted to the photographs (lp.image.photometry): neither albedo, light nor blur is told
-    synth = (synthesize if callable(synthesize) else
-             FittedShading(part, {c.name: im for c, im in zip(cams, imgs)}) if synthesize else None)
-    opt = MeasureOptions(**{"synthesize": synth, "held_at": "design", "max_rounds": 8, **options})
-    return measure(part, cams, imgs, start, opt), truth
-
-
-CASES = {
-    # name: (scene, blur px, noise gray, clutter shapes, seed)
-    "cylinder sharp": ("cylinder", 0.5, 2.0, 4, 11),
-    "cylinder": ("cylinder", 1.0, 3.0, 0, 12),
-    "cylinder blurred, cluttered": ("cylinder", 2.0, 5.0, 8, 13),
-    "sphere": ("sphere", 1.0, 3.0, 0, 14),
-    "sphere blurred, cluttered": ("sphere", 2.0, 5.0, 8, 15),
-    "complex": ("complex", 1.0, 3.0, 0, 16),
-    "complex cluttered": ("complex", 1.5, 4.0, 6, 18),
-}
-
-_SCENES = {}
 _RESULTS = {}
-
-
-def scene_of(name):
-    if name not in _SCENES:
-        _SCENES[name] = complex_scene() if name == "complex" else fixture_scene(name)
-    return _SCENES[name]
 
 
 def result(case):

@@ -16,7 +16,7 @@ from lp.image.photometry import FittedShading, fit_shading, lambert_layers
 from lp.sim.render import render
 from lp.primitives.csg import Cylinder, Sphere
 
-from helpers import ring_cameras, z_scores
+from lp.sim.cases import ring_cameras, z_scores
 from stats import assert_sigma0, assert_z_within
 
 ALBEDO, AMBIENT, BACKGROUND = 0.6, 0.1, 70.0
