@@ -9,7 +9,15 @@ import re
 
 __all__ = [
     "LpError", "InputError", "ProblemError", "UndeterminedError", "one_line",
+    "EXIT_OK", "EXIT_NOT_CONVERGED", "EXIT_ERROR",
 ]
+
+#: exit codes of the ``lp`` commands (lp.cli): success; the adjustment ran but did not converge (the
+#: report is still printed and written); bad input or an ill-posed problem (an :class:`LpError`) or
+#: a usage error, as argparse gives.
+EXIT_OK = 0
+EXIT_NOT_CONVERGED = 1
+EXIT_ERROR = 2
 
 
 class LpError(Exception):
