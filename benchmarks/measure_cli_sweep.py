@@ -27,7 +27,7 @@ sys.path.insert(0, str(TESTS))
 
 import test_measure as tm  # noqa: E402  (the scene and the renderer settings of the test)
 from lp.cli import main as lp_main  # noqa: E402
-from lp.cli.measure import _cameras_from_scene, _part_from_scene  # noqa: E402
+from lp.scene import load_cameras, load_part  # noqa: E402
 from lp.sim.render import render  # noqa: E402
 
 TRUTH = {"radius": 300.0, "height": 400.0}
@@ -36,8 +36,8 @@ TRUTH = {"radius": 300.0, "height": 400.0}
 def one(seed: int, d: Path, synth: list[str]) -> dict:
     scene = d / "cyl.toml"
     scene.write_text(tm.SMALL_SCENE)
-    entry, _, _ = _part_from_scene(scene, None)
-    cams = _cameras_from_scene(scene, [Path("left"), Path("right")])
+    entry = load_part(scene).entry
+    cams = list(load_cameras(scene).cameras().values())
     for i, c in enumerate(cams):
         render(entry.node, c, "shaded", values=entry.design, blur_px=1.0, noise_gray=3.0,
                background=tm.BACKGROUND, seed=[seed, i]).write(d / f"{c.name}.png")

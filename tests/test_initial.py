@@ -350,13 +350,12 @@ def test_cli_init_detect(tmp_path, capsys):
     import json
 
     from lp.cli import main
-    from lp.cli.measure import _cameras_from_scene, _part_from_scene
-    from pathlib import Path
+    from lp.scene import load_cameras, load_part
 
     scene_path = tmp_path / "cyl.toml"
     scene_path.write_text(CLI_SCENE)
-    entry, _, _ = _part_from_scene(scene_path, None)
-    cams = _cameras_from_scene(scene_path, [Path("left"), Path("right")])
+    entry = load_part(scene_path).entry
+    cams = list(load_cameras(scene_path).cameras().values())
     for i, c in enumerate(cams):
         render(entry.node, c, "shaded", values=entry.design, blur_px=1.0, noise_gray=3.0, background=40.0,
                seed=[7, i]).write(tmp_path / f"{c.name}.png")

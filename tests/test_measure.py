@@ -32,7 +32,7 @@ import pytest
 from lp.camera import Camera, Intrinsics
 from lp.errors import UndeterminedError
 from lp.image.measure import MeasureOptions, measure, perturb_part_values
-from lp.cli.measure import _cameras_from_scene, _part_from_scene
+from lp.scene import load_cameras, load_part
 from lp.observations import CurvePoints
 from lp.image.photometry import FittedShading, fit_shading, lambert_layers
 from lp.problem import Problem, SolveOptions
@@ -55,12 +55,12 @@ def _scaled(cam, k):
 
 
 def fixture_scene(name):
-    entry, _, _ = _part_from_scene(FIXTURES / f"{name}.toml", None)
+    entry = load_part(FIXTURES / f"{name}.toml").entry
     # the fixture's cameras (the cylinder: the paper's 200² px, f 320 px), or fixtures/cameras/NAME.toml
     # where that file says why (the sphere), rendered at 512² px: the same poses, finer pixels
     cam_file = FIXTURES / "cameras" / f"{name}.toml"
     cam_file = cam_file if cam_file.exists() else FIXTURES / f"{name}.toml"
-    cams = [_scaled(c, 512 / c.intrinsics.width) for c in _cameras_from_scene(cam_file, [Path("left"), Path("right")])]
+    cams = [_scaled(c, 512 / c.intrinsics.width) for c in list(load_cameras(cam_file).cameras().values())]
     return entry.node, cams
 
 
@@ -461,8 +461,8 @@ def small_scene(tmp_path_factory):
     d = tmp_path_factory.mktemp("measure_cli")
     scene = d / "cyl.toml"
     scene.write_text(SMALL_SCENE)
-    entry, _, _ = _part_from_scene(scene, None)
-    cams = _cameras_from_scene(scene, [Path("left"), Path("right")])
+    entry = load_part(scene).entry
+    cams = list(load_cameras(scene).cameras().values())
     for i, c in enumerate(cams):
         r = render(entry.node, c, "shaded", values=entry.design, blur_px=1.0, noise_gray=3.0, background=BACKGROUND,
                    seed=[5, i])

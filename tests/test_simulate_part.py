@@ -15,8 +15,8 @@ import pytest
 
 from lp.camera import Camera, Intrinsics, Pose
 from lp.cli import main
-from lp.sim.part import (corner_vertices, run_simulate, sample_visible, segments_with_endpoint_noise,
-                              toml_dumps)
+from lp.scene.writing import toml_dumps
+from lp.sim.part import corner_vertices, run_simulate, sample_visible, segments_with_endpoint_noise
 from lp.primitives import polyhedra
 from lp.primitives.csg import Box, Cylinder, Sphere
 

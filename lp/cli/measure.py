@@ -105,33 +105,14 @@ def _read_image(path: Path):
     return img
 
 
-def _scene_section(path: Path, key: str, hint: str):
-    """``(parse context, {key: table})`` of the top-level ``[key]`` table of a scene file; an InputError
-    naming the file and the key (with ``hint``) when it has none."""
-    import lp.scene.sections as sc
-    from lp.errors import InputError
-
-    ctx = sc.ParseContext(path)
-    doc = ctx.table(sc.read_document(path), "")
-    if key not in doc:
-        raise InputError(path, key, f"missing ({hint})")
-    return ctx, {key: doc[key]}
-
-
 def _cameras_from_scene(path: Path, images: list):
-    import lp.scene.sections as sc
-    from lp.camera import Camera, Intrinsics, Pose
+    """The cameras of the scene file ``path`` (:func:`lp.scene.load_cameras`, at their stated values),
+    one per image: the camera named like each image's stem, or, if not every stem names one, the
+    cameras in file order (as many as images). InputError otherwise."""
     from lp.errors import InputError
-    from lp.variables import PoseVar
+    from lp.scene import load_cameras
 
-    ctx, section = _scene_section(path, "cameras", "give [cameras.NAME] tables, OpenCV YAML files or a directory of them")
-    initial, true = Values(), Values()
-    entries = sc.parse_cameras(ctx, section, initial, true, {}, [])
-    cams = {}
-    for name, e in entries.items():
-        intr = Intrinsics.from_vector(initial[e.view.intrinsics], width=e.view.width, height=e.view.height)
-        R, C = PoseVar.split(initial[e.view.pose])
-        cams[name] = Camera(intr, Pose(R, C), name=name)
+    cams = load_cameras(path).cameras("initial")
     stems = [p.stem for p in images]
     if all(s in cams for s in stems):
         return [cams[s] for s in stems]
@@ -179,30 +160,6 @@ def _cameras(spec: str, images: list):
             raise InputError(p, None, f"one OpenCV camera for {len(images)} images (give a list or a directory)")
         return [yaml_camera(p)]
     return _cameras_from_scene(p, images)
-
-
-def _part_from_scene(path: Path, name: str | None):
-    """(part entry, initial Values of its primitives, true Values or None) of ``[parts.NAME]``."""
-    from lp.errors import InputError
-    from lp.scene.parts import parse_parts
-
-    ctx, section = _scene_section(path, "parts", "give a [parts.NAME] table with csg and primitives")
-    initial, true = Values(), Values()
-    parts = parse_parts(ctx, section, initial, true, {}, {})
-    if not parts:
-        raise InputError(path, "parts", "no part defined")
-    if name is None:
-        if len(parts) > 1:
-            raise InputError(path, "parts", f"has several parts ({', '.join(parts)}): choose one with --name")
-        name = next(iter(parts))
-    if name not in parts:
-        raise InputError(path, f"parts.{name}", f"no such part (parts: {', '.join(parts)})")
-    entry = parts[name]
-    vars_ = list(entry.variables.values())
-    init = Values({v: initial[v] for v in vars_ if v in initial})
-    tru = Values({v: true[v] for v in vars_ if v in true})
-    has_truth = any(not np.allclose(tru[v], entry.design[v]) for v in tru) if tru else False
-    return entry, init, (tru if has_truth else None)
 
 
 def _synthesizer(kind: str, part, cams, imgs, blur_px: float):
@@ -261,7 +218,10 @@ def run_cli(args) -> int:
         raise InputError(None, "--max-rounds", f"must be at least 1, not {args.max_rounds}")
     if not (0 < args.alpha < 1):
         raise InputError(None, "--alpha", f"must be in (0, 1), not {args.alpha}")
-    entry, initial, truth = _part_from_scene(Path(args.part), args.name)
+    from lp.scene import load_part
+
+    part = load_part(Path(args.part), args.name)
+    entry, initial, truth = part.entry, part.initial, part.true
     cams = _cameras(args.cameras, images)
     imgs = [_read_image(p) for p in images]
     for p, im, cam in zip(images, imgs, cams):

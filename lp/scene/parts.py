@@ -31,11 +31,13 @@ from pathlib import Path
 import numpy as np
 
 from lp.errors import InputError
+from lp.scene.reading import ParseContext, Section, join_key, read_document
 from lp.variables import Values
 
 __all__ = [
     "PRIMITIVE_TYPES", "PartEntry", "parse_csg", "parse_parts", "simulate_parts", "edge_label",
-    "part_curve", "export_parts", "primitive_components",
+    "part_curve", "export_parts", "primitive_components", "expand_components", "part_values",
+    "load_parts", "load_part", "LoadedPart",
 ]
 
 #: ``type`` of ``[parts.NAME.primitives.LEAF]`` and its shape keys (in constructor order).
@@ -219,10 +221,6 @@ def part_curve(entry: PartEntry, label: str):
 # ---------------------------------------------------------------------------------------------
 
 
-def _join(key, sub):
-    return f"{key}[{sub}]" if isinstance(sub, int) else f"{key}.{sub}"
-
-
 def _leaf_tree(ptype: str, name: str, dims: dict, pose: dict):
     """Translate(Rotate(leaf, (φ, ω, κ)), t) — a Table 11 row (lp.primitives.csg)."""
     from lp.primitives import csg
@@ -251,14 +249,14 @@ def _dims_and_pose(ctx, tab: dict, key: str, ptype: str, base: dict | None):
     dims, pose = {}, {}
     for k in PRIMITIVE_TYPES[ptype]:
         if k in tab:
-            dims[k] = ctx.number(tab[k], _join(key, k), positive=True)
+            dims[k] = ctx.number(tab[k], join_key(key, k), positive=True)
         elif base is not None:
             dims[k] = base["dims"][k]
         else:
-            raise ctx.error(_join(key, k), f"missing (a {ptype} needs {', '.join(PRIMITIVE_TYPES[ptype])})")
+            raise ctx.error(join_key(key, k), f"missing (a {ptype} needs {', '.join(PRIMITIVE_TYPES[ptype])})")
     for k in POSE_KEYS:
         if k in tab:
-            pose[k] = ctx.vector(tab[k], _join(key, k))
+            pose[k] = ctx.vector(tab[k], join_key(key, k))
         else:
             pose[k] = base["pose"][k] if base is not None else np.zeros(3)
     return {"dims": dims, "pose": pose}
@@ -292,20 +290,24 @@ def expand_components(ctx, names, key, var) -> set:
             out.update(aliases[n])
         else:
             known = [t.replace(" ", "_") for t in var.tangent_names] + ["pose", "position", "rotation", "shape", "all"]
-            raise ctx.error(_join(key, i), f"unknown parameter '{n}' of {var.label}; known: {', '.join(known)}")
+            raise ctx.error(join_key(key, i), f"unknown parameter '{n}' of {var.label}; known: {', '.join(known)}")
     return out
 
 
-def parse_parts(ctx, data: dict, initial: Values, true: Values, fixed_sets: dict, taken: dict) -> dict:
-    """``[parts.NAME]`` tables -> {name: PartEntry}; fills initial/true values and fixed components.
+def parse_parts(ctx, data: dict, taken: dict | None = None) -> Section:
+    """The ``[parts.NAME]`` tables of ``data``: a Section of :class:`PartEntry` by part name (file
+    order) with the initial and true values of every primitive's solid variable (the design where
+    ``initial`` / ``true`` does not override it) and their fixed components.
 
-    ``taken``: names already used in the scene (name -> table), to keep part and primitive names
-    unique across cameras, curves and points.
+    ``taken``: names already used in the scene (name -> the section, e.g. ``"cameras"``); a part or
+    primitive of the same name is an error, as are two parts or primitives of one name. Not changed.
     """
+    initial, true, fixed_sets = Values(), Values(), {}
+    taken = dict(taken or {})
     raw = data.get("parts", {})
     parts_tab = ctx.table(raw, "parts")
     if not parts_tab:
-        return {}
+        return Section()
     try:
         from lp.primitives import cad
     except ImportError as exc:  # pragma: no cover - cadquery is a dependency
@@ -320,26 +322,26 @@ def parse_parts(ctx, data: dict, initial: Values, true: Values, fixed_sets: dict
         if pname in taken:
             raise ctx.error(key, f"the name '{pname}' is already used in [{taken[pname]}]; names must be unique")
         taken[pname] = "parts"
-        expr = ctx.string(ctx.require(ptab, key, "csg", 'a CSG expression such as "(a | b) - c"'), _join(key, "csg"))
-        prims_key = _join(key, "primitives")
+        expr = ctx.string(ctx.require(ptab, key, "csg", 'a CSG expression such as "(a | b) - c"'), join_key(key, "csg"))
+        prims_key = join_key(key, "primitives")
         prims = ctx.table(ctx.require(ptab, key, "primitives", "one [parts.NAME.primitives.LEAF] table per primitive"),
                           prims_key)
         if not prims:
             raise ctx.error(prims_key, "no primitive defined (add [parts.NAME.primitives.LEAF] tables)")
         agreement = cad.AGREEMENT_TOL
         if "agreement_tol" in ptab:
-            agreement = ctx.number(ptab["agreement_tol"], _join(key, "agreement_tol"), positive=True)
-        skip = ctx.boolean(ptab["skip_unsupported"], _join(key, "skip_unsupported")) if "skip_unsupported" in ptab else False
+            agreement = ctx.number(ptab["agreement_tol"], join_key(key, "agreement_tol"), positive=True)
+        skip = ctx.boolean(ptab["skip_unsupported"], join_key(key, "skip_unsupported")) if "skip_unsupported" in ptab else False
         specs, trees = {}, {}
         for lname, ltab in prims.items():
-            lkey = _join(prims_key, lname)
+            lkey = join_key(prims_key, lname)
             ltab = ctx.table(ltab, lkey)
             if not _NAME_RE.match(lname):
                 raise ctx.error(lkey, "a primitive name must be a plain name (letters, digits, _) to be used in csg")
             if lname in taken:
                 raise ctx.error(lkey, f"the name '{lname}' is already used in [{taken[lname]}]; names must be unique")
             taken[lname] = key + ".primitives"
-            ptype = ctx.choice(ctx.require(ltab, lkey, "type", ", ".join(PRIMITIVE_TYPES)), _join(lkey, "type"),
+            ptype = ctx.choice(ctx.require(ltab, lkey, "type", ", ".join(PRIMITIVE_TYPES)), join_key(lkey, "type"),
                                tuple(PRIMITIVE_TYPES), "primitive type")
             allowed = ("type",) + PRIMITIVE_TYPES[ptype] + POSE_KEYS + ("true", "initial", "fixed")
             ctx.keys(ltab, lkey, allowed, f"a {ptype}")
@@ -351,20 +353,20 @@ def parse_parts(ctx, data: dict, initial: Values, true: Values, fixed_sets: dict
             over = {}
             for which in ("true", "initial"):
                 if which in ltab:
-                    okey = _join(lkey, which)
+                    okey = join_key(lkey, which)
                     otab = ctx.table(ltab[which], okey)
                     ctx.keys(otab, okey, PRIMITIVE_TYPES[ptype] + POSE_KEYS, f"{which} values of a {ptype}")
                     over[which] = (_dims_and_pose(ctx, otab, okey, ptype, design), okey)
             specs[lname] = (ptype, lkey, design, over, ltab)
             trees[lname] = tree
-        ckey = _join(key, "csg")
+        ckey = join_key(key, "csg")
         try:
             node, used = parse_csg(expr, trees)
         except ValueError as exc:
             raise ctx.error(ckey, f"{exc}: {expr!r}") from None
         unused = [n for n in trees if n not in used]
         if unused:
-            raise ctx.error(_join(prims_key, unused[0]), f"primitive '{unused[0]}' is not used in csg {expr!r}")
+            raise ctx.error(join_key(prims_key, unused[0]), f"primitive '{unused[0]}' is not used in csg {expr!r}")
         variables, design_values = node.variables()
         for lname, (ptype, lkey, design, over, ltab) in specs.items():
             var = variables[lname]
@@ -377,8 +379,8 @@ def parse_parts(ctx, data: dict, initial: Values, true: Values, fixed_sets: dict
                         target[var] = _leaf_value(ptype, lname, vals["dims"], vals["pose"], var)
                     except ValueError as exc:
                         raise ctx.error(okey, str(exc)) from None
-            fixed = ctx.strings(ltab.get("fixed", []), _join(lkey, "fixed"))
-            fixed_sets[var] = expand_components(ctx, fixed, _join(lkey, "fixed"), var)
+            fixed = ctx.strings(ltab.get("fixed", []), join_key(lkey, "fixed"))
+            fixed_sets[var] = expand_components(ctx, fixed, join_key(lkey, "fixed"), var)
         try:
             shape = cad.build_solid(node, design_values)
         except ValueError as exc:
@@ -396,7 +398,55 @@ def parse_parts(ctx, data: dict, initial: Values, true: Values, fixed_sets: dict
                 edges.setdefault(c.name, c)
         out[pname] = PartEntry(pname, expr, node, variables, design_values, list(rep.features), labels, edges,
                                len(rep.seams), list(rep.errors))
-    return out
+    return Section(out, initial, true, fixed_sets)
+
+
+@dataclass
+class LoadedPart:
+    """One part read by :func:`load_part`: its :class:`PartEntry`, the ``initial`` values of its
+    primitives and their ``true`` values, None when the file gives no truth that differs from the design."""
+
+    entry: PartEntry
+    initial: Values
+    true: Values | None
+
+
+def load_parts(path, document: dict | None = None, taken: dict | None = None) -> Section:
+    """The ``[parts.NAME]`` tables of the scene file ``path`` (:func:`parse_parts`; ``document``: its
+    already parsed document, read again if None; ``taken`` as there), ignoring the other sections.
+    Raises :class:`lp.errors.InputError` naming the file and key: no ``parts`` table, no part in it,
+    or a bad one."""
+    path = Path(path)
+    ctx = ParseContext(path)
+    doc = ctx.table(read_document(path) if document is None else document, "")
+    if "parts" not in doc:
+        raise ctx.error("parts", "missing (give a [parts.NAME] table with csg and primitives)")
+    section = parse_parts(ctx, {"parts": doc["parts"]}, taken)
+    if not section.entries:
+        raise ctx.error("parts", "no part defined (add a [parts.NAME] table)")
+    return section
+
+
+def load_part(path, name: str | None = None) -> LoadedPart:
+    """The part ``name`` (None: the file's only part) of the scene file ``path`` as a
+    :class:`LoadedPart`. InputError naming the file and key for a bad file (:func:`load_parts`), an
+    unknown ``name``, or several parts and no ``name``."""
+    path = Path(path)
+    section = load_parts(path)
+    parts = section.entries
+    if name is None:
+        if len(parts) > 1:
+            raise InputError(path, "parts", f"has several parts ({', '.join(parts)}): choose one by its name "
+                                            "(lp measure --name)")
+        name = next(iter(parts))
+    if name not in parts:
+        raise InputError(path, f"parts.{name}", f"no such part (parts: {', '.join(parts)})")
+    entry = parts[name]
+    vars_ = list(entry.variables.values())
+    init = Values({v: section.initial[v] for v in vars_ if v in section.initial})
+    tru = Values({v: section.true[v] for v in vars_ if v in section.true})
+    has_truth = any(not np.allclose(tru[v], entry.design[v]) for v in tru) if tru else False
+    return LoadedPart(entry, init, tru if has_truth else None)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -414,9 +464,7 @@ def simulate_parts(ctx, parts: dict, names, cameras: dict, camera_names, true: V
     """
     from lp.primitives import cad
 
-    from lp.camera import Camera, Intrinsics, Pose
     from lp.observations import CurvePoints
-    from lp.variables import PoseVar
 
     obs = []
     weight = sigma_px if sigma_px > 0 else 1.0
@@ -426,9 +474,7 @@ def simulate_parts(ctx, parts: dict, names, cameras: dict, camera_names, true: V
         n_total = 0
         for cname in camera_names:
             view = cameras[cname].view
-            intr = Intrinsics.from_vector(true[view.intrinsics], width=view.width, height=view.height)
-            R, C = PoseVar.split(true[view.pose])
-            cam = Camera(intr, Pose(R, C), name=cname)
+            cam = view.camera(true, name=cname)
             try:
                 vis = cad.visible_samples(entry.node, entry.features, cam, spacing_px=spacing_px, values=tvals)
             except ValueError as exc:

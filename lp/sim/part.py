@@ -20,7 +20,6 @@ cameras in the order given, features in B-rep order then outlines, noise then ou
 """
 from __future__ import annotations
 
-import csv
 import math
 import re
 from dataclasses import dataclass, field
@@ -30,6 +29,7 @@ import numpy as np
 
 from lp.camera import Camera
 from lp.errors import InputError
+from lp.scene.writing import format_number, write_csv, write_simulated_scene
 from lp.visibility import (VISIBILITY_TOL_PX, CurveSamples, PartVisibility, feature_label, in_image,  # noqa
                          part_visibility)  # noqa: F401 (re-exported)
 
@@ -457,44 +457,6 @@ def _file_stem(*parts) -> str:
     return s or "set"
 
 
-def _load_inputs(part_path: Path, cameras_path: Path):
-    """(part document, parts {name: PartEntry}, cameras {name: CameraEntry}, initial, true) read with
-    the scene parser (lp.scene.sections / lp.scene.parts), each error naming its own file and key."""
-    import lp.scene.sections as sc
-    from lp.scene.parts import parse_parts
-    from lp.variables import Values
-
-    part_doc = sc.read_document(part_path)
-    same = cameras_path.resolve() == part_path.resolve()
-    cam_doc = part_doc if same else sc.read_document(cameras_path)
-    initial, true = Values(), Values()
-    fixed_sets, equal = {}, []
-    cctx = sc.ParseContext(cameras_path)
-    cam_doc = cctx.table(cam_doc, "")
-    if "cameras" not in cam_doc:
-        raise cctx.error("cameras", "missing (give [cameras.NAME] tables in the scene-file camera format)")
-    cameras = sc.parse_cameras(cctx, {"cameras": cam_doc["cameras"]}, initial, true, fixed_sets, equal)
-    pctx = sc.ParseContext(part_path)
-    part_doc = pctx.table(part_doc, "")
-    if "parts" not in part_doc:
-        raise pctx.error("parts", "missing (give a [parts.NAME] table with csg and primitives)")
-    taken = {n: "cameras" for n in cameras}
-    parts = parse_parts(pctx, {"parts": part_doc["parts"]}, initial, true, {}, taken)
-    if not parts:
-        raise pctx.error("parts", "no part defined (add a [parts.NAME] table)")
-    return part_doc, parts, cameras, initial, true
-
-
-def _true_camera(entry, true) -> Camera:
-    from lp.camera import Intrinsics, Pose
-    from lp.variables import PoseVar
-
-    view = entry.view
-    intr = Intrinsics.from_vector(true[view.intrinsics], width=view.width, height=view.height)
-    R, C = PoseVar.split(true[view.pose])
-    return Camera(intr, Pose(R, C), name=entry.name)
-
-
 def run_simulate(part_file, cameras_file, out_dir, spacing_px: float = 5.0, sigma: float = 0.3,
                  outlier_fraction: float = 0.0, outlier_px: float = DEFAULT_OUTLIER_PX, vertices: bool = False,
                  images: str = "shaded", blur_px: float = 0.0, noise_gray: float = 0.0, clutter: int = 0,
@@ -519,13 +481,21 @@ def run_simulate(part_file, cameras_file, out_dir, spacing_px: float = 5.0, sigm
     from lp.primitives import cad
 
     import lp.sim.render as rd
+    from lp.scene.cameras import load_cameras
+    from lp.scene.parts import load_parts
+    from lp.scene.reading import read_document
     from lp.variables import Values
 
     part_path, cameras_path, out = Path(part_file), Path(cameras_file), Path(out_dir)
     if images not in IMAGE_MODES:
         raise InputError(None, "--images", f"unknown mode '{images}'; modes: {', '.join(IMAGE_MODES)}")
-    part_doc, parts, cam_entries, initial, true = _load_inputs(part_path, cameras_path)
-    cams = [_true_camera(e, true) for e in cam_entries.values()]
+    part_doc = read_document(part_path)
+    cam_section = load_cameras(cameras_path, part_doc if cameras_path.resolve() == part_path.resolve() else None)
+    part_section = load_parts(part_path, part_doc, taken={n: "cameras" for n in cam_section.entries})
+    parts, cam_entries = part_section.entries, cam_section.entries
+    initial = Values({**cam_section.initial, **part_section.initial})
+    true = Values({**cam_section.true, **part_section.true})
+    cams = list(cam_section.cameras("true").values())
     if images != "none":
         for c in cams:
             if not (c.intrinsics.width and c.intrinsics.height):
@@ -568,24 +538,25 @@ def run_simulate(part_file, cameras_file, out_dir, spacing_px: float = 5.0, sigm
                 stem += "_"
             used.add(stem)
             fname = f"{stem}.csv"
-            _write_csv(obs_dir / fname, ("u", "v"), [(_num(u), _num(v)) for u, v in s.q])
+            write_csv(obs_dir / fname, ("u", "v"), [(format_number(u), format_number(v)) for u, v in s.q])
             files.append(obs_dir / fname)
             index_rows.append((fname, pname, s.label, s.camera, s.kind, s.n, int(s.outlier.sum())))
             for r, (t, qt, o) in enumerate(zip(s.t, s.q_true, s.outlier)):
-                truth_rows.append((fname, r + 1, _num(t), _num(qt[0]), _num(qt[1]), int(o)))
+                truth_rows.append((fname, r + 1, format_number(t), format_number(qt[0]), format_number(qt[1]), int(o)))
             if s.curve is not None and s.label in parts[pname].edges:
                 scene_obs.append({"type": "curve_points", "camera": s.camera, "part": pname, "edge": s.label,
                                   "file": f"observations/{fname}", "sigma": sigma if sigma > 0 else 1.0})
             else:
                 warnings.append(f"{fname}: '{s.label}' is not an edge or outline name of part '{pname}'; "
                                 f"written but not used in scene.toml")
-    _write_csv(obs_dir / "index.csv", ("file", "part", "edge", "camera", "kind", "n", "n_outliers"), index_rows)
-    _write_csv(obs_dir / "truth.csv", ("file", "row", "t", "u_true", "v_true", "outlier"), truth_rows)
+    write_csv(obs_dir / "index.csv", ("file", "part", "edge", "camera", "kind", "n", "n_outliers"), index_rows)
+    write_csv(obs_dir / "truth.csv", ("file", "row", "t", "u_true", "v_true", "outlier"), truth_rows)
     if vertices:
-        _write_csv(obs_dir / "vertices.csv", ("point", "camera", "u", "v"),
-                   [(nm, c, _num(q[0]), _num(q[1])) for nm, c, q, _, _ in vertex_rows])
-        _write_csv(obs_dir / "vertices_truth.csv", ("point", "X", "Y", "Z", "camera", "u_true", "v_true", "outlier"),
-                   [(nm, *[_num(x) for x in _vertex_point(samples, nm)], c, _num(qt[0]), _num(qt[1]), int(o))
+        write_csv(obs_dir / "vertices.csv", ("point", "camera", "u", "v"),
+                   [(nm, c, format_number(q[0]), format_number(q[1])) for nm, c, q, _, _ in vertex_rows])
+        write_csv(obs_dir / "vertices_truth.csv", ("point", "X", "Y", "Z", "camera", "u_true", "v_true", "outlier"),
+                   [(nm, *[format_number(x) for x in _vertex_point(samples, nm)], c, format_number(qt[0]),
+                     format_number(qt[1]), int(o))
                     for nm, c, _, qt, o in vertex_rows])
         files += [obs_dir / "vertices.csv"]
         counts = {}
@@ -593,8 +564,8 @@ def run_simulate(part_file, cameras_file, out_dir, spacing_px: float = 5.0, sigm
             counts[nm] = counts.get(nm, 0) + 1
         tie = [(nm, c, q) for nm, c, q, _, _ in vertex_rows if counts[nm] >= 2]
         if tie:
-            _write_csv(obs_dir / "vertex_ties.csv", ("point", "camera", "u", "v"),
-                       [(nm, c, _num(q[0]), _num(q[1])) for nm, c, q in tie])
+            write_csv(obs_dir / "vertex_ties.csv", ("point", "camera", "u", "v"),
+                       [(nm, c, format_number(q[0]), format_number(q[1])) for nm, c, q in tie])
             scene_obs.append({"type": "tie_points", "file": "observations/vertex_ties.csv",
                               "sigma": sigma if sigma > 0 else 1.0, "label": "vertices"})
     segs = []
@@ -606,9 +577,10 @@ def run_simulate(part_file, cameras_file, out_dir, spacing_px: float = 5.0, sigm
             ss = segments_with_endpoint_noise(entry.node, tvals, cams, sigma, srng, features=entry.features,
                                               labels=entry.labels, occluders=scene_shape)
             segs += ss
-            rows += [(pname, s.edge, s.camera, *[_num(x) for x in s.q.ravel()], *[_num(x) for x in s.q_true.ravel()])
+            rows += [(pname, s.edge, s.camera, *[format_number(x) for x in s.q.ravel()],
+                      *[format_number(x) for x in s.q_true.ravel()])
                      for s in ss]
-        _write_csv(obs_dir / "segments.csv", ("part", "edge", "camera", "u0", "v0", "u1", "v1",
+        write_csv(obs_dir / "segments.csv", ("part", "edge", "camera", "u0", "v0", "u1", "v1",
                                               "u0_true", "v0_true", "u1_true", "v1_true"), rows)
         files.append(obs_dir / "segments.csv")
     # ---- images
@@ -632,8 +604,9 @@ def run_simulate(part_file, cameras_file, out_dir, spacing_px: float = 5.0, sigm
     scene_path = None
     if scene_obs:
         scene_path = out / "scene.toml"
-        _write_scene(scene_path, part_doc, parts, cam_entries, initial, true, scene_obs, part_path, cameras_path,
-                     dict(spacing_px=spacing_px, sigma=sigma, outlier_fraction=outlier_fraction, seed=seed))
+        settings = dict(spacing_px=spacing_px, sigma=sigma, outlier_fraction=outlier_fraction, seed=seed)
+        write_simulated_scene(scene_path, part_doc, parts, cam_entries, initial, true, scene_obs, part_path,
+                              cameras_path, settings)
     else:
         warnings.append("no observation falls in any image: scene.toml not written")
     return SimulateResult(scene_path, files, written, samples, segs, warnings)
@@ -644,178 +617,6 @@ def _vertex_point(samples, name):
         if name in so.vertices:
             return so.vertices[name]
     return (math.nan,) * 3
-
-
-def _num(x) -> str:
-    x = float(x)
-    return "nan" if not math.isfinite(x) else repr(x)
-
-
-def _write_csv(path: Path, header, rows) -> None:
-    try:
-        with open(path, "w", newline="") as fh:
-            w = csv.writer(fh)
-            w.writerow(header)
-            w.writerows(rows)
-    except OSError as exc:
-        raise InputError(path, None, f"cannot write ({exc.strerror or exc})") from None
-
-
-# ---------------------------------------------------------------------------------------------
-# scene.toml
-# ---------------------------------------------------------------------------------------------
-
-
-def _camera_table(entry, initial, true, entries) -> dict:
-    """A [cameras.NAME] table of the stated camera (inline intrinsics, rvec/tvec), its truth where it
-    differs, and its free list."""
-    from lp.camera import INTRINSIC_NAMES, Intrinsics
-    from lp.variables import PoseVar
-
-    from lp.camera import Pose
-
-    view = entry.view
-    tab = {}
-    if entry.intrinsics_owner != entry.name:
-        tab["shared_intrinsics"] = entry.intrinsics_owner
-    else:
-        I0 = Intrinsics.from_vector(initial[view.intrinsics], width=view.width, height=view.height)
-        It = Intrinsics.from_vector(true[view.intrinsics], width=view.width, height=view.height)
-
-        def intr_keys(I):
-            d = {}
-            if entry.single_f:
-                d["f"] = I.fx
-            else:
-                d["fx"], d["fy"] = I.fx, I.fy
-            for k in INTRINSIC_NAMES[2:]:
-                d[k] = getattr(I, k)
-            return d
-
-        tab.update(intr_keys(I0))
-        if I0.width:
-            tab["width"] = I0.width
-        if I0.height:
-            tab["height"] = I0.height
-        d0, dt = intr_keys(I0), intr_keys(It)
-        diff = {k: v for k, v in dt.items() if v != d0[k]}
-        if diff:
-            tab["true_intrinsics"] = diff
-    R0, C0 = PoseVar.split(initial[view.pose])
-    Rt, Ct = PoseVar.split(true[view.pose])
-    p0, pt = Pose(R0, C0), Pose(Rt, Ct)
-    tab["rvec"], tab["tvec"] = [float(x) for x in p0.rvec], [float(x) for x in p0.tvec]
-    if not (np.array_equal(R0, Rt) and np.array_equal(C0, Ct)):
-        tab["true_pose"] = {"rvec": [float(x) for x in pt.rvec], "tvec": [float(x) for x in pt.tvec]}
-    free = list(entry.free_pose) + list(entry.free_intrinsics)
-    if entry.single_f and "fx" in free:
-        free = [x for x in free if x not in ("fx", "fy")] + ["f"]
-    if free:
-        tab["free"] = free
-    return tab
-
-
-def _parts_with_truth(parts_tab: dict) -> dict:
-    """A copy of the [parts] tables where every primitive without ``true`` gets ``true`` = its design
-    (the values simulated from), so that ``lp adjust`` reports truth and err/σ."""
-    import copy
-
-    from lp.scene.parts import POSE_KEYS, PRIMITIVE_TYPES
-
-    out = copy.deepcopy(parts_tab)
-    for ptab in out.values():
-        for ltab in (ptab.get("primitives") or {}).values():
-            if isinstance(ltab, dict) and "true" not in ltab:
-                keys = PRIMITIVE_TYPES.get(ltab.get("type"), ()) + POSE_KEYS
-                ltab["true"] = {k: ltab[k] for k in keys if k in ltab}
-    return out
-
-
-def _write_scene(path: Path, part_doc, parts, cam_entries, initial, true, observations, part_path, cameras_path,
-                 settings) -> None:
-    doc = {
-        "title": f"simulated: {', '.join(parts)} in {', '.join(cam_entries)}",
-        "description": (f"lp simulate {part_path} {cameras_path}: spacing {settings['spacing_px']:g} px, "
-                        f"sigma {settings['sigma']:g} px, outliers {settings['outlier_fraction']:g}, "
-                        f"seed {settings['seed']}"),
-        "units": part_doc.get("units", "mm") if isinstance(part_doc.get("units"), str) else "mm",
-        "cameras": {n: _camera_table(e, initial, true, cam_entries) for n, e in cam_entries.items()},
-        "parts": _parts_with_truth(part_doc["parts"]),
-        "observations": observations,
-    }
-    for k in ("solver", "report"):
-        if isinstance(part_doc.get(k), dict):
-            doc[k] = part_doc[k]
-    text = "# written by lp simulate (docs/simulation.md); run: lp adjust " + str(path.name) + "\n" + toml_dumps(doc)
-    try:
-        path.write_text(text, encoding="utf-8")
-    except OSError as exc:
-        raise InputError(path, None, f"cannot write ({exc.strerror or exc})") from None
-
-
-_BARE = re.compile(r"[A-Za-z0-9_-]+\Z")
-
-
-def _toml_key(k: str) -> str:
-    return k if _BARE.match(k) else _toml_str(k)
-
-
-def _toml_str(s: str) -> str:
-    out = s.replace("\\", "\\\\").replace('"', '\\"').replace("\n", "\\n").replace("\t", "\\t")
-    return f'"{out}"'
-
-
-def _toml_value(v) -> str:
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, (int, np.integer)):
-        return str(int(v))
-    if isinstance(v, (float, np.floating)):
-        x = float(v)
-        if not math.isfinite(x):
-            raise ValueError("TOML cannot hold NaN or inf here")
-        r = repr(x)
-        return r if ("." in r or "e" in r or "n" in r) else r + ".0"
-    if isinstance(v, str):
-        return _toml_str(v)
-    if isinstance(v, (list, tuple, np.ndarray)):
-        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
-    if isinstance(v, dict):
-        return "{ " + ", ".join(f"{_toml_key(k)} = {_toml_value(x)}" for k, x in v.items()) + " }"
-    raise TypeError(f"cannot write {type(v).__name__} as TOML")
-
-
-def toml_dumps(doc: dict) -> str:
-    """A small TOML writer for scene documents: scalars and arrays as ``key = value``; a dict as a
-    ``[table]`` at the first two levels (``[cameras.left]``) or when it holds a dict, else inline; a
-    list of dicts as ``[[array of tables]]``. Tables with only sub-tables get no header line."""
-    lines = []
-
-    def is_table_array(v):
-        return isinstance(v, list) and len(v) > 0 and all(isinstance(x, dict) for x in v)
-
-    def as_table(v, depth):
-        return isinstance(v, dict) and (depth <= 2 or any(isinstance(x, dict) for x in v.values()))
-
-    def emit(tab: dict, name: str, depth: int, header: str | None):
-        simple = [(k, v) for k, v in tab.items() if not as_table(v, depth + 1) and not is_table_array(v)]
-        if header is not None and (simple or not tab):
-            lines.append("")
-            lines.append(header)
-        for k, v in simple:
-            lines.append(f"{_toml_key(k)} = {_toml_value(v)}")
-        for k, v in tab.items():
-            sub = f"{name}.{_toml_key(k)}" if name else _toml_key(k)
-            if as_table(v, depth + 1):
-                emit(v, sub, depth + 1, f"[{sub}]")
-            elif is_table_array(v):
-                for item in v:
-                    lines.append("")
-                    lines.append(f"[[{sub}]]")
-                    emit(item, sub, depth + 1, None)
-
-    emit(doc, "", 0, None)
-    return "\n".join(lines).lstrip("\n") + "\n"
 
 
 def check_cli_numbers(args) -> None:
