@@ -38,12 +38,11 @@ def write_csv(path: Path, header, rows) -> None:
         raise InputError(path, None, f"cannot write ({exc.strerror or exc})") from None
 
 
-def camera_table(entry, initial, true, entries) -> dict:
+def camera_table(entry, initial, true) -> dict:
     """The ``[cameras.NAME]`` table (a dict for :func:`toml_dumps`) of a
     :class:`lp.scene.model.CameraEntry` at the ``initial`` values: inline intrinsics (or
     ``shared_intrinsics``), ``rvec`` / ``tvec``, ``true_intrinsics`` / ``true_pose`` where the ``true``
-    values differ, and its ``free`` list; read back by :func:`lp.scene.load_cameras` to the same values.
-    ``entries``: all camera entries by name (unused; kept for the callers)."""
+    values differ, and its ``free`` list; read back by :func:`lp.scene.load_cameras` to the same values."""
     view = entry.view
     tab = {}
     if entry.intrinsics_owner != entry.name:
@@ -111,7 +110,7 @@ def write_simulated_scene(path: Path, part_doc, parts, cam_entries, initial, tru
                         f"sigma {settings['sigma']:g} px, outliers {settings['outlier_fraction']:g}, "
                         f"seed {settings['seed']}"),
         "units": part_doc.get("units", "mm") if isinstance(part_doc.get("units"), str) else "mm",
-        "cameras": {n: camera_table(e, initial, true, cam_entries) for n, e in cam_entries.items()},
+        "cameras": {n: camera_table(e, initial, true) for n, e in cam_entries.items()},
         "parts": parts_with_truth(part_doc["parts"]),
         "observations": observations,
     }
