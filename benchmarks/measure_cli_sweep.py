@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from lp.cli import main as lp_main
+from lp.scene import load_cameras, load_part
 from lp.sim import cases  # the scene and the renderer settings of the test
 from lp.sim.render import render
 
@@ -31,8 +32,8 @@ TRUTH = {"radius": 300.0, "height": 400.0}
 def one(seed: int, d: Path, synth: list[str]) -> dict:
     scene = d / "cyl.toml"
     scene.write_text(cases.SMALL_CYLINDER_SCENE)
-    entry = cases.scene_part(scene)
-    cams = cases.scene_cameras(scene)  # left, right
+    entry = load_part(scene).entry
+    cams = list(load_cameras(scene).cameras().values())  # left, right
     for i, c in enumerate(cams):
         render(entry.node, c, "shaded", values=entry.design, blur_px=1.0, noise_gray=3.0,
                background=cases.BACKGROUND, seed=[seed, i]).write(d / f"{c.name}.png")

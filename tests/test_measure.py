@@ -31,7 +31,7 @@ import numpy as np
 import pytest
 
 from lp.errors import UndeterminedError
-from lp.cli.measure import _cameras_from_scene, _part_from_scene
+from lp.scene import load_cameras, load_part
 from lp.observations import CurvePoints
 from lp.image.photometry import FittedShading, fit_shading, lambert_layers
 from lp.problem import Problem, SolveOptions
@@ -395,8 +395,8 @@ def small_scene(tmp_path_factory):
     d = tmp_path_factory.mktemp("measure_cli")
     scene = d / "cyl.toml"
     scene.write_text(SMALL_SCENE)
-    entry, _, _ = _part_from_scene(scene, None)
-    cams = _cameras_from_scene(scene, [Path("left"), Path("right")])
+    entry = load_part(scene).entry
+    cams = list(load_cameras(scene).cameras().values())
     for i, c in enumerate(cams):
         r = render(entry.node, c, "shaded", values=entry.design, blur_px=1.0, noise_gray=3.0, background=BACKGROUND,
                    seed=[5, i])

@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 
 __all__ = ["FIXTURES", "BACKGROUND", "CASES", "SMALL_CYLINDER_SCENE", "ring_cameras", "scaled_camera",
-           "scene_part", "scene_cameras", "fixture_scene", "table11_part", "complex_scene", "scene_of",
+           "fixture_scene", "table11_part", "complex_scene", "scene_of",
            "run_case", "z_scores", "normal_offsets"]
 
 #: the repository's fixtures/ directory (scene files of the fixture scenes)
@@ -100,53 +100,17 @@ def scaled_camera(cam, k: float):
                   cam.pose, name=cam.name)
 
 
-def _section(path: Path, key: str):
-    import lp.scene.sections as sc
-
-    ctx = sc.ParseContext(path)
-    doc = ctx.table(sc.read_document(path), "")
-    return ctx, {key: ctx.require(doc, "", key)}
-
-
-def scene_part(path, name: str | None = None):
-    """The ``[parts.NAME]`` entry (:class:`lp.scene.parts.PartEntry`: ``node`` the design CSG tree,
-    ``design`` its values) of the scene file ``path``; the only part when ``name`` is None. Raises
-    :class:`lp.errors.InputError` for a file without ``[parts]`` or a bad table, ValueError when
-    ``name`` is None and the file has not exactly one part, KeyError for an unknown ``name``."""
-    from lp.scene.parts import parse_parts
-    from lp.variables import Values
-
-    ctx, section = _section(Path(path), "parts")
-    parts = parse_parts(ctx, section, Values(), Values(), {}, {})
-    if name is None:
-        if len(parts) != 1:
-            raise ValueError(f"{path}: {len(parts)} parts ({', '.join(parts)}): name one")
-        name = next(iter(parts))
-    return parts[name]
-
-
-def scene_cameras(path) -> list:
-    """The cameras of the ``[cameras.NAME]`` tables of the scene file ``path``, in file order, at
-    their initial values (:meth:`lp.observations.View.camera`); a list of :class:`lp.camera.Camera`.
-    Bad tables raise :class:`lp.errors.InputError`."""
-    import lp.scene.sections as sc
-    from lp.variables import Values
-
-    ctx, section = _section(Path(path), "cameras")
-    initial = Values()
-    entries = sc.parse_cameras(ctx, section, initial, Values(), {}, [])
-    return [e.view.camera(initial, name=name) for name, e in entries.items()]
-
-
 def fixture_scene(name: str, fixtures: Path = FIXTURES):
     """``(part, cameras)`` of fixtures/NAME.toml: its only part's design tree, and the cameras of
     fixtures/cameras/NAME.toml if that file exists (it says why), else of the fixture itself, scaled to
     512 px across (:func:`scaled_camera`: the same poses, finer pixels)."""
     fixtures = Path(fixtures)
-    part = scene_part(fixtures / f"{name}.toml").node
+    from lp.scene import load_cameras, load_part
+
+    part = load_part(fixtures / f"{name}.toml").entry.node
     cam_file = fixtures / "cameras" / f"{name}.toml"
     cam_file = cam_file if cam_file.exists() else fixtures / f"{name}.toml"
-    return part, [scaled_camera(c, 512 / c.intrinsics.width) for c in scene_cameras(cam_file)]
+    return part, [scaled_camera(c, 512 / c.intrinsics.width) for c in load_cameras(cam_file).cameras().values()]
 
 
 def table11_part():
