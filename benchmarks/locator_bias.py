@@ -29,7 +29,7 @@ import test_measure as tm  # noqa: E402  (the rendered scenes of the tests)
 from helpers import normal_offsets  # noqa: E402
 
 from lp.image.association import AssociationOptions, ImageEvidence, associate, extend_features, visible  # noqa: E402
-from lp.image.measure import _correct_by_synthesis  # noqa: E402
+from lp.image.synthesis import correct_by_synthesis  # noqa: E402
 from lp.image.photometry import FittedShading  # noqa: E402
 from lp.sim.render import render  # noqa: E402
 from lp.primitives import cad  # noqa: E402
@@ -60,7 +60,7 @@ def main(argv=None) -> int:
                      background=tm.BACKGROUND, seed=[1000 + k, args.view]).image
         ev = ImageEvidence(img, opt.sigma, opt.edge_model)
         a = associate(ev, cam, part, truth, feats, opt, name=cam.name, visibility=vis)
-        _correct_by_synthesis(a, FittedShading(part, {cam.name: img})(cam, truth), ev, opt,
+        correct_by_synthesis(a, FittedShading(part, {cam.name: img})(cam, truth), ev, opt,
                               background_tolerance=args.background_tolerance, noisy_copies=args.copies)
         for tr in a.tracks:
             e = np.full(len(tr.t), np.nan)

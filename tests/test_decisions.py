@@ -19,7 +19,7 @@ tied parameters of the hidden cylinder 1 of the Table 11 object by round-off. No
 evaluates |n·l| per sample from the interpolated normal and light direction (lp.sim.render.rasterize),
 the fit's interior is a distance threshold, the background's weights are continuous, the blur is
 converged to 1e-6 px (lp.image.photometry), and ties of the rank check go to the first listed parameter
-(lp.image.measure._pivot_order).
+(lp.image.holds.pivot_order).
 
 The test: the same images measured with the cameras' principal points moved by 1e-9 px and with one
 BLAS thread instead of the default give the same decisions in every round (samples, statuses, points
@@ -136,7 +136,7 @@ def test_tied_parameters_of_the_rank_check_are_taken_in_the_order_listed():
     """The hidden cylinder 1 of the Table 11 object: four parameters (X0, Y0, Z0, radius) that each take
     0.75 of a 3-dimensional null space. Whatever basis of it the eigensolver returns and whatever
     round-off is added, the pivoting takes them in the order listed."""
-    from lp.image.measure import _pivot_order
+    from lp.image.holds import pivot_order
 
     rng = np.random.default_rng(5)
     ones = np.ones((4, 1)) / 2.0
@@ -145,5 +145,5 @@ def test_tied_parameters_of_the_rank_check_are_taken_in_the_order_listed():
     for _ in range(20):
         Q = np.linalg.qr(rng.normal(size=(3, 3)))[0]
         null = basis @ Q + 1e-12 * rng.normal(size=(4, 3))
-        orders.add(tuple(_pivot_order(null.T)))
+        orders.add(tuple(pivot_order(null.T)))
     assert orders == {(0, 1, 2, 3)}, orders

@@ -163,7 +163,7 @@ def test_held_parameters_of_the_complex_object_are_its_rank_deficiency(case):
     is regular. Among them: the boss's height (its top is inside the box) and most of cylinder 1,
     of which only a sliver of outline is visible. The bore (from below) shows no edge in these views
     and is not in the adjustment: it is held whole where it started, and the report says why."""
-    from lp.image.measure import held_components
+    from lp.image.holds import held_components
 
     res, truth = result(case)
     obs = res.observations
@@ -192,7 +192,7 @@ def test_a_shift_seen_once_is_held_in_the_parameter_that_would_carry_it_farthest
     the cylinder was held whole but for its tilt), the last-listed Z0 used to be the one released,
     and in seed 31 the cylinder then ran 648 mm down its axis in one round."""
     import lp.primitives as P
-    from lp.image.measure import held_components
+    from lp.image.holds import held_components
     from lp.sim.curves import camera_variables, sample_curve, stereo_cameras
 
     cyl = P.CylinderVar("cylinder")
@@ -218,9 +218,9 @@ def test_a_parameter_touched_only_by_round_off_is_held(monkeypatch):
     a direction of noise that the rank test then calls determined, and the solver took steps of
     hundreds of mm in it (Table 11, seed 49: cylinder 1, its tilt reset to the design's, ran 427 mm
     down its axis in one round and was lost, its model left next to the boss). Held by the rank
-    check since lp.image.measure.WEAK_SENSITIVITY; with that threshold at 0 it is not."""
+    check since lp.image.holds.WEAK_SENSITIVITY; with that threshold at 0 it is not."""
     import lp.primitives as P
-    import lp.image.measure as M
+    import lp.image.holds as M
     from lp.sim.curves import camera_variables, sample_curve, stereo_cameras
 
     cyl = P.CylinderVar("cylinder")
@@ -347,10 +347,10 @@ def test_with_a_synthesis_the_weights_do_not_depend_on_the_noise_that_moved_the_
     """Six noisy renderings of the sphere's second view, searched at the truth and corrected as
     lp.image.measure does: with the σ of the photograph's noisy response, points found further inwards
     weigh more (correlation of offset and 1/σ² about −0.2, weighted mean 0.016 px inside the
-    unweighted one); the σ of the synthetic response that _correct_by_synthesis gives them is
+    unweighted one); the σ of the synthetic response that correct_by_synthesis gives them is
     uncorrelated with the offsets (benchmarks/point_weights.py prints both views)."""
     from lp.image.association import AssociationOptions, ImageEvidence, associate, visible
-    from lp.image.measure import _correct_by_synthesis
+    from lp.image.synthesis import correct_by_synthesis
 
     part, cams = scene_of("sphere")
     _, truth = part.variables()
@@ -364,7 +364,7 @@ def test_with_a_synthesis_the_weights_do_not_depend_on_the_noise_that_moved_the_
         ev = ImageEvidence(img, opt.sigma, opt.edge_model)
         a = associate(ev, cam, part, truth, [], opt, name=cam.name, visibility=vis)
         photo = [tr.sigma_px.copy() for tr in a.tracks]
-        _correct_by_synthesis(a, FittedShading(part, {cam.name: img})(cam, truth), ev, opt,
+        correct_by_synthesis(a, FittedShading(part, {cam.name: img})(cam, truth), ev, opt,
                               background_tolerance=0.5, noisy_copies=4)
         for tr, sp in zip(a.tracks, photo):
             f = tr.found
@@ -532,7 +532,7 @@ def test_points_next_to_a_leaf_the_image_shows_nowhere_near_its_model_are_reject
     range + 3 px of cylinder 1's edges and outlines in cam0 are rejected, and every parameter ends
     within 3 σ in this seed (asserted: within the Šidák threshold). The overlay of cam0 draws the lost cylinder in orange."""
     from lp.image.association import NEAR_LOST
-    from lp.image.measure import lost_leaves
+    from lp.image.leaves import lost_leaves
 
     # the frustum's base is also cylinder 1's top rim: with the points of those shared edges unused
     # (test_an_edge_of_two_leaves_is_not_used) the frustum's Z0 is held, so the contrast is made
@@ -571,7 +571,7 @@ def test_an_edge_of_two_leaves_is_not_used():
     within 3 σ (seeds 16-55 with the rank-check fixes: 34 of 40 within 3 σ against 31 with them in
     use; 35 with the round-off hold too)."""
     from lp.image.association import SHARED
-    from lp.image.measure import shared_edges
+    from lp.image.leaves import shared_edges
 
     res, truth = run_case(scene_of("complex"), 1.0, 3.0, 0, 54)
     assert res.stable, res.message

@@ -6,7 +6,8 @@ from pathlib import Path
 
 import numpy as np
 
-from lp.image.measure import MeasureOptions, with_rotation_of, measure
+from lp.image.holds import with_rotation_of
+from lp.image.measure import MeasureOptions, measure
 from lp.image.association import AssociationOptions
 from lp.variables import Values
 
