@@ -19,7 +19,7 @@ import argparse
 import numpy as np
 
 from lp.image.association import AssociationOptions, ImageEvidence, associate, extend_features, visible
-from lp.image.measure import _correct_by_synthesis
+from lp.image.synthesis import correct_by_synthesis
 from lp.image.photometry import FittedShading
 from lp.sim import cases
 from lp.sim.cases import normal_offsets
@@ -54,7 +54,7 @@ def main(argv=None) -> int:
             ev = ImageEvidence(img, opt.sigma, opt.edge_model)
             a = associate(ev, cam, part, truth, feats, opt, name=cam.name, visibility=vis)
             photo = {tr.key: tr.sigma_px.copy() for tr in a.tracks}
-            _correct_by_synthesis(a, FittedShading(part, {cam.name: img})(cam, truth), ev, opt,
+            correct_by_synthesis(a, FittedShading(part, {cam.name: img})(cam, truth), ev, opt,
                                   background_tolerance=0.5, noisy_copies=4)
             for tr in a.tracks:
                 if not tr.found.any():

@@ -201,7 +201,8 @@ def run(args) -> int:
 
     from lp.errors import InputError
     from lp.image.association import AssociationOptions
-    from lp.image.measure import MeasureOptions, measure, with_rotation_of
+    from lp.image.holds import with_rotation_of
+    from lp.image.measure import MeasureOptions, measure
     from lp.outputs import claim_stdout, note_written, write_output
 
     to_stdout = claim_stdout(**{"--json": args.json, "--html": args.html})
