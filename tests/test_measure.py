@@ -6,7 +6,8 @@ complex object (the layout of docs/primitives.md, bore from below) in two 640 ×
 rendered with lp.sim.render (shaded, Lambert light at the camera, 4 × 4 supersampling, background 40 gray)
 at several blur (σ 0.5-2 px), noise (σ 2-5 gray) and clutter (0-8 background shapes) levels. The
 measurement starts 3° and 3 % off the truth (the whole part turned by 3° about a random axis, moved by
-3 % of its size and scaled by 1 ± 3 %).
+3 % of its size and scaled by 1 ± 3 %). The scenes, the cases and the renderer settings are
+lp.sim.cases (shared with benchmarks/).
 
 How "σ0 consistent with the rendered noise" is judged: every point's a priori σ is propagated from
 the image noise that lp.image.features.estimate_noise *measures in the image* (checked here to be within
@@ -29,86 +30,19 @@ import cv2
 import numpy as np
 import pytest
 
-from lp.camera import Camera, Intrinsics
 from lp.errors import UndeterminedError
-from lp.image.measure import MeasureOptions, measure, perturb_part_values
-from lp.cli.measure import _cameras_from_scene, _part_from_scene
+from lp.scene import load_cameras, load_part
 from lp.observations import CurvePoints
 from lp.image.photometry import FittedShading, fit_shading, lambert_layers
 from lp.problem import Problem, SolveOptions
 from lp.sim.render import render
 from lp.robust import Tukey, solve_robust
-from lp.primitives.csg import Box, Cylinder, Frustum
+from lp.primitives.csg import Box, Cylinder
 
-from helpers import SMALL_CYLINDER_SCENE, normal_offsets, ring_cameras, z_scores
+from lp.sim.cases import BACKGROUND, CASES, SMALL_CYLINDER_SCENE, normal_offsets, run_case, scene_of, z_scores
 from stats import assert_sigma0, assert_z_within, binom_max, z_threshold
 
-FIXTURES = Path(__file__).resolve().parent.parent / "fixtures"
-BACKGROUND = 40.0
-
-
-def _scaled(cam, k):
-    I = cam.intrinsics
-    W, H = int(I.width * k), int(I.height * k)
-    return Camera(Intrinsics(fx=I.fx * k, fy=I.fy * k, cx=(W - 1) / 2, cy=(H - 1) / 2, width=W, height=H),
-                  cam.pose, name=cam.name)
-
-
-def fixture_scene(name):
-    entry, _, _ = _part_from_scene(FIXTURES / f"{name}.toml", None)
-    # the fixture's cameras (the cylinder: the paper's 200² px, f 320 px), or fixtures/cameras/NAME.toml
-    # where that file says why (the sphere), rendered at 512² px: the same poses, finer pixels
-    cam_file = FIXTURES / "cameras" / f"{name}.toml"
-    cam_file = cam_file if cam_file.exists() else FIXTURES / f"{name}.toml"
-    cams = [_scaled(c, 512 / c.intrinsics.width) for c in _cameras_from_scene(cam_file, [Path("left"), Path("right")])]
-    return entry.node, cams
-
-
-def table11_part():
-    cube = Box("cube", 600, 400, 200).translate((150, 150, 0))
-    cylinder1 = Cylinder("cylinder1", 200, 200).translate((0, 0, 0))
-    frustum = Frustum("frustum", 200, 100, 300).translate((0, 0, 200))
-    hole = Cylinder("hole", 100, 300).translate((0, 0, -50))
-    cylinder2 = Cylinder("cylinder2", 100, 200).translate((200, 200, -200))
-    return (cube | cylinder1 | frustum | cylinder2) - hole
-
-
-def complex_scene():
-    return table11_part(), ring_cameras([150, 100, 50], 2900, [20, 65], 30, 1100, 640, 480)
-
-
-def run_case(scene, blur, noise, clutter, seed, synthesize=True, **options):
-    part, cams = scene
-    _, truth = part.variables()
-    imgs = [render(part, c, "shaded", values=truth, blur_px=blur, noise_gray=noise, clutter=clutter,
-                   background=BACKGROUND, seed=[seed, i]).image for i, c in enumerate(cams)]
-    start = perturb_part_values(part, truth, np.random.default_rng(seed), angle_deg=3.0, fraction=0.03)
-    # the photometry fitted to the photographs (lp.image.photometry): neither albedo, light nor blur is told
-    synth = (synthesize if callable(synthesize) else
-             FittedShading(part, {c.name: im for c, im in zip(cams, imgs)}) if synthesize else None)
-    opt = MeasureOptions(**{"synthesize": synth, "held_at": "design", "max_rounds": 8, **options})
-    return measure(part, cams, imgs, start, opt), truth
-
-
-CASES = {
-    # name: (scene, blur px, noise gray, clutter shapes, seed)
-    "cylinder sharp": ("cylinder", 0.5, 2.0, 4, 11),
-    "cylinder": ("cylinder", 1.0, 3.0, 0, 12),
-    "cylinder blurred, cluttered": ("cylinder", 2.0, 5.0, 8, 13),
-    "sphere": ("sphere", 1.0, 3.0, 0, 14),
-    "sphere blurred, cluttered": ("sphere", 2.0, 5.0, 8, 15),
-    "complex": ("complex", 1.0, 3.0, 0, 16),
-    "complex cluttered": ("complex", 1.5, 4.0, 6, 18),
-}
-
-_SCENES = {}
 _RESULTS = {}
-
-
-def scene_of(name):
-    if name not in _SCENES:
-        _SCENES[name] = complex_scene() if name == "complex" else fixture_scene(name)
-    return _SCENES[name]
 
 
 def result(case):
@@ -163,7 +97,7 @@ def test_held_parameters_of_the_complex_object_are_its_rank_deficiency(case):
     is regular. Among them: the boss's height (its top is inside the box) and most of cylinder 1,
     of which only a sliver of outline is visible. The bore (from below) shows no edge in these views
     and is not in the adjustment: it is held whole where it started, and the report says why."""
-    from lp.image.measure import held_components
+    from lp.image.holds import held_components
 
     res, truth = result(case)
     obs = res.observations
@@ -192,7 +126,7 @@ def test_a_shift_seen_once_is_held_in_the_parameter_that_would_carry_it_farthest
     the cylinder was held whole but for its tilt), the last-listed Z0 used to be the one released,
     and in seed 31 the cylinder then ran 648 mm down its axis in one round."""
     import lp.primitives as P
-    from lp.image.measure import held_components
+    from lp.image.holds import held_components
     from lp.sim.curves import camera_variables, sample_curve, stereo_cameras
 
     cyl = P.CylinderVar("cylinder")
@@ -218,9 +152,9 @@ def test_a_parameter_touched_only_by_round_off_is_held(monkeypatch):
     a direction of noise that the rank test then calls determined, and the solver took steps of
     hundreds of mm in it (Table 11, seed 49: cylinder 1, its tilt reset to the design's, ran 427 mm
     down its axis in one round and was lost, its model left next to the boss). Held by the rank
-    check since lp.image.measure.WEAK_SENSITIVITY; with that threshold at 0 it is not."""
+    check since lp.image.holds.WEAK_SENSITIVITY; with that threshold at 0 it is not."""
     import lp.primitives as P
-    import lp.image.measure as M
+    import lp.image.holds as M
     from lp.sim.curves import camera_variables, sample_curve, stereo_cameras
 
     cyl = P.CylinderVar("cylinder")
@@ -347,10 +281,10 @@ def test_with_a_synthesis_the_weights_do_not_depend_on_the_noise_that_moved_the_
     """Six noisy renderings of the sphere's second view, searched at the truth and corrected as
     lp.image.measure does: with the σ of the photograph's noisy response, points found further inwards
     weigh more (correlation of offset and 1/σ² about −0.2, weighted mean 0.016 px inside the
-    unweighted one); the σ of the synthetic response that _correct_by_synthesis gives them is
+    unweighted one); the σ of the synthetic response that correct_by_synthesis gives them is
     uncorrelated with the offsets (benchmarks/point_weights.py prints both views)."""
     from lp.image.association import AssociationOptions, ImageEvidence, associate, visible
-    from lp.image.measure import _correct_by_synthesis
+    from lp.image.synthesis import correct_by_synthesis
 
     part, cams = scene_of("sphere")
     _, truth = part.variables()
@@ -364,7 +298,7 @@ def test_with_a_synthesis_the_weights_do_not_depend_on_the_noise_that_moved_the_
         ev = ImageEvidence(img, opt.sigma, opt.edge_model)
         a = associate(ev, cam, part, truth, [], opt, name=cam.name, visibility=vis)
         photo = [tr.sigma_px.copy() for tr in a.tracks]
-        _correct_by_synthesis(a, FittedShading(part, {cam.name: img})(cam, truth), ev, opt,
+        correct_by_synthesis(a, FittedShading(part, {cam.name: img})(cam, truth), ev, opt,
                               background_tolerance=0.5, noisy_copies=4)
         for tr, sp in zip(a.tracks, photo):
             f = tr.found
@@ -461,8 +395,8 @@ def small_scene(tmp_path_factory):
     d = tmp_path_factory.mktemp("measure_cli")
     scene = d / "cyl.toml"
     scene.write_text(SMALL_SCENE)
-    entry, _, _ = _part_from_scene(scene, None)
-    cams = _cameras_from_scene(scene, [Path("left"), Path("right")])
+    entry = load_part(scene).entry
+    cams = list(load_cameras(scene).cameras().values())
     for i, c in enumerate(cams):
         r = render(entry.node, c, "shaded", values=entry.design, blur_px=1.0, noise_gray=3.0, background=BACKGROUND,
                    seed=[5, i])
@@ -532,7 +466,7 @@ def test_points_next_to_a_leaf_the_image_shows_nowhere_near_its_model_are_reject
     range + 3 px of cylinder 1's edges and outlines in cam0 are rejected, and every parameter ends
     within 3 σ in this seed (asserted: within the Šidák threshold). The overlay of cam0 draws the lost cylinder in orange."""
     from lp.image.association import NEAR_LOST
-    from lp.image.measure import lost_leaves
+    from lp.image.leaves import lost_leaves
 
     # the frustum's base is also cylinder 1's top rim: with the points of those shared edges unused
     # (test_an_edge_of_two_leaves_is_not_used) the frustum's Z0 is held, so the contrast is made
@@ -571,7 +505,7 @@ def test_an_edge_of_two_leaves_is_not_used():
     within 3 σ (seeds 16-55 with the rank-check fixes: 34 of 40 within 3 σ against 31 with them in
     use; 35 with the round-off hold too)."""
     from lp.image.association import SHARED
-    from lp.image.measure import shared_edges
+    from lp.image.leaves import shared_edges
 
     res, truth = run_case(scene_of("complex"), 1.0, 3.0, 0, 54)
     assert res.stable, res.message

@@ -1,22 +1,22 @@
-"""``lp measure``: the command line of :mod:`lp.image.measure` (reading the part, cameras and images, writing
-the report, overlays and STEP). The measurement itself is :func:`lp.image.measure.measure`."""
+"""``lp measure --part PART --cameras CAMS IMAGE...``: the command line of :mod:`lp.image.measure`
+(reading the part, cameras and images, writing the report, overlays and STEP). The measurement
+itself is :func:`lp.image.measure.measure`.
+
+Module contract (every ``lp.cli`` command module): :data:`HELP`, :data:`DESCRIPTION`, :data:`EPILOG`,
+:func:`add_arguments` and :func:`run`; the measurement modules are imported inside :func:`run`.
+"""
 from __future__ import annotations
 
 from pathlib import Path
 
 import numpy as np
 
-from lp.image.measure import MeasureOptions, with_rotation_of, measure
-from lp.image.association import AssociationOptions
+from lp.errors import EXIT_NOT_CONVERGED, EXIT_OK
 from lp.variables import Values
 
-# ================================================================================================
-# The command line: lp measure --part PART --cameras CAMS IMAGE...
-# ================================================================================================
+HELP = "measure a CAD part in images: association of edges, robust adjustment, overlays, STEP"
 
-CLI_HELP = "measure a CAD part in images: association of edges, robust adjustment, overlays, STEP"
-
-CLI_DESCRIPTION = """\
+DESCRIPTION = """\
 Measure the part of PART (a scene file with [parts.NAME] tables: its CSG expression, design
 dimensions and, as `initial`, the starting values) in the IMAGEs taken by the calibrated and oriented
 cameras of CAMS (held fixed). Each round projects the visible edges and outlines of the part at its
@@ -42,7 +42,7 @@ writes that report to stdout instead of a file; the report text then goes to std
 it), so stdout holds the document alone.
 """
 
-CLI_EPILOG = """\
+EPILOG = """\
 examples:
   lp simulate fixtures/cylinder.toml fixtures/cylinder.toml --out sim --blur 1 --noise 3
   lp measure --part fixtures/cylinder.toml --cameras fixtures/cylinder.toml --synthesize fitted \\
@@ -54,7 +54,7 @@ errors are printed as one line 'lp: error: FILE: KEY: PROBLEM' and exit with cod
 
 
 def add_arguments(p) -> None:
-    """The options of ``lp measure``."""
+    """Add the options of ``lp measure`` to the argparse parser ``p``."""
     p.add_argument("images", nargs="+", metavar="IMAGE", help="one image per camera (PNG, JPEG, TIFF...)")
     p.add_argument("--part", required=True, metavar="PART", help="scene file with [parts.NAME] (.toml, .yaml, .yml)")
     p.add_argument("--name", metavar="NAME", help="which [parts.NAME] (needed when PART has several)")
@@ -105,33 +105,14 @@ def _read_image(path: Path):
     return img
 
 
-def _scene_section(path: Path, key: str, hint: str):
-    """``(parse context, {key: table})`` of the top-level ``[key]`` table of a scene file; an InputError
-    naming the file and the key (with ``hint``) when it has none."""
-    import lp.scene.sections as sc
-    from lp.errors import InputError
-
-    ctx = sc.ParseContext(path)
-    doc = ctx.table(sc.read_document(path), "")
-    if key not in doc:
-        raise InputError(path, key, f"missing ({hint})")
-    return ctx, {key: doc[key]}
-
-
 def _cameras_from_scene(path: Path, images: list):
-    import lp.scene.sections as sc
-    from lp.camera import Camera, Intrinsics, Pose
+    """The cameras of the scene file ``path`` (:func:`lp.scene.load_cameras`, at their stated values),
+    one per image: the camera named like each image's stem, or, if not every stem names one, the
+    cameras in file order (as many as images). InputError otherwise."""
     from lp.errors import InputError
-    from lp.variables import PoseVar
+    from lp.scene import load_cameras
 
-    ctx, section = _scene_section(path, "cameras", "give [cameras.NAME] tables, OpenCV YAML files or a directory of them")
-    initial, true = Values(), Values()
-    entries = sc.parse_cameras(ctx, section, initial, true, {}, [])
-    cams = {}
-    for name, e in entries.items():
-        intr = Intrinsics.from_vector(initial[e.view.intrinsics], width=e.view.width, height=e.view.height)
-        R, C = PoseVar.split(initial[e.view.pose])
-        cams[name] = Camera(intr, Pose(R, C), name=name)
+    cams = load_cameras(path).cameras("initial")
     stems = [p.stem for p in images]
     if all(s in cams for s in stems):
         return [cams[s] for s in stems]
@@ -181,32 +162,8 @@ def _cameras(spec: str, images: list):
     return _cameras_from_scene(p, images)
 
 
-def _part_from_scene(path: Path, name: str | None):
-    """(part entry, initial Values of its primitives, true Values or None) of ``[parts.NAME]``."""
-    from lp.errors import InputError
-    from lp.scene.parts import parse_parts
-
-    ctx, section = _scene_section(path, "parts", "give a [parts.NAME] table with csg and primitives")
-    initial, true = Values(), Values()
-    parts = parse_parts(ctx, section, initial, true, {}, {})
-    if not parts:
-        raise InputError(path, "parts", "no part defined")
-    if name is None:
-        if len(parts) > 1:
-            raise InputError(path, "parts", f"has several parts ({', '.join(parts)}): choose one with --name")
-        name = next(iter(parts))
-    if name not in parts:
-        raise InputError(path, f"parts.{name}", f"no such part (parts: {', '.join(parts)})")
-    entry = parts[name]
-    vars_ = list(entry.variables.values())
-    init = Values({v: initial[v] for v in vars_ if v in initial})
-    tru = Values({v: true[v] for v in vars_ if v in true})
-    has_truth = any(not np.allclose(tru[v], entry.design[v]) for v in tru) if tru else False
-    return entry, init, (tru if has_truth else None)
-
-
 def _synthesizer(kind: str, part, cams, imgs, blur_px: float):
-    """The ``synthesize`` of :class:`MeasureOptions` for ``lp measure --synthesize KIND``."""
+    """The ``synthesize`` of :class:`lp.image.measure.MeasureOptions` for ``lp measure --synthesize KIND``."""
     if kind == "fitted":
         from lp.image.photometry import FittedShading
 
@@ -231,13 +188,21 @@ def _shaded_synthesizer(part, blur_px: float):
     return synth
 
 
-def run_cli(args) -> int:
-    """``lp measure``: read the inputs, run :func:`measure`, write the report, overlays and STEP
-    (each file named on stderr); ``-`` as the JSON or HTML path writes that report to stdout and the
-    text to stderr."""
+def run(args) -> int:
+    """Run ``lp measure`` for the parsed ``args``: read the inputs, run
+    :func:`lp.image.measure.measure`, write the report, overlays and STEP (each file named on
+    stderr); ``-`` as the JSON or HTML path writes that report to stdout and the text to stderr.
+
+    Returns :data:`lp.errors.EXIT_OK`, or :data:`lp.errors.EXIT_NOT_CONVERGED` (with a warning on
+    stderr) when the final adjustment did not converge; bad options, files and images raise
+    :class:`lp.errors.InputError`.
+    """
     import sys
 
     from lp.errors import InputError
+    from lp.image.association import AssociationOptions
+    from lp.image.holds import with_rotation_of
+    from lp.image.measure import MeasureOptions, measure
     from lp.outputs import claim_stdout, note_written, write_output
 
     to_stdout = claim_stdout(**{"--json": args.json, "--html": args.html})
@@ -261,7 +226,10 @@ def run_cli(args) -> int:
         raise InputError(None, "--max-rounds", f"must be at least 1, not {args.max_rounds}")
     if not (0 < args.alpha < 1):
         raise InputError(None, "--alpha", f"must be in (0, 1), not {args.alpha}")
-    entry, initial, truth = _part_from_scene(Path(args.part), args.name)
+    from lp.scene import load_part
+
+    part = load_part(Path(args.part), args.name)
+    entry, initial, truth = part.entry, part.initial, part.true
     cams = _cameras(args.cameras, images)
     imgs = [_read_image(p) for p in images]
     for p, im, cam in zip(images, imgs, cams):
@@ -332,5 +300,5 @@ def run_cli(args) -> int:
         print(f"lp: warning: {res.message}", file=sys.stderr)
     if not res.solution.converged:
         print(f"lp: warning: the adjustment did not converge: {res.solution.message}", file=sys.stderr)
-        return 1
-    return 0
+        return EXIT_NOT_CONVERGED
+    return EXIT_OK
