@@ -16,8 +16,6 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
-import os
-import sys
 import time
 from dataclasses import dataclass
 
@@ -26,16 +24,13 @@ import numpy as np
 import scipy.optimize
 import scipy.sparse
 
-# the repository's lp unless another one comes first (PYTHONPATH=/a/copy benchmarks/cylinder_rims.py)
-sys.path.append(os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
-
-from lp.curves import Curve, circle_init_t  # noqa: E402
-from lp.observations import CurvePoints, View  # noqa: E402
-from lp.problem import Problem, SolveOptions  # noqa: E402
-import lp.solution  # noqa: E402,F401  (solve() imports it, and scipy.stats, on first use: keep that out of the timing)
-from lp.rotations import exp_so3  # noqa: E402
-from lp.sim.curves import stereo_cameras  # noqa: E402
-from lp.variables import (  # noqa: E402
+from lp.curves import Curve, circle_init_t
+from lp.observations import CurvePoints, View
+from lp.problem import Problem, SolveOptions
+import lp.solution  # noqa: F401  (solve() imports it, and scipy.stats, on first use: keep that out of the timing)
+from lp.rotations import exp_so3
+from lp.sim.curves import stereo_cameras
+from lp.variables import (
     IntrinsicsVar, PoseVar, Values, Var, flat3, frame_from_axis, mat3, orthonormalize, skew_sym,
 )
 

@@ -40,6 +40,18 @@ def test_no_library_module_imports_the_command_line():
     assert "lp.cli" in found.edges_all["lp.__main__"]
 
 
+def test_layers_depend_downwards_only():
+    """docs/architecture.md's layers: no module imports one of a higher layer (lazily or not)."""
+    checker = _checker()
+    found = checker.check()
+    assert found.upward == []
+    # the rule sees such an edge: the command line's imports of the flows are downward, the reverse
+    # would be upward
+    assert checker.layer("lp.cli.adjust") > checker.layer("lp.sim.part") > checker.layer("lp.scene.parts")
+    assert checker.layer("lp.scene.parts") > checker.layer("lp.primitives.cad") > checker.layer("lp.problem")
+    assert checker.layer("lp.sim.curves") == checker.layer("lp.problem")
+
+
 def test_import_lp_is_light():
     code = ("import sys, lp; heavy = sorted(m for m in sys.modules "
             "if m.split('.')[0] in ('cadquery', 'OCP', 'cv2')); print(heavy)")

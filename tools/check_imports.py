@@ -12,7 +12,9 @@ Parses every module of ``lp/``, ``primitives/`` (``lp.primitives``) and ``calibr
   are not edges in either);
 - (c) every module outside the command line (:data:`CLI`, ``lp.cli`` and its submodules) that imports
   it, lazily or not, except :data:`CLI_ENTRY_POINTS` (``python -m lp``): the library does not depend
-  on its command lines.
+  on its command lines;
+- (d) every import, lazy or not, of a module of a higher layer than the importer's (:data:`LAYERS`,
+  docs/architecture.md): the layers depend downwards only.
 
 An import of a package's submodule (``from lp.primitives import curves``) is an edge to the
 submodule; ``from lp.primitives import Sphere`` is an edge to the package ``lp.primitives``.
@@ -35,6 +37,18 @@ PACKAGES = {"lp": "lp", "primitives": "lp.primitives", "calibration": "lp.calibr
 #: the package of the command lines, and the modules outside it that may import it
 CLI = "lp.cli"
 CLI_ENTRY_POINTS = ("lp.__main__",)
+#: the layers of docs/architecture.md, lowest first: (name, module prefixes); a module belongs to the
+#: layer of its longest matching prefix. lp.sim.curves (synthetic cameras and points on curves, on the
+#: core alone) is the core's data generator, which the scene files' [simulate] section uses.
+LAYERS = (
+    ("base", ("lp", "lp.errors", "lp.environment", "lp.rotations", "lp.progress", "lp.outputs")),
+    ("core", ("lp.variables", "lp.camera", "lp.curves", "lp.kernels", "lp.observations", "lp.problem",
+              "lp.solution", "lp.report", "lp.robust", "lp.sim.curves")),
+    ("geometry", ("lp.primitives",)),
+    ("files", ("lp.scene",)),
+    ("flows", ("lp.sim", "lp.image", "lp.calibration", "lp.experiments")),
+    ("command lines", ("lp.cli", "lp.__main__")),
+)
 
 
 @dataclass
@@ -45,6 +59,7 @@ class Findings:
     cycles_all: list[list[str]] = field(default_factory=list)          # with lazy imports
     cycles_top: list[list[str]] = field(default_factory=list)          # top-level imports only
     cli_users: list[tuple[str, str]] = field(default_factory=list)     # (module, the lp.cli module it imports)
+    upward: list[tuple[str, str]] = field(default_factory=list)        # (module, a module of a higher layer)
     edges_all: dict[str, set[str]] = field(default_factory=dict)
     edges_top: dict[str, set[str]] = field(default_factory=dict)
 
@@ -103,6 +118,16 @@ def _in_cli(module: str) -> bool:
     return module == CLI or module.startswith(CLI + ".")
 
 
+def layer(module: str) -> int:
+    """Index in :data:`LAYERS` of a module's layer (its longest matching prefix)."""
+    best, length = 0, -1
+    for i, (_, prefixes) in enumerate(LAYERS):
+        for p in prefixes:
+            if (module == p or module.startswith(p + ".")) and len(p) > length:
+                best, length = i, len(p)
+    return best
+
+
 def check(root: Path = ROOT) -> Findings:
     """Parse the library and return its private cross-module imports, import cycles and the modules
     outside the command line that import it."""
@@ -145,6 +170,7 @@ def check(root: Path = ROOT) -> Findings:
     out.private = sorted(set(out.private))
     out.cli_users = sorted((m, t) for m, targets in out.edges_all.items() if not _in_cli(m) and m not in CLI_ENTRY_POINTS
                            for t in targets if _in_cli(t))
+    out.upward = sorted((m, t) for m, targets in out.edges_all.items() for t in targets if layer(t) > layer(m))
     out.cycles_all = cycles(out.edges_all)
     out.cycles_top = cycles(out.edges_top)
     return out
@@ -199,11 +225,14 @@ def main() -> int:
             print(f"cycle ({label}): {' , '.join(comp)}\n    " + "\n    ".join(inner))
     for mod, target in f.cli_users:
         print(f"command line imported: {mod} imports {target}")
+    for mod, target in f.upward:
+        print(f"upward import: {mod} ({LAYERS[layer(mod)][0]}) imports {target} ({LAYERS[layer(target)][0]})")
     print(f"private imports across modules: {len(f.private)}")
     print(f"import cycles with lazy imports: {len(f.cycles_all)}")
     print(f"import cycles, top-level only: {len(f.cycles_top)}")
     print(f"library modules importing the command line: {len(f.cli_users)}")
-    return 1 if (f.private or f.cycles_all or f.cycles_top or f.cli_users) else 0
+    print(f"imports of a higher layer: {len(f.upward)}")
+    return 1 if (f.private or f.cycles_all or f.cycles_top or f.cli_users or f.upward) else 0
 
 
 if __name__ == "__main__":
