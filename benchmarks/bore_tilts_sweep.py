@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from lp.scene.sections import scene_from_dict
+from lp.scene import scene_from_dict
 
 TABLE11 = Path(__file__).resolve().parent.parent / "fixtures" / "table11.toml"
 

@@ -48,9 +48,9 @@ def main(argv=None) -> int:
         options[name] = float(value) if value in ("inf", "-inf") else ast.literal_eval(value)
     synthesize = True  # fitted
     if args.known_photometry:
-        from lp.cli.measure import _shaded_synthesizer
+        from lp.image.synthesis import rendered_synthesizer
 
-        synthesize = _shaded_synthesizer(cases.scene_of(scene)[0], blur)
+        synthesize = rendered_synthesizer(cases.scene_of(scene)[0], blur)
     for seed in range(args.first, args.stop):
         try:
             res, truth = cases.run_case(cases.scene_of(scene), blur, noise, clutter, seed, synthesize=synthesize, **options)

@@ -21,7 +21,7 @@ from lp.camera import Camera, Intrinsics, Pose
 from lp.errors import InputError
 from lp.scene.opencv import write_camera_yaml
 from lp.problem import Problem
-from lp.scene.sections import load_scene
+from lp.scene import load_scene
 from lp.variables import Values
 
 from helpers import assert_one_line_error

@@ -19,7 +19,7 @@ import pytest
 
 from lp import cli
 from lp.camera import Intrinsics
-from lp.scene.sections import load_scene
+from lp.scene import load_scene
 from lp.variables import PoseVar
 
 from stats import assert_sigma0, assert_z_within

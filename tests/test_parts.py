@@ -22,7 +22,7 @@ from lp import cli
 from lp.camera import Camera, Intrinsics, Pose
 from lp.errors import UndeterminedError
 from lp.scene.parts import parse_csg
-from lp.scene.sections import load_scene, scene_from_dict
+from lp.scene import load_scene, scene_from_dict
 from lp.variables import PoseVar
 
 from helpers import assert_one_line_error

@@ -76,7 +76,7 @@ def run(args) -> int:
     CAD path, for --step/--stl on a scene without parts and for an unwritable CAD file; the errors of
     loading and solving the scene propagate.
     """
-    from lp.scene.sections import load_scene
+    from lp.scene import load_scene
 
     step, stl = getattr(args, "step", None), getattr(args, "stl", None)
     for key, path in (("--step", step), ("--stl", stl)):

@@ -169,23 +169,10 @@ def _synthesizer(kind: str, part, cams, imgs, blur_px: float):
 
         return FittedShading(part, {c.name: im for c, im in zip(cams, imgs)})
     if kind == "shaded":
-        return _shaded_synthesizer(part, blur_px)
+        from lp.image.synthesis import rendered_synthesizer
+
+        return rendered_synthesizer(part, blur_px)
     return None
-
-
-def _shaded_synthesizer(part, blur_px: float):
-    import cv2
-
-    from lp.sim.render import render
-
-    def synth(camera, values):
-        r = render(part, camera, "shaded", values=values, blur_px=blur_px, background=0.0)
-        alpha = r.coverage
-        if blur_px > 0:
-            alpha = cv2.GaussianBlur(alpha, (0, 0), blur_px, borderType=cv2.BORDER_REPLICATE)
-        return r.image.astype(float), alpha
-
-    return synth
 
 
 def run(args) -> int:

@@ -12,7 +12,7 @@ import numpy as np
 
 from lp.image.association import BACKGROUND, FOUND, AssociationOptions, ImageEvidence, search
 
-__all__ = ["correct_by_synthesis", "background_under", "BACKGROUND_WIDTHS"]
+__all__ = ["correct_by_synthesis", "background_under", "BACKGROUND_WIDTHS", "rendered_synthesizer"]
 
 
 def background_under(image, alpha, sigma_px: float = 3.0, free: float = 0.02):
@@ -131,3 +131,21 @@ def correct_by_synthesis(assoc, synthetic, observed: ImageEvidence, opt: Associa
         tr.status[idx[~good]] = st[~good]
     return applied
 
+
+def rendered_synthesizer(part, blur_px: float):
+    """A synthesizer for :class:`lp.image.measure.MeasureOptions` ``synthesize`` from a *known*
+    photometry: ``synth(camera, values) -> (image, alpha)`` renders the part shaded (lp.sim.render,
+    its default light and albedo, background 0) at ``values`` and blurs its coverage by ``blur_px``
+    (px, Gaussian σ; 0: none). The image is float gray levels, alpha the coverage in [0, 1]."""
+    import cv2
+
+    from lp.sim.render import render
+
+    def synth(camera, values):
+        r = render(part, camera, "shaded", values=values, blur_px=blur_px, background=0.0)
+        alpha = r.coverage
+        if blur_px > 0:
+            alpha = cv2.GaussianBlur(alpha, (0, 0), blur_px, borderType=cv2.BORDER_REPLICATE)
+        return r.image.astype(float), alpha
+
+    return synth

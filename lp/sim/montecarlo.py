@@ -153,7 +153,7 @@ def run_montecarlo(scene_path, trials: int, sigma_px: float | None = None, seed:
     the scatter of every free presented parameter is compared with its predicted (a priori) σ.
     With ``progress`` a bar counts the trials on stderr, if stderr is a terminal (:func:`lp.progress.progress`).
     """
-    from lp.scene.sections import load_scene
+    from lp.scene import load_scene
 
     if trials < 3:
         raise LpError("a Monte-Carlo study needs at least 3 trials")
