@@ -21,6 +21,7 @@ import pytest
 
 from lp.camera import Camera, Intrinsics
 from lp.sim.curves import stereo_cameras
+from lp.sim.cases import table11_part
 from lp.primitives.csg import Box, Cylinder, Difference, Frustum, Rotate, Scale, Sphere, Spheroid, Translate, Union
 from lp.primitives.solids import BoxVar, CylinderVar, FrustumVar, SphereVar, SpheroidVar, rotation_from_angles
 
@@ -38,15 +39,6 @@ def _cad_modules():
     from OCP.BRepExtrema import BRepExtrema_DistShapeShape
     from OCP.gp import gp_Pnt
     from lp.primitives import cad, visibility
-
-
-def table11_part():
-    cube = Box("cube", 600, 400, 200).translate((150, 150, 0))
-    cylinder1 = Cylinder("cylinder1", 200, 200).translate((0, 0, 0))
-    frustum = Frustum("frustum", 200, 100, 300).translate((0, 0, 200))
-    hole = Cylinder("hole", 100, 300).translate((0, 0, -50))
-    cylinder2 = Cylinder("cylinder2", 100, 200).translate((200, 200, -200))
-    return (cube | cylinder1 | frustum | cylinder2) - hole
 
 
 def tilted_part():
