@@ -132,9 +132,14 @@ def _toml_key(k: str) -> str:
     return k if _BARE.match(k) else _toml_str(k)
 
 
+_TOML_ESCAPES = {"\\": "\\\\", '"': '\\"', "\n": "\\n", "\t": "\\t", "\r": "\\r", "\b": "\\b", "\f": "\\f"}
+_TOML_SPECIAL = re.compile(r'[\\"\x00-\x1f\x7f]')
+
+
 def _toml_str(s: str) -> str:
-    """A basic TOML string (quotes, backslashes, newlines and tabs escaped)."""
-    out = s.replace("\\", "\\\\").replace('"', '\\"').replace("\n", "\\n").replace("\t", "\\t")
+    """A basic TOML string: quotes, backslashes and every control character (U+0000-U+001F, U+007F,
+    which TOML does not allow raw) escaped, so that ``tomllib`` reads ``s`` back."""
+    out = _TOML_SPECIAL.sub(lambda m: _TOML_ESCAPES.get(m.group(), f"\\u{ord(m.group()):04x}"), s)
     return f'"{out}"'
 
 

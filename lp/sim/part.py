@@ -21,7 +21,6 @@ cameras in the order given, features in B-rep order then outlines, noise then ou
 from __future__ import annotations
 
 import math
-import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -29,6 +28,7 @@ import numpy as np
 
 from lp.camera import Camera
 from lp.errors import InputError
+from lp.outputs import FileStems
 from lp.primitives.visibility import VISIBILITY_TOL_PX, edge_label, in_image, part_visibility
 from lp.scene.writing import format_number, write_csv, write_simulated_scene
 
@@ -444,18 +444,6 @@ class SimulateResult:
     warnings: list = field(default_factory=list)
 
 
-_SAFE = re.compile(r"[^A-Za-z0-9_.+-]+")
-
-
-def _file_stem(*parts) -> str:
-    """A file name stem from labels: ':' -> '.', '/' -> '__', brackets dropped, other unsafe characters -> '-'."""
-    def one(p):
-        p = str(p).replace(":", ".").replace("/", "__").replace("(", "").replace(")", "")
-        return _SAFE.sub("-", p)
-    s = "_".join(one(p) for p in parts if p != "")
-    return s or "set"
-
-
 def run_simulate(part_file, cameras_file, out_dir, spacing_px: float = 5.0, sigma: float = 0.3,
                  outlier_fraction: float = 0.0, outlier_px: float = DEFAULT_OUTLIER_PX, vertices: bool = False,
                  images: str = "shaded", blur_px: float = 0.0, noise_gray: float = 0.0, clutter: int = 0,
@@ -471,6 +459,8 @@ def run_simulate(part_file, cameras_file, out_dir, spacing_px: float = 5.0, sigm
     (``images`` "shaded" or "edges", :func:`lp.sim.render.render`; "none": no images) and
     ``DIR/scene.toml``, a scene with the cameras, the parts and one ``curve_points`` observation per
     CSV file (and ``tie_points`` for vertices seen twice or more), which ``lp adjust`` runs.
+    File names from camera, part and edge names are :class:`lp.outputs.FileStems` stems (safe, unique
+    per folder: cameras ``a:b`` and ``a.b`` give ``images/a.b.png`` and ``images/a.b-2.png``).
 
     Random streams: the points use ``default_rng(seed)`` (cameras in file order), camera i's image
     ``seed = (seed, i)`` in :func:`lp.sim.render.render`, the segments ``default_rng([seed, 7])``.
@@ -525,18 +515,14 @@ def run_simulate(part_file, cameras_file, out_dir, spacing_px: float = 5.0, sigm
             warnings.append(f"part '{pname}': no visible edge or outline falls in any image")
     # ---- observation files
     index_rows, truth_rows, vertex_rows, scene_obs = [], [], [], []
-    used = set()
+    csv_stems = FileStems(taken=("index", "truth", "vertices", "vertices_truth", "vertex_ties", "segments"))
     for pname, so in samples.items():
         for s in so.sets:
             if s.kind == "vertex":
                 for nm, q, qt, o in zip(s.names, s.q, s.q_true, s.outlier):
                     vertex_rows.append((nm, s.camera, q, qt, o))
                 continue
-            stem = _file_stem(s.camera, pname, s.label)
-            while stem in used:
-                stem += "_"
-            used.add(stem)
-            fname = f"{stem}.csv"
+            fname = f"{csv_stems.stem(s.camera, pname, s.label)}.csv"
             write_csv(obs_dir / fname, ("u", "v"), [(format_number(u), format_number(v)) for u, v in s.q])
             files.append(obs_dir / fname)
             index_rows.append((fname, pname, s.label, s.camera, s.kind, s.n, int(s.outlier.sum())))
@@ -588,7 +574,7 @@ def run_simulate(part_file, cameras_file, out_dir, spacing_px: float = 5.0, sigm
         from lp.progress import progress as progress_bar
 
         it = progress_bar(list(enumerate(cams)), desc="render", unit="camera", enabled=progress)
-        mesh = None
+        mesh, image_stems = None, FileStems()
         for i, cam in it:
             vis = None
             if images == "shaded" and mesh is None:
@@ -598,7 +584,7 @@ def run_simulate(part_file, cameras_file, out_dir, spacing_px: float = 5.0, sigm
                                        cad.part_owners(entry.node, shapes[pname][1])) for pname, entry in parts.items()]
             r = rd.render(scene_shape, cam, images, mesh=mesh, visibility=vis, blur_px=blur_px, noise_gray=noise_gray,
                           clutter=clutter, seed=(seed, i), supersample=supersample)
-            written.append(rd.write_png(img_dir / f"{_file_stem(cam.name)}.png", r.image))
+            written.append(rd.write_png(img_dir / f"{image_stems.stem(cam.name)}.png", r.image))
     # ---- scene
     scene_path = None
     if scene_obs:
