@@ -10,6 +10,7 @@ import re
 __all__ = [
     "LpError", "InputError", "ProblemError", "UndeterminedError", "one_line",
     "EXIT_OK", "EXIT_NOT_CONVERGED", "EXIT_ERROR",
+    "EXIT_IMAGE_WITHOUT_EDGES",
 ]
 
 #: exit codes of the ``lp`` commands (lp.cli): success; the adjustment ran but did not converge (the
@@ -18,6 +19,9 @@ __all__ = [
 EXIT_OK = 0
 EXIT_NOT_CONVERGED = 1
 EXIT_ERROR = 2
+#: ``lp measure``: the adjustment converged but an image holds no edge of the part (none of its points
+#: is used; ``lp: warning: ...`` on stderr, the report and files are still written)
+EXIT_IMAGE_WITHOUT_EDGES = 4
 
 
 class LpError(Exception):

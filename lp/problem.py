@@ -344,13 +344,17 @@ class AnalyzedProblem:
     def initial_latents(self, values: Values) -> dict:
         """Closed-form starting latents: t by ray-curve intersection, tie points by triangulation.
 
-        Raises ProblemError when a point lies behind its camera.
+        Raises ProblemError when a point lies behind its camera or a curve has no closed form at
+        ``values`` (its ``init_t`` raised ValueError, e.g. two spheres that do not meet).
         """
         cams = self.cameras(values)
         lat = {}
         for part, _, _ in self.parts:
             if isinstance(part, CurvePoints):
-                t = part.init_latent(values, cams)
+                try:
+                    t = part.init_latent(values, cams)
+                except ValueError as exc:  # no closed form at these values (e.g. the curve does not exist)
+                    raise ProblemError(f"{part.label}: no starting curve parameter at the initial values: {exc}") from None
                 if not np.all(np.isfinite(t)):
                     raise ProblemError(f"{part.label}: no starting curve parameter for some points")
                 lat[part] = t
@@ -579,6 +583,11 @@ class AnalyzedProblem:
 
     # -- solving ------------------------------------------------------------------------------
     def _reduce(self, S, s):
+        """(Pᵀ S P, Pᵀ s); all NaN, without arithmetic on them, when S or s is not finite (the
+        callers' finiteness checks then name the failure)."""
+        if not (np.all(np.isfinite(S)) and np.all(np.isfinite(s))):
+            n = self.P.shape[1]
+            return np.full((n, n), np.nan), np.full(n, np.nan)
         return self.P.T @ S @ self.P, self.P.T @ s
 
     def undetermined(self, S_f: np.ndarray, rank_tol: float) -> list:

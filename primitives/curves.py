@@ -294,8 +294,14 @@ class _SurfaceCircle(SurfaceCurve):
         return vcomb((1.0, centre), (rho * ops.cos(t), u), (rho * ops.sin(t), v))
 
     def circle(self, values):
-        """(centre, unit normal, radius) (numpy)."""
-        centre, rho, u, v, n = self._circle([np.asarray(x, float) for x in values])
+        """(centre, unit normal, radius) (numpy). Raises ValueError when the two surfaces do not meet in
+        a circle at ``values`` (ρ² < 0: two spheres apart or one inside the other)."""
+        vals = [np.asarray(x, float) for x in values]
+        with np.errstate(invalid="ignore"):  # sqrt of a negative ρ²: NaN, named just below
+            centre, rho, u, v, n = self._circle(vals)
+        if not np.isfinite(rho):
+            raise ValueError(f"the {' and the '.join(sf.label for sf in self.surfaces)} do not meet in a circle "
+                             "at these values")
         return np.array(centre), np.array(n), float(rho)
 
     def init_t(self, values, origin, directions):

@@ -57,6 +57,11 @@ DENSE_SAMPLES = 400
 #: - ``"stratified"``: n = ⌊L/spacing⌋ strata of L/n, one uniformly random position in each (needs ``rng``).
 PLACEMENTS = ("fit", "exact", "stratified")
 
+#: at most this many samples on one curve in one view (:func:`placed_t`): a projection longer than
+#: this many spacings (a curve that crosses the camera's plane projects to millions of pixels) is a
+#: ValueError, not hours and gigabytes of samples that all fall outside the image.
+MAX_CURVE_SAMPLES = 20_000_000
+
 #: at most this many (point, segment) pairs per block of :func:`dist_to_polylines`: its temporaries
 #: are about 15 float64 per pair, so a block takes ≤ 32 MiB whatever the numbers of points and segments.
 CHUNK_PAIRS = 1 << 18
@@ -169,7 +174,12 @@ def placed_t(t: np.ndarray, q: np.ndarray, spacing: float, placement: str = "exa
     """Curve parameters of the samples placed along the projected polyline ``q`` (N, 2, pixels) of
     the dense parameters ``t`` (N,), by the rule ``placement`` (:data:`PLACEMENTS`) with ``spacing``
     (px); ``closed`` (``"exact"`` only): the polyline is a closed loop. ``rng``: a numpy Generator,
-    needed by ``"stratified"`` (n uniform draws). Raises ValueError for an unknown placement."""
+    needed by ``"stratified"`` (n uniform draws). Raises ValueError for an unknown placement and for
+    a polyline longer than :data:`MAX_CURVE_SAMPLES` spacings."""
+    L = float(np.sum(np.linalg.norm(np.diff(q, axis=0), axis=1)))
+    if not L / spacing <= MAX_CURVE_SAMPLES:
+        raise ValueError(f"a curve's projection is {L:.3g} px long, more than {MAX_CURVE_SAMPLES:,} samples "
+                         f"{spacing:g} px apart (does the part cross the camera's image plane?)")
     if placement == "fit":
         idx = spaced_index(q, spacing)
         return np.interp(idx, np.arange(len(t)), t)
@@ -250,6 +260,24 @@ class CurveTests:
                    np.array([]) if t_dense is None else t_dense)
 
 
+def _near_image(ts, t, q, camera: Camera) -> np.ndarray:
+    """Mask of the samples ``ts`` in a segment of the dense polyline (``t`` increasing, ``q`` its
+    pixels) whose bounding box comes within one image size of the image: the others are far outside
+    it and are not evaluated (all True when the camera has no image size). A curve whose dense
+    polyline stays within one image size of the image keeps every sample."""
+    W, H = camera.intrinsics.width, camera.intrinsics.height
+    if not (W and H) or len(t) < 2:
+        return np.ones(len(ts), bool)
+    E = float(max(W, H))
+    lo, hi = np.minimum(q[:-1], q[1:]), np.maximum(q[:-1], q[1:])
+    near = ((hi[:, 0] >= -0.5 - E) & (lo[:, 0] <= W - 0.5 + E) & (hi[:, 1] >= -0.5 - E) & (lo[:, 1] <= H - 0.5 + E))
+    if near.all():
+        return np.ones(len(ts), bool)
+    near = near | np.r_[near[1:], False] | np.r_[False, near[:-1]]  # and their neighbours
+    k = np.clip(np.searchsorted(t, ts, side="right") - 1, 0, len(t) - 2)
+    return near[k]
+
+
 def sample_curve(points, t_range, camera: Camera, spacing_px: float, placement: str = "exact", *,
                  closed: bool = False, dense: int = DENSE_SAMPLES, phase: float | None = None,
                  drop_undefined: bool = False, polylines: list | None = None, aligned: bool = False,
@@ -289,6 +317,8 @@ def sample_curve(points, t_range, camera: Camera, spacing_px: float, placement: 
         t, P = t[front], P[front]
     q = camera.project(P)
     ts = placed_t(t, q, spacing_px, placement, closed and front.all() and ok.all(), rng)
+    if len(ts) > len(t):
+        ts = ts[_near_image(ts, t, q, camera)]
     if not len(ts):
         return CurveTests.empty(t)
     Ps = points(ts)
@@ -448,9 +478,10 @@ def outline_samples(res, camera: Camera, owners, spacing_px: float, shape, rays,
     """The samples of the visible outlines (silhouettes) of the curved primitives of ``owners`` in
     ``camera``: each visible HLR outline polyline of ``res`` (:class:`lp.primitives.cad.HLRResult`)
     within 1e-4 × the shape's size of a curved primitive surface (:func:`lp.primitives.cad.curved_surface_of`)
-    is sampled along its projection (:func:`spaced_index`, points on HLR's polyline), the samples
-    occluded by ``rays`` (None: no ray test; ``tol_px`` as in :func:`visible_samples`) dropped, and
-    matched to the solid's outline curve (:func:`match_outline`). Returns a list of :class:`OutlineSamples`."""
+    is sampled along its projection (:func:`spaced_index`, points on HLR's polyline), matched to the
+    solid's outline curve (:func:`match_outline`; the samples then move onto that curve, at its
+    parameters ``t``), and the samples occluded by ``rays`` (None: no ray test; ``tol_px`` as in
+    :func:`visible_samples`) dropped. Returns a list of :class:`OutlineSamples`."""
     from lp.primitives import cad
 
     size = cad.Topology(shape).size()
@@ -463,14 +494,23 @@ def outline_samples(res, camera: Camera, owners, spacing_px: float, shape, rays,
         idx = spaced_index(q, spacing_px)
         ar = np.arange(len(pl))
         p = np.stack([np.interp(idx, ar, pl[:, k]) for k in range(3)], axis=1) if len(idx) else np.zeros((0, 3))
-        if rays is not None and len(p):
-            z = camera.pose.to_cam(p)[:, 2]
-            p = p[~rays.occluded(camera.pose.C_world, p, tol_px * z / min(camera.intrinsics.fx, camera.intrinsics.fy))]
         if not len(p):
             continue
-        qs = camera.project(p)
         curve, tt = match_outline(var, value, s, p, camera)
-        out.append(OutlineSamples(s, p, qs, curve, tt, d))
+        if curve is not None:
+            # on the outline itself: a point on a chord of HLR's polyline lies a little inside a
+            # curved outline (a sphere's circle), where the ray to it grazes its own surface and
+            # meets it farther than tol_px before the point (most samples were lost so)
+            exact = np.asarray(curve.points_np([value], tt, camera.pose.C_world), float)
+            if exact.shape == p.shape and np.isfinite(exact).all():
+                p = exact
+        if rays is not None:
+            z = camera.pose.to_cam(p)[:, 2]
+            keep = ~rays.occluded(camera.pose.C_world, p, tol_px * z / min(camera.intrinsics.fx, camera.intrinsics.fy))
+            p, tt = p[keep], (tt[keep] if tt is not None else None)
+        if not len(p):
+            continue
+        out.append(OutlineSamples(s, p, camera.project(p), curve, tt, d))
     return out
 
 

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-from lp.errors import EXIT_NOT_CONVERGED, EXIT_OK
+from lp.errors import EXIT_IMAGE_WITHOUT_EDGES, EXIT_NOT_CONVERGED, EXIT_OK
 from lp.variables import Values
 
 HELP = "measure a CAD part in images: association of edges, robust adjustment, overlays, STEP"
@@ -29,7 +29,8 @@ YAML files (with rvec and tvec) named like the images, or a comma-separated list
 the order of the images. With a scene file each image goes to the camera named like its file stem,
 or, if no camera has that name, to the cameras in file order.
 
-Written to --out DIR (default ./measure): report.txt, overlay_CAMERA.png per image (adjusted model
+Written to --out DIR (default ./measure): report.txt, overlay_CAMERA.png per image (CAMERA made safe
+for a file name, lp.outputs.safe_stem; adjusted model
 edges in green, outlines in cyan, points used in blue, rejected points as red crosses, leaves shown
 but not found in orange), PART.step
 (the adjusted part) and measure.json (rounds, association counts, held parameters). σ's are a
@@ -49,7 +50,9 @@ examples:
       sim/images/left.png sim/images/right.png
   lp measure --part part.toml --cameras cams/ img/left.png img/right.png --json out/report.json --out out
 
-errors are printed as one line 'lp: error: FILE: KEY: PROBLEM' and exit with code 2.
+errors are printed as one line 'lp: error: FILE: KEY: PROBLEM' and exit with code 2; exit code 1:
+the adjustment did not converge; 4: an image holds no edge of the part ('lp: warning: ...' on stderr,
+the report and files are still written).
 """
 
 
@@ -181,7 +184,9 @@ def run(args) -> int:
     stderr); ``-`` as the JSON or HTML path writes that report to stdout and the text to stderr.
 
     Returns :data:`lp.errors.EXIT_OK`, or :data:`lp.errors.EXIT_NOT_CONVERGED` (with a warning on
-    stderr) when the final adjustment did not converge; bad options, files and images raise
+    stderr) when the final adjustment did not converge, or :data:`lp.errors.EXIT_IMAGE_WITHOUT_EDGES`
+    (``lp: warning: image 'NAME' holds no edge ...`` on stderr per such image) when it converged but an
+    image holds no edge of the part (:meth:`lp.image.measure.MeasureResult.warnings`); bad options, files and images raise
     :class:`lp.errors.InputError`.
     """
     import sys
@@ -285,7 +290,9 @@ def run(args) -> int:
         write_output(args.html, report.to_html, "HTML report", args.quiet)
     if not res.converged:
         print(f"lp: warning: {res.message}", file=sys.stderr)
+    for w in res.warnings():
+        print(f"lp: warning: {w}", file=sys.stderr)
     if not res.solution.converged:
         print(f"lp: warning: the adjustment did not converge: {res.solution.message}", file=sys.stderr)
         return EXIT_NOT_CONVERGED
-    return EXIT_OK
+    return EXIT_IMAGE_WITHOUT_EDGES if res.warnings() else EXIT_OK

@@ -59,6 +59,7 @@ from lp.image.leaves import lost_leaves, mark_near_lost, mark_shared, shared_edg
 from lp.image.overlays import draw_overlay, model_polylines
 from lp.image.synthesis import correct_by_synthesis
 from lp.errors import LpError, ProblemError, UndeterminedError
+from lp.outputs import FileStems, safe_stem
 from lp.problem import Problem, SolveOptions
 from lp.variables import Values
 
@@ -371,12 +372,25 @@ class MeasureResult:
         return [f"{label} is not used: it lies on {' and '.join(repr(n) for n in leaves)} too (coincident "
                 f"surfaces), so which leaf it shows cannot be told" for label, leaves in self.shared.items()]
 
+    def images_without_edges(self) -> list:
+        """The names of the images none of whose points is used in the final adjustment (no edge of
+        the part was found in them, or every point found was rejected), in image order."""
+        return [n for i, n in enumerate(self.names) if not len(self.points(i)[0])]
+
+    def warnings(self) -> list:
+        """One sentence per image without edges (:meth:`images_without_edges`): the result then rests
+        on the other images only."""
+        return [f"image '{n}' holds no edge of the part: none of its points is used, the result rests on the "
+                "other images" for n in self.images_without_edges()]
+
     def report(self, truth: Values | None = None, scale_by_sigma0: bool = True):
         """The precision report (:class:`lp.report.Report`); held parameters are listed as undetermined,
-        with the edges shared by two leaves (not used) that make some of them so."""
+        with the edges shared by two leaves (not used) that make some of them so; the message ends
+        with the association's and with ``warning: ...`` per sentence of :meth:`warnings`."""
         rep = self.solution.report(truth=truth, scale_by_sigma0=scale_by_sigma0)
         rep.undetermined = list(rep.undetermined) + self.held_sentences() + self.shared_sentences()
-        rep.message = f"{rep.message}; association: {self.message}"
+        rep.message = "; ".join([f"{rep.message}; association: {self.message}"]
+                                + [f"warning: {w}" for w in self.warnings()])
         return rep
 
     def points(self, view_index: int):
@@ -401,14 +415,15 @@ class MeasureResult:
         return draw_overlay(self.images[view_index], pl, inl, rej, scale)
 
     def summary(self) -> dict:
-        """Rounds, association counts (per image also its lost leaves, :func:`lp.image.leaves.lost_leaves`) and held
-        parameters as plain data (for JSON)."""
+        """Rounds, association counts (per image also its lost leaves, :func:`lp.image.leaves.lost_leaves`), held
+        parameters and :meth:`warnings` as plain data (for JSON)."""
         return {
             "converged": self.converged,
             "stable": self.stable,
             "n_rounds": self.n_rounds,
             "last_changed": self.last_changed,
             "message": self.message,
+            "warnings": self.warnings(),
             "rounds": [{"round": r.index, "range_px": r.range_px, "samples": r.n_samples, "found": r.n_found,
                         "rejected": r.n_rejected, "used": r.n_used, "added": r.n_added, "dropped": r.n_dropped,
                         "moved": r.n_moved, "dropped_why": r.dropped_why, "frozen": r.frozen,
@@ -425,7 +440,10 @@ class MeasureResult:
 
     def write(self, out_dir, stem: str = "part") -> dict:
         """Write per image ``overlay_<name>.png``, the adjusted part ``<stem>.step`` and
-        ``measure.json`` (rounds, association, held) into ``out_dir``; returns the paths."""
+        ``measure.json`` (rounds, association, held) into ``out_dir``; returns the paths (keys
+        ``overlay NAME``, ``step``, ``summary``). ``<name>`` and ``<stem>`` are
+        :class:`lp.outputs.FileStems` stems of the image names and ``stem``: safe (a camera named
+        ``x/../../y`` writes ``overlay_x__..__..__y.png`` inside ``out_dir``) and unique."""
         import json
 
         import cv2
@@ -434,13 +452,13 @@ class MeasureResult:
 
         out = Path(out_dir)
         out.mkdir(parents=True, exist_ok=True)
-        paths = {}
+        paths, overlays = {}, FileStems()
         for i, name in enumerate(self.names):
-            p = out / f"overlay_{name}.png"
+            p = out / f"overlay_{overlays.stem(name)}.png"
             if not cv2.imwrite(str(p), self.overlay(i)):
                 raise OSError(f"cannot write {p}")
             paths[f"overlay {name}"] = p
-        p = out / f"{stem}.step"
+        p = out / f"{safe_stem(stem, default='part')}.step"
         export_step(self.part, self.values, p)
         paths["step"] = p
         p = out / "measure.json"

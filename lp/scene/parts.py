@@ -450,7 +450,10 @@ def simulate_parts(ctx, parts: dict, names, cameras: dict, camera_names, true: V
 
     The true part is built and hidden lines removed per camera (:func:`lp.primitives.visibility.visible_samples`,
     samples about ``spacing_px`` apart); noise N(0, sigma_px²) is added to u and v (sigma 0: none, the
-    points weighted with σ = 1 px). Points within ``margin_px`` of the image border are dropped.
+    points weighted with σ = 1 px). Points outside the image or within ``margin_px`` of its border
+    are dropped (:func:`lp.primitives.visibility.in_image`; a camera without width and height keeps
+    all). A part none of whose points is left in any camera raises ``ctx.error`` naming
+    ``parts.NAME``: "no visible edge or outline of this part falls in any image".
     """
     from lp.primitives import visibility
 
@@ -476,12 +479,9 @@ def simulate_parts(ctx, parts: dict, names, cameras: dict, camera_names, true: V
                 if curve is None or not len(q):
                     continue
                 q = np.asarray(q, float)
-                if margin_px > 0 and view.width and view.height:
-                    keep = ((q[:, 0] >= -0.5 + margin_px) & (q[:, 0] <= view.width - 0.5 - margin_px)
-                            & (q[:, 1] >= -0.5 + margin_px) & (q[:, 1] <= view.height - 0.5 - margin_px))
-                    q = q[keep]
-                    if not len(q):
-                        continue
+                q = q[visibility.in_image(q, cam, margin_px)]
+                if not len(q):
+                    continue
                 if sigma_px > 0:
                     q = q + rng.normal(0.0, sigma_px, size=q.shape)
                 obs.append(CurvePoints(view, curve, q, weight, label=f"{pname} {lab} in {cname}"))
