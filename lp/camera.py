@@ -244,18 +244,21 @@ def dist5_from_opencv(dist) -> np.ndarray:
 
 
 def _unit(v, what: str) -> np.ndarray:
-    """``v / |v|``, raising ValueError if ``v`` is (numerically) zero or not finite. The norm is taken
-    of ``v`` scaled by its largest component, so that no component near the float limit overflows."""
+    """``v / |v|``, raising ValueError if ``v`` is (numerically) zero or not finite. A ``v`` with a
+    component beyond 1e150 is first scaled by its largest one, so that ``|v|²`` does not overflow."""
     v = np.asarray(v, float)
     if not np.all(np.isfinite(v)):
         raise ValueError(f"{what} is not finite")
     m = float(np.max(np.abs(v))) if v.size else 0.0
     if not m > 0.0:
         raise ValueError(f"{what} is degenerate (zero length)")
-    n = m * float(np.linalg.norm(v / m))
-    if not n > 1e-12:
-        raise ValueError(f"{what} is degenerate (zero length)")
-    return (v / m) / (n / m)
+    if m < 1e150:  # |v|² cannot overflow
+        n = float(np.linalg.norm(v))
+        if not n > 1e-12:
+            raise ValueError(f"{what} is degenerate (zero length)")
+        return v / n
+    u = v / m
+    return u / float(np.linalg.norm(u))
 
 
 @dataclass(eq=False)
