@@ -42,14 +42,19 @@ __all__ = [
     "Report",
     "SCHEMA_VERSION",
     "BAARDA_ALPHA0",
+    "REDUNDANCY_FLOOR",
     "TEXT_WIDTH",
 ]
 
-#: Version of the JSON layout written by :meth:`Report.to_dict`.
-SCHEMA_VERSION = 1
+#: Version of the JSON layout written by :meth:`Report.to_dict` (2: a curve point has one tested
+#: component, along its curve's image normal).
+SCHEMA_VERSION = 2
 #: Significance level of Baarda's data snooping (per standardized residual, two-sided): 0.1 %,
 #: critical value |w| > 3.29. Used only to flag residuals in the renderers.
 BAARDA_ALPHA0 = 0.001
+#: A residual component whose redundancy number is at most this gets no w: the other observations
+#: barely check it (its residual is at most 10 % of its error), and w = e / √r would divide by ~0.
+REDUNDANCY_FLOOR = 0.01
 #: Target width of the text report.
 TEXT_WIDTH = 100
 
@@ -312,11 +317,14 @@ class Report:
     q_obs: np.ndarray
     #: (M, 2) residuals predicted − observed (px)
     residual_px: np.ndarray
-    #: (M, 2) redundancy numbers in [0, 1]
+    #: (M, 2) redundancy numbers in [0, 1] of the tested components: (r_u, r_v), or (r_n, NaN) for an
+    #: observation tested along its ``normal`` (a curve point)
     redundancy: np.ndarray
-    #: (M, 2) standardized residuals (Baarda's w, with the a priori σ)
+    #: (M, 2) standardized residuals (Baarda's w, with the a priori σ) of the same components; NaN
+    #: where the redundancy is at most :data:`REDUNDANCY_FLOOR` (not tested)
     w_test: np.ndarray
-    #: (M,) a priori σ of each observation (px, isotropic equivalent)
+    #: (M,) a priori σ of each observation's test (px): along the normal for a curve point, an
+    #: isotropic equivalent otherwise
     sigma_px: np.ndarray
     #: one ``{"label", "residual", "sigma", "w_test"}`` per prior (residual in the prior quantity's unit)
     prior_rows: list[dict] = field(default_factory=list)
@@ -326,6 +334,10 @@ class Report:
     alpha: float = 0.05
     #: observations rejected by robust estimation / data snooping: {"label", "w", "reason"}
     rejected: list[dict] = field(default_factory=list)
+    #: (M, 2) unit image normal (px) of each observation with one tested component (a curve point:
+    #: after its t is eliminated its residual lies across the curve); NaN rows for the observations
+    #: tested in u and v. None: every observation is tested in u and v.
+    normal: np.ndarray | None = None
 
     # ---------------------------------------------------------------- validation
     def __post_init__(self):
@@ -355,7 +367,9 @@ class Report:
         m = self.obs_image.shape[0]
         self.obs_kind = np.asarray(self.obs_kind).astype(str).reshape(-1)
         self.obs_label = np.asarray(self.obs_label).astype(str).reshape(-1)
-        for name in ("q_obs", "residual_px", "redundancy", "w_test"):
+        if self.normal is None:
+            self.normal = np.full((m, 2), np.nan)
+        for name in ("q_obs", "residual_px", "redundancy", "w_test", "normal"):
             a = np.asarray(getattr(self, name), dtype=float)
             if a.size == 0 and m == 0:
                 a = a.reshape(0, 2)
@@ -389,6 +403,37 @@ class Report:
     def n_observations(self) -> int:
         """Number ``M`` of 2D image observations."""
         return int(self.obs_image.shape[0])
+
+    @property
+    def one_component(self) -> np.ndarray:
+        """(M,) bool: the observation is tested along its ``normal`` alone (a curve point)."""
+        return np.all(np.isfinite(self.normal), axis=1)
+
+    @property
+    def residual_n(self) -> np.ndarray:
+        """(M,) px: the residual along ``normal`` (normal · residual_px); NaN for two-component rows."""
+        return np.einsum("ni,ni->n", self.normal, self.residual_px)
+
+    @property
+    def n_tests(self) -> int:
+        """Number of tested components: one per curve point, two per control or tie point."""
+        return int(np.sum(~self.one_component) * 2 + np.sum(self.one_component))
+
+    def untested(self) -> np.ndarray:
+        """(M, 2) bool: components that have a redundancy number at most :data:`REDUNDANCY_FLOOR`
+        and therefore no w (rejected rows, which carry their prediction test, are not among them)."""
+        r = self.redundancy
+        with np.errstate(invalid="ignore"):
+            return np.isfinite(r) & (r <= REDUNDANCY_FLOOR) & ~np.isfinite(self.w_test)
+
+    def _untested_sentence(self) -> str:
+        """One sentence on the components without w, or "" when every component is tested."""
+        k = int(self.untested().sum())
+        if not k:
+            return ""
+        return (f"{k} residual component{'' if k == 1 else 's'} with redundancy ≤ {REDUNDANCY_FLOOR:g} "
+                f"{'has' if k == 1 else 'have'} no w (—): the other observations barely check "
+                f"{'it' if k == 1 else 'them'}, an error there is not seen in its residual")
 
     @property
     def free_parameters(self) -> list[ParameterRow]:
@@ -505,7 +550,8 @@ class Report:
         return out
 
     def w_max(self) -> np.ndarray:
-        """(M,) max over u, v of |w| per observation; NaN when neither component is finite."""
+        """(M,) max of |w| over each observation's tested components (|w_n| for a curve point); NaN
+        when none is finite."""
         a = np.abs(self.w_test)
         a = np.where(np.isfinite(a), a, np.nan)
         out = np.full(a.shape[0], np.nan)
@@ -520,19 +566,26 @@ class Report:
         return float(stats.norm.ppf(1.0 - BAARDA_ALPHA0 / 2.0))
 
     def largest_residuals(self, k: int = 10) -> list[dict]:
-        """The ``k`` observations with the largest standardized residual max(|w_u|, |w_v|), largest first.
+        """The ``k`` observations with the largest standardized residual (:meth:`w_max`), largest first.
 
         Each item: ``{"index": row in the observation arrays, "label", "image" (name),
-        "image_index", "kind", "q_obs": [u, v], "residual_px": [du, dv], "redundancy": [ru, rv],
-        "w_test": [wu, wv], "w_max"}``. Observations whose w is not finite in either component
-        (zero redundancy) are not ranked.
+        "image_index", "kind", "q_obs": [u, v], "residual_px": [du, dv], "components": ["n"] or
+        ["u", "v"], "normal": [nu, nv] or None, "residual_n_px": the residual along the normal or
+        None, "sigma_px": the σ of the test, "redundancy": one number per component, "w_test": one
+        per component (NaN where untested), "untested": {component: reason} for the components
+        without w, "w_max"}``. Observations with no finite w (redundancy at most
+        :data:`REDUNDANCY_FLOOR` in every component) are not ranked.
         """
         wm = self.w_max()
         idx = np.flatnonzero(np.isfinite(wm))
         order = idx[np.argsort(-wm[idx], kind="stable")][: max(0, int(k))]
         out = []
+        one = self.one_component
+        vn = self.residual_n
+        untested = self.untested()
         for i in order:
             img = int(self.obs_image[i])
+            comps = ["n"] if one[i] else ["u", "v"]
             out.append({
                 "index": int(i),
                 "label": str(self.obs_label[i]),
@@ -541,8 +594,14 @@ class Report:
                 "kind": str(self.obs_kind[i]),
                 "q_obs": [float(x) for x in self.q_obs[i]],
                 "residual_px": [float(x) for x in self.residual_px[i]],
-                "redundancy": [float(x) for x in self.redundancy[i]],
-                "w_test": [float(x) for x in self.w_test[i]],
+                "components": comps,
+                "normal": [float(x) for x in self.normal[i]] if one[i] else None,
+                "residual_n_px": float(vn[i]) if one[i] else None,
+                "sigma_px": float(self.sigma_px[i]),
+                "redundancy": [float(self.redundancy[i, j]) for j in range(len(comps))],
+                "w_test": [float(self.w_test[i, j]) for j in range(len(comps))],
+                "untested": {c: f"redundancy {self.redundancy[i, j]:.2g} ≤ {REDUNDANCY_FLOOR:g}"
+                             for j, c in enumerate(comps) if untested[i, j]},
                 "w_max": float(wm[i]),
             })
         return out
@@ -615,23 +674,32 @@ class Report:
         return items
 
     def _residual_columns(self) -> tuple[list[str], str]:
-        return (["#", "image", "kind", "label", "du px", "dv px", "w u", "w v", "r u", "r v", ""],
-                ">" + "<<<" + ">>>>>>" + "<")
+        return (["#", "image", "kind", "label", "du px", "dv px", "on", "vn px", "w", "r"],
+                ">" + "<<<" + ">>" + "<" + ">>>")
 
     def _residual_cells(self, rank: int, item: dict, trunc: bool = True) -> list[str]:
         t = (lambda s, w: _truncate(s, w)) if trunc else (lambda s, w: str(s))
         du, dv = item["residual_px"]
-        wu, wv = item["w_test"]
-        ru, rv = item["redundancy"]
+        w = " ".join(_fmt_signed(x, "+.2f") if _finite(x) else "—" for x in item["w_test"])
+        r = " ".join(_fmt_signed(x, ".2f") for x in item["redundancy"])
+        vn = "" if item["residual_n_px"] is None else _fmt_signed(item["residual_n_px"], "+.3f")
         flag = "*" if _finite(item["w_max"]) and item["w_max"] > self.w_critical else ""
-        return [str(rank), t(item["image"], 12), t(item["kind"], 14), t(item["label"], 24),
-                _fmt_signed(du, "+.3f"), _fmt_signed(dv, "+.3f"),
-                _fmt_signed(wu, "+.2f"), _fmt_signed(wv, "+.2f"),
-                _fmt_signed(ru, ".2f"), _fmt_signed(rv, ".2f"), flag]
+        return [f"{flag}{rank}", t(item["image"], 12), t(item["kind"], 13), t(item["label"], 22),
+                _fmt_signed(du, "+.3f"), _fmt_signed(dv, "+.3f"), "".join(item["components"]), vn,
+                w, r]
+
+    def _residual_note(self) -> str:
+        """The legend under the table of largest residuals."""
+        s = ("du, dv = predicted − observed; on: a curve point is tested once, along its curve's "
+             "image normal n (vn px = the residual along it), a control or tie point in u and v; "
+             "r = redundancy number")
+        u = self._untested_sentence()
+        return s + (". " + u if u else "")
 
     def _prior_cells(self, r: dict) -> list[str]:
+        w = r.get("w_test")
         return [str(r.get("label", "")), _fmt_g(r.get("residual"), 4), _fmt_sigma(r.get("sigma")),
-                _fmt_signed(r.get("w_test"), "+.2f")]
+                _fmt_signed(w, "+.2f") if w is None or _finite(w) else "—"]
 
     # ---------------------------------------------------------------- text
     def to_text(self, n_residuals: int = 10, threshold: float = 0.9) -> str:
@@ -696,9 +764,11 @@ class Report:
             headers, align = self._residual_columns()
             rows = [self._residual_cells(i + 1, it) for i, it in enumerate(largest)]
             L.extend(_text_table(headers, rows, align, indent=4))
-            L.append("    du, dv = predicted − observed; r = redundancy number")
+            L.extend(wrap(self._residual_note()))
         else:
             L.append("    none")
+            if self._untested_sentence():
+                L.extend(wrap(self._untested_sentence()))
 
         if self.prior_rows:
             L.append("[[Priors]]")
@@ -777,7 +847,7 @@ class Report:
             "largest_residuals": self.largest_residuals(n_residuals),
             "priors": [
                 {"label": r.get("label"), "residual": r.get("residual"), "sigma": r.get("sigma"),
-                 "w_test": r.get("w_test")}
+                 "redundancy": r.get("redundancy"), "w_test": r.get("w_test")}
                 for r in self.prior_rows
             ],
             "undetermined": list(self.undetermined),
@@ -793,6 +863,7 @@ class Report:
                 "residual_px": self.residual_px,
                 "redundancy": self.redundancy,
                 "w_test": self.w_test,
+                "normal": self.normal,
                 "sigma_px": self.sigma_px,
             }
         return _jsonable(d)
@@ -914,8 +985,11 @@ class Report:
         spread = 1.4826 * float(np.median(np.abs(w - np.median(w))))
         width = float(np.clip(3.5 * (spread or 1.0) * w.size ** (-1.0 / 3.0), 0.1, 1.0))
         bins = int(np.clip(math.ceil(2.0 * lim / width), 10, 200))
+        one = int(self.one_component.sum())
+        what = (f"w, {w.size} values: one per curve point ({one}), two per other point"
+                if one else f"w, {w.size} components")
         ax.hist(w, bins=bins, range=(-lim, lim), density=True, color="#7aa6c2", edgecolor="white",
-                label=f"w, {w.size} components")
+                label=what)
         x = np.linspace(-lim, lim, 400)
         ax.plot(x, stats.norm.pdf(x), "k-", lw=1.5, label="N(0, 1)")
         c = self.w_critical
@@ -982,8 +1056,8 @@ class Report:
         Contains the summary and parameter tables (same content as :meth:`to_text`), strong
         correlations, images, largest residuals, priors, undetermined parameters, then the figures:
         per image the frame (v down) with observed points and magnified residual vectors (the
-        factor is in the title), a histogram of all standardized residual components against the
-        standard normal density, the correlation heat map (−1..1, diverging colours) and the
+        factor is in the title), a histogram of the standardized residuals (one per curve point, two
+        per control or tie point) against the standard normal density, the correlation heat map (−1..1, diverging colours) and the
         convergence plot, and finally the iteration log. Returns the HTML text.
         """
         e = html.escape
@@ -1040,9 +1114,11 @@ class Report:
             headers, align = self._residual_columns()
             P.append(table(headers, [self._residual_cells(i + 1, it, trunc=False)
                                      for i, it in enumerate(largest)], align))
-            P.append('<p class="note">du, dv = predicted − observed (px); r = redundancy number</p>')
+            P.append(f'<p class="note">{e(self._residual_note())}</p>')
         else:
             P.append("<p>none</p>")
+            if self._untested_sentence():
+                P.append(f'<p class="note">{e(self._untested_sentence())}</p>')
 
         if self.prior_rows:
             P.append("<h2>Priors</h2>")

@@ -1,9 +1,11 @@
 """Robust estimation on top of the core: M-estimators by iteratively reweighted least squares and
 Baarda's data snooping, with the final covariance from the inliers only.
 
-Each image row (one 2D point) gets one weight. The statistic of a row is its standardized residual
-(Baarda's w; the larger of its two components), so the weights respect the geometry: a point on a
-curve is judged by its distance across the curve, not along it.
+Each image row (one 2D point) gets one weight and one statistic, |w| (Baarda's standardized
+residual): a curve point's single w along its curve's image normal (after its t is eliminated its
+residual has one degree of freedom, across the curve: its u and v components are not two tests), the
+larger |w| of the u and v components of a control or tie point. A component whose redundancy is
+at most :data:`lp.report.REDUNDANCY_FLOOR` has no w and counts as |w| = 0: it is never rejected.
 
 The result is an ordinary :class:`lp.solution.Solution` of the inliers (rejected rows have weight 0,
 their latents drop out of the redundancy), so σ0 and the χ² test are honest; ``solution.rejected``
@@ -69,7 +71,9 @@ def baarda_critical(alpha0: float = 0.001) -> float:
 
 
 def row_statistics(sol):
-    """(observation, row, w, label) arrays of every image row, in the order of the statistics."""
+    """(observation, row, w, label) arrays of every image row, in the order of the statistics: ``w``
+    is the row's |w| (|w_n| of a curve point, max(|w_u|, |w_v|) otherwise; an untested component,
+    NaN in :meth:`lp.solution.Solution.observation_statistics`, counts as 0)."""
     st = sol.observation_statistics()
     an = sol.analyzed
     owners, rows = [], []
@@ -81,7 +85,7 @@ def row_statistics(sol):
             owners += [tie] * part.n
             rows.append(part.rows)
     rows = np.concatenate(rows) if rows else np.zeros(0, int)
-    w = np.max(np.abs(st["w"]), axis=1)
+    w = np.max(np.nan_to_num(np.abs(st["w"]), nan=0.0), axis=1)
     return np.array(owners, dtype=object), rows, w, st["label"]
 
 

@@ -6,6 +6,7 @@ from scipy import stats
 
 from lp.kernels import present_function
 from lp.observations import CurvePoints, TiePoints
+from lp.report import REDUNDANCY_FLOOR
 from lp.variables import Values
 
 __all__ = [
@@ -76,17 +77,39 @@ class Solution:
 
     # -- statistics ---------------------------------------------------------------------------
     def observation_statistics(self) -> dict:
-        """Per image row: pixel residual (pred − obs), redundancy numbers, w-test values, weight.
+        """Per image row (one 2D point): its residual, its tests (redundancy numbers and Baarda's w).
 
-        Redundancy numbers are the diagonal of I − H for the whitened (and weighted) rows, with the
-        hat matrix H of the full problem (latents included) assembled block by block from the Schur
-        quantities. A rejected row (weight 0) has redundancy 0; its w is the test of the observation
-        against the adjustment without it (residual over the sqrt of 1 + its predicted variance), and
-        a rejected curve point first gets its own t refitted.
+        Returns a dict of parallel arrays, one entry per image row, in the order of the batches
+        (curve and control point batches, then the tie points' rays view by view):
+
+        * ``"part"``, ``"view"``, ``"kind"``, ``"label"``, ``"q"`` (n, 2) observed px, ``"weight"``
+          (1, the robust weight, 0 = rejected);
+        * ``"r_px"`` (n, 2): pixel residual predicted − observed;
+        * ``"row_redund"`` (n, 2): the redundancy of each whitened equation row (the diagonal of
+          I − H, H the hat matrix of the full problem with the latents, assembled block by block
+          from the Schur quantities). A curve point's two rows share its t: one of them may have
+          almost none when the tangent lies near u or v, so they are not its tests;
+        * ``"normal"`` (n, 2): for a curve point the unit image normal in px, the direction of the
+          residual once its t is eliminated (perpendicular to the image tangent dq/dt, on the side
+          of the tangent turned by +90°, (−τ_v, τ_u) for an isotropic σ); NaN for control and tie
+          points;
+        * ``"redund"`` (n, 2), ``"w"`` (n, 2), ``"sigma"`` (n,): the tested components. A curve point
+          has one, along ``normal``: (r_n, NaN), (w_n, NaN), σ_n; a control or tie point two:
+          (r_u, r_v), (w_u, w_v) and an isotropic-equivalent σ. Here e is the whitened residual of
+          the component, r its redundancy (a curve point's r_n = 1 − the share of H its normal
+          equation takes through the globals; with the share 1 its t takes, that is the two rows'
+          share, so r_n is the sum of its two rows' redundancies) and
+          w = e / √r (Baarda), so that Σ r over all components and priors = dof. A kept component
+          with r ≤ :data:`lp.report.REDUNDANCY_FLOOR` gets no w (NaN): the others barely check it.
+
+        A rejected row (weight 0) has redundancy 0; its w is the test of the observation against
+        the adjustment without it (residual over the square root of 1 + its predicted variance),
+        and a rejected curve point first gets its own t refitted.
         """
         an = self.analyzed
         Cfull = an.P @ self.Q @ an.P.T
-        out = {k: [] for k in ("part", "view", "kind", "label", "q", "r_px", "redund", "w", "sigma", "weight")}
+        out = {k: [] for k in ("part", "view", "kind", "label", "q", "r_px", "row_redund", "normal", "redund", "w",
+                               "sigma", "weight")}
         for part, run, gidx in an.parts:
             w = run.weights.copy()
             lat = self.latents.get(part)
@@ -108,7 +131,8 @@ class Solution:
                 Jt, own = Jg, np.zeros((part.n, 2))
             g = np.einsum("nia,ab,nib->ni", Jt, Cl, Jt)
             # t is refitted to a rejected point too, so its own term leaves the prediction variance
-            self._collect(out, part, part.kind, part.sqrt_info, r, own, -own, g, w)
+            self._collect(out, part, part.kind, part.sqrt_info, r, own, -own, g, w,
+                          Jl[:, :, 0] if part.latent_dim == 1 else None)
         for tie in an.ties:
             X = self.latents[tie]
             parts = an.tie_parts[tie]
@@ -154,34 +178,65 @@ class Solution:
             run.set_weights(w)
 
     @staticmethod
-    def _collect(out, part, kind, L, r1, h_in, h_out, g, w):
+    def _collect(out, part, kind, L, r1, h_in, h_out, g, w, tangent=None):
         """Append a batch's rows. ``r1``: whitened residuals at weight 1; ``g``: the hat-diagonal part
         through the globals at weight 1; ``h_in``: the part through the row's own latent as adjusted;
-        ``h_out``: what the own latent adds to the prediction variance of a rejected row."""
+        ``h_out``: what the own latent adds to the prediction variance of a rejected row;
+        ``tangent`` (n, 2): the whitened dr/dt of a curve point batch (its rows are then tested
+        along the normal), None for points tested in u and v."""
         n = len(r1)
         r_px = np.linalg.solve(L, r1[:, :, None])[:, :, 0]
         keep = (w > 0)[:, None]
         with np.errstate(divide="ignore", invalid="ignore"):
-            red = np.where(keep, np.clip(1.0 - h_in - w[:, None] * g, 0.0, 1.0), 0.0)
-            w_in = np.where(red > 1e-12, np.sqrt(w)[:, None] * r1 / np.sqrt(np.where(red > 1e-12, red, 1.0)), 0.0)
-            pred = 1.0 + h_out + g
-            pred = np.where(np.isfinite(pred) & (pred > 1e-12), pred, np.nan)
-            w_out = r1 / np.sqrt(pred)
-        wtest = np.where(keep, w_in, np.nan_to_num(w_out, nan=0.0))
+            row_red = np.where(keep, np.clip(1.0 - h_in - w[:, None] * g, 0.0, 1.0), 0.0)
         Sigma = np.linalg.inv(np.einsum("nji,njk->nik", L, L))
+        normal = np.full((n, 2), np.nan)
+        if tangent is None:
+            e, red = r1, row_red
+            g_test, h_test = g, h_out
+            sigma = np.sqrt(0.5 * (Sigma[:, 0, 0] + Sigma[:, 1, 1]))
+        else:
+            # the whitened normal m ⟂ J_t; the equation mᵀ L (q_pred − q_obs) has unit variance and
+            # reads in px along a = Lᵀm (⟂ the image tangent L⁻¹ J_t) with σ_n = 1 / |a|
+            m = np.c_[-tangent[:, 1], tangent[:, 0]]
+            m /= np.linalg.norm(m, axis=1)[:, None]
+            a = np.einsum("nji,nj->ni", L, m)
+            sigma = 1.0 / np.linalg.norm(a, axis=1)
+            normal = a * sigma[:, None]
+            e = np.einsum("ni,ni->n", m, r1)[:, None]
+            # the globals' share of the normal row: Jt = (I − t̂t̂ᵀ) Jg, so mᵀJt = mᵀJg and the share
+            # is the sum of the two rows' (their latent share along m is 0)
+            g_test = g.sum(axis=1, keepdims=True)
+            h_test = np.zeros((n, 1))
+            with np.errstate(invalid="ignore"):
+                red = np.where(keep, np.clip(1.0 - w[:, None] * g_test, 0.0, 1.0), 0.0)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            testable = red > REDUNDANCY_FLOOR
+            w_in = np.where(testable, np.sqrt(w)[:, None] * e / np.sqrt(np.where(testable, red, 1.0)), np.nan)
+            pred = 1.0 + h_test + g_test
+            pred = np.where(np.isfinite(pred) & (pred > 1e-12), pred, np.nan)
+            w_out = e / np.sqrt(pred)
+        wtest = np.where(keep, w_in, w_out)
+        if tangent is not None:
+            red = np.c_[red, np.full(n, np.nan)]
+            wtest = np.c_[wtest, np.full(n, np.nan)]
         out["part"].append(np.array([id(part)] * n))
         out["view"].append(np.array([part.view] * n, dtype=object))
         out["kind"].append(np.array([kind] * n, dtype=object))
         out["label"].append(np.asarray(part.row_labels(), dtype=object))
         out["q"].append(part.q)
         out["r_px"].append(r_px)
+        out["row_redund"].append(row_red)
+        out["normal"].append(normal)
         out["redund"].append(red)
         out["w"].append(wtest)
-        out["sigma"].append(np.sqrt(0.5 * (Sigma[:, 0, 0] + Sigma[:, 1, 1])))
+        out["sigma"].append(sigma)
         out["weight"].append(w)
 
     def prior_statistics(self) -> list:
-        """Residual, σ and w-test of each prior."""
+        """One ``{"label", "residual", "sigma", "redundancy", "w_test"}`` per prior: its residual in the
+        prior quantity's unit, its σ, its redundancy number and Baarda's w (NaN when the redundancy
+        is at most :data:`lp.report.REDUNDANCY_FLOOR`)."""
         an = self.analyzed
         Cfull = an.P @ self.Q @ an.P.T
         rows = []
@@ -191,8 +246,8 @@ class Solution:
             h = float((J @ Cfull[np.ix_(gidx, gidx)] @ J.T).item())
             red = max(1.0 - h, 0.0)
             r = float(r)
-            rows.append({"label": pr.label, "residual": r * pr.sigma, "sigma": pr.sigma,
-                         "w_test": r / np.sqrt(red) if red > 1e-12 else 0.0})
+            rows.append({"label": pr.label, "residual": r * pr.sigma, "sigma": pr.sigma, "redundancy": red,
+                         "w_test": r / np.sqrt(red) if red > REDUNDANCY_FLOOR else float("nan")})
         return rows
 
     # -- report -------------------------------------------------------------------------------
@@ -259,7 +314,7 @@ class Solution:
             parameters=rows, correlation=corr, images=images, iteration_log=log,
             obs_image=obs_image, obs_kind=np.asarray(st["kind"], dtype=object),
             obs_label=np.asarray(st["label"], dtype=object), q_obs=st["q"], residual_px=st["r_px"],
-            redundancy=st["redund"], w_test=st["w"], sigma_px=st["sigma"],
+            redundancy=st["redund"], w_test=st["w"], sigma_px=st["sigma"], normal=st["normal"],
             prior_rows=self.prior_statistics(), undetermined=und, alpha=alpha,
             rejected=[{"label": r.label, "w": r.w, "reason": r.reason} for r in getattr(self, "rejected", [])],
         )

@@ -172,7 +172,7 @@ def test_json_round_trip_required_keys_and_no_nan(tmp_path):
                 "chi2_test", "parameters", "correlation", "strong_correlations", "images",
                 "iteration_log", "largest_residuals", "priors", "undetermined", "schema_version"]:
         assert key in d, key
-    assert d["schema_version"] == 1
+    assert d["schema_version"] == 2
     assert "NaN" not in text and "Infinity" not in text
     p = {q["group"] + " " + q["name"]: q for q in d["parameters"]}
     assert p["camera 'left' Y0"]["sigma"] is None      # NaN sigma -> null

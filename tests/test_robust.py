@@ -85,9 +85,10 @@ def test_rejected_rows_are_reported_with_their_prediction_test(scene):
     st = sol.observation_statistics()
     rej = st["weight"] == 0
     assert rej.sum() == len(sol.rejected)
-    assert np.all(st["redund"][rej] == 0)
+    # every row is a curve point: one tested component, along the normal
+    assert np.all(st["redund"][rej, 0] == 0) and np.all(np.isnan(st["redund"][:, 1]))
     # the gross errors stand out in the test against the inlier solution
-    assert np.median(np.abs(st["w"][rej]).max(axis=1)) > 10 * baarda_critical() / 3.29
+    assert np.median(np.abs(st["w"][rej, 0])) > 10 * baarda_critical() / 3.29
 
 
 def test_report_lists_the_rejected_observations(scene):

@@ -146,7 +146,7 @@ def test_schur_covariance_and_redundancy_match_dense_solution():
     H = J @ Qd @ J.T
     stats = sol.observation_statistics()
     red_dense = 1 - np.diag(H)
-    red = np.concatenate([stats["redund"].reshape(-1)])
+    red = np.concatenate([stats["row_redund"].reshape(-1)])
     n_img = red.size
     # stats come in the order: row batches, then tie parts per view (rows of those views in order)
     assert abs(red.sum() + (1 - np.diag(H)[n_img:]).sum() - an.dof) < 1e-6
