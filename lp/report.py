@@ -6,7 +6,7 @@ Baarda's standardized residuals) and renders them three ways:
 
 * :meth:`Report.to_text` — a terminal report, readable at 100 columns (``str(report)`` is the same);
 * :meth:`Report.to_dict` / :meth:`Report.to_json` — a JSON document described in
-  ``docs/report-json.md`` (``schema_version`` 1, no NaN: non-finite numbers become ``null``);
+  ``docs/report-json.md`` (``schema_version`` 2, no NaN: non-finite numbers become ``null``);
 * :meth:`Report.to_html` — one self-contained HTML file with the tables and embedded PNG figures
   (residual vectors on each image, histogram of standardized residuals, correlation heat map,
   convergence).
@@ -790,7 +790,7 @@ class Report:
     # ---------------------------------------------------------------- JSON
     def to_dict(self, n_residuals: int = 10, threshold: float = 0.9,
                 include_observations: bool = False) -> dict:
-        """A JSON-serialisable dict (layout in ``docs/report-json.md``, ``schema_version`` 1).
+        """A JSON-serialisable dict (layout in ``docs/report-json.md``, ``schema_version`` 2).
 
         Non-finite numbers become ``None``. ``largest_residuals`` holds the ``n_residuals`` largest;
         with ``include_observations`` the full per-observation arrays are added under
@@ -973,9 +973,14 @@ class Report:
                       frameon=False)
         return self._png(fig)
 
-    def _fig_histogram(self) -> str | None:
+    def tested_w(self) -> np.ndarray:
+        """The w of every tested component that has one, flat: one per curve point, two per control
+        or tie point (what the HTML histogram shows)."""
         w = self.w_test.reshape(-1)
-        w = w[np.isfinite(w)]
+        return w[np.isfinite(w)]
+
+    def _fig_histogram(self) -> str | None:
+        w = self.tested_w()
         if w.size == 0:
             return None
         fig = self._new_figure(7.0, 4.0)

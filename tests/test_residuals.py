@@ -149,7 +149,7 @@ def test_report_one_value_per_curve_point(bundle):
     kinds = set(rep.obs_kind[one])
     assert kinds == {"curve point"} and "curve point" not in set(rep.obs_kind[~one])
     assert rep.n_tests == int(one.sum()) + 2 * int((~one).sum())
-    assert np.isfinite(rep.w_test).sum() == rep.n_tests
+    assert np.isfinite(rep.w_test).sum() == rep.n_tests == rep.tested_w().size  # the histogram's values
     d = rep.to_dict(n_residuals=2000, include_observations=True)
     assert d["schema_version"] == 2
     for item in d["largest_residuals"]:
@@ -163,8 +163,7 @@ def test_report_one_value_per_curve_point(bundle):
     text = rep.to_text(n_residuals=30)
     assert "along its curve's image normal" in text
     html = rep.to_html()
-    assert f"{rep.n_tests} values: one per curve point ({int(one.sum())})" not in html  # in the PNG only
-    assert "image normal" in html
+    assert "along its curve&#x27;s image normal" in html
 
 
 def test_a_component_below_the_floor_has_no_w_and_the_report_says_so():
