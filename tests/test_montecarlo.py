@@ -39,6 +39,10 @@ def test_predicted_sigma_matches_scatter_on_the_default_fixture(tmp_path):
     rows = doc["rows"]
     assert doc["converged"] == res.converged and "numpy" in doc["environment"]["packages"]
     assert {"name", "group", "predicted_sigma", "empirical_std", "rmse", "bias", "ratio", "band"} <= set(rows[0])
+    # the bookkeeping: every trial converged, one σ0 per trial (all different: each has its own noise)
+    assert doc["trials"] == 50 and doc["failed"] == [] and doc["seeds"] == list(range(1000, 1050))
+    assert len(set(doc["sigma0"])) == 50 and all(0 < s < 2 for s in doc["sigma0"])
+    assert doc["sigma0_mean"] == pytest.approx(np.mean(doc["sigma0"]), rel=1e-15)
     res.to_html(tmp_path / "mc.html")
     assert "data:image/png;base64," in (tmp_path / "mc.html").read_text()
 
@@ -66,3 +70,41 @@ def test_predicted_sigma_matches_scatter_for_parts(fixture, trials):
     # every ratio: false-failure probability 1e-5 (χ²(n − 1), Šidák over the rows)
     lo, hi = std_ratio_band(res.converged, 1e-5, len(res.rows))
     assert all(lo <= r.ratio <= hi for r in res.rows), res.to_text()
+
+
+def test_failed_trials_are_kept_with_their_seeds_and_messages(monkeypatch, tmp_path):
+    """A trial whose solve raises and one that does not converge are left out of the rows and listed
+    under ``failed`` with their seeds; the σ0 of the others are those of their own solutions."""
+    from lp.errors import ProblemError
+    from lp.problem import AnalyzedProblem
+
+    solve, calls, sigma0 = AnalyzedProblem.solve, [], []
+
+    def flaky(self, *args, **kw):
+        calls.append(1)
+        if len(calls) == 2:
+            raise ProblemError("made to fail")
+        sol = solve(self, *args, **kw)
+        if len(calls) == 3:
+            sol.converged, sol.message = False, "made not to converge"
+        else:
+            sigma0.append(sol.sigma0)
+        return sol
+
+    monkeypatch.setattr(AnalyzedProblem, "solve", flaky)
+    res = run_montecarlo(ROOT / "fixtures" / "default.toml", trials=5, seed=7, progress=False)
+    assert (res.trials, res.converged, len(res.estimates)) == (5, 3, 3)
+    doc = json.loads(res.to_json(tmp_path / "mc.json"))
+    assert doc["failed"] == [{"seed": 8, "message": "made to fail"}, {"seed": 9, "message": "made not to converge"}]
+    assert doc["seeds"] == [7, 10, 11] and doc["sigma0"] == sigma0
+    assert doc["sigma0_mean"] == pytest.approx(np.mean(sigma0), rel=1e-15)
+    assert "trial failed: seed 8: made to fail" in res.to_text()
+
+
+def test_montecarlo_cli_json_to_stdout():
+    out = subprocess.run([sys.executable, "-m", "lp.cli", "montecarlo", str(ROOT / "fixtures" / "default.toml"),
+                          "--trials", "3", "--json", "-", "-q"], capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr
+    doc = json.loads(out.stdout)
+    assert (doc["trials"], doc["converged"], doc["failed"], doc["seeds"]) == (3, 3, [], [1000, 1001, 1002])
+    assert len(doc["sigma0"]) == 3 and doc["rows"] and "environment" in doc

@@ -23,7 +23,7 @@ from lp.observations import ControlPoints, CurvePoints, ImagedPoints, TiePoints
 from lp.problem import Problem
 
 __all__ = [
-    "run_montecarlo", "MonteCarloResult", "MonteCarloRow", "ratio_band", "renoised",
+    "run_montecarlo", "MonteCarloResult", "MonteCarloRow", "MonteCarloFailure", "ratio_band", "renoised",
 ]
 
 
@@ -49,8 +49,23 @@ class MonteCarloRow:
 
 
 @dataclass
+class MonteCarloFailure:
+    """A trial that gave no estimate: its noise seed and why (the error, or the solver's message when it
+    did not converge)."""
+
+    seed: int
+    message: str
+
+    def __str__(self) -> str:
+        return f"seed {self.seed}: {self.message}"
+
+
+@dataclass
 class MonteCarloResult:
-    """All rows, the per-trial estimates (trials × parameters) and the trial bookkeeping."""
+    """All rows, the per-trial estimates (converged trials × parameters) and the trial bookkeeping:
+    ``trials`` run, ``converged`` of them (their noise seeds ``seeds`` and a posteriori σ0's
+    ``sigma0``, in trial order, one per row of ``estimates``) and ``failures`` (one
+    :class:`MonteCarloFailure` per other trial)."""
 
     scene: str
     trials: int
@@ -59,21 +74,30 @@ class MonteCarloResult:
     rows: list
     estimates: np.ndarray
     failures: list
+    seeds: list
+    sigma0: np.ndarray
+
+    @property
+    def sigma0_mean(self) -> float:
+        """Mean of the converged trials' σ0 (about 1 when the a priori σ is right)."""
+        return float(np.mean(self.sigma0))
 
     def to_json(self, path=None) -> str:
         """The JSON text of one object (docs/report-json.md#other-json-outputs): ``scene``, ``trials``,
-        ``converged``, ``sigma_px``, ``rows`` (one {name, group, unit, true_value, predicted_sigma,
-        empirical_std, rmse, bias, ratio, band} per parameter), ``failures`` (one sentence per
-        failed trial) and ``environment`` (:func:`lp.environment.environment`); written to ``path``
-        when given."""
+        ``converged``, ``failed`` (one {seed, message} per failed trial), ``sigma_px``, ``seeds`` and
+        ``sigma0`` (per converged trial, in trial order), ``sigma0_mean``, ``rows`` (one {name, group,
+        unit, true_value, predicted_sigma, empirical_std, rmse, bias, ratio, band} per parameter) and
+        ``environment`` (:func:`lp.environment.environment`); written to ``path`` when given."""
         from lp.environment import environment
 
         rows = [{"name": r.name, "group": r.group, "unit": r.unit, "true_value": r.true_value,
                  "predicted_sigma": r.predicted_sigma, "empirical_std": r.empirical_std, "rmse": r.rmse,
                  "bias": r.bias, "ratio": r.ratio, "band": list(r.band)} for r in self.rows]
         data = {"scene": str(self.scene), "trials": self.trials, "converged": self.converged,
-                "sigma_px": self.sigma_px, "rows": rows, "failures": [str(f) for f in self.failures],
-                "environment": environment()}
+                "failed": [{"seed": int(f.seed), "message": str(f.message)} for f in self.failures],
+                "sigma_px": self.sigma_px, "seeds": [int(k) for k in self.seeds],
+                "sigma0": [float(x) for x in self.sigma0], "sigma0_mean": self.sigma0_mean,
+                "rows": rows, "environment": environment()}
         text = json.dumps(data, indent=2)
         if path is not None:
             Path(path).write_text(text + "\n")
@@ -81,8 +105,8 @@ class MonteCarloResult:
 
     def to_text(self) -> str:
         """A terminal table of the rows."""
-        lines = [f"Monte-Carlo: {self.scene}, {self.converged}/{self.trials} trials converged, "
-                 f"σ = {self.sigma_px:g} px; ratio = empirical std / predicted σ, 95% band "
+        lines = [f"Monte-Carlo: {self.scene}, {self.converged}/{self.trials} trials converged "
+                 f"(mean σ0 {self.sigma0_mean:.4f}), σ = {self.sigma_px:g} px; ratio = empirical std / predicted σ, 95% band "
                  f"[{self.rows[0].band[0]:.3f}, {self.rows[0].band[1]:.3f}]" if self.rows else "no rows"]
         head = f"{'group':<22} {'name':<12} {'truth':>12} {'bias':>11} {'rmse':>10} {'emp std':>10} {'pred σ':>10} {'ratio':>6}"
         lines += [head, "-" * len(head)]
@@ -168,7 +192,7 @@ def run_montecarlo(scene_path, trials: int, sigma_px: float | None = None, seed:
     from lp.progress import progress as progress_bar
 
     iterator = progress_bar(range(trials), desc="Monte-Carlo", unit="trial", enabled=progress)
-    layout, est, pred, failures = None, [], [], []
+    layout, est, pred, failures, seeds, sigma0 = None, [], [], [], [], []
     for k in iterator:
         rng = np.random.default_rng(seed + k)
         obs = [renoised(o, rng, sigma) for o in problem0.observations]
@@ -176,16 +200,18 @@ def run_montecarlo(scene_path, trials: int, sigma_px: float | None = None, seed:
         try:
             sol = problem.analyze().solve(base.initial_values(), base.solver)
         except LpError as exc:
-            failures.append(f"seed {seed + k}: {exc}")
+            failures.append(MonteCarloFailure(seed + k, str(exc)))
             continue
         if not sol.converged:
-            failures.append(f"seed {seed + k}: {sol.message}")
+            failures.append(MonteCarloFailure(seed + k, sol.message))
             continue
         if layout is None:
             layout = _layout(sol, truth)
         e, p = _estimates(sol, layout)
         est.append(e)
         pred.append(p)
+        seeds.append(seed + k)
+        sigma0.append(sol.sigma0)
     if not est:
         raise LpError(f"{scene_path}: no Monte-Carlo trial converged")
     est, pred = np.array(est), np.array(pred)
@@ -200,7 +226,8 @@ def run_montecarlo(scene_path, trials: int, sigma_px: float | None = None, seed:
                                   empirical_std=sd, rmse=float(np.sqrt(np.mean(err ** 2))),
                                   bias=float(err.mean()), ratio=sd / ps if ps > 0 else float("nan"), band=band))
     return MonteCarloResult(scene=str(scene_path), trials=trials, converged=n, sigma_px=sigma,
-                            rows=rows, estimates=est, failures=failures)
+                            rows=rows, estimates=est, failures=failures, seeds=seeds,
+                            sigma0=np.array(sigma0))
 
 
 def renoised(obs, rng, sigma):
