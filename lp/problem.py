@@ -1,7 +1,8 @@
 """The adjustment problem: observations + priors, with fixed and equal parameters as *problem*
 properties; ``analyze()`` before ``solve()`` (jaxls style).
 
-Gauss-Newton (optionally Levenberg-Marquardt) with Schur elimination of every latent block:
+Gauss-Newton (falling back to damping when a step fails; optionally Levenberg-Marquardt throughout)
+with Schur elimination of every latent block:
 a curve point's t (1x1 block, eliminated inside the compiled kernel) and a tie point's X (3x3 block,
 eliminated in numpy over its rays). The reduced system holds only the free global parameters, so
 time and memory per iteration grow linearly with the number of observations; the full Jacobian is
@@ -33,8 +34,10 @@ ZERO_INFORMATION = 1e-16
 class SolveOptions:
     """Solver settings (one comment per field). Raises ValueError for an unknown ``method``."""
 
-    #: "gn" (Gauss-Newton, every step taken) or "lm" (Levenberg-Marquardt: damped steps, rejected
-    #: when the cost rises)
+    #: "gn" (Gauss-Newton: undamped steps; a step that fails, to invalid or non-finite values or
+    #: raising the cost, is rejected and the solve falls back to Levenberg-Marquardt damping from
+    #: ``lm_lambda0`` until the damping decays below ``GN_UNDAMPED_BELOW``) or "lm"
+    #: (Levenberg-Marquardt: every step damped, rejected when it fails)
     method: str = "gn"
     #: at most this many iterations; the solution then says it did not converge
     max_iterations: int = 50
@@ -42,7 +45,8 @@ class SolveOptions:
     xtol: float = 1e-3
     #: stop when the relative decrease of the cost is below this
     ftol: float = 1e-14
-    #: Levenberg-Marquardt's initial damping λ (relative to the normal matrix's diagonal); "lm" only
+    #: Levenberg-Marquardt's initial damping λ (relative to the normal matrix's diagonal); for "gn"
+    #: the damping taken after its first failed step
     lm_lambda0: float = 1e-4
     #: relative eigenvalue of the scaled normal matrix under which a direction counts as undetermined
     rank_tol: float = 1e-12
@@ -56,6 +60,11 @@ class SolveOptions:
         if self.method not in ("gn", "lm"):
             raise ValueError(f"method must be 'gn' or 'lm', not {self.method!r}")
 
+
+#: Gauss-Newton's fallback damping (SolveOptions.method "gn"), divided by 10 after each accepted step,
+#: returns to 0 (undamped steps) when it would fall below this: the scaled normal matrix has a unit
+#: diagonal, so a λ this small no longer shortens a step measurably
+GN_UNDAMPED_BELOW = 1e-8
 
 #: whitened cost (σ² units) by which a curve point's cost must drop, beyond 1e-9 of its cost, for its
 #: t to move to another part of its curve (:meth:`AnalyzedProblem.reassociate`): above round-off
@@ -87,7 +96,8 @@ class IterationLog:
     step_norm: float
     #: the damping λ of the step (0 for Gauss-Newton)
     damping: float
-    #: False for a Levenberg-Marquardt step rejected (the cost rose, or the step left the valid values)
+    #: False for a step rejected (the cost rose or became non-finite, or the step left the valid
+    #: values); Gauss-Newton then continues damped
     accepted: bool = True
     #: curve points whose t was re-chosen on another part of their curve before this line's cost
     reassociated: int = 0
@@ -674,27 +684,29 @@ class AnalyzedProblem:
             # the step's largest effect on the whitened residuals, globals and latents alike
             step_norm = max(float(np.abs(y).max()) if y.size else 0.0, lat_effect)
             invalid = self._invalid(x_new)
-            if invalid is not None and opt.method == "gn":
-                raise ProblemError(f"iteration {it}: the Gauss-Newton step left the valid values ({invalid}); "
-                                   f"method 'lm' shortens such steps")
             if invalid is None:
                 S_new, s_new, cost_new = self.linearize(x_new, lat_new)
+                S_f_new, s_f_new = self._reduce(S_new, s_new)
                 n_eval += 1
-            else:  # a step to values that are no solid (a negative height): rejected, more damping
+                if not (np.isfinite(cost_new) and np.all(np.isfinite(S_f_new)) and np.all(np.isfinite(s_f_new))):
+                    cost_new = np.inf  # a point at its camera's centre, an overflow: a failed step
+            else:  # a step to values that are no solid (a negative height): a failed step
                 cost_new = np.inf
-            if not np.isfinite(cost_new):
-                cost_new = np.inf
-            # (a rise within round-off of the cost sum counts as no rise)
-            accepted = opt.method == "gn" or cost_new <= cost * (1 + 1e-12) + 1e-300
+            # a failed step (to invalid values, non-finite, or raising the cost; a rise within round-off
+            # of the cost sum counts as no rise) is rejected and damped, by "gn" (which then falls back
+            # to damping until the damping has decayed) as by "lm"
+            accepted = cost_new <= cost * (1 + 1e-12) + 1e-300
             log.append(IterationLog(it, cost_new, step_norm, lam, accepted))
             if opt.verbose:
                 print(f"iter {it:3d}  cost {cost_new:.6e}  step {step_norm:.3e}  lambda {lam:.1e}  {'ok' if accepted else 'rejected'}")
             if accepted:
                 decrease = cost - cost_new
                 x, lat, S, s, cost = x_new, lat_new, S_new, s_new, cost_new
-                S_f, s_f = self._reduce(S, s)
+                S_f, s_f = S_f_new, s_f_new
                 if opt.method == "lm":
                     lam = max(lam / 10.0, 1e-12)
+                elif lam:  # Gauss-Newton's fallback: undamped again once the damping has decayed
+                    lam = lam / 10.0 if lam / 10.0 >= GN_UNDAMPED_BELOW else 0.0
                 if not np.isfinite(cost):
                     message = "the cost is not finite"
                     break
@@ -728,7 +740,7 @@ class AnalyzedProblem:
                 converged, message = False, "maximum number of iterations reached"
                 continue
             if not accepted:
-                lam = min(lam * 10.0, 1e12)
+                lam = min(max(lam * 10.0, opt.lm_lambda0), 1e12)
                 S, s, cost = self.linearize(x, lat)  # restore back-substitution data at x
                 S_f, s_f = self._reduce(S, s)
                 if lam >= 1e12:

@@ -330,11 +330,12 @@ class _CappedCircle(CircleVar):
         return v
 
 
-def test_a_step_to_invalid_values_is_rejected_by_lm_and_named_by_gn():
+def test_a_step_to_invalid_values_is_rejected_and_damped_by_lm_and_by_gn():
     """A step that leaves a variable's valid values (a frustum's height below zero, in a barely
     determined round of lp.image.measure) must not be taken: Levenberg-Marquardt treats it as a rise of
-    the cost and damps; Gauss-Newton, which takes every step, stops with an error naming the value.
-    Here the circle's radius is 100 mm, the start 90 and the valid values at most 99."""
+    the cost and damps; Gauss-Newton (issue 16 (5)) rejects it too and falls back to damping, then
+    undamped steps again. Here the circle's radius is 100 mm, the start 90 and the valid values at
+    most 99: both end at the same constrained point."""
     from lp.curves import CircleCurve
 
     rng = np.random.default_rng(3)
@@ -346,9 +347,65 @@ def test_a_step_to_invalid_values_is_rejected_by_lm_and_named_by_gn():
     an = Problem(obs, fixed=camera_fixed(views)).analyze()
     start = truth.copy()
     start[var] = CircleVar.value_from([0, 0, 0], [0.1, 0.2, 1.0], 90.0)
-    sol = an.solve(start, SolveOptions(method="lm"))
-    r = CircleVar.split(sol.values[var])[2]
-    assert 98.0 < r <= 99.0
-    assert any(not entry.accepted and not np.isfinite(entry.cost) for entry in sol.log)
-    with pytest.raises(ProblemError, match="left the valid values .*radius above 99"):
-        an.solve(start, SolveOptions(method="gn"))
+    radii = []
+    for method in ("lm", "gn"):
+        sol = an.solve(start, SolveOptions(method=method))
+        radii.append(CircleVar.split(sol.values[var])[2])
+        assert 98.0 < radii[-1] <= 99.0
+        assert any(not entry.accepted and not np.isfinite(entry.cost) for entry in sol.log)
+        if method == "gn":  # undamped until the failed step, damped after it
+            first = next(i for i, e in enumerate(sol.log) if not e.accepted)
+            assert all(e.damping == 0 for e in sol.log[:first + 1])
+            assert sol.log[first + 1].damping == SolveOptions().lm_lambda0
+
+
+#: ../shared/repro/fuzz/gn_nonfinite_line_start.toml: a line whose start direction is ~70° off its true
+#: one; before issue 16 (5) the default Gauss-Newton's first step raised the cost 1000-fold and the next
+#: one failed with "the normal equations became non-finite", while method "lm" converged
+LINE_START_SCENE = """
+title = "plate edges"
+[cameras.left]
+f = 1600.0
+width = 1024
+height = 1024
+center = [-300.0, -400.0, 350.0]
+look_at = [0.0, 0.0, 0.0]
+[cameras.right]
+f = 1600.0
+width = 1024
+height = 1024
+center = [300.0, -400.0, 350.0]
+look_at = [0.0, 0.0, 0.0]
+[curves.edge]
+type = "line"
+length = 100.0
+initial = { point = [1.0, -39.0, 0.5], direction = [1.0, 0.1, 0.0] }
+true = { point = [0.0, -40.0, 0.0], direction = [0.2, 1.0, 0.0] }
+[simulate]
+seed = 1
+"""
+
+
+def test_default_solve_survives_a_bad_start_that_lm_survives(tmp_path):
+    """The default (Gauss-Newton) rejects the step that raises the cost, damps, and ends where
+    Levenberg-Marquardt ends: the same cost and estimates (to 1e-9), at the truth within the noise
+    (deterministic: the scene's seed)."""
+    from lp.scene.sections import load_scene
+
+    sols = {}
+    for method in ("gn", "lm"):
+        path = tmp_path / f"{method}.toml"
+        path.write_text(LINE_START_SCENE + f'[solver]\nmethod = "{method}"\n')
+        scene = load_scene(path)
+        sols[method] = (scene, scene.solve())
+    scene, gn = sols["gn"]
+    _, lm = sols["lm"]
+    assert gn.converged and lm.converged
+    assert not gn.log[1].accepted and gn.log[1].damping == 0 and gn.log[1].cost > 100 * gn.log[0].cost
+    assert gn.cost == pytest.approx(lm.cost, rel=1e-9)
+    truth = scene.truth()
+    for var in gn.analyzed.vars:
+        assert np.allclose(gn.values[var], lm.values[[v for v in lm.analyzed.vars if v.label == var.label][0]],
+                           rtol=1e-9, atol=1e-9)
+        if isinstance(var, LineVar):  # the start is ~1 off (70°); with the scene's noise, 1.4e-3
+            assert rel_err(var, gn.values[var], truth[var]) < 1e-2
