@@ -63,7 +63,10 @@ class ParameterRow:
 
     ``sigma`` is the standard deviation reported for the parameter: a posteriori (a priori × σ0)
     when the owning report has ``sigma0_scaled`` True, otherwise the a priori one; ``None`` when
-    the parameter is fixed. ``true_value`` is known in simulations only.
+    the parameter is fixed. ``true_value`` is known in simulations only. ``held`` names the fixed
+    tangent components of its variable that this presented quantity also depends on (a box's κ when
+    its ``rot_z`` is fixed; :func:`lp.solution.held_components`): its σ then covers only the free
+    components, and it has no err/σ.
     """
 
     name: str
@@ -73,6 +76,7 @@ class ParameterRow:
     unit: str = ""
     fixed: bool = False
     true_value: float | None = None
+    held: tuple = ()
 
     @property
     def label(self) -> str:
@@ -91,10 +95,10 @@ class ParameterRow:
         """``(value − true_value) / sigma`` when the truth and a positive finite σ are known, else ``None``.
 
         In a simulation with correct σ's this is a draw of a standard normal (Student t when
-        ``sigma0_scaled``).
+        ``sigma0_scaled``). ``None`` too for a held quantity (its error includes the held components').
         """
         err = self.error
-        if err is None or self.fixed or self.sigma is None:
+        if err is None or self.fixed or self.held or self.sigma is None:
             return None
         s = float(self.sigma)
         if not math.isfinite(s) or s <= 0.0 or not math.isfinite(err):
@@ -569,8 +573,14 @@ class Report:
         if self.any_truth:
             truth = "" if p.true_value is None else fmt(p.true_value)
             eos = p.error_over_sigma
-            cells += [truth, "" if eos is None else _fmt_signed(eos)]
+            cells += [truth, "(held)" if p.held else "" if eos is None else _fmt_signed(eos)]
         return cells
+
+    @staticmethod
+    def _held_notes(members) -> list[str]:
+        """One sentence per held parameter of a group (:attr:`ParameterRow.held`)."""
+        return [f"{p.name} depends on the fixed {', '.join(p.held)}: its σ covers only the free "
+                f"components{'' if p.true_value is None else ', so no err/σ'}" for p in members if p.held]
 
     def _scaling_sentence(self) -> str:
         k = self.coverage_factor
@@ -671,6 +681,9 @@ class Report:
             L.append(f"  {g}")
             rows = [self._param_cells(p) for p in members]
             L.extend(_text_table(headers, rows, align, indent=4))
+            for note in self._held_notes(members):
+                L.extend(textwrap.wrap(note, width=W, initial_indent="    ", subsequent_indent="      ",
+                                       break_long_words=False))
 
         L.append(f"[[Strongly correlated (|r|>{_fmt_g(threshold, 3)})]]")
         strong = self.strong_correlations(threshold)
@@ -744,6 +757,7 @@ class Report:
                          else [iv[0], iv[1]]),
                 "true_value": p.true_value,
                 "error_over_sigma": p.error_over_sigma,
+                "held": list(p.held),
             })
         d = {
             "schema_version": SCHEMA_VERSION,
@@ -1017,8 +1031,9 @@ class Report:
         headers, align = self._param_columns()
         for g in self.groups:
             P.append(f"<h3>{e(g)}</h3>")
-            rows = [self._param_cells(p) for p in self.parameters if p.group == g]
-            P.append(table(headers, rows, align))
+            members = [p for p in self.parameters if p.group == g]
+            P.append(table(headers, [self._param_cells(p) for p in members], align))
+            P.extend(f'<p class="note">{e(note)}</p>' for note in self._held_notes(members))
 
         P.append(f"<h2>Strongly correlated (|r|&gt;{e(_fmt_g(threshold, 3))})</h2>")
         strong = self.strong_correlations(threshold)

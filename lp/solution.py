@@ -9,8 +9,29 @@ from lp.observations import CurvePoints, TiePoints
 from lp.variables import Values
 
 __all__ = [
-    "Solution",
+    "Solution", "held_components", "HELD_DEPENDENCE",
 ]
+
+
+#: a presented quantity depends on a fixed tangent component (is "held" by it) when its derivative with
+#: respect to that component exceeds this fraction of its largest derivative: a coupling below it moves
+#: the quantity by less than 1e-6 of what its main component does
+HELD_DEPENDENCE = 1e-6
+
+
+def held_components(var, J_row: np.ndarray, free: np.ndarray) -> tuple:
+    """Names of the fixed tangent components of ``var`` that one presented quantity depends on.
+
+    ``J_row``: the quantity's derivatives with respect to the variable's tangent components (their
+    units); ``free``: per component, True when it is adjusted. A component counts when its derivative
+    exceeds :data:`HELD_DEPENDENCE` of the row's largest one. Such a quantity (a box's κ when the user
+    fixes its ``rot_z``: φ, ω, κ are functions of rot_x, rot_y, rot_z) is neither free nor fixed: its σ
+    from the covariance covers only the free components, and its error against a truth includes the
+    held components' error, so no err/σ is computed for it.
+    """
+    a = np.abs(np.asarray(J_row, float))
+    big = a > HELD_DEPENDENCE * a.max(initial=0.0)
+    return tuple(var.tangent_names[j] for j in np.flatnonzero(big & ~np.asarray(free, bool)))
 
 
 class Solution:
@@ -64,8 +85,10 @@ class Solution:
         return np.sqrt(np.diag(self.covariance(scale_by_sigma0))[idx])
 
     def presented(self, var, scale_by_sigma0: bool = False):
-        """(names, units, values, covariance) of a variable's presented quantities (e.g. X0..kappa of a
-        camera), in the minimal chart the report uses."""
+        """(names, units, values, covariance, J) of a variable's presented quantities (e.g. X0..kappa of a
+        camera), in the minimal chart the report uses; J is their Jacobian with respect to the variable's
+        tangent. A quantity that depends on fixed and free components at once is "held"
+        (:func:`held_components`): its σ covers only the free ones."""
         chart = var.chart(self.values[var])
         names, units = var.present_names_for(chart)
         p, J = present_function(var, chart)(self.values[var])
@@ -221,11 +244,12 @@ class Solution:
             for k, name in enumerate(names):
                 depends = np.abs(J[k]) > 1e-15
                 is_fixed = not np.any(depends & free)
+                held = () if is_fixed else held_components(var, J[k], free)
                 rows.append(ParameterRow(
                     name=name, group=var.label, value=float(p[k]),
                     sigma=None if is_fixed else float(np.sqrt(max(cov[k, k], 0.0))),
                     unit=units[k],
-                    fixed=bool(is_fixed), true_value=None if tv is None else float(tv[k]),
+                    fixed=bool(is_fixed), true_value=None if tv is None else float(tv[k]), held=held,
                 ))
                 if not is_fixed:
                     Jrow = np.zeros(an.n_full)
