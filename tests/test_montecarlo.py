@@ -108,3 +108,13 @@ def test_montecarlo_cli_json_to_stdout():
     doc = json.loads(out.stdout)
     assert (doc["trials"], doc["converged"], doc["failed"], doc["seeds"]) == (3, 3, [], [1000, 1001, 1002])
     assert len(doc["sigma0"]) == 3 and doc["rows"] and "environment" in doc
+
+
+def test_a_held_parameter_is_marked_in_the_rows():
+    """fixtures/plane_cylinder.toml fixes the cut's rot_z: its κ row says so (the adjustment report's
+    'held'), the other rows do not."""
+    res = run_montecarlo(ROOT / "fixtures" / "plane_cylinder.toml", trials=3, progress=False)
+    held = {(r.group, r.name): r.held for r in res.rows if r.held}
+    assert held == {("box 'cut'", "kappa"): ("rot_z",)}
+    assert "(held by fixed rot_z)" in res.to_text()
+    assert [r["held"] for r in json.loads(res.to_json())["rows"] if r["name"] == "kappa"] == [["rot_z"]]

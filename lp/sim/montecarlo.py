@@ -21,6 +21,7 @@ from lp.errors import LpError
 from lp.kernels import present_function
 from lp.observations import ControlPoints, CurvePoints, ImagedPoints, TiePoints
 from lp.problem import Problem
+from lp.solution import held_components
 
 __all__ = [
     "run_montecarlo", "MonteCarloResult", "MonteCarloRow", "MonteCarloFailure", "ratio_band", "renoised",
@@ -41,6 +42,9 @@ class MonteCarloRow:
     bias: float
     ratio: float
     band: tuple
+    #: the fixed tangent components this quantity also depends on (:func:`lp.solution.held_components`):
+    #: its truth may be out of reach, so its bias and RMSE need not be small against its σ
+    held: tuple = ()
 
     @property
     def inside(self) -> bool:
@@ -86,13 +90,13 @@ class MonteCarloResult:
         """The JSON text of one object (docs/report-json.md#other-json-outputs): ``scene``, ``trials``,
         ``converged``, ``failed`` (one {seed, message} per failed trial), ``sigma_px``, ``seeds`` and
         ``sigma0`` (per converged trial, in trial order), ``sigma0_mean``, ``rows`` (one {name, group,
-        unit, true_value, predicted_sigma, empirical_std, rmse, bias, ratio, band} per parameter) and
+        unit, true_value, predicted_sigma, empirical_std, rmse, bias, ratio, band, held} per parameter) and
         ``environment`` (:func:`lp.environment.environment`); written to ``path`` when given."""
         from lp.environment import environment
 
         rows = [{"name": r.name, "group": r.group, "unit": r.unit, "true_value": r.true_value,
                  "predicted_sigma": r.predicted_sigma, "empirical_std": r.empirical_std, "rmse": r.rmse,
-                 "bias": r.bias, "ratio": r.ratio, "band": list(r.band)} for r in self.rows]
+                 "bias": r.bias, "ratio": r.ratio, "band": list(r.band), "held": list(r.held)} for r in self.rows]
         data = {"scene": str(self.scene), "trials": self.trials, "converged": self.converged,
                 "failed": [{"seed": int(f.seed), "message": str(f.message)} for f in self.failures],
                 "sigma_px": self.sigma_px, "seeds": [int(k) for k in self.seeds],
@@ -111,7 +115,7 @@ class MonteCarloResult:
         head = f"{'group':<22} {'name':<12} {'truth':>12} {'bias':>11} {'rmse':>10} {'emp std':>10} {'pred σ':>10} {'ratio':>6}"
         lines += [head, "-" * len(head)]
         for r in self.rows:
-            flag = "" if r.inside else "  *"
+            flag = ("" if r.inside else "  *") + (f"  (held by fixed {', '.join(r.held)})" if r.held else "")
             lines.append(f"{r.group[:22]:<22} {r.name[:12]:<12} {r.true_value:>12.6g} {r.bias:>11.3g} "
                          f"{r.rmse:>10.3g} {r.empirical_std:>10.3g} {r.predicted_sigma:>10.3g} {r.ratio:>6.3f}{flag}")
         inside = sum(r.inside for r in self.rows)
@@ -218,13 +222,14 @@ def run_montecarlo(scene_path, trials: int, sigma_px: float | None = None, seed:
     n = len(est)
     band = ratio_band(n)
     rows = []
-    for j, (var, k, name, unit, chart, tv) in enumerate(layout):
+    for j, (var, k, name, unit, chart, tv, held) in enumerate(layout):
         err = est[:, j] - tv
         ps = float(np.sqrt(np.mean(pred[:, j] ** 2)))
         sd = float(est[:, j].std(ddof=1))
         rows.append(MonteCarloRow(name=name, group=var.label, unit=unit, true_value=float(tv), predicted_sigma=ps,
                                   empirical_std=sd, rmse=float(np.sqrt(np.mean(err ** 2))),
-                                  bias=float(err.mean()), ratio=sd / ps if ps > 0 else float("nan"), band=band))
+                                  bias=float(err.mean()), ratio=sd / ps if ps > 0 else float("nan"), band=band,
+                                  held=held))
     return MonteCarloResult(scene=str(scene_path), trials=trials, converged=n, sigma_px=sigma,
                             rows=rows, estimates=est, failures=failures, seeds=seeds,
                             sigma0=np.array(sigma0))
@@ -247,7 +252,8 @@ def renoised(obs, rng, sigma):
 
 
 def _layout(sol, truth):
-    """(var, index, name, unit, chart, true value) of every free presented quantity with a truth."""
+    """(var, index, name, unit, chart, true value, held components) of every free presented quantity with
+    a truth."""
     out = []
     an = sol.analyzed
     for var in an.vars:
@@ -263,7 +269,7 @@ def _layout(sol, truth):
         tv, J = np.asarray(tv).reshape(-1), np.asarray(J)
         for k, name in enumerate(names):
             if np.any((np.abs(J[k]) > 1e-15) & free):
-                out.append((var, k, name, units[k], chart, float(tv[k])))
+                out.append((var, k, name, units[k], chart, float(tv[k]), held_components(var, J[k], free)))
     return out
 
 
@@ -272,7 +278,7 @@ def _estimates(sol, layout):
     by_label = {v.label: v for v in sol.analyzed.vars}  # every trial loads its own variable keys
     e, p = [], []
     cache = {}
-    for var0, k, name, unit, chart, tv in layout:
+    for var0, k, name, unit, chart, tv, _ in layout:
         var = by_label[var0.label]
         if var not in cache:
             val, J = present_function(var, chart)(sol.values[var])
