@@ -9,15 +9,18 @@ import re
 
 __all__ = [
     "LpError", "InputError", "ProblemError", "UndeterminedError", "one_line",
-    "EXIT_OK", "EXIT_NOT_CONVERGED", "EXIT_ERROR",
+    "EXIT_OK", "EXIT_NOT_CONVERGED", "EXIT_ERROR", "EXIT_NOT_TRUSTWORTHY",
 ]
 
 #: exit codes of the ``lp`` commands (lp.cli): success; the adjustment ran but did not converge (the
 #: report is still printed and written); bad input or an ill-posed problem (an :class:`LpError`) or
-#: a usage error, as argparse gives.
+#: a usage error, as argparse gives; the adjustment converged but its report carries warnings
+#: (:func:`lp.diagnostics.diagnose`: a false minimum, a weakly determined parameter), each also written
+#: to stderr as ``lp: warning: ...`` (the report is still printed and written).
 EXIT_OK = 0
 EXIT_NOT_CONVERGED = 1
 EXIT_ERROR = 2
+EXIT_NOT_TRUSTWORTHY = 3
 
 
 class LpError(Exception):

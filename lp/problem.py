@@ -455,14 +455,14 @@ class AnalyzedProblem:
             rc = rows[cand]
             m = cand.size
             t5 = np.concatenate([t_now[cand], grid[j - 1], grid[j], grid[j + 1]])
-            _, c5 = self._row_costs(part, np.tile(rc, 4), cam, vals, t5, C)
+            _, c5 = self.row_costs(part, np.tile(rc, 4), cam, vals, t5, C)
             c_now, cm, c0, cp = c5[:m], c5[m:2 * m], c5[2 * m:3 * m], c5[3 * m:]
             curv = cm - 2 * c0 + cp
             with np.errstate(invalid="ignore", divide="ignore"):
                 off = np.where(curv > 0, 0.5 * (cm - cp) / curv, 0.0)
             off = np.clip(np.nan_to_num(off), -1.0, 1.0)
             t_new = grid[j] + off * np.where(off < 0, grid[j] - grid[j - 1], grid[j + 1] - grid[j])
-            _, c_new = self._row_costs(part, rc, cam, vals, t_new, C)
+            _, c_new = self.row_costs(part, rc, cam, vals, t_new, C)
             fallback = ~(c_new <= c0)  # the parabola overshot (or NaN): keep the sample itself
             t_new = np.where(fallback, grid[j], t_new)
             c_new = np.where(fallback, c0, c_new)
@@ -475,7 +475,7 @@ class AnalyzedProblem:
         return out, moved
 
     @staticmethod
-    def _row_costs(part, rows, cam, vals, t, C):
+    def row_costs(part, rows, cam, vals, t, C):
         """Predicted pixels and whitened costs |L (q_predicted − q)|² of the given rows at curve
         parameters t (cost inf where a point cannot be projected)."""
         with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
@@ -761,6 +761,14 @@ class AnalyzedProblem:
         except ProblemError as exc:
             return str(exc)
         return None
+
+    def apply_step(self, values: Values, latents: dict, step_free: np.ndarray) -> tuple[Values, dict]:
+        """The state after a step of the free parameters (tangent units, length ``n_free``):
+        ``(values, latents)``, the globals retracted and every latent moved by its linear response to
+        the step (back-substitution). Uses the linearisation of the last :meth:`linearize` call, which
+        must have been at ``values, latents``; nothing is evaluated."""
+        x, lat, _ = self._apply(values, latents, step_free)
+        return x, lat
 
     def _apply(self, x: Values, lat: dict, step_free: np.ndarray):
         """Retract globals by a free step and back-substitute every latent."""

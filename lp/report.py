@@ -326,6 +326,9 @@ class Report:
     alpha: float = 0.05
     #: observations rejected by robust estimation / data snooping: {"label", "w", "reason"}
     rejected: list[dict] = field(default_factory=list)
+    #: why the result is not to be trusted (a false minimum, a weakly determined parameter): objects with
+    #: ``code``, ``message`` and ``parameter`` (:class:`lp.diagnostics.Diagnostic`); empty when none
+    warnings: list = field(default_factory=list)
 
     # ---------------------------------------------------------------- validation
     def __post_init__(self):
@@ -333,6 +336,7 @@ class Report:
         self.images = list(self.images)
         self.iteration_log = list(self.iteration_log)
         self.prior_rows = [dict(r) for r in (self.prior_rows or [])]
+        self.warnings = list(self.warnings or [])
         self.undetermined = [str(s) for s in (self.undetermined or [])]
         self.dof = int(self.dof)
         self.iterations = int(self.iterations)
@@ -637,7 +641,7 @@ class Report:
     def to_text(self, n_residuals: int = 10, threshold: float = 0.9) -> str:
         """The report as a terminal table (lmfit-like ``[[Section]]`` headers), ≤ ~100 columns.
 
-        Sections: summary (convergence, σ0, dof, χ² test, σ scaling), parameters per group (value,
+        First a ``WARNING: ...`` line (wrapped) per entry of ``warnings``. Sections: summary (convergence, σ0, dof, χ² test, σ scaling), parameters per group (value,
         σ, 95 % interval, unit, and truth / err/σ when any truth is known; fixed rows marked
         ``(fixed)``), strong correlations (``|r| > threshold``), images (n, RMS), the
         ``n_residuals`` largest standardized residuals, priors, undetermined parameters.
@@ -649,6 +653,9 @@ class Report:
             return textwrap.wrap(str(text), width=W, initial_indent=" " * indent,
                                  subsequent_indent=" " * sub, break_long_words=False) or [" " * indent]
 
+        for w in self.warnings:  # first, before anything else
+            L.extend(textwrap.wrap(f"WARNING: {w.message}", width=W, subsequent_indent=" " * 9,
+                                   break_long_words=False))
         L.append("[[Adjustment]]")
         items = self._summary_items()
         kw = max(len(k) for k, _ in items)
@@ -747,6 +754,9 @@ class Report:
             })
         d = {
             "schema_version": SCHEMA_VERSION,
+            "warnings": [{"code": str(w.code), "message": str(w.message),
+                          "parameter": None if w.parameter is None else str(w.parameter)}
+                         for w in self.warnings],
             "converged": bool(self.converged),
             "iterations": self.iterations,
             "message": str(self.message),
@@ -979,9 +989,9 @@ class Report:
                 threshold: float = 0.9) -> str:
         """One self-contained HTML page (inline CSS, figures as base64 PNG); written to ``path`` if given.
 
-        Contains the summary and parameter tables (same content as :meth:`to_text`), strong
-        correlations, images, largest residuals, priors, undetermined parameters, then the figures:
-        per image the frame (v down) with observed points and magnified residual vectors (the
+        Contains the warnings (a framed block under the title, when there are any), the summary and
+        parameter tables (same content as :meth:`to_text`), strong correlations, images, largest
+        residuals, priors, undetermined parameters, then the figures: per image the frame (v down) with observed points and magnified residual vectors (the
         factor is in the title), a histogram of all standardized residual components against the
         standard normal density, the correlation heat map (−1..1, diverging colours) and the
         convergence plot, and finally the iteration log. Returns the HTML text.
@@ -1007,6 +1017,9 @@ class Report:
 
         status = "converged" if self.converged else "NOT converged"
         P.append(f"<h1>Adjustment report — {e(status)}</h1>")
+        if self.warnings:
+            P.append('<div class="warnings">' + "".join(
+                f"<p><strong>WARNING:</strong> {e(w.message)}</p>" for w in self.warnings) + "</div>")
         P.append("<h2>Summary</h2>")
         P.append('<table class="kv"><tbody>' + "".join(
             f"<tr><th>{e(k)}</th><td>{e(v)}</td></tr>" for k, v in self._summary_items()
@@ -1087,6 +1100,7 @@ class Report:
             "table.kv th{width:14em}.note{color:#555;font-size:0.9em}"
             "figure{margin:0.5em 0 1.5em 0}img{max-width:100%}"
             "figcaption{font-size:0.85em;color:#555}"
+            ".warnings{border:2px solid #c00;background:#fee;padding:0.2em 1em;margin:0.5em 0 1em 0}"
             "</style></head><body>\n" + "\n".join(P) + "\n</body></html>\n"
         )
         if path is not None:

@@ -200,7 +200,8 @@ class Solution:
         """The precision report (lp.report.Report) of this solution.
 
         ``truth``: known values (simulation) to show errors and error/σ. ``scale_by_sigma0``: σ's are
-        a posteriori (× σ0) when True, a priori when False; the report says which.
+        a posteriori (× σ0) when True, a priori when False; the report says which. Its ``warnings``
+        are :func:`lp.diagnostics.diagnose` of this solution.
         """
         from lp.report import ImageRow, IterationRow, ParameterRow, Report
 
@@ -253,6 +254,9 @@ class Solution:
             images.append(ImageRow(name=v.name, n=int(sel.sum()), rms_px=rms, width=v.width, height=v.height))
         log = [IterationRow(l.iteration, l.cost, l.step_norm, l.damping, l.accepted, l.reassociated) for l in self.log]
         und = []
+        from lp.diagnostics import diagnose
+
+        warnings = diagnose(self)
         return Report(
             converged=self.converged, iterations=self.iterations, message=self.message,
             sigma0=self.sigma0, dof=self.dof, cost=self.cost, sigma0_scaled=bool(scale_by_sigma0),
@@ -262,6 +266,7 @@ class Solution:
             redundancy=st["redund"], w_test=st["w"], sigma_px=st["sigma"],
             prior_rows=self.prior_statistics(), undetermined=und, alpha=alpha,
             rejected=[{"label": r.label, "w": r.w, "reason": r.reason} for r in getattr(self, "rejected", [])],
+            warnings=warnings,
         )
 
     def chi2_p_value(self) -> float:

@@ -233,7 +233,11 @@ distance = 0.5
 sigma = 1.0
 """
     code, out, err = run_main(["adjust", str(write(tmp_path, text))], capsys)
-    assert code == 0, err
+    # the point's inline pixels and the priors do not fit the simulated rim (σ0 1.5, dof 77: upper-tail
+    # probability 2e-10): lp adjust says so (issue 16: exit 3, a warning on stderr and atop the report)
+    assert code == 3, err
+    assert err.startswith("lp: warning: vᵀPv 181.6 is far above its χ² distribution"), err
+    assert out.startswith("WARNING: vᵀPv 181.6 is far above its χ² distribution")
     assert "[[Priors]]" in out
 
 

@@ -270,7 +270,7 @@ def test_simulate_and_measure_name_their_files_and_measure_json_to_stdout(tmp_pa
     out_dir = tmp_path / "m"
     code, out, err = run(capsys, "measure", "--part", scene, "--cameras", scene, *images, "--out", out_dir,
                          "--json", "-")
-    assert code in (0, 1), err
+    assert code in (0, 1, 3), err  # 3: converged with warnings (issue 16; here vᵀPv far above χ², σ0 1.38)
     doc = json.loads(out)
     assert doc["parameters"] and doc["environment"]["packages"]["numpy"] == metadata.version("numpy")
     for name, what in (("report.txt", "report text"), ("cyl.step", "STEP of the adjusted part"),

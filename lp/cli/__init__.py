@@ -14,8 +14,11 @@ images) inside ``run``, so ``lp --help`` stays fast. :func:`main` dispatches and
 :class:`lp.errors.LpError` into one line ``lp: error: <message>`` on stderr with exit code 2.
 
 Exit codes (:data:`lp.errors.EXIT_OK`, :data:`lp.errors.EXIT_NOT_CONVERGED`,
-:data:`lp.errors.EXIT_ERROR`): 0 success; 1 the adjustment ran but did not converge (the report is
-still printed and written); 2 bad input or an ill-posed problem (usage errors too, as argparse does).
+:data:`lp.errors.EXIT_ERROR`, :data:`lp.errors.EXIT_NOT_TRUSTWORTHY`): 0 success; 1 the adjustment ran
+but did not converge (the report is still printed and written); 2 bad input or an ill-posed problem
+(usage errors too, as argparse does); 3 (``lp adjust``, ``lp measure``) the adjustment converged but
+its report carries warnings (a false minimum, a weakly determined parameter: lp.diagnostics), each
+also on stderr as ``lp: warning: ...``.
 """
 from __future__ import annotations
 

@@ -9,7 +9,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from lp.errors import EXIT_NOT_CONVERGED, EXIT_OK, InputError
+from lp.errors import EXIT_NOT_CONVERGED, EXIT_NOT_TRUSTWORTHY, EXIT_OK, InputError, one_line
 from lp.outputs import STDOUT, claim_stdout, note_written, write_output
 
 HELP = "solve the adjustment of a scene file and print its report"
@@ -47,7 +47,15 @@ examples:
   lp adjust fixtures/table11.toml --json out/table11.json --step out/table11.step
   lp adjust fixtures/default.toml --json - | python3 -m json.tool
 
-errors are printed as one line 'lp: error: FILE: KEY: PROBLEM' and exit with code 2.
+exit codes:
+  0  converged, no warning
+  1  the adjustment did not converge (report still printed and written)
+  2  error: printed as one line 'lp: error: FILE: KEY: PROBLEM'
+  3  converged but not to be trusted: the report starts with WARNING lines (also one line each on
+     stderr as 'lp: warning: ...', and "warnings" in the JSON): vᵀPv far above its χ² distribution
+     (upper-tail probability < 1e-6) or curve points off their curve while it passes near them (a
+     false minimum), or a parameter's σ not to be trusted (the cost at ±2σ far from the quadratic
+     prediction; docs/solver.md). σ0 below 1 (the χ² test failing low) gives no warning.
 """
 
 
@@ -71,8 +79,10 @@ def run(args) -> int:
     JSON/HTML/STEP/STL when asked (each file named on stderr); ``-`` as the JSON or HTML path writes
     it to stdout and the report text to stderr.
 
-    Returns :data:`lp.errors.EXIT_OK`, or :data:`lp.errors.EXIT_NOT_CONVERGED` (with a warning on
-    stderr) when the adjustment did not converge. Raises :class:`lp.errors.InputError` for ``-`` as a
+    Returns :data:`lp.errors.EXIT_OK`, :data:`lp.errors.EXIT_NOT_CONVERGED` (with a warning on
+    stderr) when the adjustment did not converge, or :data:`lp.errors.EXIT_NOT_TRUSTWORTHY` when it
+    converged but the report has warnings (each written to stderr as one line ``lp: warning: ...``,
+    with or without --quiet). Raises :class:`lp.errors.InputError` for ``-`` as a
     CAD path, for --step/--stl on a scene without parts and for an unwritable CAD file; the errors of
     loading and solving the scene propagate.
     """
@@ -106,7 +116,9 @@ def run(args) -> int:
             raise InputError(step or stl, None, f"cannot write the part ({exc.strerror or exc})") from None
         for path in written:
             note_written(path, f"{Path(path).suffix.lstrip('.').upper() or 'CAD'} of the adjusted part", args.quiet)
+    for w in report.warnings:
+        print(f"lp: warning: {one_line(w.message)}", file=sys.stderr)
     if not solution.converged:
         print(f"lp: warning: the adjustment did not converge: {solution.message}", file=sys.stderr)
         return EXIT_NOT_CONVERGED
-    return EXIT_OK
+    return EXIT_NOT_TRUSTWORTHY if report.warnings else EXIT_OK

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-from lp.errors import EXIT_NOT_CONVERGED, EXIT_OK
+from lp.errors import EXIT_NOT_CONVERGED, EXIT_NOT_TRUSTWORTHY, EXIT_OK, one_line
 from lp.variables import Values
 
 HELP = "measure a CAD part in images: association of edges, robust adjustment, overlays, STEP"
@@ -49,7 +49,9 @@ examples:
       sim/images/left.png sim/images/right.png
   lp measure --part part.toml --cameras cams/ img/left.png img/right.png --json out/report.json --out out
 
-errors are printed as one line 'lp: error: FILE: KEY: PROBLEM' and exit with code 2.
+errors are printed as one line 'lp: error: FILE: KEY: PROBLEM' and exit with code 2; exit code 1:
+the final adjustment did not converge; 3: it converged but the report starts with WARNING lines (a
+false minimum, a weakly determined parameter; also on stderr as 'lp: warning: ...'), as lp adjust.
 """
 
 
@@ -193,8 +195,9 @@ def run(args) -> int:
     :func:`lp.image.measure.measure`, write the report, overlays and STEP (each file named on
     stderr); ``-`` as the JSON or HTML path writes that report to stdout and the text to stderr.
 
-    Returns :data:`lp.errors.EXIT_OK`, or :data:`lp.errors.EXIT_NOT_CONVERGED` (with a warning on
-    stderr) when the final adjustment did not converge; bad options, files and images raise
+    Returns :data:`lp.errors.EXIT_OK`, :data:`lp.errors.EXIT_NOT_CONVERGED` (with a warning on
+    stderr) when the final adjustment did not converge, or :data:`lp.errors.EXIT_NOT_TRUSTWORTHY` when
+    it converged but its report has warnings (each on stderr as ``lp: warning: ...``); bad options, files and images raise
     :class:`lp.errors.InputError`.
     """
     import sys
@@ -298,7 +301,9 @@ def run(args) -> int:
         write_output(args.html, report.to_html, "HTML report", args.quiet)
     if not res.converged:
         print(f"lp: warning: {res.message}", file=sys.stderr)
+    for w in report.warnings:
+        print(f"lp: warning: {one_line(w.message)}", file=sys.stderr)
     if not res.solution.converged:
         print(f"lp: warning: the adjustment did not converge: {res.solution.message}", file=sys.stderr)
         return EXIT_NOT_CONVERGED
-    return EXIT_OK
+    return EXIT_NOT_TRUSTWORTHY if report.warnings else EXIT_OK
