@@ -43,7 +43,7 @@ CLI_ENTRY_POINTS = ("lp.__main__",)
 LAYERS = (
     ("base", ("lp", "lp.errors", "lp.environment", "lp.rotations", "lp.progress", "lp.outputs")),
     ("core", ("lp.variables", "lp.camera", "lp.curves", "lp.kernels", "lp.observations", "lp.problem",
-              "lp.solution", "lp.report", "lp.robust", "lp.sim.curves")),
+              "lp.solution", "lp.report", "lp.robust", "lp.diagnostics", "lp.sim.curves")),
     ("geometry", ("lp.primitives",)),
     ("files", ("lp.scene",)),
     ("flows", ("lp.sim", "lp.image", "lp.calibration", "lp.experiments")),
