@@ -9,19 +9,19 @@ import re
 
 __all__ = [
     "LpError", "InputError", "ProblemError", "UndeterminedError", "one_line",
-    "EXIT_OK", "EXIT_NOT_CONVERGED", "EXIT_ERROR",
-    "EXIT_IMAGE_WITHOUT_EDGES",
+    "EXIT_OK", "EXIT_NOT_CONVERGED", "EXIT_ERROR", "EXIT_NOT_TRUSTWORTHY",
 ]
 
 #: exit codes of the ``lp`` commands (lp.cli): success; the adjustment ran but did not converge (the
 #: report is still printed and written); bad input or an ill-posed problem (an :class:`LpError`) or
-#: a usage error, as argparse gives.
+#: a usage error, as argparse gives; the adjustment converged but the result is not to be trusted
+#: (:func:`lp.diagnostics.diagnose`: a false minimum, a weakly determined parameter; in lp measure also
+#: an image that holds no edge of the part), each reason also written to stderr as ``lp: warning: ...``
+#: (the report is still printed and written).
 EXIT_OK = 0
 EXIT_NOT_CONVERGED = 1
 EXIT_ERROR = 2
-#: ``lp measure``: the adjustment converged but an image holds no edge of the part (none of its points
-#: is used; ``lp: warning: ...`` on stderr, the report and files are still written)
-EXIT_IMAGE_WITHOUT_EDGES = 4
+EXIT_NOT_TRUSTWORTHY = 3
 
 
 class LpError(Exception):

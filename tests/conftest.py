@@ -50,6 +50,8 @@ OWN_GROUP = {
 LONGEST_FIRST = [
     "test_measure.py",  # 60 s: the seven cases of _RESULTS and the tests that reuse them
     "table11",  # 50 s: tests/test_fixtures.py, tests/test_parts.py
+    "test_diagnostics.py",  # the report's linearity check on table11 and every fixture
+    "test_reassociation.py",  # the 50-trial Monte Carlo of the skew cylinders
     "test_measure.py::test_an_edge_of_two_leaves_is_not_used",  # 25 s
     "test_photometry.py",  # 24 s
     "test_measure.py::test_points_next_to_a_leaf_the_image_shows_nowhere_near_its_model_are_rejected",  # 23 s

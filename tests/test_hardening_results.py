@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from lp.cli import main
-from lp.errors import EXIT_IMAGE_WITHOUT_EDGES
+from lp.errors import EXIT_NOT_TRUSTWORTHY
 from lp.outputs import MAX_STEM, FileStems, safe_stem
 from lp.scene import load_cameras, load_part
 from lp.sim.cases import BACKGROUND, SMALL_CYLINDER_SCENE
@@ -215,7 +215,7 @@ def test_measure_warns_and_exits_4_when_an_image_holds_no_edge(renamed_scene, ca
     code = main(["measure", "--part", str(scene), "--cameras", str(scene), str(d / "noise.png"), str(d / "img1.png"),
                  "--out", str(out), "--json", str(out / "report.json"), "--quiet"])
     err = capsys.readouterr().err
-    assert code == EXIT_IMAGE_WITHOUT_EDGES == 4, err
+    assert code == EXIT_NOT_TRUSTWORTHY == 3, err
     warn = "image 'x/../../escaped_left' holds no edge of the part"
     assert [ln for ln in err.splitlines() if ln.startswith("lp: warning:")] == \
         [f"lp: warning: {warn}: none of its points is used, the result rests on the other images"]
