@@ -8,7 +8,7 @@ from __future__ import annotations
 import re
 
 __all__ = [
-    "LpError", "InputError", "ProblemError", "UndeterminedError", "one_line",
+    "LpError", "InputError", "ProblemError", "UndeterminedError", "DivergedError", "one_line",
     "EXIT_OK", "EXIT_NOT_CONVERGED", "EXIT_ERROR",
 ]
 
@@ -21,7 +21,10 @@ EXIT_ERROR = 2
 
 
 class LpError(Exception):
-    """Base class of the errors the CLI reports in one line with exit code 2."""
+    """Base class of the errors the CLI reports in one line, with exit code ``exit_code`` (2)."""
+
+    #: the exit code of the ``lp`` command that stops with this error.
+    exit_code = EXIT_ERROR
 
 
 class InputError(LpError):
@@ -50,6 +53,18 @@ class UndeterminedError(ProblemError):
         self.sentences = list(sentences)
         self.components = list(components)
         super().__init__("undetermined parameters: " + "; ".join(self.sentences))
+
+
+class DivergedError(ProblemError):
+    """The adjustment diverged: the iterations reached values at which the normal equations are not
+    finite or cannot be decomposed. Not bad input as such (the start was valid), so the CLI exits
+    with :data:`EXIT_NOT_CONVERGED` (1), like a run that did not converge; the message starts with
+    "the adjustment diverged: "."""
+
+    exit_code = EXIT_NOT_CONVERGED
+
+    def __init__(self, problem):
+        super().__init__(f"the adjustment diverged: {problem}")
 
 
 def one_line(text) -> str:

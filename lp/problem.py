@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg
 
-from lp.errors import ProblemError, UndeterminedError
+from lp.errors import DivergedError, ProblemError, UndeterminedError
 from lp.kernels import BatchRunner, kernels_for, prior_function, run_buffers
 from lp.observations import CurvePoints, ImageObservations, TiePoints
 from lp.variables import Values, Var
@@ -596,7 +596,16 @@ class AnalyzedProblem:
     def undetermined_components(self, S_f: np.ndarray, rank_tol: float) -> list:
         """``(sentence, (var, component name))`` per undetermined direction of a reduced normal matrix:
         the component is the parameter that leads the direction (the only one for a parameter no
-        observation touches)."""
+        observation touches).
+
+        Raises :class:`lp.errors.ProblemError` when ``S_f`` is not finite (the model is undefined at the
+        values it was formed at, in :meth:`solve` the initial values: exit code 2, the input's initial
+        values or cameras are to blame) and :class:`lp.errors.DivergedError` when its eigen-decomposition
+        fails (exit code 1)."""
+        if not np.all(np.isfinite(S_f)):
+            raise ProblemError("the normal equations are not finite at these values (a residual or Jacobian is "
+                               "NaN or inf: a camera may see a part from inside, a point may lie at its camera's "
+                               "centre, or the initial values are far from the solution)")
         d = np.sqrt(np.clip(np.diag(S_f), 0, None))
         sentences = []
         # no information at all, or none beyond round-off of the largest diagonal (ZERO_INFORMATION)
@@ -608,7 +617,10 @@ class AnalyzedProblem:
         keep = np.flatnonzero(~zero)
         if keep.size:
             A = S_f[np.ix_(keep, keep)] / np.outer(d[keep], d[keep])
-            w, V = np.linalg.eigh(A)
+            try:
+                w, V = np.linalg.eigh(A)
+            except np.linalg.LinAlgError as exc:
+                raise DivergedError(f"the normal matrix cannot be decomposed ({exc})") from None
             null = V[:, w < rank_tol * max(w.max(), 1e-300)]
             if null.shape[1]:
                 # a basis with one dominant parameter per vector (pivoted QR)
@@ -745,10 +757,11 @@ class AnalyzedProblem:
         return Solution(self, x, lat, cost, Q, converged, it, message, log, n_evaluations=n_eval)
 
     def _check_normal_matrix(self, S_f, s_f, opt):
-        """Raise a clear error, never NaN, when the reduced system cannot be solved as it stands."""
+        """Raise a clear error, never NaN, when the reduced system cannot be solved as it stands: a
+        non-finite one during the iterations is :class:`lp.errors.DivergedError` (exit code 1)."""
         if not (np.all(np.isfinite(S_f)) and np.all(np.isfinite(s_f))):
-            raise ProblemError("the normal equations became non-finite during the iterations (a residual or "
-                               "Jacobian is NaN or inf: a point may have reached its camera's centre)")
+            raise DivergedError("the normal equations became non-finite during the iterations (a residual or "
+                                "Jacobian is NaN or inf: a point may have reached its camera's centre)")
         dS = np.diag(S_f)
         if np.any(dS <= 1e-300 + ZERO_INFORMATION * float(dS.max(initial=0.0))):
             raise self.undetermined_error(S_f, max(opt.rank_tol, 1e-10),

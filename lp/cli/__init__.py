@@ -102,7 +102,7 @@ def main(argv=None) -> int:
         return args.func(args)
     except LpError as exc:
         print(f"{PROG}: error: {error_message(exc, scene_path)}", file=sys.stderr)
-        return EXIT_ERROR
+        return exc.exit_code
     except (FileNotFoundError, IsADirectoryError, PermissionError) as exc:
         name = exc.filename if exc.filename is not None else scene_path
         print(f"{PROG}: error: {name}: {exc.strerror or exc}", file=sys.stderr)

@@ -9,6 +9,7 @@ from __future__ import annotations
 import sys
 
 from lp.errors import EXIT_OK, InputError
+from lp.scene.observations import MAX_SIGMA_PX, MIN_SIGMA_PX
 from lp.outputs import claim_stdout, write_output
 
 HELP = "Monte-Carlo study of a simulated scene: predicted σ vs scatter"
@@ -22,6 +23,9 @@ Cramér-Rao bound of this Gaussian model). The ratio empirical std / predicted �
 """
 
 EPILOG = None
+
+#: the most trials of one study.
+MAX_TRIALS = 100_000
 
 
 def add_arguments(p) -> None:
@@ -41,13 +45,21 @@ def run(args) -> int:
     """Run ``lp montecarlo SCENE --trials N [--sigma PX]`` for the parsed ``args``: print the table
     (stderr when ``--json -`` or ``--html -`` takes stdout), write the JSON and HTML files (each named
     on stderr). Returns :data:`lp.errors.EXIT_OK`; raises :class:`lp.errors.InputError` for fewer
-    than 3 trials or a σ that is not a positive finite number of pixels."""
+    than 3 or more than :data:`MAX_TRIALS` trials, a σ outside the physical range of
+    :data:`lp.scene.observations.MAX_SIGMA_PX` or a negative seed."""
     from lp.sim.montecarlo import run_montecarlo
 
     if args.trials < 3:
         raise InputError(None, "--trials", f"needs at least 3 trials, not {args.trials}")
+    if args.trials > MAX_TRIALS:
+        raise InputError(None, "--trials", f"is out of range ({args.trials}); at most {MAX_TRIALS} trials are run")
     if args.sigma is not None and not (args.sigma > 0 and args.sigma < float("inf")):
         raise InputError(None, "--sigma", f"must be a positive number of pixels, not {args.sigma}")
+    if args.sigma is not None and not MIN_SIGMA_PX <= args.sigma <= MAX_SIGMA_PX:
+        raise InputError(None, "--sigma", f"is out of range ({args.sigma:g}); {MIN_SIGMA_PX:g} to {MAX_SIGMA_PX:g} px "
+                                          f"is accepted")
+    if args.seed < 0:
+        raise InputError(None, "--seed", f"must be a non-negative integer, not {args.seed}")
     to_stdout = claim_stdout(**{"--json": args.json, "--html": args.html})
     res = run_montecarlo(args.scene, args.trials, args.sigma, args.seed, progress=not args.quiet)
     if not args.quiet:

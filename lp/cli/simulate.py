@@ -11,6 +11,8 @@ import sys
 from pathlib import Path
 
 from lp.errors import EXIT_OK, InputError
+from lp.scene.observations import MAX_SIGMA_PX, MIN_SPACING_PX
+from lp.scene.reading import MAX_IMAGE_SIZE_PX
 from lp.sim.part import DEFAULT_OUTLIER_PX, IMAGE_MODES
 
 HELP = "simulate observations and images of CAD parts seen by cameras"
@@ -65,27 +67,38 @@ def add_arguments(p) -> None:
     p.add_argument("--quiet", "-q", action="store_true", help="no progress bars and no summary")
 
 
+#: the largest ``--blur`` (px), ``--noise`` (gray levels) and ``--clutter`` (shapes per image).
+MAX_BLUR_PX = 1000.0
+MAX_NOISE_GRAY = 65535
+MAX_CLUTTER = 10_000
+
+
 def check_numbers(args) -> None:
     """Raise :class:`lp.errors.InputError` naming the option for the first out-of-range number of
     the parsed ``lp simulate`` ``args`` (spacing, sigma, outliers, outlier-px, blur, noise, clutter,
-    seed); return None when all are in range."""
+    seed; the physical ranges of docs/scene-format.md "Ranges" and :data:`MAX_BLUR_PX`,
+    :data:`MAX_NOISE_GRAY`, :data:`MAX_CLUTTER`); return None when all are in range."""
     def bad(opt, msg):
         raise InputError(None, opt, msg)
 
     if not (math.isfinite(args.spacing) and args.spacing > 0):
         bad("--spacing", f"must be a positive number of pixels, not {args.spacing}")
+    if not MIN_SPACING_PX <= args.spacing <= MAX_IMAGE_SIZE_PX:
+        bad("--spacing", f"is out of range ({args.spacing:g}); {MIN_SPACING_PX:g} to {MAX_IMAGE_SIZE_PX} px is accepted")
     if not (math.isfinite(args.sigma) and args.sigma >= 0):
         bad("--sigma", f"must be a non-negative number of pixels, not {args.sigma}")
+    if args.sigma > MAX_SIGMA_PX:
+        bad("--sigma", f"is out of range ({args.sigma:g}); at most {MAX_SIGMA_PX:g} px is accepted")
     if not (math.isfinite(args.outliers) and 0 <= args.outliers <= 1):
         bad("--outliers", f"must be a fraction between 0 and 1, not {args.outliers}")
-    if not (math.isfinite(args.outlier_px) and args.outlier_px > 0):
-        bad("--outlier-px", f"must be a positive number of pixels, not {args.outlier_px}")
-    if not (math.isfinite(args.blur) and args.blur >= 0):
-        bad("--blur", f"must be a non-negative number of pixels, not {args.blur}")
-    if not (math.isfinite(args.noise) and args.noise >= 0):
-        bad("--noise", f"must be a non-negative number of gray levels, not {args.noise}")
-    if args.clutter < 0:
-        bad("--clutter", f"must be a non-negative count, not {args.clutter}")
+    if not (math.isfinite(args.outlier_px) and 0 < args.outlier_px <= MAX_IMAGE_SIZE_PX):
+        bad("--outlier-px", f"must be a positive number of pixels up to {MAX_IMAGE_SIZE_PX}, not {args.outlier_px}")
+    if not (math.isfinite(args.blur) and 0 <= args.blur <= MAX_BLUR_PX):
+        bad("--blur", f"must be a number of pixels from 0 to {MAX_BLUR_PX:g}, not {args.blur}")
+    if not (math.isfinite(args.noise) and 0 <= args.noise <= MAX_NOISE_GRAY):
+        bad("--noise", f"must be a number of gray levels from 0 to {MAX_NOISE_GRAY}, not {args.noise}")
+    if not 0 <= args.clutter <= MAX_CLUTTER:
+        bad("--clutter", f"must be a count from 0 to {MAX_CLUTTER}, not {args.clutter}")
     if args.seed < 0:
         bad("--seed", f"must be a non-negative integer, not {args.seed}")
 

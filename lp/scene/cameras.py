@@ -13,7 +13,8 @@ from lp.camera import INTRINSIC_NAMES, Camera, Intrinsics, Pose
 from lp.observations import View
 from lp.scene.model import CameraEntry
 from lp.scene.opencv import read_camera_yaml
-from lp.scene.reading import ALIASES, ParseContext, Section, expand_names, join_key, read_document
+from lp.scene.reading import (ALIASES, MAX_F_PX, MAX_IMAGE_SIZE_PX, MIN_F_PX, ParseContext, Section, expand_names,
+                              join_key, read_document)
 from lp.variables import IntrinsicsVar, PoseVar, Values
 
 __all__ = ["CameraSection", "parse_cameras", "parse_intrinsics", "parse_pose", "load_cameras",
@@ -53,12 +54,12 @@ def parse_intrinsics(ctx: ParseContext, tab: dict, key: str, base: Intrinsics | 
         for k in ("fx", "fy"):
             if k in tab:
                 raise ctx.error(join_key(key, k), "give either f (fx = fy) or fx and fy, not both")
-        vals["fx"] = vals["fy"] = ctx.number(tab["f"], join_key(key, "f"), positive=True)
+        vals["fx"] = vals["fy"] = ctx.number(tab["f"], join_key(key, "f"), minimum=MIN_F_PX, maximum=MAX_F_PX)
         single_f = True
     elif "fx" in tab or "fy" in tab or base is None:
         for k in ("fx", "fy"):
             if k in tab:
-                vals[k] = ctx.number(tab[k], join_key(key, k), positive=True)
+                vals[k] = ctx.number(tab[k], join_key(key, k), minimum=MIN_F_PX, maximum=MAX_F_PX)
             elif base is None:
                 other = "fy" if k == "fx" else "fx"
                 raise ctx.error(join_key(key, k), "missing" + (f" (with {other} given)" if other in tab
@@ -66,7 +67,7 @@ def parse_intrinsics(ctx: ParseContext, tab: dict, key: str, base: Intrinsics | 
     size = {}
     for k in ("width", "height"):
         if k in tab:
-            size[k] = ctx.integer(tab[k], join_key(key, k), minimum=1)
+            size[k] = ctx.integer(tab[k], join_key(key, k), minimum=1, maximum=MAX_IMAGE_SIZE_PX)
         elif base is not None:
             size[k] = getattr(base, k)
         else:

@@ -13,6 +13,8 @@ __all__ = ["PRIOR_TYPES", "PRIOR_KEYS", "parse_priors", "parse_fixed_equal", "co
 
 #: ``type`` values of ``[[priors]]``.
 PRIOR_TYPES = ("distance", "value")
+#: the smallest σ of a prior (in its value's unit): a smaller one overflows its weight 1/σ².
+MIN_PRIOR_SIGMA = 1e-9
 #: keys of ``[[priors]]``, per type.
 PRIOR_KEYS = {"value": ("type", "variable", "name", "value", "sigma"),
               "distance": ("type", "a", "b", "distance", "sigma")}
@@ -56,7 +58,7 @@ def parse_priors(ctx: ParseContext, data: dict, cameras, curves, points, primiti
         ptype = ctx.choice(ctx.require(tab, key, "type", f"one of {', '.join(PRIOR_TYPES)}"), join_key(key, "type"),
                            PRIOR_TYPES, "prior type")
         ctx.keys(tab, key, PRIOR_KEYS[ptype], f"a {ptype} prior")
-        sigma = ctx.number(ctx.require(tab, key, "sigma"), join_key(key, "sigma"), positive=True)
+        sigma = ctx.number(ctx.require(tab, key, "sigma"), join_key(key, "sigma"), minimum=MIN_PRIOR_SIGMA)
         if ptype == "value":
             qname = ctx.string(ctx.require(tab, key, "name"), join_key(key, "name"))
             vname = ctx.string(ctx.require(tab, key, "variable"), join_key(key, "variable"))

@@ -10,7 +10,7 @@ import numpy as np
 from lp.errors import InputError
 from lp.observations import ControlPoints, CurvePoints, ImagedPoints, TiePoints
 from lp.scene.model import SimulateOptions
-from lp.scene.reading import ParseContext, join_key, read_csv_table, type_name
+from lp.scene.reading import MAX_IMAGE_SIZE_PX, ParseContext, join_key, read_csv_table, type_name
 from lp.sim.curves import sample_curve
 from lp.variables import Values
 
@@ -31,6 +31,12 @@ OBS_KEYS = {
 }
 #: keys of ``[simulate]``.
 SIMULATE_KEYS = ("seed", "sigma_px", "points_per_curve", "cameras", "curves", "parts", "spacing_px", "margin_px")
+#: physical ranges (px) of the image-measurement σ (of observations and of ``[simulate]``), of
+#: ``simulate.spacing_px`` (the smallest; the largest is MAX_IMAGE_SIZE_PX) and the most
+#: ``simulate.points_per_curve``; a value outside one raises InputError.
+MIN_SIGMA_PX, MAX_SIGMA_PX = 1e-6, 1e3
+MIN_SPACING_PX = 0.01
+MAX_POINTS_PER_CURVE = 1_000_000
 #: σ (px) of an observation set without ``sigma``.
 DEFAULT_SIGMA_PX = 1.0
 
@@ -74,13 +80,17 @@ def _rows(ctx: ParseContext, tab: dict, key: str, columns: tuple, text_columns: 
 
 
 def _sigma(ctx: ParseContext, tab: dict, key: str, data: dict | None = None, where=None):
-    s = ctx.number(tab["sigma"], join_key(key, "sigma"), positive=True) if "sigma" in tab else DEFAULT_SIGMA_PX
+    s = ctx.number(tab["sigma"], join_key(key, "sigma"), minimum=MIN_SIGMA_PX,
+                   maximum=MAX_SIGMA_PX) if "sigma" in tab else DEFAULT_SIGMA_PX
     if data is not None and "sigma" in data:
         col = np.asarray(data["sigma"], float)
         for i, x in enumerate(col):
             if not x > 0:
                 path, k = where(i, "sigma")
                 raise InputError(path, k, f"sigma must be positive, not {x:g}")
+            if not MIN_SIGMA_PX <= x <= MAX_SIGMA_PX:
+                path, k = where(i, "sigma")
+                raise InputError(path, k, f"sigma {x:g} is out of range; {MIN_SIGMA_PX:g} to {MAX_SIGMA_PX:g} px is accepted")
         return col
     return s
 
@@ -191,13 +201,17 @@ def parse_simulate(ctx: ParseContext, tab, cameras: dict, curves: dict, true: Va
     if "seed" in tab:
         opt.seed = ctx.integer(tab["seed"], "simulate.seed", minimum=0)
     if "sigma_px" in tab:  # 0: noise-free points, weighted with σ = 1 px
-        opt.sigma_px = ctx.number(tab["sigma_px"], "simulate.sigma_px", nonnegative=True)
+        opt.sigma_px = ctx.number(tab["sigma_px"], "simulate.sigma_px", nonnegative=True,
+                                  maximum=MAX_SIGMA_PX)
     if "spacing_px" in tab:
-        opt.spacing_px = ctx.number(tab["spacing_px"], "simulate.spacing_px", positive=True)
+        opt.spacing_px = ctx.number(tab["spacing_px"], "simulate.spacing_px", minimum=MIN_SPACING_PX,
+                                    maximum=MAX_IMAGE_SIZE_PX)
     if "points_per_curve" in tab:
-        opt.points_per_curve = ctx.integer(tab["points_per_curve"], "simulate.points_per_curve", minimum=1)
+        opt.points_per_curve = ctx.integer(tab["points_per_curve"], "simulate.points_per_curve", minimum=1,
+                                          maximum=MAX_POINTS_PER_CURVE)
     if "margin_px" in tab:
-        opt.margin_px = ctx.number(tab["margin_px"], "simulate.margin_px", nonnegative=True)
+        opt.margin_px = ctx.number(tab["margin_px"], "simulate.margin_px", nonnegative=True,
+                                   maximum=MAX_IMAGE_SIZE_PX)
     for name, pool in (("cameras", cameras), ("curves", curves), ("parts", parts)):
         if name in tab:
             sel = ctx.strings(tab[name], f"simulate.{name}")

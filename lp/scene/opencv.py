@@ -17,6 +17,8 @@ import numpy as np
 
 from lp.camera import Camera, Intrinsics, Pose, check_camera_matrix, dist5_from_opencv
 from lp.errors import InputError
+from lp.scene.csvlines import regular_file
+from lp.scene.reading import MAX_F_PX, MAX_IMAGE_SIZE_PX, MAX_MAGNITUDE, MIN_F_PX
 
 KEY_WIDTH = "image_width"
 KEY_HEIGHT = "image_height"
@@ -24,6 +26,8 @@ KEY_K = "camera_matrix"
 KEY_DIST = "distortion_coefficients"
 KEY_RVEC = "rvec"
 KEY_TVEC = "tvec"
+#: the largest camera file read (bytes).
+MAX_CAMERA_BYTES = 16 << 20
 
 
 # ----------------------------------------------------------------------------------------------
@@ -33,8 +37,7 @@ KEY_TVEC = "tvec"
 
 def _open_for_reading(path: Path) -> cv2.FileStorage:
     """Open ``path`` as a FileStorage, raising InputError if it is missing or does not parse."""
-    if not path.is_file():
-        raise InputError(path, None, "file not found")
+    regular_file(path, None, "camera file", MAX_CAMERA_BYTES)
     try:
         fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_READ)
     except (cv2.error, SystemError) as e:
@@ -81,6 +84,8 @@ def _read_array(path: Path, fs, key: str, n: int, shapes, required: bool = True)
         raise InputError(path, key, f"wrong shape {a.shape}, expected one of {sorted(set(shapes))}")
     if not np.all(np.isfinite(a)):
         raise InputError(path, key, "contains NaN or infinite values")
+    if np.any(np.abs(a) > MAX_MAGNITUDE):
+        raise InputError(path, key, f"is out of range; |value| <= {MAX_MAGNITUDE:g} is accepted")
     return a
 
 
@@ -92,6 +97,8 @@ def _read_size(path: Path, fs, key: str) -> int | None:
     value = node.real() if (node.isInt() or node.isReal()) else None
     if value is None or not np.isfinite(value) or value != int(value) or value <= 0:
         raise InputError(path, key, "must be a positive integer")
+    if value > MAX_IMAGE_SIZE_PX:
+        raise InputError(path, key, f"is out of range ({value:g}); at most {MAX_IMAGE_SIZE_PX} px is accepted")
     return int(value)
 
 
@@ -107,6 +114,8 @@ def _read_distortion(path: Path, fs) -> np.ndarray:
         raise InputError(path, KEY_DIST, f"wrong shape {d.shape}, expected 1xN or Nx1 with N >= 4")
     if not np.all(np.isfinite(d)):
         raise InputError(path, KEY_DIST, "contains NaN or infinite values")
+    if np.any(np.abs(d) > MAX_MAGNITUDE):
+        raise InputError(path, KEY_DIST, f"is out of range; |value| <= {MAX_MAGNITUDE:g} is accepted")
     return d
 
 
@@ -120,6 +129,8 @@ def _read_intrinsics(path: Path, fs) -> Intrinsics:
         raise InputError(path, KEY_K, str(e)) from e
     if not (K[0, 0] > 0 and K[1, 1] > 0):
         raise InputError(path, KEY_K, "focal lengths fx, fy must be positive")
+    if not (MIN_F_PX <= K[0, 0] <= MAX_F_PX and MIN_F_PX <= K[1, 1] <= MAX_F_PX):
+        raise InputError(path, KEY_K, f"focal lengths fx, fy are out of range; {MIN_F_PX:g} to {MAX_F_PX:g} px is accepted")
     dist = _read_distortion(path, fs)
     try:
         dist5_from_opencv(dist)

@@ -13,6 +13,9 @@ __all__ = ["SOLVER_KEYS", "REPORT_KEYS", "parse_solver", "parse_report"]
 SOLVER_KEYS = ("method", "max_iterations", "xtol", "ftol", "rank_tol")
 #: keys of ``[report]``.
 REPORT_KEYS = ("scale_by_sigma0", "alpha", "n_residuals")
+#: the most solver iterations and listed residuals a scene may ask for.
+MAX_ITERATIONS = 100_000
+MAX_N_RESIDUALS = 1_000_000
 
 
 def parse_solver(ctx: ParseContext, tab) -> SolveOptions:
@@ -24,7 +27,8 @@ def parse_solver(ctx: ParseContext, tab) -> SolveOptions:
     if "method" in tab:
         kw["method"] = ctx.choice(tab["method"], "solver.method", ("gn", "lm"), "method")
     if "max_iterations" in tab:
-        kw["max_iterations"] = ctx.integer(tab["max_iterations"], "solver.max_iterations", minimum=1)
+        kw["max_iterations"] = ctx.integer(tab["max_iterations"], "solver.max_iterations", minimum=1,
+                                           maximum=MAX_ITERATIONS)
     for k in ("xtol", "ftol", "rank_tol"):
         if k in tab:
             kw[k] = ctx.number(tab[k], f"solver.{k}", positive=True)
@@ -44,5 +48,5 @@ def parse_report(ctx: ParseContext, tab) -> ReportOptions:
             raise ctx.error("report.alpha", f"must be between 0 and 1, not {a:g}")
         opt.alpha = a
     if "n_residuals" in tab:
-        opt.n_residuals = ctx.integer(tab["n_residuals"], "report.n_residuals", minimum=0)
+        opt.n_residuals = ctx.integer(tab["n_residuals"], "report.n_residuals", minimum=0, maximum=MAX_N_RESIDUALS)
     return opt

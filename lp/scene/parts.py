@@ -32,7 +32,7 @@ import numpy as np
 
 from lp.errors import InputError
 from lp.primitives.visibility import edge_label
-from lp.scene.reading import ParseContext, Section, join_key, read_document
+from lp.scene.reading import MAX_NESTING, ParseContext, Section, join_key, read_document
 from lp.variables import Values
 
 __all__ = [
@@ -53,6 +53,9 @@ POSE_KEYS = ("translate", "rotate_deg")
 PART_KEYS = ("csg", "primitives", "agreement_tol", "skip_unsupported")
 #: scene shape keys -> tangent / shape names of the solid variables (lp.primitives.solids)
 _TANGENT_OF_KEY = {"down_radius": "down radius", "up_radius": "up radius", "a": "A", "b": "B", "c": "C"}
+#: the smallest dimension (mm) of a primitive (the largest is lp.scene.reading.MAX_MAGNITUDE): OpenCascade's
+#: tolerance is 1e-7 mm.
+MIN_SIZE_MM = 1e-4
 _NAME_RE = re.compile(r"[A-Za-z_][A-Za-z0-9_]*\Z")
 
 
@@ -112,13 +115,19 @@ class _CsgSyntax(Exception):
         return f"{'syntax error at ' if self.syntax else ''}position {self.pos}: {self.msg}"
 
 
+def _shown_expr(expr: str) -> str:
+    """A CSG expression quoted for an error message, cut to 80 characters."""
+    return repr(expr if len(expr) <= 80 else expr[:77] + "...")
+
+
 def parse_csg(text: str, leaves: dict):
     """The :mod:`lp.primitives.csg` tree of an expression over named leaves.
 
     Grammar (Python's operator precedence, so the tree is the one the same expression gives on
     ``lp.primitives.csg`` nodes in Python): ``union := inter ('|' inter)*``, ``inter := diff ('&' diff)*``,
     ``diff := atom ('-' atom)*``, ``atom := NAME | '(' union ')'``. ``leaves`` maps names to nodes.
-    Raises ValueError("position P: ...") for a syntax error, an unknown name or a name used twice.
+    Raises ValueError("position P: ...") for a syntax error, an unknown name or a name used twice, and
+    ValueError for more than :data:`lp.scene.reading.MAX_NESTING` names or parentheses nested deeper.
     """
     from lp.primitives import csg
 
@@ -127,7 +136,11 @@ def parse_csg(text: str, leaves: dict):
     except _CsgSyntax as exc:
         raise ValueError(exc.text()) from None
     i = 0
+    depth = 0
     used = {}
+    n_names = sum(1 for t in toks if t[0] == "name")
+    if n_names > MAX_NESTING:
+        raise ValueError(f"the expression names {n_names} primitives; at most {MAX_NESTING} are accepted")
 
     def peek():
         return toks[i]
@@ -153,7 +166,12 @@ def parse_csg(text: str, leaves: dict):
             used[t[1]] = t[2]
             return leaves[t[1]]
         if t[1] == "(":
+            nonlocal depth
+            depth += 1
+            if depth > MAX_NESTING:
+                raise _CsgSyntax(t[2], f"parentheses nest too deeply (at most {MAX_NESTING} deep)")
             node = union()
+            depth -= 1
             close = take()
             if close[1] != ")":
                 raise _CsgSyntax(close[2], f"expected ')' to close the '(' at position {t[2]}, found {found(close)}")
@@ -239,7 +257,7 @@ def _dims_and_pose(ctx, tab: dict, key: str, ptype: str, base: dict | None):
     dims, pose = {}, {}
     for k in PRIMITIVE_TYPES[ptype]:
         if k in tab:
-            dims[k] = ctx.number(tab[k], join_key(key, k), positive=True)
+            dims[k] = ctx.number(tab[k], join_key(key, k), minimum=MIN_SIZE_MM)
         elif base is not None:
             dims[k] = base["dims"][k]
         else:
@@ -353,10 +371,11 @@ def parse_parts(ctx, data: dict, taken: dict | None = None) -> Section:
         try:
             node, used = parse_csg(expr, trees)
         except ValueError as exc:
-            raise ctx.error(ckey, f"{exc}: {expr!r}") from None
+            raise ctx.error(ckey, f"{exc}: {_shown_expr(expr)}") from None
         unused = [n for n in trees if n not in used]
         if unused:
-            raise ctx.error(join_key(prims_key, unused[0]), f"primitive '{unused[0]}' is not used in csg {expr!r}")
+            raise ctx.error(join_key(prims_key, unused[0]),
+                            f"primitive '{unused[0]}' is not used in csg {_shown_expr(expr)}")
         variables, design_values = node.variables()
         for lname, (ptype, lkey, design, over, ltab) in specs.items():
             var = variables[lname]

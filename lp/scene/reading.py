@@ -21,14 +21,33 @@ import yaml
 
 from lp.camera import INTRINSIC_NAMES
 from lp.errors import InputError, one_line
-from lp.scene.csvlines import csv_lines
+from lp.scene.csvlines import csv_lines, regular_file
 from lp.variables import CircleVar, LineVar, Point3Var, PoseVar, Values
 
-__all__ = ["SCENE_EXTENSIONS", "ALIASES", "ParseContext", "Section", "join_key", "type_name", "expand_names",
+__all__ = ["SCENE_EXTENSIONS", "ALIASES", "MAX_MAGNITUDE", "MAX_INTEGER", "MIN_DIRECTION_NORM", "MAX_NESTING", "MIN_F_PX", "MAX_F_PX", "MAX_IMAGE_SIZE_PX",
+           "MAX_VALUES", "MAX_SCENE_BYTES", "ParseContext", "Section", "join_key", "type_name", "expand_names",
            "read_document", "read_csv_table"]
 
 #: file extensions of scene files and their format.
 SCENE_EXTENSIONS = {".toml": "toml", ".yaml": "yaml", ".yml": "yaml"}
+
+#: the largest magnitude of any number of a scene file (positions and lengths in mm, pixels, f...):
+#: beyond it OpenCascade and the solver lose every digit (a CSG leaf at 1e200 mm crashed OpenCascade).
+MAX_MAGNITUDE = 1e7
+#: physical ranges of the focal length (px) and of the image width and height (px), in scene and camera
+#: files (f = 1e-308 broke OpenCascade's hidden-line removal).
+MIN_F_PX, MAX_F_PX = 1.0, 1e7
+MAX_IMAGE_SIZE_PX = 100_000
+#: the largest integer of a scene file (2**53: every integer up to it is exactly a float).
+MAX_INTEGER = 2**53
+#: the shortest direction or normal vector accepted (a shorter one has no reliable direction).
+MIN_DIRECTION_NORM = 1e-9
+#: the deepest nesting of arrays and tables in a scene document (and of parentheses in a CSG expression).
+MAX_NESTING = 100
+#: the most values (array items and table entries) of a scene document, YAML aliases expanded.
+MAX_VALUES = 10_000_000
+#: the largest scene file read (bytes).
+MAX_SCENE_BYTES = 64 << 20
 
 #: aliases accepted in ``free`` / ``fixed`` lists, per variable kind, besides the tangent names.
 ALIASES = {
@@ -124,31 +143,46 @@ class ParseContext:
             raise self.error(join_key(key, name), "missing" + (f" ({why})" if why else ""))
         return tab[name]
 
-    def number(self, v, key, positive=False, nonnegative=False) -> float:
-        """``v`` as a finite float (not a boolean), optionally > 0 or >= 0."""
+    def number(self, v, key, positive=False, nonnegative=False, minimum=None, maximum=MAX_MAGNITUDE) -> float:
+        """``v`` as a finite float (not a boolean) with ``|v| <= maximum`` (default
+        :data:`MAX_MAGNITUDE`, the physical range of every number of a scene file), optionally > 0,
+        >= 0 or >= ``minimum``."""
         if isinstance(v, bool) or not isinstance(v, (int, float)):
             raise self.error(key, f"must be a number, not {type_name(v)}")
-        x = float(v)
+        try:
+            x = float(v)
+        except OverflowError:
+            raise self.error(key, f"is out of range (an integer of {len(str(abs(v)))} digits); "
+                                  f"|value| <= {maximum:g} is accepted") from None
         if math.isnan(x):
             raise self.error(key, "is NaN; a finite number is needed")
         if math.isinf(x):
             raise self.error(key, "is infinite; a finite number is needed")
-        if positive and not x > 0:
+        if (positive or (minimum is not None and minimum > 0)) and not x > 0:
             raise self.error(key, f"must be positive, not {x:g}")
         if nonnegative and x < 0:
             raise self.error(key, f"must not be negative ({x:g})")
+        if minimum is not None and x < minimum:
+            raise self.error(key, f"is out of range ({x:g}); at least {minimum:g} is accepted")
+        if abs(x) > maximum:
+            bound = f"at most {maximum:g}" if (positive or nonnegative or (minimum is not None and minimum >= 0)) \
+                else f"|value| <= {maximum:g}"
+            raise self.error(key, f"is out of range ({x:g}); {bound} is accepted")
         return x
 
-    def integer(self, v, key, minimum=None) -> int:
-        """``v`` as an int (a float with an integer value is accepted), optionally >= ``minimum``."""
+    def integer(self, v, key, minimum=None, maximum=MAX_INTEGER) -> int:
+        """``v`` as an int (a float with an integer value is accepted), optionally >= ``minimum``, and
+        <= ``maximum`` (default :data:`MAX_INTEGER`, the integers a float holds exactly)."""
         if isinstance(v, float) and math.isfinite(v) and v.is_integer():
             v = int(v)
         if isinstance(v, bool) or not isinstance(v, int):
             if isinstance(v, float):
-                self.number(v, key)  # NaN / inf message first
+                self.number(v, key, maximum=math.inf)  # NaN / inf message first
             raise self.error(key, f"must be an integer, not {type_name(v)}")
         if minimum is not None and v < minimum:
-            raise self.error(key, f"must be at least {minimum}, not {v}")
+            raise self.error(key, f"must be at least {minimum}, not {_shown_int(v)}")
+        if v > maximum:
+            raise self.error(key, f"is out of range ({_shown_int(v)}); at most {maximum} is accepted")
         return int(v)
 
     def boolean(self, v, key) -> bool:
@@ -165,15 +199,16 @@ class ParseContext:
             raise self.error(key, "must not be empty")
         return v
 
-    def vector(self, v, key, n=3, nonzero=False) -> np.ndarray:
-        """``v`` (an array of ``n`` numbers) as a float array, optionally not the zero vector."""
+    def vector(self, v, key, n=3, nonzero=False, maximum=MAX_MAGNITUDE) -> np.ndarray:
+        """``v`` (an array of ``n`` numbers, each ``|x| <= maximum``) as a float array, optionally not
+        the zero vector (length > :data:`MIN_DIRECTION_NORM`)."""
         if not isinstance(v, list):
             raise self.error(key, f"must be an array of {n} numbers, not {type_name(v)}")
         if len(v) != n:
             raise self.error(key, f"must be an array of {n} numbers, it has {len(v)}")
-        out = np.array([self.number(x, join_key(key, i)) for i, x in enumerate(v)])
-        if nonzero and not np.linalg.norm(out) > 0:
-            raise self.error(key, "must not be the zero vector")
+        out = np.array([self.number(x, join_key(key, i), maximum=maximum) for i, x in enumerate(v)])
+        if nonzero and not np.linalg.norm(out) > MIN_DIRECTION_NORM:
+            raise self.error(key, f"must not be the zero vector (its length must exceed {MIN_DIRECTION_NORM:g})")
         return out
 
     def strings(self, v, key) -> list:
@@ -192,6 +227,12 @@ class ParseContext:
             hint = f" (did you mean '{close[0]}'?)" if close else ""
             raise self.error(key, f"unknown {what} '{s}'{hint}; known {what}s: {', '.join(choices)}")
         return s
+
+
+def _shown_int(v: int) -> str:
+    """An integer for an error message: itself, or its number of digits when it is huge."""
+    s = str(abs(v))
+    return str(v) if len(s) <= 20 else f"an integer of {len(s)} digits"
 
 
 def expand_names(ctx: ParseContext, names, key, kind: str, tangent: tuple) -> set:
@@ -213,15 +254,14 @@ def expand_names(ctx: ParseContext, names, key, kind: str, tangent: tuple) -> se
 
 def read_document(path: Path) -> dict:
     """The parsed document (a dict) of the scene file ``path`` (TOML or YAML by its extension, :data:`SCENE_EXTENSIONS`).
-    Unknown extension, missing file or a parse error raise :class:`lp.errors.InputError`."""
+    Unknown extension, a missing file or one that is not a regular file (:func:`lp.scene.csvlines.regular_file`)
+    or is larger than :data:`MAX_SCENE_BYTES`, a parse error, nesting deeper than :data:`MAX_NESTING`
+    or a YAML alias that makes a value contain itself raise :class:`lp.errors.InputError`."""
     fmt = SCENE_EXTENSIONS.get(path.suffix.lower())
     if fmt is None:
         raise InputError(path, None, f"unknown scene file extension '{path.suffix}'; expected "
                                      f"{', '.join(SCENE_EXTENSIONS)}")
-    if not path.exists():
-        raise InputError(path, None, "file not found")
-    if not path.is_file():
-        raise InputError(path, None, "not a file")
+    regular_file(path, None, "scene file", MAX_SCENE_BYTES)
     try:
         raw = path.read_bytes()
     except OSError as exc:
@@ -230,6 +270,35 @@ def read_document(path: Path) -> dict:
         text = raw.decode("utf-8-sig")
     except UnicodeDecodeError as exc:
         raise InputError(path, None, f"not UTF-8 text (byte {exc.start})") from None
+    try:
+        data = _parse_text(path, fmt, text)
+    except RecursionError:
+        raise InputError(path, None, f"nested too deeply (arrays and tables nest at most {MAX_NESTING} deep)") from None
+    if not isinstance(data, dict):
+        raise InputError(path, None, f"the document must be a table (mapping) at the top, not {type_name(data)}")
+    _check_nesting(path, data)
+    return data
+
+
+def _check_nesting(path, data) -> None:
+    """Raise InputError when arrays and tables of ``data`` nest deeper than :data:`MAX_NESTING` (a YAML
+    alias that makes a value contain itself nests without end) or hold more than :data:`MAX_VALUES`
+    values counted with every YAML alias expanded (iterative: no recursion on the user's depth)."""
+    stack = [(data, 1)]
+    count = 0
+    while stack:
+        node, depth = stack.pop()
+        if depth > MAX_NESTING:
+            raise InputError(path, None, f"nested too deeply (arrays and tables nest at most {MAX_NESTING} deep)")
+        count += len(node)
+        if count > MAX_VALUES:
+            raise InputError(path, None, f"too many values (more than {MAX_VALUES}, YAML aliases expanded)")
+        children = node.values() if isinstance(node, dict) else node
+        stack.extend((c, depth + 1) for c in children if isinstance(c, (dict, list)))
+
+
+def _parse_text(path, fmt: str, text: str):
+    """The TOML or YAML ``text`` of ``path`` parsed; a syntax error raises InputError."""
     if fmt == "toml":
         try:
             data = tomllib.loads(text)
@@ -251,9 +320,16 @@ def read_document(path: Path) -> dict:
             raise InputError(path, None, f"YAML syntax error: {one_line(exc)}") from None
         if data is None:
             data = {}
-    if not isinstance(data, dict):
-        raise InputError(path, None, f"the document must be a table (mapping) at the top, not {type_name(data)}")
     return data
+
+
+_COLUMN_NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_ ]{0,31}\Z")
+
+
+def _shown_field(s: str) -> str:
+    """A CSV field for an error message: quoted, cut to 20 characters, control characters escaped."""
+    cut = s if len(s) <= 20 else s[:20] + "..."
+    return repr(cut) if not cut.isprintable() else f"'{cut}'"
 
 
 def read_csv_table(path, columns: tuple, text_columns: tuple = (), optional: tuple = ("sigma",),
@@ -262,9 +338,10 @@ def read_csv_table(path, columns: tuple, text_columns: tuple = (), optional: tup
 
     ``columns`` must all be present in the header (any order), ``optional`` ones may be, nothing
     else is allowed. Blank lines and lines starting with ``#`` are skipped. Values of
-    ``text_columns`` are kept as strings, the others must be finite numbers. Raises InputError
-    naming the file, the line and the column of the first bad value, or "no data rows".
-    """
+    ``text_columns`` are kept as strings, the others must be finite numbers of magnitude at most
+    :data:`MAX_MAGNITUDE`. Raises InputError naming the file, the line and the column of the first bad
+    value, or "no data rows"; a header naming none of the columns raises "not a CSV observation file"
+    and the file's content is not quoted (it may be any file the scene names)."""
     path = Path(path)
     shown = display if display is not None else path
     lines = csv_lines(path, columns, shown)
@@ -272,11 +349,14 @@ def read_csv_table(path, columns: tuple, text_columns: tuple = (), optional: tup
     rows = list(reader)
     header_line, header = lines[0][0], [h.strip() for h in rows[0]]
     allowed = tuple(columns) + tuple(optional)
-    for c in header:
+    expected = f"expected {','.join(columns)}" + (f" (optional: {','.join(optional)})" if optional else "")
+    if not any(c in allowed for c in header):
+        # not a CSV observation file at all (e.g. a system file): its content is not quoted
+        raise InputError(shown, f"line {header_line}", f"not a CSV observation file: the header names no known column; {expected}")
+    for j, c in enumerate(header):
         if c not in allowed:
-            raise InputError(shown, f"line {header_line}",
-                             f"unknown column '{c}' in the header; expected {','.join(columns)}"
-                             + (f" (optional: {','.join(optional)})" if optional else ""))
+            name = f"'{c}'" if _COLUMN_NAME.match(c) else f"number {j + 1}"
+            raise InputError(shown, f"line {header_line}", f"unknown column {name} in the header; {expected}")
     if len(set(header)) != len(header):
         raise InputError(shown, f"line {header_line}", "a column appears twice in the header")
     for c in columns:
@@ -299,9 +379,11 @@ def read_csv_table(path, columns: tuple, text_columns: tuple = (), optional: tup
             try:
                 x = float(s)
             except ValueError:
-                raise InputError(shown, f"line {lineno}, column '{c}'", f"'{s}' is not a number") from None
+                raise InputError(shown, f"line {lineno}, column '{c}'", f"{_shown_field(s)} is not a number") from None
             if not math.isfinite(x):
-                raise InputError(shown, f"line {lineno}, column '{c}'", f"'{s}' is not a finite number")
+                raise InputError(shown, f"line {lineno}, column '{c}'", f"{_shown_field(s)} is not a finite number")
+            if abs(x) > MAX_MAGNITUDE:
+                raise InputError(shown, f"line {lineno}, column '{c}'", f"{x:g} is out of range; |value| <= {MAX_MAGNITUDE:g} is accepted")
             data[c].append(x)
         numbers.append(lineno)
     if not numbers:
