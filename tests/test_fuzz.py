@@ -1,0 +1,159 @@
+"""Issue 17 (1): no traceback, hang or crash on any input.
+
+- every reproducer of the issue that these checks own (tests/data/fuzz/, a few built here: 50,000-deep
+  nesting, a FIFO, a system file as a CSV) gives one line ``lp: error: FILE: KEY: PROBLEM`` with exit
+  code 2 (exit 1 for an adjustment that diverged during the iterations), fast;
+- the command-line numbers of ``lp montecarlo`` and ``lp simulate`` out of range: one line naming the option;
+- the fuzzing of mutated fixtures is tools/fuzz_scenes.py (not yet in the suite).
+"""
+from __future__ import annotations
+
+import os
+import shutil
+from pathlib import Path
+
+import pytest
+
+from tests.helpers import assert_one_line_error
+
+ROOT = Path(__file__).resolve().parent.parent
+DATA = ROOT / "tests" / "data" / "fuzz"
+
+
+def _adjust(path, capsys):
+    from lp.cli import main
+
+    code = main(["adjust", str(path), "-q"])
+    return code, capsys.readouterr().err
+
+
+# (reproducer, fragment of the one-line error): each was a traceback, a crash (exit 139), a hang or an
+# accepted nonsense value before issue 17
+REPRODUCERS = [
+    ("segv_union_min.toml", "parts.p.primitives.b.translate[0]: is out of range"),
+    ("segv_table12_bore_translate_-1e308.toml", "translate[0]: is out of range (-1e+308)"),
+    ("slow_116s_sphere_look_at_1e20.toml", "cameras.right.look_at[0]: is out of range (1e+20)"),
+    ("traceback_frame_from_axis_normal_1e308.toml", "curves.bore.true.normal[1]: is out of range"),
+    ("traceback_occ_hlr_f_1e-308.toml", "cameras.left.f: is out of range (1e-308); at least 1 is accepted"),
+    ("traceback_sphere_sphere_init_t.toml", "initial.translate[2]: is out of range"),
+    ("traceback_linalg_spheroid_sigma_1e20.toml", "simulate.sigma_px: is out of range (1e+20)"),
+    ("traceback_linalg_sphere_sphere_f.toml", "the normal equations are not finite at these values"),
+    ("traceback_linalg_sphere_sphere_start.toml", "the normal equations are not finite at these values"),
+    ("bad_a103.yaml", "cameras.left.f: is out of range (an integer of 401 digits)"),
+    ("bad_a110.toml", "simulate.sigma_px: is out of range (1e+308); at most 1000 is accepted"),
+    ("bad_a15.toml", "cameras.left.f: is out of range (1e+308)"),
+    ("bad_a20.toml", "cameras.left.width: is out of range (an integer of 26 digits)"),
+    ("bad_a44.toml", "line 2, column 'u': 1e+308 is out of range"),
+    ("bad_a53.toml", "parentheses nest too deeply (at most 100 deep)"),
+    ("bad_a62.toml", "simulate.points_per_curve: is out of range (20000000)"),
+    ("bad_a82.toml", "curves.rim.initial.normal[0]: is out of range"),
+    ("bad_a93.toml", "/dev/zero: is not a regular file"),
+]
+
+
+@pytest.mark.parametrize("name,fragment", REPRODUCERS, ids=[r[0] for r in REPRODUCERS])
+def test_reproducer_gives_one_line_error(name, fragment, capsys):
+    code, err = _adjust(DATA / name, capsys)
+    shown = {"bad_a93.toml": "/dev/zero", "bad_a44.toml": "bad_a44_o.csv"}.get(name, name)
+    assert_one_line_error(code, err, fragment, shown)
+
+
+def test_a_sphere_at_1e308_is_out_of_range_before_opencascade_fuses_it(tmp_path, capsys):
+    # OpenCascade's fuse never returned for it (the reproducer in ../shared named so holds another case)
+    text = (ROOT / "fixtures" / "sphere_sphere.toml").read_text()
+    old = "translate = [0.0, 0.0, 400.0]"
+    assert old in text
+    (tmp_path / "s.toml").write_text(text.replace(old, "translate = [0.0, 1e308, 400.0]"))
+    code, err = _adjust(tmp_path / "s.toml", capsys)
+    assert_one_line_error(code, err, "parts.spheres.primitives.s2.translate[1]: is out of range (1e+308)")
+
+
+def test_adjustment_that_diverges_during_the_iterations_is_a_named_error_with_exit_1(capsys):
+    code, err = _adjust(DATA / "gn_nonfinite_line_start.toml", capsys)
+    lines = err.strip().splitlines()
+    assert code == 1 and len(lines) == 1 and "Traceback" not in err, err
+    assert lines[0].startswith("lp: error: ") and "the adjustment diverged: " in lines[0], err
+
+
+@pytest.mark.parametrize("fmt", ["toml", "yaml"])
+def test_a_50000_deep_array_is_nested_too_deeply(fmt, tmp_path, capsys):
+    depth = 50_000
+    if fmt == "toml":
+        text = "x = " + "[" * depth + "]" * depth + "\n"
+    else:
+        text = "x: " + "[" * depth + "]" * depth + "\n"
+    path = tmp_path / f"s.{fmt}"
+    path.write_text(text)
+    code, err = _adjust(path, capsys)
+    assert_one_line_error(code, err, f"s.{fmt}: nested too deeply")
+
+
+def test_a_yaml_alias_that_contains_itself_is_nested_too_deeply(tmp_path, capsys):
+    path = tmp_path / "s.yaml"
+    path.write_text("x: &a [*a]\n")
+    code, err = _adjust(path, capsys)
+    assert_one_line_error(code, err, "nested too deeply")
+
+
+def test_a_fifo_as_observation_file_is_not_a_regular_file(tmp_path, capsys):
+    shutil.copy(DATA / "bad_a94_fifo.toml", tmp_path / "s.toml")
+    os.mkfifo(tmp_path / "fifo.csv")
+    code, err = _adjust(tmp_path / "s.toml", capsys)  # would block forever when opened
+    assert_one_line_error(code, err, "fifo.csv: is not a regular file")
+
+
+def test_a_file_that_is_no_csv_is_not_quoted(tmp_path, capsys):
+    text = (DATA / "bad_a94_fifo.toml").read_text().replace('file = "fifo.csv"', 'file = "passwd"')
+    (tmp_path / "s.toml").write_text(text)
+    (tmp_path / "passwd").write_text("user:x:0:0:secret-content:/home:/bin/bash\nsecond line\n")
+    code, err = _adjust(tmp_path / "s.toml", capsys)
+    line = assert_one_line_error(code, err, "passwd: line 1: not a CSV observation file")
+    assert "secret" not in line and "bin/bash" not in line
+
+
+def test_a_cut_csg_expression_and_numbers_past_the_limits(tmp_path, capsys):
+    from lp.scene.reading import MAX_MAGNITUDE, ParseContext
+    from lp.errors import InputError
+
+    ctx = ParseContext(tmp_path / "s.toml")
+    assert ctx.number(MAX_MAGNITUDE, "k") == MAX_MAGNITUDE
+    for bad in (MAX_MAGNITUDE * 1.0000001, -1e308, 10**400):
+        with pytest.raises(InputError, match="k: is out of range"):
+            ctx.number(bad, "k")
+    with pytest.raises(InputError, match="at most 9007199254740992"):
+        ctx.integer(2**53 + 1, "k")
+    with pytest.raises(InputError, match="zero vector"):
+        ctx.vector([1e-12, 0, 0], "k", nonzero=True)
+
+
+MONTECARLO = [
+    (["--trials", "3", "--seed", "-1"], "--seed: must be a non-negative integer, not -1"),
+    (["--trials", "1000000000"], "--trials: is out of range (1000000000)"),
+    (["--trials", "3", "--sigma", "1e308"], "--sigma: is out of range (1e+308)"),
+]
+
+
+@pytest.mark.parametrize("opts,fragment", MONTECARLO, ids=[m[1].split(":")[0] for m in MONTECARLO])
+def test_montecarlo_options_out_of_range(opts, fragment, capsys):
+    from lp.cli import main
+
+    code = main(["montecarlo", str(DATA / "bad_m06.toml"), "-q", *opts])
+    assert_one_line_error(code, capsys.readouterr().err, fragment)
+
+
+SIMULATE = [
+    (["--spacing", "1e-9"], "--spacing: is out of range (1e-09)"),
+    (["--clutter", "1000000000"], "--clutter: must be a count from 0 to 10000"),
+    (["--seed", "-1"], "--seed: must be a non-negative integer"),
+    (["--sigma", "1e308"], "--sigma: is out of range"),
+]
+
+
+@pytest.mark.parametrize("opts,fragment", SIMULATE, ids=[m[1].split(":")[0] for m in SIMULATE])
+def test_simulate_options_out_of_range(opts, fragment, tmp_path, capsys):
+    from lp.cli import main
+
+    s = str(DATA / "bad_s05.toml")
+    code = main(["simulate", s, s, "--out", str(tmp_path / "o"), "-q", "--images", "none", *opts])
+    assert_one_line_error(code, capsys.readouterr().err, fragment)
+    assert not (tmp_path / "o").exists()
