@@ -37,8 +37,7 @@ REPRODUCERS = [
     ("traceback_occ_hlr_f_1e-308.toml", "cameras.left.f: is out of range (1e-308); at least 1 is accepted"),
     ("traceback_sphere_sphere_init_t.toml", "initial.translate[2]: is out of range"),
     ("traceback_linalg_spheroid_sigma_1e20.toml", "simulate.sigma_px: is out of range (1e+20)"),
-    ("traceback_linalg_sphere_sphere_f.toml", "the normal equations are not finite at these values"),
-    ("traceback_linalg_sphere_sphere_start.toml", "the normal equations are not finite at these values"),
+    ("traceback_linalg_sphere_sphere_start.toml", "do not meet in a circle at these values"),
     ("bad_a103.yaml", "cameras.left.f: is out of range (an integer of 401 digits)"),
     ("bad_a110.toml", "simulate.sigma_px: is out of range (1e+308); at most 1000 is accepted"),
     ("bad_a15.toml", "cameras.left.f: is out of range (1e+308)"),
@@ -68,11 +67,33 @@ def test_a_sphere_at_1e308_is_out_of_range_before_opencascade_fuses_it(tmp_path,
     assert_one_line_error(code, err, "parts.spheres.primitives.s2.translate[1]: is out of range (1e+308)")
 
 
-def test_adjustment_that_diverges_during_the_iterations_is_a_named_error_with_exit_1(capsys):
-    code, err = _adjust(DATA / "gn_nonfinite_line_start.toml", capsys)
+def test_starts_that_broke_the_solver_end_in_one_line_or_converge(capsys):
+    """Two reproducers whose numpy LinAlgError or non-finite step was a traceback: f = 3.2 px (the
+    undamped step raised the cost, the damping fallback of issue 16 item 5 then finds no decrease:
+    not converged, exit 1, one warning line) and the line start where Gauss-Newton's step went
+    non-finite (it now damps and converges, exit 0, nothing on stderr)."""
+    code, err = _adjust(DATA / "traceback_linalg_sphere_sphere_f.toml", capsys)
     lines = err.strip().splitlines()
     assert code == 1 and len(lines) == 1 and "Traceback" not in err, err
-    assert lines[0].startswith("lp: error: ") and "the adjustment diverged: " in lines[0], err
+    assert lines[0].startswith("lp: warning: the adjustment did not converge"), err
+    code, err = _adjust(DATA / "gn_nonfinite_line_start.toml", capsys)
+    assert code == 0 and err.strip() == "", err
+
+
+def test_a_non_finite_normal_matrix_during_the_iterations_is_a_named_divergence():
+    """lp.problem's check of the reduced system raises DivergedError (exit 1), never NaN results."""
+    import numpy as np
+
+    from lp.errors import DivergedError, EXIT_NOT_CONVERGED
+    from lp.problem import SolveOptions
+    from lp.scene import load_scene
+
+    an = load_scene(ROOT / "fixtures" / "default.toml").problem().analyze()
+    S = np.eye(an.n_free)
+    S[0, 0] = np.nan
+    with pytest.raises(DivergedError) as exc:
+        an._check_normal_matrix(S, np.zeros(an.n_free), SolveOptions())
+    assert exc.value.exit_code == EXIT_NOT_CONVERGED and "the adjustment diverged" in str(exc.value)
 
 
 @pytest.mark.parametrize("fmt", ["toml", "yaml"])
