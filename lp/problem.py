@@ -80,6 +80,9 @@ REASSOCIATION_CROWD_PX = 3.0
 #: during the iterations (not only at convergence) the curve points are re-associated after accepted
 #: steps while the cost exceeds this many times the redundancy (a fit that many points may spoil)
 REASSOCIATION_COST_RATIO = 1.5
+#: ... and the step lowered the cost by less than this fraction (the iterations stall: the points on
+#: the wrong part of their curve hold the fit)
+REASSOCIATION_STALL = 0.5
 #: most samples of one curve in one view per re-association
 REASSOCIATION_MAX_SAMPLES = 200_000
 
@@ -415,9 +418,12 @@ class AnalyzedProblem:
             t_range = getattr(part.curve, "t_range", None) if isinstance(part, CurvePoints) else None
             if t_range is None:
                 continue
-            rows = np.flatnonzero(run.weights[: part.n] > 0)
+            active = run.weights[: part.n] > 0
+            # (all rows active, the usual case: views instead of copies of the large arrays)
+            rows = np.arange(part.n) if active.all() else np.flatnonzero(active)
             if not rows.size:
                 continue
+            q_rows = part.q if rows.size == part.n else part.q[rows]
             vals = [values[v] for v in part.curve.vars]
             cam = cams[part.view]
             C = cam.pose.C_world
@@ -430,11 +436,11 @@ class AnalyzedProblem:
             if len(grid) < 3:
                 continue
             self._grid_sizes[part] = grid_index.n  # the next pass starts from this sampling
-            t_now = latents[part][rows, 0]
+            t_now = latents[part][:, 0] if rows.size == part.n else latents[part][rows, 0]
             n_g = len(grid)
             closed = bool(np.linalg.norm(q_grid[0] - q_grid[-1]) < 1e-6) and hi - lo > 0
-            j_now = grid_index(lo + np.mod(t_now - lo, hi - lo) if closed else t_now)
-            tree = cKDTree(q_grid)
+            wrap = closed and not (t_now.min() >= lo and t_now.max() < hi)
+            j_now = grid_index(lo + np.mod(t_now - lo, hi - lo) if wrap else t_now)
             # only points that could belong elsewhere are searched: those farther than
             # REASSOCIATION_CROWD_PX from their foot, and those whose foot lies where another part of
             # the curve comes that close in the image (a crossing of the visible and hidden halves)
@@ -444,18 +450,22 @@ class AnalyzedProblem:
                 d = np.abs(arc[i] - arc[k])
                 return np.minimum(d, arc[-1] - d) if closed else d
 
-            pairs = tree.query_pairs(REASSOCIATION_CROWD_PX, output_type="ndarray")
+            # (on every third sample, at most 1.5 px apart: two parts within 3 px still meet there)
+            coarse = np.arange(0, n_g, 3)
+            pairs = cKDTree(q_grid[coarse]).query_pairs(REASSOCIATION_CROWD_PX, output_type="ndarray")
             crowded = np.zeros(n_g, bool)
             if len(pairs):
-                far = pairs[along(pairs[:, 0], pairs[:, 1]) > 2 * REASSOCIATION_CROWD_PX]
-                crowded[far.ravel()] = True
+                pairs = coarse[pairs]
+                far = pairs[along(pairs[:, 0], pairs[:, 1]) > 2 * REASSOCIATION_CROWD_PX].ravel()
+                for o in (-2, -1, 0, 1, 2):
+                    crowded[np.clip(far + o, 0, n_g - 1)] = True
             # (the sample at the current t stands for the current foot: within half a sample spacing)
-            d_now = part.q[rows] - q_grid[j_now]
+            d_now = q_rows - q_grid[j_now]
             off_curve = ~(np.einsum("ni,ni->n", d_now, d_now) <= REASSOCIATION_CROWD_PX ** 2)
             look = np.flatnonzero(off_curve | crowded[j_now])
             if not look.size:
                 continue
-            _, jk = tree.query(part.q[rows[look]], k=min(REASSOCIATION_NEIGHBOURS, n_g))
+            _, jk = cKDTree(q_grid).query(q_rows[look], k=min(REASSOCIATION_NEIGHBOURS, n_g))
             jk = jk.reshape(look.size, -1)
             # another part of the curve: more than 2 REASSOCIATION_CROWD_PX away along it in the image
             elsewhere = along(jk, j_now[look, None]) > 2 * REASSOCIATION_CROWD_PX
@@ -740,10 +750,11 @@ class AnalyzedProblem:
                 S_f, s_f = self._reduce(S, s)
                 converged, message = True, f"step below xtol ({step_norm:.2e} < {opt.xtol:g})"
             if converged or (accepted and searching and passes < opt.max_reassociations
-                             and cost > REASSOCIATION_COST_RATIO * max(self.dof, 1)):
-                # the curve points' t re-chosen on their whole curves after every accepted step while the
-                # fit is poor and the last pass moved points, and at convergence, which counts only when
-                # that changes nothing
+                             and cost > REASSOCIATION_COST_RATIO * max(self.dof, 1)
+                             and decrease < REASSOCIATION_STALL * (cost + decrease)):
+                # the curve points' t re-chosen on their whole curves after an accepted step while the fit
+                # is poor and no longer improving fast, as long as the last pass moved points, and at
+                # convergence, which counts only when that changes nothing
                 lat_re, n_re = self.reassociate(x, lat) if passes < opt.max_reassociations else (lat, 0)
                 searching = n_re > 0
                 if not n_re:
