@@ -394,16 +394,17 @@ class AnalyzedProblem:
         Gauss-Newton moves each t only locally, so a point whose start put it on the wrong part of
         its curve (the hidden half of an intersection loop where it crosses the visible half in the
         image, the far side of a closed curve) stays there even when the fitted curve passes next to
-        it. Here the whole curve (``curve.t_range``: both ends, or the whole period) is sampled
-        densely in each view (samples at most :data:`REASSOCIATION_SPACING_PX` apart); every active
-        curve point finds its nearest sample (a k-d tree in pixels), that sample's t is refined by a
-        parabola through its neighbours' whitened costs, and the point takes it when
+        it. Here the whole curve (``curve.t_range``: both ends, or the whole period) is sampled in
+        each view, the samples at most :data:`REASSOCIATION_SPACING_PX` apart in the image. A curve
+        point is looked at only when it could belong elsewhere: it lies farther than
+        :data:`REASSOCIATION_CROWD_PX` from its foot (the sample at its current t), or its foot lies
+        that close to another part of the curve (a crossing of the visible and hidden halves). For
+        such a point the nearest of its :data:`REASSOCIATION_NEIGHBOURS` nearest samples (a k-d tree in
+        pixels) that lies more than 2 × :data:`REASSOCIATION_CROWD_PX` from its foot along the curve
+        is refined by a parabola through its neighbours' whitened costs, and the point takes that t
+        when its whitened cost |L r|² drops by more than :data:`REASSOCIATION_MARGIN` plus 1e-9 of the
+        current cost (far above round-off; a tie that close changes the cost by nothing).
 
-        - its whitened cost |L r|² drops by more than :data:`REASSOCIATION_MARGIN` plus 1e-9 of the
-          current cost (above round-off, so the same data decide the same way on any CPU; a tie
-          that close changes the cost by nothing), and
-        - the new t is more than two samples from the old along the curve (cyclically on a closed
-          curve): another part of the curve, not the same minimum found again.
         Curves without a ``t_range`` (straight lines: their closed form is already the global
         choice) are left alone.
 

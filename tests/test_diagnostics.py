@@ -2,7 +2,7 @@
 parameter are named in the report, the JSON and on stderr, and `lp adjust` exits with 3; no warning on
 any fixture.
 
-- false minimum: tests/test_reassociation.py's skew cylinders solved with t refined only locally
+- false minimum: lp.sim.cases.SKEW_CYLINDERS_SCENE (the skew cylinders of tests/test_reassociation.py) solved with t refined only locally
   (max_reassociations = 0): points on the wrong half of an intersection loop; and a prior that
   contradicts the data (vᵀPv far above χ²);
 - weak parameter: fixtures/table11.toml with the bore's two tilts freed (a 100-trial Monte Carlo gives
@@ -25,7 +25,7 @@ from lp.errors import EXIT_NOT_TRUSTWORTHY
 from lp.problem import SolveOptions
 from lp.scene.sections import load_scene, scene_from_dict
 
-from test_reassociation import SKEW_SCENE
+from lp.sim.cases import SKEW_CYLINDERS_SCENE as SKEW_SCENE
 
 ROOT = Path(__file__).resolve().parents[1]
 FIXTURES = sorted(p for p in (ROOT / "fixtures").glob("*.toml") if "breuers" not in p.name)

@@ -16,53 +16,12 @@ from lp.kernels import present_function
 from lp.observations import CurvePoints
 from lp.problem import Problem, SolveOptions
 from lp.scene import load_scene
+from lp.sim.cases import SKEW_CYLINDERS_SCENE as SKEW_SCENE
 from lp.sim.curves import camera_variables, stereo_cameras
 from lp.variables import CircleVar
 
 from stats import chi2_band, sidak
 
-SKEW_SCENE = """\
-title = "skew cylinders crossing at 65 deg, axes 6 mm apart"
-units = "mm"
-
-[cameras.a]
-f = 2800.0
-width = 900
-height = 900
-center = [-900.0, -500.0, 600.0]
-look_at = [0.0, 0.0, 0.0]
-up = [0.0, 0.0, 1.0]
-
-[cameras.b]
-shared_intrinsics = "a"
-center = [200.0, -1050.0, 300.0]
-look_at = [0.0, 0.0, 0.0]
-up = [0.0, 0.0, 1.0]
-
-[parts.skew]
-csg = "big | small"
-
-[parts.skew.primitives.big]
-type = "cylinder"
-radius = 40.0
-height = 160.0
-translate = [0.0, 0.0, -80.0]
-# 3 % / about 1 deg / 1.5 mm off
-initial = { radius = 41.2, height = 155.2, translate = [1.5, 1.2, -78.8], rotate_deg = [1.0, 0.7, 0.0] }
-
-[parts.skew.primitives.small]
-type = "cylinder"
-radius = 24.0
-height = 160.0
-translate = [6.0, -72.50462296, -33.80946094]   # (6, 0, 0) - 80 mm along the axis (0, sin 65°, cos 65°)
-rotate_deg = [0.0, -65.0, 0.0]
-initial = { radius = 23.3, height = 164.8, translate = [7.5, -71.3, -35.0], rotate_deg = [-1.0, -66.0, 0.0] }
-
-[simulate]
-seed = 5
-sigma_px = 0.3
-spacing_px = 3.0
-"""
 
 
 @pytest.fixture(scope="module")

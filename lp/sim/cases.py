@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 
 __all__ = ["FIXTURES", "BACKGROUND", "CASES", "SMALL_CYLINDER_SCENE", "ring_cameras", "scaled_camera",
-           "fixture_scene", "table11_part", "complex_scene", "scene_of",
+           "fixture_scene", "table11_part", "complex_scene", "scene_of", "SKEW_CYLINDERS_SCENE",
            "run_case", "z_scores", "normal_offsets"]
 
 #: the repository's fixtures/ directory (scene files of the fixture scenes)
@@ -71,6 +71,54 @@ type = "cylinder"
 radius = 300.0
 height = 400.0
 initial = { radius = 309.0, height = 390.0, translate = [8.0, -6.0, 5.0], rotate_deg = [1.5, -1.0, 0.0] }
+"""
+
+
+#: two cylinders with skew axes crossing at 65° (R 40 and R 24, axes 6 mm apart, the small one piercing
+#: the big one) in two cameras with f 2800 px about 1.1 m away, started 3 % / about 1° / 1.5 mm off:
+#: without the global re-association of t (issue 16) its noise-free solve stops in a false minimum
+#: (tests/test_reassociation.py, benchmarks/reassociation_starts.py)
+SKEW_CYLINDERS_SCENE = """\
+title = "skew cylinders crossing at 65 deg, axes 6 mm apart"
+units = "mm"
+
+[cameras.a]
+f = 2800.0
+width = 900
+height = 900
+center = [-900.0, -500.0, 600.0]
+look_at = [0.0, 0.0, 0.0]
+up = [0.0, 0.0, 1.0]
+
+[cameras.b]
+shared_intrinsics = "a"
+center = [200.0, -1050.0, 300.0]
+look_at = [0.0, 0.0, 0.0]
+up = [0.0, 0.0, 1.0]
+
+[parts.skew]
+csg = "big | small"
+
+[parts.skew.primitives.big]
+type = "cylinder"
+radius = 40.0
+height = 160.0
+translate = [0.0, 0.0, -80.0]
+# 3 % / about 1 deg / 1.5 mm off
+initial = { radius = 41.2, height = 155.2, translate = [1.5, 1.2, -78.8], rotate_deg = [1.0, 0.7, 0.0] }
+
+[parts.skew.primitives.small]
+type = "cylinder"
+radius = 24.0
+height = 160.0
+translate = [6.0, -72.50462296, -33.80946094]   # (6, 0, 0) - 80 mm along the axis (0, sin 65°, cos 65°)
+rotate_deg = [0.0, -65.0, 0.0]
+initial = { radius = 23.3, height = 164.8, translate = [7.5, -71.3, -35.0], rotate_deg = [-1.0, -66.0, 0.0] }
+
+[simulate]
+seed = 5
+sigma_px = 0.3
+spacing_px = 3.0
 """
 
 
