@@ -49,6 +49,7 @@ class Level:
 
     @property
     def label(self) -> str:
+        """"f % / h°", the level as the tables show it."""
         return f"{100 * self.size_fraction:g} % / {self.heading_deg:g}°"
 
 

@@ -181,10 +181,10 @@ def interpretation_plane(camera: Camera, q1, q2, sigma_px=1.0, edge: int | None 
     covariance of ``(n, d)`` from the endpoints' σ: ``sigma_px`` a number (isotropic, per coordinate)
     or a (2, 2, 2) pair of endpoint covariances. ``edge``: the model's 1-based edge number or None.
     Raises InputError on degenerate input (:func:`plane_from_points`)."""
-    q = np.vstack([np.asarray(q1, float).reshape(-1), np.asarray(q2, float).reshape(-1)]) \
-        if np.size(q1) == 2 and np.size(q2) == 2 else None
-    if q is None:
+    a, b = np.asarray(q1, float).reshape(-1), np.asarray(q2, float).reshape(-1)
+    if a.shape != (2,) or b.shape != (2,):
         raise InputError(None, f"edge {edge}" if edge is not None else "segment", "an endpoint must have two coordinates (u, v)")
+    q = np.vstack([a, b])
     return plane_from_points(camera, q, sigma_px, edge)
 
 
