@@ -408,7 +408,7 @@ def greedy(problem: ClusteringProblem, *, order=None, sort="increasing") -> tupl
 
 
 def comprehensive(problem: ClusteringProblem, w: float, *, order=None, max_row: int = 16,
-                  compactness: str = "sum") -> tuple:
+                  compactness: str = "sum", score: str = "printed") -> tuple:
     """Algorithm 3 of §5.4: for each row of the clustering table, the best subset.
 
     L1 = the parts in ``order`` (default 0 … n−1). While L1 is not empty: p1 = the first of L1;
@@ -421,6 +421,10 @@ def comprehensive(problem: ClusteringProblem, w: float, *, order=None, max_row: 
     choice, so a choice without it would lose p1. The proper subsets are enumerated as cliques,
     each from the previous one by one part (the incremental order §5.4 suggests), so the cost is
     the number of proper subsets, at most 2^(row − 1).
+    ``score="marginal"`` (not the seed's) scores ``q(c) − Σ_{p ∈ c, p ≠ p1} w · incompleteness({p})``
+    instead: the change of the objective against leaving the other parts single, which the printed
+    q ignores (it never credits a cluster for the singleton terms it saves, so for w < 1 it keeps
+    parts apart that the optimum joins).
     Returns the canonical partition (always proper). Raises :class:`InputError` when a row holds
     more than ``max_row`` parts besides p1 (``max_row`` ≤ :data:`MAX_ROW_LIMIT`), or for bad w,
     order or compactness.
@@ -428,6 +432,8 @@ def comprehensive(problem: ClusteringProblem, w: float, *, order=None, max_row: 
     w = _check_w(w)
     if compactness not in ("sum", "mean"):
         raise _err("compactness", f"must be 'sum' or 'mean', got {compactness!r}")
+    if score not in ("printed", "marginal"):
+        raise _err("score", f"must be 'printed' or 'marginal', got {score!r}")
     if isinstance(max_row, bool) or not isinstance(max_row, int) or not 0 <= max_row <= MAX_ROW_LIMIT:
         raise _err("max_row", f"must be an integer in [0, {MAX_ROW_LIMIT}], got {max_row!r}")
     C = problem.compatible
@@ -444,6 +450,8 @@ def comprehensive(problem: ClusteringProblem, w: float, *, order=None, max_row: 
         for c, s in _cliques(problem, [p1] + row, must=p1):
             comp = s if compactness == "sum" or len(c) < 2 else s / (len(c) * (len(c) - 1) / 2)
             q = w * problem.incompleteness(c) + (1.0 - w) * comp
+            if score == "marginal":
+                q -= w * sum(problem.incompleteness((p,)) for p in c[1:])
             tol = TIE_RTOL * max(1.0, abs(best_q)) if np.isfinite(best_q) else 0.0
             if q < best_q - tol or (abs(q - best_q) <= tol and len(c) > len(best)):
                 best, best_q = c, q
