@@ -99,17 +99,19 @@ def test_exact_equals_exhaustive_and_heuristics_are_not_better_on_60_random_scen
         vals = sorted(cl.objective(P, rgs_to_partition(a), w) for a in set_partitions(P.n)
                       if cl.is_proper(P, rgs_to_partition(a)))
         assert vals[0] == pytest.approx(opt, abs=1e-12)
-        e = cl.exact(P, w)
-        assert cl.is_proper(P, e)
-        assert cl.objective(P, e, w) == pytest.approx(opt, rel=1e-9, abs=1e-12)
-        if len(vals) == 1 or vals[1] - vals[0] > 1e-6:
-            assert e == ex
-            strict += 1
+        unique = len(vals) == 1 or vals[1] - vals[0] > 1e-6
+        strict += unique
+        for method in ("ilp", "dp"):
+            e = cl.exact(P, w, method=method)
+            assert cl.is_proper(P, e)
+            assert cl.objective(P, e, w) == pytest.approx(opt, rel=1e-9, abs=1e-12)
+            if unique:
+                assert e == ex
         for h in (cl.greedy(P), cl.greedy(P, sort="decreasing"), cl.comprehensive(P, w),
                   cl.comprehensive(P, w, score="marginal")):
             assert cl.is_proper(P, h)
             assert cl.objective(P, h, w) >= opt - 1e-12
-    assert strict >= 40          # most of the cases are compared partition for partition
+    assert strict >= 50          # most of the cases are compared partition for partition
 
 
 def test_heuristics_find_the_optimum_when_compatibility_is_an_equivalence():
@@ -137,6 +139,18 @@ def test_heuristics_find_the_optimum_when_compatibility_is_an_equivalence():
     split = cl.comprehensive(P, 0.6)
     assert split != truth and cl.objective(P, split, 0.6) > cl.objective(P, truth, 0.6)
     assert cl.greedy(P) == truth and cl.greedy(P, sort="decreasing") == truth
+
+
+def test_exact_dp_and_ilp_agree_on_a_dense_scene():
+    rng = np.random.default_rng(5)
+    n = 11
+    covers = [set(np.flatnonzero(rng.random(8) < 0.4).tolist()) for _ in range(n)]
+    P = cl.make_problem(np.ones((n, n), bool), centres=rng.uniform(0, 100, (n, 2)),
+                        incompleteness=cl.coverage_incompleteness(covers, range(8)))
+    for w in (0.3, 0.8):
+        a, b = cl.exact(P, w, method="dp"), cl.exact(P, w, method="ilp")
+        assert cl.objective(P, a, w) == pytest.approx(cl.objective(P, b, w), rel=1e-9)
+        assert cl.exact(P, w) == a                     # auto takes the DP here (2047 candidates)
 
 
 def test_exact_on_50_parts_is_no_worse_than_the_heuristics():
@@ -271,4 +285,6 @@ def test_too_large_problems_are_refused_with_a_clear_error():
     _one_line_error(lambda: cl.exhaustive(big, 0.5), "bell(11) = 678570", "exact")
     _one_line_error(lambda: cl.comprehensive(big, 0.5, max_row=8), "row holds 10", "max_row = 8")
     _one_line_error(lambda: cl.exact(big, 0.5, max_candidates=1000), "max_candidates = 1000")
+    _one_line_error(lambda: cl.exact(big, 0.5, method="dp", dp_max=8), "11 parts", "dp_max = 8")
+    _one_line_error(lambda: cl.exact(big, 0.5, method="lp"), "method")
     _one_line_error(lambda: cl.comprehensive(big, 0.5, max_row=99), "max_row")

@@ -38,9 +38,10 @@ distance.
   row of the clustering table (p1 and its compatible remaining parts) that holds p1 and is proper
   is scored by ``q = w · incompleteness + (1 − w) · compactness``; the best becomes a cluster and
   leaves the list. Row size limited by ``max_row``.
-- :func:`exact`: the optimum of J over proper partitions, an integer program (set partitioning over
-  all proper clusters, i.e. the cliques of the compatibility graph) per connected component of the
-  compatibility graph, solved by ``scipy.optimize.milp`` (HiGHS). Limited by the number of cliques.
+- :func:`exact`: the optimum of J over proper partitions: set partitioning over all proper
+  clusters (the cliques of the compatibility graph) per connected component of the compatibility
+  graph, solved as an integer program by ``scipy.optimize.milp`` (HiGHS) or, for small dense
+  components, by dynamic programming over subsets. Limited by the number of cliques.
 - :func:`exhaustive`: every set partition (restricted-growth strings, :mod:`lp.vss.partitions`),
   the reference for small n (Bell(n) partitions, Appendix C).
 
@@ -481,24 +482,94 @@ def _components(problem):
     return comps
 
 
-def exact(problem: ClusteringProblem, w: float, *, max_candidates: int = 200_000) -> tuple:
-    """The optimum of the objective over proper partitions (an integer program).
-
-    The objective separates over the connected components of the compatibility graph (a proper
-    cluster never spans two). For each component with more than one part, every proper cluster
-    (clique) is a candidate column with its cost ``w · incompleteness + (1 − w) · Σ_pairs d/L``;
-    ``min Σ cost_j x_j`` subject to each part in exactly one chosen candidate, x binary, is solved by
-    ``scipy.optimize.milp`` (HiGHS, relative gap 0). The limit is the number of proper clusters,
-    not n: a scene with sparse compatibility solves with hundreds of parts, a fully compatible one
-    of 18 parts already has 2^18 − 1 candidates (docs/vss-clustering.md gives the times).
-    Returns the canonical optimal partition (among equal optima the one HiGHS returns).
-    Raises :class:`InputError` when the candidates exceed ``max_candidates`` (raise it or use a
-    heuristic), :class:`ProblemError` if the solver fails.
-    """
-    w = _check_w(w)
+def _solve_ilp(comp, cands, cost):
     from scipy.optimize import LinearConstraint, milp
     from scipy.sparse import csc_matrix
 
+    pos = {p: k for k, p in enumerate(comp)}
+    rows, cols = [], []
+    for j, c in enumerate(cands):
+        for p in c:
+            rows.append(pos[p])
+            cols.append(j)
+    A = csc_matrix((np.ones(len(rows)), (rows, cols)), shape=(len(comp), len(cands)))
+    res = milp(cost, constraints=LinearConstraint(A, 1.0, 1.0), integrality=np.ones(len(cands)),
+               bounds=(0.0, 1.0), options={"mip_rel_gap": 0.0})
+    if res.status != 0 or res.x is None:
+        raise ProblemError(f"exact clustering: the integer program failed: {res.message}")
+    return [cands[j] for j in np.flatnonzero(res.x > 0.5)]
+
+
+_EXPAND: dict = {}
+
+
+def _expansion(m):
+    """(2^m, m) 0/1 matrix of all m-bit patterns (row r = the bits of r), cached."""
+    E = _EXPAND.get(m)
+    if E is None:
+        r = np.arange(1 << m, dtype=np.int64)
+        E = ((r[:, None] >> np.arange(m, dtype=np.int64)) & 1).astype(np.int64)
+        _EXPAND[m] = E
+    return E
+
+
+def _solve_dp(comp, cands, cost):
+    """Set partitioning by dynamic programming over the subsets of the component:
+    f(S) = min over proper T ⊆ S holding S's lowest part of cost(T) + f(S − T); O(3^k)."""
+    k = len(comp)
+    pos = {p: i for i, p in enumerate(comp)}
+    c = np.full(1 << k, np.inf)
+    which = {}
+    for j, t in enumerate(cands):
+        m = 0
+        for p in t:
+            m |= 1 << pos[p]
+        c[m] = cost[j]
+        which[m] = t
+    f = np.full(1 << k, np.inf)
+    f[0] = 0.0
+    choice = np.zeros(1 << k, dtype=np.int64)
+    bitval = 1 << np.arange(k, dtype=np.int64)
+    for S in range(1, 1 << k):
+        low = S & -S
+        rest = S ^ low
+        bits = [i for i in range(k) if rest >> i & 1]
+        T = _expansion(len(bits)) @ bitval[bits] | low if bits else np.array([low], dtype=np.int64)
+        v = c[T] + f[S ^ T]
+        j = int(np.argmin(v))
+        f[S] = v[j]
+        choice[S] = T[j]
+    out, S = [], (1 << k) - 1
+    while S:
+        T = int(choice[S])
+        out.append(which[T])
+        S ^= T
+    return out
+
+
+def exact(problem: ClusteringProblem, w: float, *, method: str = "auto",
+          max_candidates: int = 200_000, dp_max: int = 16) -> tuple:
+    """The optimum of the objective over proper partitions.
+
+    The objective separates over the connected components of the compatibility graph (a proper
+    cluster never spans two). For each component with more than one part, every proper cluster
+    (clique) is a candidate with its cost ``w · incompleteness + (1 − w) · Σ_pairs d/L``, and the
+    set-partitioning problem (each part in exactly one chosen candidate) is solved
+    ``method="ilp"``: as a binary integer program by ``scipy.optimize.milp`` (HiGHS, relative
+    gap 0); ``"dp"``: by dynamic programming over the component's subsets (O(3^k), components of
+    at most ``dp_max`` parts); ``"auto"`` (default): DP for a component of ≤ ``dp_max`` parts with
+    more than 2000 candidates (dense compatibility, where HiGHS is slow), the ILP otherwise.
+    The limit is the number of proper clusters, not n: sparse compatibility solves with hundreds
+    of parts; a fully compatible component has 2^k − 1 candidates (docs/vss-clustering.md gives
+    the times). Returns the canonical optimal partition (among equal optima, the solver's pick).
+    Raises :class:`InputError` when the candidates exceed ``max_candidates`` (raise it or use a
+    heuristic) or for a bad method, :class:`ProblemError` if the solver fails.
+    """
+    w = _check_w(w)
+    if method not in ("auto", "ilp", "dp"):
+        raise _err("method", f"must be 'auto', 'ilp' or 'dp', got {method!r}")
+    if isinstance(dp_max, bool) or not isinstance(dp_max, int) or not 1 <= dp_max <= 20:
+        raise _err("dp_max", f"must be an integer in [1, 20], got {dp_max!r}")
     comps = _components(problem)
     total = 0
     per_comp = []
@@ -506,6 +577,9 @@ def exact(problem: ClusteringProblem, w: float, *, max_candidates: int = 200_000
         if len(comp) == 1:
             per_comp.append(None)
             continue
+        if method == "dp" and len(comp) > dp_max:
+            raise _err("exact", f"a component of {len(comp)} parts is too large for method 'dp' "
+                       f"(dp_max = {dp_max}); use method 'ilp'")
         cands = []
         for c, s in _cliques(problem, comp):
             cands.append((c, s))
@@ -520,23 +594,14 @@ def exact(problem: ClusteringProblem, w: float, *, max_candidates: int = 200_000
         if cands is None:
             clusters.append(tuple(comp))
             continue
-        pos = {p: k for k, p in enumerate(comp)}
         cost = np.array([w * problem.incompleteness(c) + (1.0 - w) * s for c, s in cands])
-        rows, cols = [], []
-        for j, (c, _) in enumerate(cands):
-            for p in c:
-                rows.append(pos[p])
-                cols.append(j)
-        A = csc_matrix((np.ones(len(rows)), (rows, cols)), shape=(len(comp), len(cands)))
-        res = milp(cost, constraints=LinearConstraint(A, 1.0, 1.0), integrality=np.ones(len(cands)),
-                   bounds=(0.0, 1.0), options={"mip_rel_gap": 0.0})
-        if res.status != 0 or res.x is None:
-            raise ProblemError(f"exact clustering: the integer program failed: {res.message}")
-        for j in np.flatnonzero(res.x > 0.5):
-            clusters.append(tuple(sorted(cands[j][0])))
+        sets = [c for c, _ in cands]
+        use_dp = method == "dp" or (method == "auto" and len(comp) <= dp_max and len(cands) > 2000)
+        chosen = _solve_dp(comp, sets, cost) if use_dp else _solve_ilp(comp, sets, cost)
+        clusters.extend(tuple(sorted(c)) for c in chosen)
     P = canonical(clusters)
     if sorted(i for c in P for i in c) != list(range(problem.n)):
-        raise ProblemError("exact clustering: the integer program returned no partition")
+        raise ProblemError("exact clustering: the solver returned no partition")
     return P
 
 
