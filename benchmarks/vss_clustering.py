@@ -27,6 +27,7 @@ import numpy as np
 import scipy
 from threadpoolctl import threadpool_info, threadpool_limits
 
+from lp.errors import InputError
 from lp.vss import clustering as cl
 from lp.vss.partitions import bell
 
@@ -81,11 +82,15 @@ def greedy_speed(quick):
 
 def exact_speed(quick):
     print("## exact (ILP) against n, median of 3 runs; w = 0.5")
-    sizes = (10, 20, 50, 100) if quick else (10, 20, 50, 100, 200, 400, 800)
+    sizes = (10, 20, 50, 100) if quick else (10, 20, 50, 100, 200, 400, 800, 1600)
     for n in sizes:
         P = cl.random_problem(n, 21)
-        ncand = len([c for c in cl.proper_clusters(P)]) if n <= 400 else float("nan")
-        t, _ = _timed(lambda: cl.exact(P, 0.5), 3)
+        ncand = len(cl.proper_clusters(P))
+        try:
+            t, _ = _timed(lambda: cl.exact(P, 0.5), 3)
+        except InputError as e:
+            print(f"  random scene n = {n:4d}: refused: {e}")
+            break
         extra = ""
         if n <= 10:
             te, _ = _timed(lambda: cl.exhaustive(P, 0.5), 1)

@@ -639,11 +639,12 @@ def exhaustive(problem: ClusteringProblem, w: float, *, max_n: int = 10) -> tupl
 
 
 def random_problem(n: int, seed: int, *, n_objects: int | None = None, n_eops: int = 8,
-                   p_confuse: float = 0.3, spread: float = 60.0, size: float = 300.0,
+                   p_confuse: float = 0.3, spread: float = 60.0, size: float | None = None,
                    distance_scale="max") -> ClusteringProblem:
     """A random scene for tests and benchmarks (deterministic in ``seed``).
 
-    ``n_objects`` true objects (default ≈ n/3) with centres uniform in a ``size`` mm square; each
+    ``n_objects`` true objects (default ≈ n/3) with centres uniform in a ``size`` mm square
+    (default 100·√n mm, so the density of parts does not change with n); each
     part belongs to one, lies within ``spread`` mm of its centre and shows a random non-empty
     subset of the object's ``n_eops`` EOPs (about half of them); parts of one object are
     compatible; parts of different objects are compatible with probability ``p_confuse`` when
@@ -653,6 +654,7 @@ def random_problem(n: int, seed: int, *, n_objects: int | None = None, n_eops: i
     """
     rng = np.random.default_rng(seed)
     k = n_objects or max(1, round(n / 3))
+    size = 100.0 * np.sqrt(n) if size is None else float(size)
     obj_c = rng.uniform(0, size, (k, 2))
     owner = rng.integers(0, k, n)
     X = obj_c[owner] + rng.uniform(-spread, spread, (n, 2))
