@@ -288,3 +288,25 @@ def test_too_large_problems_are_refused_with_a_clear_error():
     _one_line_error(lambda: cl.exact(big, 0.5, method="dp", dp_max=8), "11 parts", "dp_max = 8")
     _one_line_error(lambda: cl.exact(big, 0.5, method="lp"), "method")
     _one_line_error(lambda: cl.comprehensive(big, 0.5, max_row=99), "max_row")
+
+
+def test_rectangle_model_decision_and_incompleteness_by_hand():
+    m = cl.RectangleModel()                     # width, height 20-100 mm, tolerance 0.5 mm
+    part = lambda *segs: cl.RectanglePart("p", tuple(segs))   # noqa: E731
+    left = part(("left", (0.0, 10.0), (0.0, 50.0)))
+    # a bottom segment that starts left of the left edge puts a vertex inside it: contradiction
+    assert not m.compatible([left, part(("bottom", (-5.0, 0.0), (40.0, 0.0)))])
+    assert m.compatible([left, part(("bottom", (0.3, 0.0), (40.0, 0.0)))])     # within tolerance
+    # two left edges 1.2 mm apart contradict, 0.8 mm apart do not (each ± 0.5 mm)
+    assert not m.compatible([left, part(("left", (1.2, 60.0), (1.2, 70.0)))])
+    assert m.compatible([left, part(("left", (0.8, 60.0), (0.8, 70.0)))])
+    # the width bound: a right edge 100 mm away fits, 101 mm does not
+    assert m.compatible([left, part(("right", (100.0, 0.0), (100.0, 20.0)))])
+    assert not m.compatible([left, part(("right", (101.5, 0.0), (101.5, 20.0)))])
+    seg = {e: (e, (0.0, 0.0), (1.0, 0.0)) for e in ("bottom", "right", "top", "left")}
+    inc = lambda *es: m.incompleteness([part(*(seg[e] for e in es))])   # noqa: E731
+    assert inc("bottom") == 1.0
+    assert inc("bottom", "top") == 1.0                       # opposite edges: no vertex
+    assert inc("bottom", "left") == 7 / 8                    # one vertex
+    assert inc("bottom", "left", "top") == 5 / 8             # two vertices and the left edge
+    assert inc("bottom", "left", "top", "right") == 0.0

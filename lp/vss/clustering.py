@@ -325,7 +325,10 @@ def _cliques(problem, nodes, must=None):
 def proper_clusters(problem: ClusteringProblem, containing=None) -> list[tuple[int, ...]]:
     """Every proper cluster (clique of the compatibility graph), sorted; with ``containing`` (a
     0-based part index) only those that hold it. Exponential in the clique size: for inspection
-    and small problems."""
+    and small problems. Raises :class:`InputError` for a ``containing`` that is no part index."""
+    if containing is not None and not (isinstance(containing, (int, np.integer))
+                                       and 0 <= containing < problem.n):
+        raise _err("containing", f"must be a part index 0 … {problem.n - 1}, got {containing!r}")
     nodes = range(problem.n)
     it = _cliques(problem, nodes, must=containing)
     return sorted({tuple(sorted(c)) for c, _ in it}, key=lambda c: (len(c), c))
@@ -333,7 +336,7 @@ def proper_clusters(problem: ClusteringProblem, containing=None) -> list[tuple[i
 
 def maximal_proper_clusters(problem: ClusteringProblem, containing=None) -> list[tuple[int, ...]]:
     """The maximal proper clusters (maximal cliques; §5.1's "large and proper clusters"), sorted;
-    with ``containing`` only those holding that 0-based part."""
+    with ``containing`` only those holding that 0-based part (:class:`InputError` if it is none)."""
     C = problem.compatible
     out = []
     for c in proper_clusters(problem, containing):
@@ -360,13 +363,13 @@ def _sorted_by_distance(problem, p1, cands, descending):
     TIE_RTOL keep the input-list order (stable), so round-off cannot flip the order."""
     D = problem.distance
     ranked = sorted(cands, key=lambda p: (-D[p1, p]) if descending else D[p1, p])
+    pos = {p: k for k, p in enumerate(cands)}
     out, i = [], 0
     while i < len(ranked):
         j = i + 1
         ref = D[p1, ranked[i]]
         while j < len(ranked) and abs(D[p1, ranked[j]] - ref) <= TIE_RTOL * max(1.0, abs(ref)):
             j += 1
-        pos = {p: k for k, p in enumerate(cands)}
         out.extend(sorted(ranked[i:j], key=pos.__getitem__))
         i = j
     return out
