@@ -614,7 +614,7 @@ def exhaustive(problem: ClusteringProblem, w: float, *, max_n: int = 10) -> tupl
     Evaluates the proper ones of the ``bell(n)`` partitions (Appendix C); the first in
     lexicographic order of the strings wins ties within TIE_RTOL. Returns the canonical optimal
     partition. Raises :class:`InputError` when n > ``max_n`` (default 10: 115 975 partitions;
-    ``max_n`` at most 12, 4 213 597 partitions, about a minute).
+    ``max_n`` at most 12: 4 213 597 partitions, about 20 s on a random scene).
     """
     w = _check_w(w)
     if isinstance(max_n, bool) or not isinstance(max_n, int) or not 0 <= max_n <= 12:
