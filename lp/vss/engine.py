@@ -1,0 +1,449 @@
+"""The production-rule engine of Geometrical Reconstruction (seed 000 §2.7, Algorithm 1).
+
+:func:`reconstruct` takes an object model (:class:`lp.vss.knowledge.ObjectModel`) and the
+interpretation planes of one or more images and derives what the rules of :mod:`lp.vss.rules` can:
+vertices, edge directions and lines, face planes.
+
+Interpretation planes are any objects with the attributes ``edge`` (the 1-based edge number of the
+model), ``normal`` (a 3-vector, world frame, any length but not zero) and ``point`` (a world point of
+the plane, normally the camera's projection centre) — :mod:`lp.vss.planes` produces them, and a
+test may build its own (duck typing: nothing else is read).
+
+Algorithm 1, as run here: all_data starts as the model's a priori facts (set-parameters, in model
+order) followed by the image planes (input order); the data list is all_data. While the list is not
+empty, its head (the datum) is taken off; the checks run on it, then every rule in
+:data:`lp.vss.rules.RULES` order. Each conclusion is merged with all_data: the same fact known
+already (a direction within ``angle_tol_deg``, a vertex within ``vertex_tol``, a point of an edge
+within ``vertex_tol`` of a known one, a plane of an edge equal to a known one) is dropped; a
+conclusion that contradicts a known fact (a direction off by more than ``angle_tol_deg``, a vertex
+off by more than ``vertex_tol``, a point or line of an edge off its known line by more than
+``meet_distance``) stops GR with a :class:`lp.vss.rules.Contradiction`; otherwise it is a new fact,
+added to all_data and recorded in the trace. After each rule its new facts are put in front of the
+data list (in the order derived), so the next datum is the newest fact.
+
+The result (:class:`GRResult`) holds the vertices, edges and faces, Appendix D's EOP tables, the
+trace, what could not be derived, and the contradiction that stopped GR (None when none did).
+:func:`trace_rows` and :func:`render_table2` render the trace as the seed's Table 2 (which
+information — direction, point, plane — each edge has after each step).
+"""
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import numpy as np
+
+from lp.errors import InputError
+from lp.vss.facts import (DIRECTION, FACE, LINE, PLANE, POINT, VERTEX, EOPTables, Fact, FactBase, Source,
+                          eop_tables)
+from lp.vss.knowledge import EOP_EDGE, EOP_FACE, EOP_VERTEX
+from lp.vss.rules import (DISPATCH, Candidate, Contradiction, GROptions, Topology, distance_point_line,
+                          distance_point_plane, line_angle_deg)
+
+__all__ = ["GROptions", "Contradiction", "Step", "EdgeResult", "Remainder", "GRResult", "reconstruct",
+           "trace_rows", "render_table2"]
+
+
+class Step(NamedTuple):
+    """One trace entry: the ``rule`` (its name in :data:`lp.vss.rules.RULE_NAMES`, or ``"model"`` /
+    ``"image"`` for an input fact), the ``inputs`` (fact ids), the ``output`` (the new fact's id),
+    the model ``relation`` used (or None) and the ``datum`` (id of the data-list head that fired it,
+    None for input facts)."""
+
+    rule: str
+    inputs: tuple
+    output: int
+    relation: object = None
+    datum: int | None = None
+
+
+@dataclass(frozen=True)
+class EdgeResult:
+    """What GR knows of one edge: unit ``direction`` (ndarray or None), a ``point`` on it (ndarray or
+    None), ``complete`` (its line is known), the number of ``planes`` containing it."""
+
+    direction: np.ndarray | None
+    point: np.ndarray | None
+    complete: bool
+    planes: int
+
+
+@dataclass(frozen=True)
+class Remainder:
+    """What GR could not derive: 1-based ``vertices``, ``edges`` whose line is not complete,
+    ``directions`` (edges without a direction) and ``faces`` without a plane."""
+
+    vertices: tuple
+    edges: tuple
+    directions: tuple
+    faces: tuple
+
+
+@dataclass(frozen=True)
+class GRResult:
+    """The outcome of :func:`reconstruct`.
+
+    ``vertices`` {vertex: ndarray (3,)} world mm; ``edges`` {edge: :class:`EdgeResult`} for every
+    edge; ``faces`` {face: (unit normal, point)}; ``eop`` the :class:`lp.vss.facts.EOPTables`;
+    ``facts`` every fact by id; ``trace`` the :class:`Step` of every fact (inputs first, then the
+    derived ones in order); ``unknown`` a :class:`Remainder`; ``contradiction`` the
+    :class:`lp.vss.rules.Contradiction` that stopped GR, or None (then ``ok`` is True). On a
+    contradiction the other fields hold what was known when it was found.
+    """
+
+    vertices: dict
+    edges: dict
+    faces: dict
+    eop: EOPTables
+    facts: tuple
+    trace: tuple
+    unknown: Remainder
+    contradiction: Contradiction | None
+
+    @property
+    def ok(self) -> bool:
+        """True when no contradiction stopped GR."""
+        return self.contradiction is None
+
+    def raise_for_contradiction(self) -> None:
+        """Raise the contradiction, if there is one."""
+        if self.contradiction is not None:
+            raise self.contradiction
+
+
+# --- input ----------------------------------------------------------------------------------------
+
+def _vec(values, what, where, path):
+    try:
+        v = tuple(float(x) for x in values)
+    except (TypeError, ValueError):
+        raise InputError(path, where, f"{what} is not three numbers") from None
+    if len(v) != 3 or not all(math.isfinite(x) for x in v):
+        raise InputError(path, where, f"{what} is not three finite numbers")
+    return v
+
+
+def _unit(v, what, where, path):
+    n = math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
+    if n <= 1e-12 * max(1.0, max(abs(x) for x in v)) or n == 0.0:
+        raise InputError(path, where, f"{what} is zero")
+    return (v[0] / n, v[1] / n, v[2] / n)
+
+
+def _check_model(model):
+    path = model.source
+    ne, nv, nf = model.n_edges, model.n_vertices, model.n_faces
+    if len(model.edge_vertices) != ne:
+        raise InputError(path, "edge-vertex-relation", f"{len(model.edge_vertices)} edges given, nr_of_edges = {ne}")
+    for e, ev in enumerate(model.edge_vertices, 1):
+        if len(ev) != 2 or not all(1 <= v <= nv for v in ev) or ev[0] == ev[1]:
+            raise InputError(path, "edge-vertex-relation", f"edge {e}: {ev} is not two distinct vertices 1..{nv}")
+    if model.vertex_edges and len(model.vertex_edges) != nv:
+        raise InputError(path, "vertex-edge-relation", f"{len(model.vertex_edges)} vertices given, nr_of_vertices = {nv}")
+    for v, es in enumerate(model.vertex_edges, 1):
+        if not all(1 <= e <= ne for e in es):
+            raise InputError(path, "vertex-edge-relation", f"vertex {v}: edge out of 1..{ne} in {es}")
+    if len(model.face_edges) > nf:
+        raise InputError(path, "face-edge-relation", f"{len(model.face_edges)} faces given, nr_of_faces = {nf}")
+    for f, es in enumerate(model.face_edges, 1):
+        if not all(1 <= e <= ne for e in es):
+            raise InputError(path, "face-edge-relation", f"face {f}: edge out of 1..{ne} in {es}")
+    for r in model.relations:
+        top = nv if r.kind == "distance" else ne
+        where = f"relation {r.kind}{tuple(r.args)}" + (f" (line {r.line})" if r.line is not None else "")
+        if not all(isinstance(a, int) and 1 <= a <= top for a in r.args) or len(set(r.args)) != len(r.args):
+            raise InputError(path, where, f"arguments must be distinct numbers 1..{top}")
+        if r.kind == "distance" and not (r.low is not None and r.high is not None and 0 <= r.low <= r.high):
+            raise InputError(path, where, "needs 0 <= min <= max")
+
+
+def _model_facts(model):
+    """The a priori facts of the set-parameters, as (kind, element, p, d, Source)."""
+    path = model.source
+    out = []
+    for k, sp in enumerate(model.set_parameters, 1):
+        where = f"set {sp.eop_type} {sp.eop}" + (f" (line {sp.line})" if sp.line is not None else "")
+        val = {}
+        for par, value in sp.values:
+            val[int(par)] = value
+        src = Source("model", ref=k, line=sp.line)
+
+        def group(nrs, what):
+            have = [n in val for n in nrs]
+            if any(have) and not all(have):
+                raise InputError(path, where, f"{what} needs parameters {nrs[0]}-{nrs[-1]} together")
+            return _vec([val[n] for n in nrs], what, where, path) if all(have) else None
+
+        if sp.eop_type == EOP_EDGE:
+            if not 1 <= sp.eop <= model.n_edges:
+                raise InputError(path, where, f"edge {sp.eop} out of 1..{model.n_edges}")
+            p1 = group((1, 2, 3), "point 1 on the edge")
+            d = group((4, 5, 6), "the edge direction")
+            p2 = group((11, 12, 13), "point 2 on the edge or plane")
+            v1 = group((14, 15, 16), "vector 1 in the plane")
+            v2 = group((17, 18, 19), "vector 2 in the plane")
+            if (v1 is None) != (v2 is None) or (v1 is not None and p2 is None):
+                raise InputError(path, where, "a plane needs point 2 (11-13) and both vectors (14-19)")
+            if p1 is not None:
+                out.append((POINT, sp.eop, p1, None, src))
+            if d is not None:
+                out.append((DIRECTION, sp.eop, None, _unit(d, "the edge direction", where, path), src))
+            if v1 is not None:
+                n = _unit(_cross3(v1, v2), "vector 1 x vector 2 (parallel vectors)", where, path)
+                out.append((PLANE, sp.eop, p2, n, src))
+            elif p2 is not None:
+                out.append((POINT, sp.eop, p2, None, src))
+        elif sp.eop_type == EOP_FACE:
+            if not 1 <= sp.eop <= model.n_faces:
+                raise InputError(path, where, f"face {sp.eop} out of 1..{model.n_faces}")
+            p = group((1, 2, 3), "the point in the plane")
+            v1 = group((4, 5, 6), "vector 1 in the plane")
+            v2 = group((7, 8, 9), "vector 2 in the plane")
+            if p is None or v1 is None or v2 is None:
+                raise InputError(path, where, "a face plane needs parameters 1-9")
+            n = _unit(_cross3(v1, v2), "vector 1 x vector 2 (parallel vectors)", where, path)
+            out.append((FACE, sp.eop, p, n, src))
+        elif sp.eop_type == EOP_VERTEX:
+            if not 1 <= sp.eop <= model.n_vertices:
+                raise InputError(path, where, f"vertex {sp.eop} out of 1..{model.n_vertices}")
+            p = group((1, 2, 3), "the vertex")
+            if p is None:
+                raise InputError(path, where, "a vertex needs parameters 1-3")
+            out.append((VERTEX, sp.eop, p, None, src))
+        else:
+            raise InputError(path, where, f"EOP type {sp.eop_type} is not 1 (vertex), 2 (edge) or 3 (face)")
+    return out
+
+
+def _cross3(a, b):
+    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
+
+
+def _image_facts(planes, n_edges):
+    out = []
+    for k, pl in enumerate(planes):
+        where = f"interpretation plane {k}"
+        try:
+            e = pl.edge
+            normal, point = pl.normal, pl.point
+        except AttributeError as exc:
+            raise InputError(None, where, f"has no {exc.name or 'edge/normal/point'} attribute") from None
+        if isinstance(e, bool) or not isinstance(e, (int, np.integer)) or not 1 <= e <= n_edges:
+            raise InputError(None, where, f"edge {e!r} is not an edge number 1..{n_edges}")
+        n = _unit(_vec(normal, "the normal", where, None), "the normal", where, None)
+        c = _vec(point, "the point", where, None)
+        out.append((PLANE, int(e), c, n, Source("image", ref=k)))
+    return out
+
+
+# --- the engine -----------------------------------------------------------------------------------
+
+class _Engine:
+    def __init__(self, model, opt):
+        self.opt = opt
+        self.topo = Topology(model, mutual=opt.perpendicular3_mutual)
+        self.base = FactBase(model.n_edges, model.n_vertices, model.n_faces)
+        self.trace = []
+
+    def merge(self, c: Candidate, source: Source | None = None):
+        """The new fact for candidate c, or None when it is known; raises Contradiction."""
+        b, opt, e = self.base, self.opt, c.element
+        if c.kind == DIRECTION or c.kind == LINE:
+            known = b.direction[e]
+            if known is not None and abs(c.d[0] * known.d[0] + c.d[1] * known.d[1] + c.d[2] * known.d[2]) < opt.cos_tol:
+                ang = line_angle_deg(c.d, known.d)
+                if ang > opt.angle_tol_deg:
+                    raise Contradiction(c.rule, c.inputs + (known.id,),
+                                        f"angle between the derived and the known direction of edge {e} (deg)",
+                                        ang, opt.angle_tol_deg, relation=c.relation)
+            if c.kind == DIRECTION:
+                if known is not None:
+                    return None
+            else:
+                kl = b.line[e]
+                if kl is not None:
+                    gap = distance_point_line(c.p, kl.p, kl.d)
+                    if gap > opt.meet_distance:
+                        raise Contradiction(c.rule, c.inputs + (kl.id,),
+                                            f"distance of the derived line of edge {e} from its known line (mm)",
+                                            gap, opt.meet_distance, relation=c.relation)
+                    return None
+                for pt in b.points[e]:
+                    gap = distance_point_line(pt.p, c.p, c.d)
+                    if gap > opt.meet_distance:
+                        raise Contradiction(c.rule, c.inputs + (pt.id,),
+                                            f"distance of a known point of edge {e} from its derived line (mm)",
+                                            gap, opt.meet_distance, relation=c.relation)
+        elif c.kind == POINT:
+            kl = b.line[e]
+            if kl is not None:
+                gap = distance_point_line(c.p, kl.p, kl.d)
+                if gap > opt.meet_distance:
+                    raise Contradiction(c.rule, c.inputs + (kl.id,),
+                                        f"distance of a point of edge {e} from its known line (mm)",
+                                        gap, opt.meet_distance, relation=c.relation)
+            tol2 = opt.vertex_tol * opt.vertex_tol
+            for pt in b.points[e]:
+                q = pt.p
+                if (c.p[0] - q[0]) ** 2 + (c.p[1] - q[1]) ** 2 + (c.p[2] - q[2]) ** 2 <= tol2:
+                    return None
+        elif c.kind == PLANE:
+            for q in b.planes[e]:
+                if abs(q.d[0] * c.d[0] + q.d[1] * c.d[1] + q.d[2] * c.d[2]) >= opt.cos_tol and \
+                        distance_point_plane(c.p, q.d, q.p) <= opt.meet_distance:
+                    return None
+        elif c.kind == VERTEX:
+            kv = b.vertex[e]
+            if kv is not None:
+                q = kv.p
+                gap = math.sqrt((c.p[0] - q[0]) ** 2 + (c.p[1] - q[1]) ** 2 + (c.p[2] - q[2]) ** 2)
+                if gap > opt.vertex_tol:
+                    raise Contradiction(c.rule, c.inputs + (kv.id,),
+                                        f"distance of the derived vertex {e} from its known position (mm)",
+                                        gap, opt.vertex_tol, relation=c.relation)
+                return None
+        elif c.kind == FACE:
+            kf = b.face[e]
+            if kf is not None:
+                ang = line_angle_deg(c.d, kf.d)
+                gap = distance_point_plane(c.p, kf.d, kf.p)
+                if ang > opt.angle_tol_deg:
+                    raise Contradiction(c.rule, c.inputs + (kf.id,),
+                                        f"angle between the derived and the known plane of face {e} (deg)",
+                                        ang, opt.angle_tol_deg)
+                if gap > opt.meet_distance:
+                    raise Contradiction(c.rule, c.inputs + (kf.id,),
+                                        f"distance of the derived plane of face {e} from its known plane (mm)",
+                                        gap, opt.meet_distance)
+                return None
+        if source is None:
+            source = Source("rule", None, c.rule, c.inputs)
+        return b.add(c.kind, e, c.p, c.d, source)
+
+    def run(self, initial):
+        data = deque()
+        for kind, e, p, d, src in initial:
+            c = Candidate(kind, e, p, d, src.kind, ())
+            f = self.merge(c, src)
+            if f is not None:
+                self.trace.append(Step(src.kind, (), f.id))
+                data.append(f)
+        base, topo, opt, trace = self.base, self.topo, self.opt, self.trace
+        while data:
+            datum = data.popleft()
+            for rule in DISPATCH[datum.kind]:     # the checks, then the rules in RULES order
+                cands = rule(datum, base, topo, opt)
+                if not cands:
+                    continue
+                new = []
+                for c in cands:
+                    f = self.merge(c)
+                    if f is not None:
+                        trace.append(Step(c.rule, c.inputs, f.id, c.relation, datum.id))
+                        new.append(f)
+                if new:
+                    data.extendleft(reversed(new))
+
+
+def reconstruct(model, planes=(), options: GROptions | None = None) -> GRResult:
+    """Geometrical Reconstruction of one object part (module docstring).
+
+    ``model``: an :class:`lp.vss.knowledge.ObjectModel`; ``planes``: interpretation planes (objects
+    with ``edge``, ``normal``, ``point``; any number per edge, from any number of images);
+    ``options``: :class:`lp.vss.rules.GROptions` (defaults when None). Returns a :class:`GRResult`;
+    a contradiction in the data does not raise but is returned in ``contradiction`` (use
+    :meth:`GRResult.raise_for_contradiction` to raise it). Raises :class:`lp.errors.InputError` for
+    a malformed model (numbers out of range, incomplete set-parameters) or plane.
+    """
+    opt = options if options is not None else GROptions()
+    _check_model(model)
+    initial = _model_facts(model) + _image_facts(planes, model.n_edges)
+    eng = _Engine(model, opt)
+    contradiction = None
+    try:
+        eng.run(initial)
+    except Contradiction as exc:
+        contradiction = exc
+    return _result(eng, model, contradiction)
+
+
+def _result(eng, model, contradiction):
+    b = eng.base
+    vertices = {v: np.array(b.vertex[v].p) for v in range(1, model.n_vertices + 1) if b.vertex[v] is not None}
+    edges = {}
+    for e in range(1, model.n_edges + 1):
+        line, dr = b.line[e], b.direction[e]
+        if line is not None:
+            d, p = line.d, line.p
+        else:
+            d = dr.d if dr is not None else None
+            p = b.points[e][0].p if b.points[e] else None
+        edges[e] = EdgeResult(None if d is None else np.array(d), None if p is None else np.array(p),
+                              line is not None, len(b.planes[e]))
+    faces = {f: (np.array(b.face[f].d), np.array(b.face[f].p)) for f in range(1, model.n_faces + 1)
+             if b.face[f] is not None}
+    unknown = Remainder(
+        vertices=tuple(v for v in range(1, model.n_vertices + 1) if b.vertex[v] is None),
+        edges=tuple(e for e in range(1, model.n_edges + 1) if b.line[e] is None),
+        directions=tuple(e for e in range(1, model.n_edges + 1) if b.direction[e] is None),
+        faces=tuple(f for f in range(1, model.n_faces + 1) if b.face[f] is None))
+    return GRResult(vertices, edges, faces, eop_tables(b), tuple(b.facts), tuple(eng.trace), unknown,
+                    contradiction)
+
+
+# --- Table 2 --------------------------------------------------------------------------------------
+
+def trace_rows(result: GRResult, n_edges: int, group_inputs: bool = True) -> list:
+    """The trace as Table 2 rows: a list of ``(label, {edge: set of "d", "p", "s"}, note)``, the
+    information each edge has after the step (d direction, p a point — a point fact or its complete
+    line —, s a plane). With ``group_inputs`` the model's facts make one row ("model") and the
+    image planes another ("image"); then one row per derived fact, labelled with its rule and note
+    naming the fact (vertices and faces appear in the note only)."""
+    state = {e: set() for e in range(1, n_edges + 1)}
+    rows = []
+    pending = None
+    for k, st in enumerate(result.trace):
+        f: Fact = result.facts[st.output]
+        if f.kind in (DIRECTION, LINE):
+            state[f.element].add("d")
+        if f.kind in (POINT, LINE):
+            state[f.element].add("p")
+        if f.kind == PLANE:
+            state[f.element].add("s")
+        what = f"{f.kind} {'e' if f.kind in (DIRECTION, POINT, PLANE, LINE) else f.kind[0]}{f.element}"
+        if group_inputs and st.rule in ("model", "image"):
+            if pending is not None and pending[0] != st.rule:
+                rows.append(pending)
+            notes = (pending[2] + ", " if pending is not None and pending[0] == st.rule else "") + what
+            pending = (st.rule, {e: set(s) for e, s in state.items()}, notes)
+            continue
+        if pending is not None:
+            rows.append(pending)
+            pending = None
+        inputs = ", ".join(str(i) for i in st.inputs)
+        rows.append((f"{st.rule}({inputs})", {e: set(s) for e, s in state.items()}, f"{f.id}: {what}"))
+    if pending is not None:
+        rows.append(pending)
+    return rows
+
+
+def render_table2(rows, n_edges: int) -> str:
+    """Markdown table of Table 2 rows (:func:`trace_rows`, or hand-made rows of the same form):
+    one column per edge with three marks for direction, point and plane — ``x`` known before the
+    row, ``+`` new in the row, ``.`` unknown (the seed's "new" mark is lost in the OCR)."""
+    head = "| step | " + " | ".join(f"e{e} d p s" for e in range(1, n_edges + 1)) + " | derived |"
+    sep = "|---|" + "---|" * n_edges + "---|"
+    out = [head, sep]
+    prev = {e: set() for e in range(1, n_edges + 1)}
+    for label, state, note in rows:
+        cells = []
+        for e in range(1, n_edges + 1):
+            marks = []
+            for k in ("d", "p", "s"):
+                marks.append("+" if k in state[e] and k not in prev[e] else "x" if k in state[e] else ".")
+            cells.append(" ".join(marks))
+        out.append(f"| {label} | " + " | ".join(cells) + f" | {note} |")
+        prev = state
+    return "\n".join(out) + "\n"
