@@ -43,7 +43,8 @@ The rules, with their equations rebuilt from the geometry (the OCR garbles the p
 
 Checks (they derive nothing): ``check-perpendicular`` (both directions of a perpendicular pair known:
 ``|d_a·d_b| ≤ sin(angle_tol)``), ``check-distance`` (both vertices of ``distance(v, w, min, max)``
-known: ``min − m ≤ |v − w| ≤ max + m``, m = ``distance_margin``) and ``vertex-within-edge`` (§4.4:
+known: ``min − m ≤ |v − w| ≤ max + m``, m = ``distance_margin`` plus 1e-9 max(1, max) so that
+round-off does not flip a distance at a bound) and ``vertex-within-edge`` (§4.4:
 a vertex that the model does not put on an edge must not lie on it between its two known end
 vertices; reading of the garbled inequalities: ``|v − p1| < |p1 − p2| − d_margin`` and
 ``|v − p2| < |p1 − p2| − d_margin`` and v within ``meet_distance`` of the line).
@@ -550,11 +551,11 @@ def check_distance(datum: Fact, base: FactBase, topo: Topology, opt: GROptions) 
     are known and their distance is outside [min − m, max + m]; derives nothing."""
     if datum.kind != VERTEX:
         return []
-    m = opt.distance_margin
     for w, rel in topo.distances[datum.element]:
         fw = base.vertex[w]
         if fw is None:
             continue
+        m = opt.distance_margin + 1e-9 * max(1.0, rel.high)   # + a round-off guard: a bound is not flipped by it
         dist = _norm(_sub(datum.p, fw.p))
         if dist < rel.low - m:
             raise Contradiction("check-distance", _ids(datum, fw), f"shortfall of |v{datum.element} - v{w}| = "

@@ -1,0 +1,414 @@
+"""Geometrical Reconstruction (lp.vss.facts, lp.vss.rules, lp.vss.engine): every rule on a
+constructed case with a known answer, the contradictions, the §2.6 / Table 2 trace of the partly
+visible t-stiffener, noise-free GR of Table 3's t-stiffener and cube, determinism. All
+deterministic."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from lp.errors import InputError
+from lp.vss import rules
+from lp.vss.engine import Contradiction, GROptions, reconstruct, render_table2, trace_rows
+from lp.vss.facts import INVALID, SPECIAL, VALID
+from lp.vss.knowledge import ObjectModel, Relation, SetParameter
+from vss_cases import (C_CUBE, C_T_STIFFENER, CUBE_MODEL, CUBE_TRUE, CUBE_VISIBLE, PAPER_STEPS, T_STIFFENER_MODEL,
+                       T_STIFFENER_TRUE, T_STIFFENER_VISIBLE, Plane, paper_table2_rows, planes_from_truth)
+
+TOL = 1e-9  # mm
+
+
+# --- small constructed models --------------------------------------------------------------------
+
+def _edge_line(e, p, d):
+    return SetParameter(2, e, ((1, p[0]), (2, p[1]), (3, p[2]), (4, d[0]), (5, d[1]), (6, d[2])))
+
+
+def _edge_dir(e, d):
+    return SetParameter(2, e, ((4, d[0]), (5, d[1]), (6, d[2])))
+
+
+def _edge_plane(e, p, v1, v2):
+    return SetParameter(2, e, ((11, p[0]), (12, p[1]), (13, p[2]), (14, v1[0]), (15, v1[1]), (16, v1[2]),
+                               (17, v2[0]), (18, v2[1]), (19, v2[2])))
+
+
+def _vertex(v, p):
+    return SetParameter(1, v, ((1, p[0]), (2, p[1]), (3, p[2])))
+
+
+def _pair(set_parameters=(), relations=(), faces=((1, 2),), n_faces=1):
+    """Two edges e1 = v1-v2, e2 = v2-v3 meeting at v2."""
+    return ObjectModel(name="pair", type_nr=None, n_vertices=3, n_edges=2, n_faces=n_faces,
+                       edge_vertices=((1, 2), (2, 3)), face_edges=faces if n_faces else (),
+                       vertex_edges=((1,), (1, 2), (2,)), relations=tuple(relations),
+                       set_parameters=tuple(set_parameters))
+
+
+def _triple(set_parameters=(), relations=()):
+    """Three edges from a common vertex v1: e1 = v1-v2, e2 = v1-v3, e3 = v1-v4."""
+    return ObjectModel(name="triple", type_nr=None, n_vertices=4, n_edges=3, n_faces=0,
+                       edge_vertices=((1, 2), (1, 3), (1, 4)), vertex_edges=((1, 2, 3), (1,), (2,), (3,)),
+                       relations=tuple(relations), set_parameters=tuple(set_parameters))
+
+
+def _steps(res, rule):
+    return [s for s in res.trace if s.rule == rule]
+
+
+def _same_line_dir(a, b):
+    return abs(abs(float(np.dot(a, b))) - 1.0) < 1e-12
+
+
+# --- the geometric kernels -----------------------------------------------------------------------
+
+def test_intersect_lines_midpoint_of_shortest_connection():
+    mid, gap = rules.intersect_lines((0.0, 0.0, 0.0), (1.0, 0.0, 0.0), (5.0, -3.0, 2.0), (0.0, 1.0, 0.0))
+    assert np.allclose(mid, (5.0, 0.0, 1.0), atol=TOL) and gap == pytest.approx(2.0, abs=TOL)
+    # oblique: the connection is perpendicular to both lines
+    d1 = np.array([1.0, 2.0, 2.0]) / 3.0
+    d2 = np.array([2.0, -1.0, 0.5]) / np.linalg.norm([2.0, -1.0, 0.5])
+    p1, p2 = np.array([1.0, 1.0, 1.0]), np.array([-4.0, 7.0, 3.0])
+    mid, gap = rules.intersect_lines(tuple(p1), tuple(d1), tuple(p2), tuple(d2))
+    n = np.cross(d1, d2)
+    assert gap == pytest.approx(abs(np.dot(p2 - p1, n)) / np.linalg.norm(n), abs=TOL)
+    assert rules.intersect_lines((0.0, 0.0, 0.0), (1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (-1.0, 0.0, 0.0)) is None
+    s = math.sin(math.radians(2.0))
+    near = (math.cos(math.radians(1.0)), math.sin(math.radians(1.0)), 0.0)
+    assert rules.intersect_lines((0.0, 0.0, 0.0), (1.0, 0.0, 0.0), (0.0, 1.0, 0.0), near, s) is None
+
+
+def test_intersect_line_plane_and_planes():
+    x = rules.intersect_line_plane((1.0, 2.0, 3.0), (0.0, 0.0, 1.0), (0.0, 0.0, 1.0), (7.0, 7.0, 10.0))
+    assert np.allclose(x, (1.0, 2.0, 10.0), atol=TOL)
+    assert rules.intersect_line_plane((1.0, 2.0, 3.0), (1.0, 0.0, 0.0), (0.0, 0.0, 1.0), (0.0, 0.0, 10.0)) is None
+    p, d = rules.intersect_planes((1.0, 0.0, 0.0), (1.0, 5.0, 5.0), (0.0, 1.0, 0.0), (9.0, 2.0, -4.0))
+    assert _same_line_dir(d, (0.0, 0.0, 1.0)) and np.allclose(p[:2], (1.0, 2.0), atol=TOL)
+    n1 = np.array([1.0, 2.0, -1.0]) / math.sqrt(6.0)
+    n2 = np.array([0.3, -1.0, 2.0]) / np.linalg.norm([0.3, -1.0, 2.0])
+    c1, c2 = np.array([1000.0, -2000.0, 4000.0]), np.array([-3000.0, 250.0, 1000.0])
+    p, d = rules.intersect_planes(tuple(n1), tuple(c1), tuple(n2), tuple(c2))
+    assert abs(np.dot(n1, np.subtract(p, c1))) < TOL and abs(np.dot(n2, np.subtract(p, c2))) < TOL
+    assert abs(np.dot(d, n1)) < 1e-15 and abs(np.dot(d, n2)) < 1e-15
+    assert rules.intersect_planes((0.0, 0.0, 1.0), (0.0, 0.0, 0.0), (0.0, 0.0, -1.0), (0.0, 0.0, 5.0)) is None
+
+
+def test_perpendicular_kernels_and_plane_of_lines():
+    assert _same_line_dir(rules.perpendicular_to_both((1.0, 0.0, 0.0), (0.0, 1.0, 0.0)), (0.0, 0.0, 1.0))
+    assert rules.perpendicular_to_both((1.0, 0.0, 0.0), (-1.0, 0.0, 0.0)) is None
+    # Fig. 14: L2 perpendicular to L1 = x and in the plane z = const -> y
+    assert _same_line_dir(rules.perpendicular_in_plane((1.0, 0.0, 0.0), (0.0, 0.0, 1.0)), (0.0, 1.0, 0.0))
+    n, p, gap = rules.plane_of_lines((0.0, 0.0, 5.0), (1.0, 0.0, 0.0), (3.0, 0.0, 5.0), (0.0, 1.0, 0.0))
+    assert _same_line_dir(n, (0.0, 0.0, 1.0)) and gap < TOL
+    n, p, gap = rules.plane_of_lines((0.0, 0.0, 0.0), (1.0, 0.0, 0.0), (0.0, 0.0, 7.0), (1.0, 0.0, 0.0))
+    assert _same_line_dir(n, (0.0, 1.0, 0.0)) and gap == 0.0
+    assert rules.line_angle_deg((1.0, 0.0, 0.0), (-math.cos(0.1), math.sin(0.1), 0.0)) == pytest.approx(
+        math.degrees(0.1), abs=1e-12)
+
+
+# --- every rule through the engine on a constructed case ------------------------------------------
+
+def test_rule_1_and_7_lines_meet_in_a_vertex():
+    m = _pair([_edge_line(1, (0, 0, 0), (1, 0, 0)), _edge_line(2, (5, -3, 0), (0, 1, 0))], n_faces=0)
+    res = reconstruct(m)
+    assert res.ok
+    assert len(_steps(res, "R7")) == 2
+    (s,) = _steps(res, "R1")
+    assert res.facts[s.output].element == 2 and {res.facts[i].kind for i in s.inputs} == {"line"}
+    assert np.allclose(res.vertices[2], (5, 0, 0), atol=TOL)
+    assert res.unknown.vertices == (1, 3)
+
+
+def test_rule_2_line_meets_plane():
+    m = _pair([_edge_line(1, (0, 0, 0), (1, 0, 0)), _edge_plane(2, (5, 9, 9), (0, 1, 0), (0, 0, 1))], n_faces=0)
+    res = reconstruct(m)
+    (s,) = _steps(res, "R2")
+    assert np.allclose(res.vertices[2], (5, 0, 0), atol=TOL)
+    assert sorted(res.facts[i].kind for i in s.inputs) == ["line", "plane"]
+
+
+def test_rule_3_two_planes_give_the_line():
+    m = _pair([_edge_plane(1, (0, 0, 0), (1, 0, 0), (0, 1, 0))], n_faces=0)          # z = 0
+    img = [Plane(1, np.array([0.0, 2.0, 0.0]), np.array([-100.0, 30.0, 500.0]))]      # y = 30
+    res = reconstruct(m, img)
+    (s,) = _steps(res, "R3")
+    e = res.edges[1]
+    assert e.complete and _same_line_dir(e.direction, (1, 0, 0))
+    assert abs(e.point[1] - 30.0) < TOL and abs(e.point[2]) < TOL
+    assert res.facts[s.output].source.inputs == s.inputs
+
+
+@pytest.mark.parametrize("mutual", [True, False])
+def test_rule_4_perpendicular_to_two_directions(mutual):
+    d2 = (0.0, math.cos(0.3), math.sin(0.3))
+    m = _triple([_edge_dir(1, (1, 0, 0)), _edge_dir(2, d2)], [Relation("perpendicular", (1, 2, 3))])
+    res = reconstruct(m, options=GROptions(perpendicular3_mutual=mutual))
+    (s,) = _steps(res, "R4")
+    assert res.facts[s.output].element == 3
+    assert _same_line_dir(res.edges[3].direction, np.cross((1, 0, 0), d2))
+    # the other argument orders: from 1 and 3 the mutual reading gives 2; the strict one cannot
+    m2 = _triple([_edge_dir(1, (1, 0, 0)), _edge_dir(3, np.cross((1, 0, 0), d2))],
+                 [Relation("perpendicular", (1, 2, 3))])
+    res2 = reconstruct(m2, options=GROptions(perpendicular3_mutual=mutual))
+    if mutual:
+        assert _same_line_dir(res2.edges[2].direction, d2)
+    else:
+        assert res2.edges[2].direction is None and 2 in res2.unknown.directions
+
+
+def test_rule_5_perpendicular_in_a_plane_both_orders():
+    for a, b in ((1, 2), (2, 1)):
+        m = _pair([_edge_dir(a, (1, 0, 0)), _edge_plane(b, (0, 0, 7), (1, 1, 0), (1, -1, 0))],
+                  [Relation("perpendicular", (1, 2))], n_faces=0)
+        res = reconstruct(m)
+        (s,) = _steps(res, "R5")
+        assert res.facts[s.output].element == b
+        assert _same_line_dir(res.edges[b].direction, (0, 1, 0))
+
+
+def test_rule_6_parallel_both_orders_and_rule_8_collinear():
+    for a, b in ((1, 2), (2, 1)):
+        d = (0.0, 0.6, 0.8)
+        res = reconstruct(_pair([_edge_dir(a, d)], [Relation("parallel", (1, 2))], n_faces=0))
+        (s,) = _steps(res, "R6")
+        assert res.facts[s.output].element == b and _same_line_dir(res.edges[b].direction, d)
+    m = ObjectModel(name="c", type_nr=None, n_vertices=4, n_edges=2, n_faces=0, edge_vertices=((1, 2), (3, 4)),
+                    relations=(Relation("collinear", (1, 2)),),
+                    set_parameters=(_edge_line(1, (1, 2, 3), (0, 0, 1)),))
+    res = reconstruct(m)
+    assert {res.facts[s.output].kind for s in _steps(res, "R8")} == {"direction", "line"}
+    assert res.edges[2].complete and np.allclose(res.edges[2].point[:2], (1, 2), atol=TOL)
+
+
+def test_rule_9_face_plane_and_face_edge():
+    m = _pair([_edge_line(1, (0, 0, 4), (1, 0, 0)), _edge_line(2, (5, -3, 4), (0, 1, 0))])
+    res = reconstruct(m)
+    (s,) = _steps(res, "R9")
+    n, p = res.faces[1]
+    assert _same_line_dir(n, (0, 0, 1)) and abs(p[2] - 4) < TOL
+    assert len(_steps(res, "face-edge")) == 2 and res.edges[1].planes == 1 and res.edges[2].planes == 1
+
+
+def test_insert_vertex_into_its_edges():
+    res = reconstruct(_pair([_vertex(2, (1, 2, 3))], n_faces=0))
+    ins = _steps(res, "insert")
+    assert sorted(res.facts[s.output].element for s in ins) == [1, 2]
+    assert all(np.allclose(res.facts[s.output].p, (1, 2, 3)) for s in ins)
+
+
+# --- contradictions -------------------------------------------------------------------------------
+
+def test_contradiction_vertex_within_an_edge():
+    m = _pair([_vertex(1, (0, 0, 0)), _vertex(2, (100, 0, 0)), _vertex(3, (50, 0.5, 0))], n_faces=0)
+    res = reconstruct(m)
+    c = res.contradiction
+    assert isinstance(c, Contradiction) and c.rule == "vertex-within-edge"
+    ids = {res.facts[i].element for i in c.facts}
+    assert ids == {1, 2, 3} and all(res.facts[i].kind == "vertex" for i in c.facts)
+    assert c.value == pytest.approx(50.0, abs=0.01) and "vertex 3" in str(c) and "edge 1" in str(c)
+    with pytest.raises(Contradiction):
+        res.raise_for_contradiction()
+    # near an end (within d_margin) it is not within the edge
+    ok = reconstruct(_pair([_vertex(1, (0, 0, 0)), _vertex(2, (100, 0, 0)), _vertex(3, (95, 0, 0))], n_faces=0))
+    assert ok.ok
+
+
+def test_contradiction_parallel_edges_that_are_not():
+    ang = math.radians(10.0)
+    m = _pair([_edge_dir(1, (1, 0, 0)), _edge_dir(2, (math.cos(ang), math.sin(ang), 0))],
+              [Relation("parallel", (1, 2))], n_faces=0)
+    c = reconstruct(m).contradiction
+    assert c.rule == "R6" and c.relation.kind == "parallel" and c.relation.args == (1, 2)
+    assert c.value == pytest.approx(10.0, abs=1e-9) and c.threshold == 1.0
+    assert set(c.facts) == {0, 1} and "parallel(1, 2)" in str(c)
+    assert reconstruct(m, options=GROptions(angle_tol_deg=11.0)).ok
+
+
+def test_contradiction_lines_that_should_meet_pass_50_mm_apart():
+    m = _pair([_edge_line(1, (0, 0, 0), (1, 0, 0)), _edge_line(2, (5, -3, 50), (0, 1, 0))], n_faces=0)
+    res = reconstruct(m)
+    c = res.contradiction
+    assert c.rule == "R1" and c.value == pytest.approx(50.0, abs=TOL) and c.threshold == 10.0
+    assert sorted(res.facts[i].element for i in c.facts) == [1, 2]
+    assert all(res.facts[i].kind == "line" for i in c.facts)
+    loose = reconstruct(m, options=GROptions(meet_distance=60.0))
+    assert loose.ok and np.allclose(loose.vertices[2], (5, 0, 25), atol=TOL)
+
+
+def test_contradiction_distance_outside_its_bounds():
+    m = _pair([_vertex(1, (0, 0, 0)), _vertex(2, (100, 0, 0))], [Relation("distance", (1, 2), 200.0, 800.0)],
+              n_faces=0)
+    c = reconstruct(m).contradiction
+    assert c.rule == "check-distance" and c.relation.args == (1, 2) and c.value == pytest.approx(100.0)
+    assert set(c.facts) == {0, 1}
+    assert reconstruct(m, options=GROptions(distance_margin=100.0)).ok
+    far = _pair([_vertex(1, (0, 0, 0)), _vertex(2, (900, 0, 0))], [Relation("distance", (1, 2), 200.0, 800.0)],
+                n_faces=0)
+    assert reconstruct(far).contradiction.value == pytest.approx(100.0)
+
+
+def test_contradiction_perpendicular_violated():
+    ang = math.radians(80.0)
+    m = _pair([_edge_dir(1, (1, 0, 0)), _edge_dir(2, (math.cos(ang), math.sin(ang), 0))],
+              [Relation("perpendicular", (1, 2))], n_faces=0)
+    c = reconstruct(m).contradiction
+    assert c.rule == "check-perpendicular" and c.value == pytest.approx(10.0, abs=1e-9)
+
+
+def test_contradiction_t_stiffener_with_a_wrong_image_plane():
+    """Edge 7's segment seen 100 mm short (its plane through the camera and the edge moved to
+    x = 2900): vertex 2 = edge 5 ∩ that plane is 2900 mm from vertex 1, below distance(1, 2, 3000,
+    15000)."""
+    moved = T_STIFFENER_TRUE.copy()
+    moved[[1, 2], 0] -= 100.0
+    planes = planes_from_truth(T_STIFFENER_MODEL, T_STIFFENER_TRUE, C_T_STIFFENER, range(1, 7))
+    planes += planes_from_truth(T_STIFFENER_MODEL, moved, C_T_STIFFENER, (7,))
+    res = reconstruct(T_STIFFENER_MODEL, planes)
+    c = res.contradiction
+    assert c.rule == "check-distance" and c.relation.args == (1, 2) and c.value == pytest.approx(100.0, abs=1e-6)
+    assert sorted(res.facts[i].element for i in c.facts) == [1, 2]
+    assert np.allclose(res.vertices[2], (2900, 0, 0), atol=TOL)   # what was known when it stopped
+
+
+# --- input errors ---------------------------------------------------------------------------------
+
+def test_bad_inputs_raise_input_error():
+    with pytest.raises(InputError, match="parameters 4-6"):
+        reconstruct(_pair([SetParameter(2, 1, ((4, 0.0), (5, 1.0)), line=7)], n_faces=0))
+    with pytest.raises(InputError, match="edge 3 out of"):
+        reconstruct(_pair([_edge_dir(3, (1, 0, 0))], n_faces=0))
+    with pytest.raises(InputError, match="parallel vectors"):
+        reconstruct(_pair([_edge_plane(1, (0, 0, 0), (1, 0, 0), (2, 0, 0))], n_faces=0))
+    with pytest.raises(InputError, match="interpretation plane 0"):
+        reconstruct(_pair(n_faces=0), [Plane(9, np.array([0.0, 0, 1]), np.zeros(3))])
+    with pytest.raises(InputError, match="normal is zero"):
+        reconstruct(_pair(n_faces=0), [Plane(1, np.zeros(3), np.zeros(3))])
+    with pytest.raises(InputError, match="relation parallel"):
+        reconstruct(_pair(relations=[Relation("parallel", (1, 5))], n_faces=0))
+    with pytest.raises(ValueError):
+        GROptions(meet_distance=-1.0)
+
+
+# --- the t-stiffener of §2.6 and Table 2 ----------------------------------------------------------
+
+def _t_stiffener(visible=T_STIFFENER_VISIBLE):
+    return reconstruct(T_STIFFENER_MODEL, planes_from_truth(T_STIFFENER_MODEL, T_STIFFENER_TRUE, C_T_STIFFENER,
+                                                            visible))
+
+
+def _match_paper_steps(res):
+    """Map each of §2.6's steps (vss_cases.PAPER_STEPS) to the engine's facts: the same rule, the
+    same derived fact, from premises that are the same facts (by kind, element and origin: the
+    model, an image, or the fact matched to an earlier paper step). Returns {(kind, element): id}."""
+    facts = res.facts
+    origin = {}                   # fact id -> paper step or "model"/"image"
+    found = {}
+    for step, rule, derived, premises in PAPER_STEPS:
+        for kind, el in derived:
+            if rule in ("model", "image"):
+                hits = [f.id for f in facts if f.kind == kind and f.element == el and f.source.kind == rule]
+            else:
+                hits = []
+                for s in res.trace:
+                    f = facts[s.output]
+                    if s.rule != rule or f.kind != kind or f.element != el:
+                        continue
+                    got = sorted((facts[i].kind, facts[i].element, origin.get(i)) for i in s.inputs)
+                    if got == sorted(premises):
+                        hits.append(f.id)
+            assert len(hits) == 1, (step, rule, kind, el, hits)
+            origin[hits[0]] = rule if rule in ("model", "image") else step
+            found[(kind, el, rule if rule in ("model", "image") else "derived")] = hits[0]
+    return found, origin
+
+
+def test_table2_trace_reproduces_the_ten_steps_as_a_partial_order():
+    res = _t_stiffener()
+    assert res.ok
+    found, origin = _match_paper_steps(res)
+    # the engine's order is a linear extension of the paper's dependency order: each matched fact
+    # comes after the facts it was derived from (premises of earlier paper steps)
+    pos = {s.output: k for k, s in enumerate(res.trace)}
+    for s in res.trace:
+        assert all(pos[i] < pos[s.output] for i in s.inputs)
+    # ...but not the paper's narrative order: R4 derives edge 6's direction (step 7) as soon as
+    # edge 5's line exists, before vertex 4 (step 5)
+    assert pos[found[("direction", 6, "derived")]] < pos[found[("vertex", 4, "derived")]]
+    # what the engine derives beyond the ten steps: the insertions of v1, v4, v5, v6 into their
+    # other edges, the lines of edges 3 and 4, the two face planes and their edges' planes
+    matched = set(found.values())
+    extra = sorted((res.facts[s.output].kind, res.facts[s.output].element, s.rule) for s in res.trace
+                   if s.output not in matched)
+    assert extra == sorted([
+        ("point", 5, "insert"), ("point", 1, "insert"), ("point", 2, "insert"), ("point", 3, "insert"),
+        ("point", 2, "insert"), ("point", 4, "insert"), ("line", 3, "R7"), ("line", 4, "R3"),
+        ("face", 1, "R9"), ("face", 2, "R9"),
+        ("plane", 1, "face-edge"), ("plane", 5, "face-edge"), ("plane", 7, "face-edge"),
+        ("plane", 2, "face-edge"), ("plane", 3, "face-edge"), ("plane", 4, "face-edge"),
+        ("plane", 6, "face-edge")])
+    # the far end stays unknown, as in the paper
+    assert sorted(res.vertices) == [1, 4, 5, 6]
+    assert res.unknown.vertices == (2, 3, 7, 8) and res.unknown.edges == (6, 7)
+    for v, p in res.vertices.items():
+        assert np.max(np.abs(p - T_STIFFENER_TRUE[v - 1])) < TOL
+
+
+def test_table2_final_row_matches_the_paper_up_to_the_listed_extras():
+    res = _t_stiffener()
+    engine_last = trace_rows(res, 7)[-1][1]
+    paper_last = paper_table2_rows()[-1][1]
+    # the engine knows more: points on edges 3 and 4 (v5, v6 inserted), the face planes of every edge
+    for e in range(1, 8):
+        assert paper_last[e] <= engine_last[e]
+    extra = {e: engine_last[e] - paper_last[e] for e in range(1, 8)}
+    assert extra == {1: set(), 2: set(), 3: {"p"}, 4: {"p"}, 5: set(), 6: {"s"}, 7: {"s"}}
+    text = render_table2(trace_rows(res, 7), 7)
+    assert text.splitlines()[0].startswith("| step | e1 d p s |") and "R3(0, 7)" in text
+    assert render_table2(paper_table2_rows(), 7).count("\n") == 12
+
+
+def test_t_stiffener_eop_flags():
+    res = _t_stiffener()
+    ef = res.eop.edge_flags
+    assert list(ef[4, 0:6]) == [VALID] * 6                    # edge 5: point 1 and direction
+    assert list(ef[4, 6:10]) == [VALID] * 4                   # seen in the image
+    assert list(ef[6, 0:3]) == [INVALID] * 3 and list(ef[6, 3:6]) == [VALID] * 3   # edge 7: direction only
+    assert list(ef[6, 10:13]) == [SPECIAL] * 3 and list(ef[6, 13:19]) == [VALID] * 6  # ... in face 1's plane
+    assert list(ef[6, 6:10]) == [INVALID] * 4                 # not seen
+    assert list(ef[1, 10:13]) == [VALID] * 3                  # edge 2: a second point (v5 after v4)
+    assert list(res.eop.vertex_flags[:, 0]) == [1, 0, 0, 1, 1, 1, 0, 0]
+    assert np.allclose(res.eop.vertex_values[3], (0, 0, 1000), atol=TOL)
+    assert list(res.eop.face_flags[:, 0]) == [1, 1]
+    assert np.allclose(res.eop.edge_values[0, 3:6] ** 2, (0, 0, 1))
+
+
+def test_t_stiffener_fully_visible_recovers_all_vertices():
+    res = _t_stiffener(visible=range(1, 8))
+    assert res.ok and sorted(res.vertices) == list(range(1, 9))
+    err = max(np.max(np.abs(res.vertices[v] - T_STIFFENER_TRUE[v - 1])) for v in res.vertices)
+    assert err < TOL
+    assert res.unknown == type(res.unknown)((), (), (), ())
+
+
+def test_cube_of_table_3_recovers_every_vertex():
+    res = reconstruct(CUBE_MODEL, planes_from_truth(CUBE_MODEL, CUBE_TRUE, C_CUBE, CUBE_VISIBLE))
+    assert res.ok
+    # the seven visible vertices, and the hidden v8 (from two of the hidden edges 7, 8, 9, each
+    # complete through its visible end vertex and its direction from the parallel relations)
+    assert sorted(res.vertices) == list(range(1, 9))
+    for v, p in res.vertices.items():
+        assert np.max(np.abs(p - CUBE_TRUE[v - 1])) < TOL, v
+    assert all(e.complete for e in res.edges.values()) and len(res.faces) == 6
+    (s,) = [s for s in res.trace if res.facts[s.output].kind == "vertex" and res.facts[s.output].element == 8]
+    assert s.rule == "R1" and {res.facts[i].element for i in s.inputs} < {7, 8, 9}
+    assert all(res.facts[i].kind == "line" for i in s.inputs)
+
+
+def test_determinism():
+    planes = planes_from_truth(CUBE_MODEL, CUBE_TRUE, C_CUBE, CUBE_VISIBLE)
+    a, b = reconstruct(CUBE_MODEL, planes), reconstruct(CUBE_MODEL, planes)
+    assert a.trace == b.trace and a.facts == b.facts
+    a, b = _t_stiffener(), _t_stiffener()
+    assert a.trace == b.trace and a.facts == b.facts
