@@ -31,6 +31,7 @@ from __future__ import annotations
 import math
 from collections import deque
 from dataclasses import dataclass
+from functools import cached_property
 from typing import NamedTuple
 
 import numpy as np
@@ -86,8 +87,8 @@ class GRResult:
     """The outcome of :func:`reconstruct`.
 
     ``vertices`` {vertex: ndarray (3,)} world mm; ``edges`` {edge: :class:`EdgeResult`} for every
-    edge; ``faces`` {face: (unit normal, point)}; ``eop`` the :class:`lp.vss.facts.EOPTables`;
-    ``facts`` every fact by id; ``trace`` the :class:`Step` of every fact (inputs first, then the
+    edge; ``faces`` {face: (unit normal, point)}; ``eop`` the :class:`lp.vss.facts.EOPTables`
+    (a property); ``facts`` every fact by id; ``base`` the :class:`lp.vss.facts.FactBase`; ``trace`` the :class:`Step` of every fact (inputs first, then the
     derived ones in order); ``unknown`` a :class:`Remainder`; ``contradiction`` the
     :class:`lp.vss.rules.Contradiction` that stopped GR, or None (then ``ok`` is True). On a
     contradiction the other fields hold what was known when it was found.
@@ -96,11 +97,16 @@ class GRResult:
     vertices: dict
     edges: dict
     faces: dict
-    eop: EOPTables
     facts: tuple
     trace: tuple
     unknown: Remainder
     contradiction: Contradiction | None
+    base: FactBase
+
+    @cached_property
+    def eop(self) -> EOPTables:
+        """Appendix D's EOP parameter values and status flags (computed on first use)."""
+        return eop_tables(self.base)
 
     @property
     def ok(self) -> bool:
@@ -389,8 +395,7 @@ def _result(eng, model, contradiction):
         edges=tuple(e for e in range(1, model.n_edges + 1) if b.line[e] is None),
         directions=tuple(e for e in range(1, model.n_edges + 1) if b.direction[e] is None),
         faces=tuple(f for f in range(1, model.n_faces + 1) if b.face[f] is None))
-    return GRResult(vertices, edges, faces, eop_tables(b), tuple(b.facts), tuple(eng.trace), unknown,
-                    contradiction)
+    return GRResult(vertices, edges, faces, tuple(b.facts), tuple(eng.trace), unknown, contradiction, b)
 
 
 # --- Table 2 --------------------------------------------------------------------------------------

@@ -35,7 +35,7 @@ import numpy as np
 
 __all__ = [
     "DIRECTION", "POINT", "PLANE", "LINE", "VERTEX", "FACE", "FACT_KINDS", "EDGE_KINDS",
-    "INVALID", "VALID", "SPECIAL", "Source", "Fact", "FactBase", "EOPTables", "eop_tables",
+    "INVALID", "VALID", "SPECIAL", "EOP_PARAMETERS_OF_KIND", "Source", "Fact", "FactBase", "EOPTables", "eop_tables",
 ]
 
 DIRECTION, POINT, PLANE, LINE, VERTEX, FACE = "direction", "point", "plane", "line", "vertex", "face"
@@ -46,6 +46,13 @@ EDGE_KINDS = (DIRECTION, POINT, PLANE, LINE)
 
 #: Appendix D's parameter status flags
 INVALID, VALID, SPECIAL = 0, 1, 2
+
+#: fact kind -> (EOP type, the 1-based Appendix D parameters it makes valid): a point gives an edge
+#: its point 1 (its second point gives point 2, 11-13), a plane gives 11-19 (11-13 with flag 2).
+EOP_PARAMETERS_OF_KIND = {
+    DIRECTION: (2, (4, 5, 6)), POINT: (2, (1, 2, 3)), PLANE: (2, tuple(range(11, 20))),
+    LINE: (2, (1, 2, 3, 4, 5, 6)), VERTEX: (1, (1, 2, 3)), FACE: (3, tuple(range(1, 10))),
+}
 
 
 class Source(NamedTuple):

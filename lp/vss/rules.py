@@ -279,7 +279,7 @@ class Topology:
     ``meet[e]``: ``(other edge, vertex)`` pairs of the edges that meet e at a vertex (from the
     vertex-edge relation, or the edge-vertex relation when the model has none); ``vertex_edges[v]``;
     ``on_edge[e]``: the vertices the model puts on e (its ends and every vertex whose vertex-edge
-    relation names e); ``ends[e]``; ``faces_of_edge[e]``, ``face_edges[f]``; per edge the
+    relation names e), ``off_edge[e]`` the others; ``ends[e]``; ``faces_of_edge[e]``, ``face_edges[f]``; per edge the
     ``parallel``, ``collinear`` and ``perp`` partners ``(edge, relation)``, ``triples`` (R4:
     ``(other input, output, relation)``); per vertex the ``distances`` ``(vertex, relation)``.
     Does not check the model (the engine does).
@@ -304,6 +304,8 @@ class Topology:
                 for b in ve[v]:
                     if b != a:
                         self.meet[a].append((b, v))
+        self.off_edge = [None] + [tuple(k for k in range(1, nv + 1) if k not in self.on_edge[e])
+                                  for e in range(1, ne + 1)]
         self.face_edges = [None] + [tuple(f) for f in model.face_edges]
         self.faces_of_edge = [[] for _ in range(ne + 1)]
         for f in range(1, len(self.face_edges)):
@@ -567,20 +569,24 @@ def check_distance(datum: Fact, base: FactBase, topo: Topology, opt: GROptions) 
 
 
 def _within(x, p1, p2, opt):
-    """Whether x lies within the segment p1-p2 (§4.4, module docstring); returns the margin by
-    which it does (> 0) or None."""
-    u = _sub(p2, p1)
-    length = _norm(u)
-    if length <= 0.0:
+    """Whether x lies within the segment p1-p2 (§4.4, module docstring); returns its distance from
+    the nearer end when it does, else None."""
+    ux, uy, uz = p2[0] - p1[0], p2[1] - p1[1], p2[2] - p1[2]
+    ll = ux * ux + uy * uy + uz * uz
+    if ll <= 0.0:
         return None
-    w = _sub(x, p1)
-    t = _dot(w, u) / length               # position along the edge; cheap rejection first
-    if t <= opt.d_margin or t >= length - opt.d_margin:
+    length = math.sqrt(ll)
+    wx, wy, wz = x[0] - p1[0], x[1] - p1[1], x[2] - p1[2]
+    t = (wx * ux + wy * uy + wz * uz) / length        # position along the edge: cheap rejection first
+    dm = opt.d_margin
+    if t <= dm or t >= length - dm:
         return None
-    if distance_point_line(x, p1, _scale(1.0 / length, u)) > opt.meet_distance:
+    ww = wx * wx + wy * wy + wz * wz
+    if ww - t * t > opt.meet_distance * opt.meet_distance:    # squared distance from the line
         return None
-    a, b = _norm(w), _norm(_sub(x, p2))
-    if a < length - opt.d_margin and b < length - opt.d_margin:
+    a = math.sqrt(ww)
+    b = math.sqrt((x[0] - p2[0]) ** 2 + (x[1] - p2[1]) ** 2 + (x[2] - p2[2]) ** 2)
+    if a < length - dm and b < length - dm:
         return min(a, b)
     return None
 
@@ -594,19 +600,22 @@ def check_vertex_within_edge(datum: Fact, base: FactBase, topo: Topology, opt: G
     if datum.kind != VERTEX:
         return []
     v = datum.element
+    vertex = base.vertex
     for e in range(1, topo.n_edges + 1):
         va, vb = topo.ends[e]
-        fa, fb = base.vertex[va], base.vertex[vb]
+        fa, fb = vertex[va], vertex[vb]
         if fa is None or fb is None:
             continue
-        if v in (va, vb):
-            cands = [k for k in range(1, topo.n_vertices + 1) if k not in topo.on_edge[e] and base.vertex[k] is not None]
+        if v == va or v == vb:
+            cands = topo.off_edge[e]
         elif v not in topo.on_edge[e]:
-            cands = [v]
+            cands = (v,)
         else:
             continue
         for k in cands:
-            fk = base.vertex[k]
+            fk = vertex[k]
+            if fk is None:
+                continue
             r = _within(fk.p, fa.p, fb.p, opt)
             if r is not None:
                 raise Contradiction("vertex-within-edge", _ids(fk, fa, fb),
