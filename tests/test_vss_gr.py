@@ -191,6 +191,13 @@ def test_rule_9_face_plane_and_face_edge():
     assert len(_steps(res, "face-edge")) == 2 and res.edges[1].planes == 1 and res.edges[2].planes == 1
 
 
+def test_face_set_parameter_without_face_edges():
+    m = _pair([SetParameter(3, 1, tuple((k, float(v)) for k, v in zip(range(1, 10), (0, 0, 5, 1, 0, 0, 0, 1, 0))))],
+              faces=())
+    res = reconstruct(m)
+    assert res.ok and np.allclose(res.faces[1][1], (0, 0, 5)) and not _steps(res, "face-edge")
+
+
 def test_insert_vertex_into_its_edges():
     res = reconstruct(_pair([_vertex(2, (1, 2, 3))], n_faces=0))
     ins = _steps(res, "insert")

@@ -306,7 +306,8 @@ class Topology:
                         self.meet[a].append((b, v))
         self.off_edge = [None] + [tuple(k for k in range(1, nv + 1) if k not in self.on_edge[e])
                                   for e in range(1, ne + 1)]
-        self.face_edges = [None] + [tuple(f) for f in model.face_edges]
+        fe = [tuple(f) for f in model.face_edges]
+        self.face_edges = [None] + fe + [()] * (nf - len(fe))      # a face without a face-edge entry: no edges
         self.faces_of_edge = [[] for _ in range(ne + 1)]
         for f in range(1, len(self.face_edges)):
             for e in self.face_edges[f]:
