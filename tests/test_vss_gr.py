@@ -121,6 +121,13 @@ def test_rule_1_and_7_lines_meet_in_a_vertex():
     assert res.unknown.vertices == (1, 3)
 
 
+def test_rule_1_parallel_lines_do_not_intersect():
+    m = _pair([_edge_line(1, (0, 0, 0), (1, 0, 0)), _edge_line(2, (0, 3, 0), (-1, 0, 0))], n_faces=0)
+    res = reconstruct(m)
+    assert res.ok and not _steps(res, "R1") and 2 not in res.vertices
+    assert res.unknown.vertices == (1, 2, 3)
+
+
 def test_rule_2_line_meets_plane():
     m = _pair([_edge_line(1, (0, 0, 0), (1, 0, 0)), _edge_plane(2, (5, 9, 9), (0, 1, 0), (0, 0, 1))], n_faces=0)
     res = reconstruct(m)
@@ -389,6 +396,8 @@ def test_t_stiffener_eop_flags():
     assert np.allclose(res.eop.vertex_values[3], (0, 0, 1000), atol=TOL)
     assert list(res.eop.face_flags[:, 0]) == [1, 1]
     assert np.allclose(res.eop.edge_values[0, 3:6] ** 2, (0, 0, 1))
+    e7 = res.edges[7]
+    assert not e7.complete and e7.point is None and _same_line_dir(e7.direction, (0, 0, 1)) and e7.planes == 1
 
 
 def test_t_stiffener_fully_visible_recovers_all_vertices():
