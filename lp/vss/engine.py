@@ -43,13 +43,27 @@ from lp.vss.knowledge import EOP_EDGE, EOP_FACE, EOP_VERTEX
 from lp.vss.rules import (DISPATCH, Candidate, Contradiction, GROptions, Topology, distance_point_line,
                           distance_point_plane, line_angle_deg)
 
-__all__ = ["GROptions", "Contradiction", "Step", "EdgeResult", "Remainder", "GRResult", "reconstruct",
-           "trace_rows", "render_table2"]
+__all__ = ["GROptions", "Contradiction", "Step", "EdgeResult", "Remainder", "GRResult", "WorldFact",
+           "reconstruct", "trace_rows", "render_table2"]
+
+
+class WorldFact(NamedTuple):
+    """A fact in world coordinates given to :func:`reconstruct` besides the model and the planes
+    (the data of object parts, seed 000 §4): ``kind`` one of ``direction``, ``point``, ``line``,
+    ``plane``, ``vertex``, ``face`` (:data:`lp.vss.facts.FACT_KINDS`), the 1-based ``element`` (an
+    edge, a vertex or a face), ``p`` a point (None for a direction) and ``d`` a direction or normal
+    (any non-zero length; None for a point or a vertex). Its source in the trace is
+    ``Source("part", ref=k)``, k its 0-based index in the input."""
+
+    kind: str
+    element: int
+    p: object = None
+    d: object = None
 
 
 class Step(NamedTuple):
     """One trace entry: the ``rule`` (its name in :data:`lp.vss.rules.RULE_NAMES`, or ``"model"`` /
-    ``"image"`` for an input fact), the ``inputs`` (fact ids), the ``output`` (the new fact's id),
+    ``"image"`` / ``"part"`` for an input fact), the ``inputs`` (fact ids), the ``output`` (the new fact's id),
     the model ``relation`` used (or None) and the ``datum`` (id of the data-list head that fired it,
     None for input facts)."""
 
@@ -353,12 +367,39 @@ class _Engine:
                     data.extendleft(reversed(new))
 
 
-def reconstruct(model, planes=(), options: GROptions | None = None) -> GRResult:
+_WORLD_KINDS = {DIRECTION: (False, True), POINT: (True, False), LINE: (True, True), PLANE: (True, True),
+                VERTEX: (True, False), FACE: (True, True)}     # kind -> (needs p, needs d)
+
+
+def _world_facts(facts, model):
+    out = []
+    for k, wf in enumerate(facts):
+        where = f"world fact {k}"
+        try:
+            kind, e, p, d = wf
+        except (TypeError, ValueError):
+            raise InputError(None, where, "is not (kind, element, p, d)") from None
+        if kind not in _WORLD_KINDS:
+            raise InputError(None, where, f"kind {kind!r} is not one of {', '.join(_WORLD_KINDS)}")
+        top = model.n_vertices if kind == VERTEX else model.n_faces if kind == FACE else model.n_edges
+        if isinstance(e, bool) or not isinstance(e, (int, np.integer)) or not 1 <= e <= top:
+            raise InputError(None, where, f"element {e!r} is not a {kind} number 1..{top}"
+                             if kind in (VERTEX, FACE) else f"element {e!r} is not an edge number 1..{top}")
+        need_p, need_d = _WORLD_KINDS[kind]
+        pv = _vec(p, "the point", where, None) if need_p else None
+        dv = _unit(_vec(d, "the direction", where, None), "the direction", where, None) if need_d else None
+        out.append((kind, int(e), pv, dv, Source("part", ref=k)))
+    return out
+
+
+def reconstruct(model, planes=(), options: GROptions | None = None, facts=()) -> GRResult:
     """Geometrical Reconstruction of one object part (module docstring).
 
     ``model``: an :class:`lp.vss.knowledge.ObjectModel`; ``planes``: interpretation planes (objects
     with ``edge``, ``normal``, ``point``; any number per edge, from any number of images);
-    ``options``: :class:`lp.vss.rules.GROptions` (defaults when None). Returns a :class:`GRResult`;
+    ``options``: :class:`lp.vss.rules.GROptions` (defaults when None); ``facts``: world facts
+    (:class:`WorldFact` or ``(kind, element, p, d)`` tuples, e.g. the data of object parts), input
+    after the model's facts and the planes. Returns a :class:`GRResult`;
     a contradiction in the data does not raise but is returned in ``contradiction`` (use
     :meth:`GRResult.raise_for_contradiction` to raise it). Raises :class:`lp.errors.InputError` for
     a malformed model (numbers out of range, incomplete set-parameters) or plane.
@@ -366,6 +407,8 @@ def reconstruct(model, planes=(), options: GROptions | None = None) -> GRResult:
     opt = options if options is not None else GROptions()
     _check_model(model)
     initial = _model_facts(model) + _image_facts(planes, model.n_edges)
+    if facts:
+        initial += _world_facts(facts, model)
     eng = _Engine(model, opt)
     contradiction = None
     try:
@@ -403,8 +446,8 @@ def _result(eng, model, contradiction):
 def trace_rows(result: GRResult, n_edges: int, group_inputs: bool = True) -> list:
     """The trace as Table 2 rows: a list of ``(label, {edge: set of "d", "p", "s"}, note)``, the
     information each edge has after the step (d direction, p a point — a point fact or its complete
-    line —, s a plane). With ``group_inputs`` the model's facts make one row ("model") and the
-    image planes another ("image"); then one row per derived fact, labelled with its rule and note
+    line —, s a plane). With ``group_inputs`` the model's facts make one row ("model"), the
+    image planes another ("image") and the world facts another ("part"); then one row per derived fact, labelled with its rule and note
     naming the fact (vertices and faces appear in the note only)."""
     state = {e: set() for e in range(1, n_edges + 1)}
     rows = []
@@ -418,7 +461,7 @@ def trace_rows(result: GRResult, n_edges: int, group_inputs: bool = True) -> lis
         if f.kind == PLANE:
             state[f.element].add("s")
         what = f"{f.kind} {'e' if f.kind in (DIRECTION, POINT, PLANE, LINE) else f.kind[0]}{f.element}"
-        if group_inputs and st.rule in ("model", "image"):
+        if group_inputs and st.rule in ("model", "image", "part"):
             if pending is not None and pending[0] != st.rule:
                 rows.append(pending)
             notes = (pending[2] + ", " if pending is not None and pending[0] == st.rule else "") + what

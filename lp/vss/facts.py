@@ -60,7 +60,8 @@ class Source(NamedTuple):
 
     ``kind`` is ``"model"`` (``ref``: the 1-based index of the set-parameter in the model, ``line``
     its line in the model file when known), ``"image"`` (``ref``: the 0-based index of the
-    interpretation plane in the input sequence) or ``"rule"`` (``rule``: the rule's name, see
+    interpretation plane in the input sequence), ``"part"`` (``ref``: the 0-based index of the
+    world fact given to :func:`lp.vss.engine.reconstruct`) or ``"rule"`` (``rule``: the rule's name, see
     :mod:`lp.vss.rules`; ``inputs``: the ids of the facts it was applied to).
     """
 
@@ -77,6 +78,8 @@ class Source(NamedTuple):
             return f"model set-parameter {self.ref}{at}"
         if self.kind == "image":
             return f"image plane {self.ref}"
+        if self.kind == "part":
+            return f"world fact {self.ref}"
         return f"rule {self.rule} on facts {', '.join(str(i) for i in self.inputs)}"
 
 
