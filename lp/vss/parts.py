@@ -124,7 +124,9 @@ class ObjectPart:
             if line is None:
                 continue
             d = np.array(line.d)
-            pts = [np.array(f.p) for f in base.points[e]] + [np.array(line.p)]
+            pts = [np.array(f.p) for f in base.points[e]]      # observed points only, not line.p (R3's is arbitrary)
+            if len(pts) < 2:
+                continue
             t = np.array([float((p - line.p) @ d) for p in pts])
             lo, hi = int(np.argmin(t)), int(np.argmax(t))
             if t[hi] - t[lo] < min_extent:
