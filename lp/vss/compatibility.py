@@ -140,40 +140,77 @@ def relabel(part: ObjectPart, assoc: Association):
     return ObjectPart(part.model, tuple(edges), tuple(vertices), part.name, part.image, part.camera)
 
 
-# --- geometry -------------------------------------------------------------------------------------
+# --- geometry (3-tuples of floats: several times faster than numpy on single 3-vectors) -----------
 
-def _pairs(pi, pj):
-    return [(a, b, float(np.linalg.norm(pi[a] - pj[b]))) for a in (0, 1) for b in (0, 1)]
+def _t(x):
+    return (float(x[0]), float(x[1]), float(x[2]))
+
+
+def _sub(a, b):
+    return (a[0] - b[0], a[1] - b[1], a[2] - b[2])
+
+
+def _dot(a, b):
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+
+
+def _norm(a):
+    return math.sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2])
+
+
+def _cross_norm(a, b):
+    x, y, z = a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]
+    return math.sqrt(x * x + y * y + z * z)
+
+
+def _lateral(pi, pj):
+    ui, uj = _sub(pi[1], pi[0]), _sub(pj[1], pj[0])
+    li, lj = _norm(ui), _norm(uj)
+    pairs = [(pi[a], pj[b], _norm(_sub(pi[a], pj[b]))) for a in (0, 1) for b in (0, 1)]
+    far = max(d for _, _, d in pairs)
+    best = 0.0
+    for x, y, d in pairs:
+        if d >= far * (1.0 - 1e-12):
+            c = _sub(x, y)
+            best = max(best, _cross_norm(ui, c) / li, _cross_norm(uj, c) / lj)
+    return best
 
 
 def lateral_distance(p_i1, p_i2, p_j1, p_j2) -> float:
     """Fig. 29's lateral distance of edge i (extent p_i1-p_i2) and edge j (module docstring), mm."""
-    pi = (np.asarray(p_i1, float), np.asarray(p_i2, float))
-    pj = (np.asarray(p_j1, float), np.asarray(p_j2, float))
-    ui, uj = pi[1] - pi[0], pj[1] - pj[0]
-    ui, uj = ui / np.linalg.norm(ui), uj / np.linalg.norm(uj)
-    pairs = _pairs(pi, pj)
-    far = max(d for _, _, d in pairs)
-    best = 0.0
-    for a, b, d in pairs:
-        if d >= far * (1.0 - 1e-12):
-            c = pi[a] - pj[b]
-            best = max(best, float(np.linalg.norm(np.cross(ui, c))), float(np.linalg.norm(np.cross(uj, c))))
-    return best
+    return _lateral((_t(p_i1), _t(p_i2)), (_t(p_j1), _t(p_j2)))
 
 
 def merge_extents(p_i1, p_i2, p_j1, p_j2) -> tuple:
     """The merged extent of two compatible extents of one edge: the two of the four points that are
-    farthest apart (module docstring), as ``(p1, p2)``; ties go to the first pair in the order
-    (i1, i2), (i1, j1), (i1, j2), (i2, j1), (i2, j2), (j1, j2)."""
-    pts = [np.asarray(p, float) for p in (p_i1, p_i2, p_j1, p_j2)]
+    farthest apart (module docstring), as ``(p1, p2)`` (the inputs themselves); ties go to the first
+    pair in the order (i1, i2), (i1, j1), (i1, j2), (i2, j1), (i2, j2), (j1, j2)."""
+    pts = (p_i1, p_i2, p_j1, p_j2)
+    tp = [_t(p) for p in pts]
     best, pair = -1.0, (0, 1)
     for a in range(4):
         for b in range(a + 1, 4):
-            d = float(np.linalg.norm(pts[a] - pts[b]))
+            d = _norm(_sub(tp[a], tp[b]))
             if d > best * (1.0 + 1e-12):
                 best, pair = d, (a, b)
     return pts[pair[0]], pts[pair[1]]
+
+
+def _within(v, p1, p2, d_margin, lateral_tol):
+    u = _sub(p2, p1)
+    length = _norm(u)
+    if length <= 0.0:
+        return None
+    w = _sub(v, p1)
+    t = _dot(w, u) / length                # cheap rejection by the position along the edge first
+    if t <= d_margin or t >= length - d_margin:
+        return None
+    if _cross_norm(w, u) / length > lateral_tol:
+        return None
+    a, b = _norm(w), _norm(_sub(v, p2))
+    if a < length - d_margin and b < length - d_margin:
+        return min(a, b)
+    return None
 
 
 def vertex_within_extent(v, p1, p2, d_margin: float, lateral_tol: float):
@@ -182,22 +219,13 @@ def vertex_within_extent(v, p1, p2, d_margin: float, lateral_tol: float):
     "+ d_margin"; with + a vertex at an end of its own edge would lie "within" it: docs/vss-opc.md),
     and v within ``lateral_tol`` of the line p1-p2. Returns v's distance from the nearer end when it
     lies within, else None."""
-    v, p1, p2 = (np.asarray(x, float) for x in (v, p1, p2))
-    u = p2 - p1
-    length = float(np.linalg.norm(u))
-    if length <= 0.0:
-        return None
-    if float(np.linalg.norm(np.cross(v - p1, u))) / length > lateral_tol:
-        return None
-    a, b = float(np.linalg.norm(v - p1)), float(np.linalg.norm(v - p2))
-    if a < length - d_margin and b < length - d_margin:
-        return min(a, b)
-    return None
+    return _within(_t(v), _t(p1), _t(p2), d_margin, lateral_tol)
 
 
 def _angle_deg(u, w):
-    c = min(1.0, abs(float(u @ w)))
-    return math.degrees(math.acos(c))
+    """The angle (degrees, 0-90) between two unit directions as lines; atan2 keeps small angles exact."""
+    u, w = _t(u), _t(w)
+    return math.degrees(math.atan2(_cross_norm(u, w), abs(_dot(u, w))))
 
 
 # --- the model's data -----------------------------------------------------------------------------
@@ -291,15 +319,17 @@ def _run(model, topo, extents, vertices, opt):
     data = _model_data(model, topo, extents, vertices, res)
     if res.contradiction is not None:
         return data, _classify(res.contradiction)
+    verts = [(v, _t(p)) for v, p in data.vertices.items()]
     for e, ed in data.edges.items():
         if ed.known_extent is None:
             continue
-        p1, p2 = ed.known_extent
-        skip = topo.on_edge[e] - set(topo.ends[e])        # vertices the model puts on e (a T-junction)
-        for v, p in data.vertices.items():
-            if v in skip:
+        p1, p2 = _t(ed.known_extent[0]), _t(ed.known_extent[1])
+        skip = topo.on_edge[e]                     # its ends are at the ends; a T-junction's vertex lies on it
+        ends = topo.ends[e]
+        for v, p in verts:
+            if v in skip and v not in ends:
                 continue
-            r = vertex_within_extent(p, p1, p2, opt.d_margin, opt.lateral_tol)
+            r = _within(p, p1, p2, opt.d_margin, opt.lateral_tol)
             if r is not None:
                 return data, OPCContradiction(
                     "vertex-within-edge", f"V{v}", r, opt.d_margin,
@@ -386,13 +416,14 @@ def _compare(data_a, b, opt):
                                         f"edge {e.edge}: angle {ang:.6g} deg between the part's edge "
                                         f"{e.name or e.edge} and the model's {src} direction exceeds {opt.angle_tol_deg:g}")
         if ed.extent is not None:
-            lat = lateral_distance(ed.extent[0], ed.extent[1], e.p1, e.p2)
+            lat = _lateral((_t(ed.extent[0]), _t(ed.extent[1])), (_t(e.p1), _t(e.p2)))
             if lat > opt.lateral_tol:
                 return OPCContradiction("lateral-distance", f"E{e.edge}", lat, opt.lateral_tol,
                                         f"edge {e.edge}: lateral distance {lat:.6g} mm of the part's edge "
                                         f"{e.name or e.edge} from the model's exceeds {opt.lateral_tol:g}")
         elif ed.complete:
-            lat = max(float(np.linalg.norm(np.cross(p - ed.point, ed.direction))) for p in (e.p1, e.p2))
+            q, dd = _t(ed.point), _t(ed.direction)
+            lat = max(_cross_norm(_sub(_t(p), q), dd) for p in (e.p1, e.p2))
             if lat > opt.lateral_tol:
                 return OPCContradiction("lateral-distance", f"E{e.edge}", lat, opt.lateral_tol,
                                         f"edge {e.edge}: the part's edge {e.name or e.edge} lies {lat:.6g} mm "
@@ -400,7 +431,7 @@ def _compare(data_a, b, opt):
     for v in b.vertices:
         known = data_a.vertices.get(v.vertex)
         if known is not None:
-            dist = float(np.linalg.norm(v.p - known))
+            dist = _norm(_sub(_t(v.p), _t(known)))
             if dist > opt.vertex_tol:
                 src = "given" if v.vertex in data_a.given_vertices else "derived"
                 return OPCContradiction("vertex-distance", f"V{v.vertex}", dist, opt.vertex_tol,
@@ -455,6 +486,11 @@ def compatible(model, part_a: ObjectPart, part_b: ObjectPart, options: OPCOption
     return Decision(fit is not None, fit, fit_data, tuple(attempts), data_a)
 
 
+def _sign_free(d):
+    """d with its largest-magnitude component positive (a direction is sign-free)."""
+    return -d if d[int(np.argmax(np.abs(d)))] < 0 else d
+
+
 def _fmt(v):
     return "(" + ", ".join(f"{x:.6g}" for x in (0.0 if abs(x) < 5e-10 else x for x in v)) + ")"
 
@@ -468,7 +504,7 @@ def render_model_data(data: ModelData, model, names: dict | None = None) -> str:
     for e in range(1, model.n_edges + 1):
         ed = data.edges[e]
         out.append(f"| E{e} | {names.get(('E', e), '')} | {'straight' if ed.direction is not None else ''} | "
-                   f"{_fmt(ed.direction) if ed.direction is not None else ''} | "
+                   f"{_fmt(_sign_free(ed.direction)) if ed.direction is not None else ''} | "
                    f"{_fmt(ed.point) if ed.point is not None and ed.complete else ''} | "
                    f"{_fmt(ed.extent[0]) + ' - ' + _fmt(ed.extent[1]) if ed.extent is not None else ''} |")
     out += ["", "| vertex | from part | position | |", "|---|---|---|---|"]
