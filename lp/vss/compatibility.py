@@ -277,8 +277,7 @@ def _facts(extents, vertices):
     out = []
     for e, (p1, p2) in extents.items():
         out.append(WorldFact(POINT, e, tuple(p1), None))
-        out.append(WorldFact(DIRECTION, e, None, tuple(p2 - p1)))
-        out.append(WorldFact(POINT, e, tuple(p2), None))
+        out.append(WorldFact(DIRECTION, e, None, tuple(p2 - p1)))    # p2 is on that line by construction
     for v, p in vertices.items():
         out.append(WorldFact(VERTEX, v, tuple(p), None))
     return out
@@ -507,7 +506,7 @@ def render_model_data(data: ModelData, model, names: dict | None = None) -> str:
                    f"{_fmt(_sign_free(ed.direction)) if ed.direction is not None else ''} | "
                    f"{_fmt(ed.point) if ed.point is not None and ed.complete else ''} | "
                    f"{_fmt(ed.extent[0]) + ' - ' + _fmt(ed.extent[1]) if ed.extent is not None else ''} |")
-    out += ["", "| vertex | from part | position | |", "|---|---|---|---|"]
+    out += ["", "| vertex | from part | position | how |", "|---|---|---|---|"]
     for v in range(1, model.n_vertices + 1):
         p = data.vertices.get(v)
         how = "" if p is None else ("given" if v in data.given_vertices else "derived")
