@@ -168,6 +168,34 @@ def test_contradiction_relation_violated():
     assert c.kind == "relation" and c.gr.rule == "check-perpendicular" and c.value == pytest.approx(5)
 
 
+def test_contradiction_rule_lines_do_not_meet():
+    # E1 and E4 meet at V1 by the structure, but B's E4 passes 100 mm above E1 (R1's gap)
+    a = part(L(1, (0, 0, 0), (3000, 0, 0)))
+    c = kind_of(IDENT, a, part(L(4, (0, 100, 100), (0, 2000, 100))))
+    assert c.kind == "rule" and c.gr.rule == "R1" and c.value == pytest.approx(100)
+
+
+def test_part_contradicting_the_model_alone():
+    # A's E1 and E3 are 10 deg from parallel: A fits with nothing, every attempt says why
+    t = math.tan(math.radians(10))
+    a = part(L(1, (0, 0, 0), (3000, 0, 0)), L(3, (0, 4000, 0), (3000, 4000 + 3000 * t, 0)))
+    data, c = insert(rectangle(), a)
+    assert c is not None and c.kind == "relation"
+    d = compatible(rectangle(), a, A1)
+    assert not d.compatible and len(d.attempts) == 4 and all(x.contradiction.message == c.message for x in d.attempts)
+    d = compatible(rectangle(), a, A1, data_a=data)
+    assert not d.compatible and all(x.contradiction is c for x in d.attempts)
+
+
+def test_data_a_reused_gives_the_same_decision():
+    data, _ = insert(rectangle(), A1)
+    b = part(L(1, (2000, 5, 0), (5000, 5, 0)))
+    d1, d2 = compatible(rectangle(), A1, b), compatible(rectangle(), A1, b, data_a=data)
+    assert d1.compatible and d2.compatible and d1.association.index == d2.association.index == 1
+    lo, hi = d1.data.extents[1]
+    assert {tuple(lo), tuple(hi)} == {(0, 0, 0), (5000, 5, 0)}      # the merged extent: the far points
+
+
 def test_part_of_other_type_or_element():
     with pytest.raises(InputError, match="not 'rectangle'"):
         compatible(IDENT, A1, ObjectPart("cube", (), (PartVertex(1, P(0, 0, 0)),)))

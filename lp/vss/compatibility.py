@@ -29,6 +29,7 @@ seed's p_i,m and p_j,n unless one extent contains the other, where the seed's pa
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 
@@ -264,13 +265,15 @@ class EdgeData:
 class ModelData:
     """The model's data after inserting parts: ``edges`` {edge: :class:`EdgeData`} (every edge),
     ``vertices`` {vertex: ndarray}, ``given_vertices`` (the vertices the parts gave, the others were
-    derived), ``extents`` {edge: (p1, p2)} the parts' merged extents, ``result`` the GR run."""
+    derived), ``extents`` {edge: (p1, p2)} the parts' merged extents, ``result`` the GR run,
+    ``contradiction`` the :class:`OPCContradiction` the data hold (None when none)."""
 
     edges: dict
     vertices: dict
     given_vertices: frozenset
     extents: dict
     result: GRResult
+    contradiction: OPCContradiction | None = None
 
 
 def _facts(extents, vertices):
@@ -317,7 +320,8 @@ def _run(model, topo, extents, vertices, opt):
     res = reconstruct(model, (), opt.gr, facts=_facts(extents, vertices))
     data = _model_data(model, topo, extents, vertices, res)
     if res.contradiction is not None:
-        return data, _classify(res.contradiction)
+        bad = _classify(res.contradiction)
+        return dataclasses.replace(data, contradiction=bad), bad
     verts = [(v, _t(p)) for v, p in data.vertices.items()]
     for e, ed in data.edges.items():
         if ed.known_extent is None:
@@ -330,10 +334,11 @@ def _run(model, topo, extents, vertices, opt):
                 continue
             r = _within(p, p1, p2, opt.d_margin, opt.lateral_tol)
             if r is not None:
-                return data, OPCContradiction(
+                bad = OPCContradiction(
                     "vertex-within-edge", f"V{v}", r, opt.d_margin,
                     f"vertex {v} lies within edge {e} ({r:.6g} mm from the nearer end of its known extent, "
                     f"more than d_margin {opt.d_margin:g} mm; seed 000 §4.4)")
+                return dataclasses.replace(data, contradiction=bad), bad
     return data, None
 
 
@@ -452,10 +457,11 @@ def compatible(model, part_a: ObjectPart, part_b: ObjectPart, options: OPCOption
     _check_part(model, part_a, part_a.name or "A")
     _check_part(model, part_b, part_b.name or "B")
     _, topo, assocs = _topology(model)
-    own = None
     if data_a is None:
         data_a, own = _run(model, topo, {e.edge: (e.p1, e.p2) for e in part_a.edges},
                            {v.vertex: v.p for v in part_a.vertices}, opt)
+    else:
+        own = data_a.contradiction
     attempts, fit, fit_data = [], None, None
     for assoc in assocs:
         if own is not None:
