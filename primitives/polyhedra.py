@@ -1,10 +1,11 @@
 """Variable-dimension polyhedral models (seed 000, Breuers, Eindhoven VSS, §2.1, §2.8, Appendix A)
 as an adjustment variable, with a straight-line curve per edge and line-segment simulation.
 
-A :class:`PolyhedralModel` is the knowledge-base entry of the seed: named *dimension parameters*
-(the "dof" of Appendix A, e.g. a cube's three edge lengths), vertices that are functions of them in
-the object frame, edges as pairs of vertices and faces as planar polygons (for hidden-line
-removal). The vertex functions use only ``+ − *`` and constants, so the same function gives numpy
+A :class:`PolyhedralModel` is the geometry of a knowledge-base entry of the seed: named *dimension
+parameters* (the "dof" of Appendix A, e.g. a cube's three edge lengths), vertices that are functions
+of them in the object frame, edges as pairs of vertices and faces as planar polygons (for hidden-line
+removal). The models themselves are written once, in the knowledge base (fixtures/vss/, read by
+lp.vss, which makes them polyhedra with ``lp.vss.polyhedron.polyhedral_model``; docs/vss.md). The vertex functions use only ``+ − *`` and constants, so the same function gives numpy
 values and casadi expressions (the adjustment differentiates them exactly).
 
 :class:`PolyhedronVar` is the model placed in the world: ambient value
@@ -471,73 +472,3 @@ def noisy_segments(segments, sigma: float, rng: np.random.Generator):
     if sigma > 0:
         q = q + rng.normal(0.0, sigma, size=q.shape)
     return e, q
-
-
-# ---------------------------------------------------------------------------------------------
-# the models of seed 000 §2.8 (Table 3, Table 1, Appendix A)
-# ---------------------------------------------------------------------------------------------
-
-
-def _cube_vertices(d):
-    L, W, H = d
-    return [(0, W, 0), (0, W, H), (0, 0, H), (0, 0, 0), (L, 0, 0), (L, 0, H), (L, W, H), (L, W, 0)]
-
-
-CUBE = PolyhedralModel(
-    name="cube",
-    dim_names=("length", "width", "height"),
-    vertex_fn=_cube_vertices,
-    # face x = 0: 1-2-3-4, face x = L: 5-6-7-8, and the four edges joining them
-    edges=((0, 1), (1, 2), (2, 3), (3, 0), (4, 5), (5, 6), (6, 7), (7, 4), (0, 7), (1, 6), (2, 5), (3, 4)),
-    faces=((0, 1, 2, 3), (4, 5, 6, 7), (3, 4, 5, 2), (0, 7, 6, 1), (1, 2, 5, 6), (0, 3, 4, 7)),
-    design=(500.0, 500.0, 500.0),
-    description=(
-        "Box on the ground (Appendix A type 6: dof v8−v1 = length along x, v5−v8 = width along y, "
-        "v7−v8 = height). Vertices v1 (0,W,0), v2 (0,W,H), v3 (0,0,H), v4 (0,0,0), v5 (L,0,0), "
-        "v6 (L,0,H), v7 (L,W,H), v8 (L,W,0): Table 3's v1 = (0,500,0), v3 = (0,0,500), v5 = (500,0,0)."
-    ),
-)
-
-
-def _stiffener_vertices(d):
-    L, H, b1, b2 = d
-    return [(0, 0, 0), (L, 0, 0), (L, 0, H), (0, 0, H), (0, b1, H), (0, -b2, H), (L, -b2, H), (L, b1, H)]
-
-
-T_STIFFENER = PolyhedralModel(
-    name="t-stiffener",
-    dim_names=("length", "height", "flange_1", "flange_2"),
-    vertex_fn=_stiffener_vertices,
-    # Table 1 edge-vertex relation: (1,4) (5,6) (5,8) (6,7) (1,2) (7,8) (2,3)
-    edges=((0, 3), (4, 5), (4, 7), (5, 6), (0, 1), (6, 7), (1, 2)),
-    faces=((0, 1, 2, 3), (4, 5, 6, 7)),  # web, flange (plates of no thickness)
-    design=(3000.0, 1000.0, 250.0, 250.0),
-    description=(
-        "Web and flange plates (Table 1: 8 vertices, 7 edges, 2 faces; Appendix A type 1: dof v1−v2 "
-        "length, v1−v4 height, v4−v5 and v4−v6 the two flange halves). Web v1 (0,0,0), v2 (L,0,0), "
-        "v3 (L,0,H), v4 (0,0,H); flange v5 (0,b1,H), v6 (0,−b2,H), v7 (L,−b2,H), v8 (L,b1,H). Edge 5 "
-        "(v1–v2) lies in the ground plane, edges 1 and 7 are vertical (Table 1 set-parameters)."
-    ),
-)
-
-
-def _strut_vertices(d):
-    w, run, h = d
-    return [(0, 0, 0), (w, 0, 0), (w, run, h), (0, run, h)]
-
-
-STRUT = PolyhedralModel(
-    name="strut",
-    dim_names=("width", "run", "height"),
-    vertex_fn=_strut_vertices,
-    edges=((0, 1), (1, 2), (2, 3), (3, 0)),
-    faces=((0, 1, 2, 3),),
-    design=(50.0, 100.0, 500.0),
-    description=(
-        "A flat rectangular bar leaning on its bottom edge (Appendix A type 4: dof v4−v3 = width, "
-        "v4−v1 = the long side, here its horizontal run and its height, perpendicular to the bottom "
-        "edge by construction). v1 (0,0,0), v2 (w,0,0), v3 (w,run,h), v4 (0,run,h) = Table 3."
-    ),
-)
-
-MODELS = {m.name: m for m in (CUBE, T_STIFFENER, STRUT)}

@@ -11,8 +11,8 @@ from lp.observations import CurvePoints
 from lp.problem import Problem, SolveOptions
 from lp.rotations import exp_so3, log_so3
 from lp.sim.curves import camera_variables
-from lp.primitives.polyhedra import (CUBE, MODELS, STRUT, T_STIFFENER, PolyEdgeCurve, PolyEdgePoints, PolyhedronVar,
-                                  noisy_segments, visible_segments)
+from lp.experiments.breuers import CUBE, MODELS, STRUT, T_STIFFENER
+from lp.primitives.polyhedra import PolyEdgeCurve, PolyEdgePoints, PolyhedronVar, noisy_segments, visible_segments
 
 from stats import binom_max, chi2_band
 

@@ -8,6 +8,7 @@ tangent to it; a post standing in front of a box hides the box points whose ray 
 from __future__ import annotations
 
 import csv
+from pathlib import Path
 
 import cv2
 import numpy as np
@@ -19,8 +20,11 @@ from lp.scene.writing import toml_dumps
 from lp.sim.part import corner_vertices, run_simulate, sample_visible, segments_with_endpoint_noise
 from lp.primitives import polyhedra
 from lp.primitives.csg import Box, Cylinder, Sphere
+from lp.vss.polyhedron import load_polyhedra
 
 from stats import std_ratio_band
+
+KNOWLEDGE_BASE = Path(__file__).resolve().parent.parent / "fixtures" / "vss" / "model.opc"
 
 W, H = 320, 240
 
@@ -219,7 +223,7 @@ def test_vertices():
 
 
 def test_segments_polyhedron_and_csg():
-    poly = polyhedra.PolyhedronVar("cube", model=polyhedra.CUBE)
+    poly = polyhedra.PolyhedronVar("cube", model=load_polyhedra(KNOWLEDGE_BASE, ("cube",))["cube"])
     value = poly.value_from(np.eye(3), (-250.0, -250.0, 0.0), (500.0, 500.0, 500.0))
     cams = [Camera(Intrinsics(500, 500, 255.5, 255.5, width=512, height=512),
                    Pose.look_at(C, (0.0, 0.0, 250.0)), n) for C, n in (((1800.0, -2400.0, 1500.0), "a"),

@@ -3,7 +3,8 @@ from one line-segment image each, against the paper's GM and GR results (Tables 
 
 Setup (docs/experiments-breuers.md says why each choice was made):
 
-- objects: :data:`lp.primitives.polyhedra.CUBE`, ``T_STIFFENER``, ``STRUT`` with the design dimensions of
+- objects: :data:`CUBE`, :data:`T_STIFFENER`, :data:`STRUT`, the polyhedra of the knowledge-base fixture
+  :data:`KNOWLEDGE_BASE` (:func:`lp.vss.polyhedron.polyhedral_model`), with the design dimensions of
   Table 3, at the identity pose (their frames are Table 3's coordinates);
 - cameras: Table 4's projection centres and angles, 512 × 512 px, f = :data:`F_PX` px, principal
   point at the centre, no distortion; the angles are read with :func:`R_cam_world_table4`;
@@ -30,7 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
-from lp.primitives.polyhedra import CUBE, STRUT, T_STIFFENER, PolyEdgePoints, PolyhedronVar, noisy_segments, visible_segments
+from lp.primitives.polyhedra import PolyEdgePoints, PolyhedronVar, noisy_segments, visible_segments
 
 from lp.camera import Camera, Intrinsics, Pose
 from lp.errors import LpError
@@ -40,6 +41,35 @@ from lp.problem import Problem, SolveOptions
 from lp.rotations import Rx, Ry, Rz
 from lp.sim.curves import camera_variables
 from lp.variables import Values
+from lp.vss.polyhedron import load_polyhedra
+
+#: the knowledge base the three objects come from (seed 000 Appendix A, Table 1; docs/vss.md)
+KNOWLEDGE_BASE = Path(__file__).resolve().parent.parent.parent / "fixtures" / "vss" / "model.opc"
+
+#: what the experiment's page says of each object
+DESCRIPTIONS = {
+    "cube": (
+        "Box on the ground (Appendix A type 6: dof v8−v1 = length along x, v5−v8 = width along y, "
+        "v7−v8 = height). Vertices v1 (0,W,0), v2 (0,W,H), v3 (0,0,H), v4 (0,0,0), v5 (L,0,0), "
+        "v6 (L,0,H), v7 (L,W,H), v8 (L,W,0): Table 3's v1 = (0,500,0), v3 = (0,0,500), v5 = (500,0,0)."
+    ),
+    "t-stiffener": (
+        "Web and flange plates (Table 1: 8 vertices, 7 edges, 2 faces; Appendix A type 1: dof v1−v2 "
+        "length, v1−v4 height, v4−v5 and v4−v6 the two flange halves). Web v1 (0,0,0), v2 (L,0,0), "
+        "v3 (L,0,H), v4 (0,0,H); flange v5 (0,b1,H), v6 (0,−b2,H), v7 (L,−b2,H), v8 (L,b1,H). Edge 5 "
+        "(v1–v2) lies in the ground plane, edges 1 and 7 are vertical (Table 1 set-parameters)."
+    ),
+    "strut": (
+        "A flat rectangular bar leaning on its bottom edge (Appendix A type 4: dof v4−v3 = width, "
+        "v4−v1 = the long side, here its horizontal run and its height, perpendicular to the bottom "
+        "edge by construction). v1 (0,0,0), v2 (w,0,0), v3 (w,run,h), v4 (0,run,h) = Table 3."
+    ),
+}
+
+#: name -> :class:`lp.primitives.polyhedra.PolyhedralModel` of the three objects
+MODELS = load_polyhedra(KNOWLEDGE_BASE, ("cube", "t-stiffener", "strut"), DESCRIPTIONS)
+#: the cube, t-stiffener and strut of the knowledge base as polyhedra
+CUBE, T_STIFFENER, STRUT = MODELS["cube"], MODELS["t-stiffener"], MODELS["strut"]
 
 #: image size (px), seed 000 §2.8
 WIDTH = HEIGHT = 512

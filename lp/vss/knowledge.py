@@ -94,12 +94,17 @@ class SetParameter:
 @dataclass(frozen=True)
 class Dimension:
     """lp's dimension of a model (Appendix A's "dof k: va - vb"): ``name``, the 1-based vertices
-    ``a`` and ``b`` whose distance it is, and the ``design`` value in mm."""
+    ``a`` and ``b`` whose distance it is, and the ``design`` value in mm.
+
+    ``axis`` (lp extension, default None: the Euclidean distance) is ``"x"``, ``"y"`` or ``"z"`` for
+    a dimension that is the difference of one coordinate of the two vertices in the object frame
+    (the strut's dof v4 - v1 splits into its horizontal run and its height)."""
 
     name: str
     a: int
     b: int
     design: float
+    axis: str | None = None
 
 
 @dataclass(frozen=True)
