@@ -203,7 +203,11 @@ def _model(ctx, tab, key) -> ObjectModel:
             ctx.table(d, k)
             ctx.keys(d, k, ("name", "between", "design", "axis"), "a dimension")
             a, b = _ints(ctx, ctx.require(d, k, "between", "the two vertices"), join_key(k, "between"), n=2)
-            axis = ctx.choice(d["axis"], join_key(k, "axis"), AXES, "axis") if "axis" in d else None
+            axis = None
+            if "axis" in d:
+                axis = ctx.string(d["axis"], join_key(k, "axis"))
+                if axis not in AXES:
+                    raise ctx.error(join_key(k, "axis"), f"unknown axis '{axis}'; the axes are x, y, z")
             dims.append(Dimension(ctx.string(ctx.require(d, k, "name"), join_key(k, "name")), a, b,
                                   ctx.number(ctx.require(d, k, "design", "mm"), join_key(k, "design")), axis))
     verts = []

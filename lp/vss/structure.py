@@ -72,7 +72,7 @@ def parse_linear(text: str) -> tuple:
                 coef *= float(val)
             else:
                 if name is not None:
-                    raise ValueError(f"'{name}*{val}' is not linear in '{s}'")
+                    raise ValueError(f"'{name}*{val}' multiplies two dimensions (the expression must be linear)")
                 name = val
             if i < len(toks) and toks[i] == ("op", "*"):
                 i += 1
@@ -272,7 +272,7 @@ def check_structure(model: ObjectModel, path, loc) -> None:
                 if frozenset((pv[a - 1], pv[b - 1])) != frozenset(m.edge_vertices[img - 1]):
                     raise InputError(path, loc(("perm", "edge", r)),
                                      f"model {m.name}: edge permutation {r + 1} sends edge {e} ({a},{b}) to edge {img} "
-                                     f"{tuple(m.edge_vertices[img - 1])}, but vertex permutation {r + 1} sends its ends to "
+                                     f"({m.edge_vertices[img - 1][0]},{m.edge_vertices[img - 1][1]}), but vertex permutation {r + 1} sends its ends to "
                                      f"({pv[a - 1]},{pv[b - 1]})")
     counts = {EOP_VERTEX: nv, EOP_EDGE: ne, EOP_FACE: nf}
     for i, sp in enumerate(m.set_parameters):
@@ -286,7 +286,7 @@ def check_structure(model: ObjectModel, path, loc) -> None:
         got = set()
         for p, val in sp.values:
             if p not in table:
-                raise InputError(path, where, f"model {m.name}: set {sp.eop_type} {sp.eop}: parameter {p} is not a {what} "
+                raise InputError(path, where, f"model {m.name}: set {sp.eop_type} {sp.eop}: parameter {p} is not {'an' if what[0] in 'aeiou' else 'a'} {what} "
                                               f"parameter (Appendix D: 1..{max(table)})")
             if p in got:
                 raise InputError(path, where, f"model {m.name}: set {sp.eop_type} {sp.eop}: parameter {p} is set twice")
