@@ -974,13 +974,15 @@ the same data (see *Targets*). `--json PATH` writes an object with `experiment`,
 `ours_mean_angle`, `converged_fraction`, and the bound: `crb_mean` (mm), `crb_mean_lo`, `crb_mean_hi`
 (the 95 % range of a `trials`-trial mean), `crb_rms` and `f_px_crb_equals_gm` (the focal length at which
 `crb_mean` would equal `paper_gm_mean`; null without a GM value). Code:
-`primitives/polyhedra.py` (models, edge curves, hidden lines), `lp/experiments/breuers.py`
+`fixtures/vss/model.opc` (the models, read by `lp.vss`, docs/vss.md), `primitives/polyhedra.py`
+(polyhedra, edge curves, hidden lines), `lp/experiments/breuers.py`
 (setup, trials, this page); tests: `tests/test_breuers.py`.
 
 ## Setup
 
 **Objects** (Table 3, the model of Table 1 and the degrees of freedom of Appendix A). Each object
-is a `lp.primitives.polyhedra.PolyhedronVar`: vertices are functions of named dimensions in the
+is a `lp.primitives.polyhedra.PolyhedronVar` of the knowledge base's model
+(`lp.vss.polyhedron.polyhedral_model`): vertices are functions of named dimensions in the
 object frame, edges are vertex pairs, faces are planar polygons used only for hidden-line removal.
 The truth is the design at the identity pose, i.e. the object frame is Table 3's coordinate frame.
 
