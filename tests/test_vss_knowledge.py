@@ -283,6 +283,8 @@ BAD = [
     ("bad_geometry_set.opc", "line 40", "set 2 7: edge 7 is not along the direction (1.0, 0.0, 0.0)"),
     ("bad_geometry_distance.opc", "line 14", "distance(5, 6, 200, 400) does not hold at the design: the distance is 500 mm"),
     ("bad_geometry_symmetry.opc", "line 2", "vertex permutation 2 (2 1 4 3 7 8 5 6) does not map the design shape onto itself"),
+    ("bad_geometry_face.opc", "line 2", "face 1 (vertices 1 2 3 4) is not planar at the design"),
+    ("bad_geometry_convex.opc", "line 2", "face 1 (vertices 1 2 3 4) is not convex at the design"),
     ("bad_key.toml", "model[0].vertex_edge", "unknown key for a model (did you mean 'vertex_edges'?)"),
     ("bad_edge_pair.toml", "model[0].edges[0]", "must hold 2 integers, it has 3"),
     ("bad_plane.toml", "model[0].set[0].plane.vectors", "must be an array of two 3-vectors"),

@@ -114,7 +114,8 @@ def check_model(model: ObjectModel, tol: float = TOLERANCE) -> None:
       3-vectors are checked (the 2D segment ends 7-10 are image data, not checked);
     - a vertex that lists an edge it does not end lies within that edge;
     - every vertex permutation is an isometry of the design vertices (``-1`` entries skipped);
-    - no edge has zero length.
+    - no edge has zero length; every face is a planar convex polygon with an area (hidden-line
+      removal, :func:`lp.primitives.polyhedra.occluded`, needs that).
 
     ``tol`` is the fraction of the model's size (largest vertex distance) or of a unit direction
     allowed as violation.
@@ -133,6 +134,24 @@ def check_model(model: ObjectModel, tol: float = TOLERANCE) -> None:
         w = p - a
         return float(np.linalg.norm(w - (w @ d) * d))
 
+    for f in range(1, len(model.face_edges) + 1):
+        cyc = face_cycle(model, f)
+        F = V[[v - 1 for v in cyc]]
+        n = np.zeros(3)
+        for i in range(len(F)):  # Newell's normal
+            n += np.cross(F[i], F[(i + 1) % len(F)])
+        if np.linalg.norm(n) <= eps * size:
+            _fail(model, model.line, f"face {f} (vertices {' '.join(map(str, cyc))}) has no area at the design")
+        n = _unit(n)
+        off = float(np.abs((F - F.mean(axis=0)) @ n).max())
+        if off > eps:
+            _fail(model, model.line, f"face {f} (vertices {' '.join(map(str, cyc))}) is not planar at the design "
+                                     f"(a vertex {off:.6g} mm off its plane)")
+        turns = [float(np.cross(F[(i + 1) % len(F)] - F[i], F[(i + 2) % len(F)] - F[(i + 1) % len(F)]) @ n)
+                 for i in range(len(F))]
+        if min(turns) < -eps * size:
+            _fail(model, model.line, f"face {f} (vertices {' '.join(map(str, cyc))}) is not convex at the design "
+                                     "(hidden-line removal needs convex faces)")
     for r in model.relations:
         name = f"{r.kind}({', '.join(map(str, r.args))})"
         if r.kind in ("parallel", "collinear"):
