@@ -315,3 +315,10 @@ def test_unknown_suffix_and_missing_file(tmp_path):
         load_knowledge_base(tmp_path / "kb.txt")
     with pytest.raises(InputError, match="no such file"):
         load_knowledge_base(tmp_path / "kb.opc")
+
+
+def test_counts_are_bounded():
+    """A model has at most MAX_ELEMENTS vertices (check_model compares all vertex pairs)."""
+    text = "MODEL x\nnr_of_vertices = 5000\nnr_of_edges = 1\nnr_of_faces = 0\nBEGIN edge-vertex-relation\n(1,2)\nEND\n"
+    with pytest.raises(InputError, match=r"^f.opc: line 2: model x: nr_of_vertices = 5000 is more than 1000$"):
+        parse_opc(text, "f.opc")

@@ -22,9 +22,12 @@ from lp.errors import InputError
 from lp.vss.knowledge import (EDGE_PARAMETERS, EOP_EDGE, EOP_FACE, EOP_TYPES, EOP_VERTEX, FACE_PARAMETERS,
                               RELATION_KINDS, VERTEX_PARAMETERS, ObjectModel)
 
-__all__ = ["AXES", "NAME_RE", "PARAMETERS", "parse_linear", "format_linear", "evaluate_linear",
+__all__ = ["MAX_ELEMENTS", "AXES", "NAME_RE", "PARAMETERS", "parse_linear", "format_linear", "evaluate_linear",
            "face_cycle", "check_structure"]
 
+#: at most this many vertices, edges or faces per model (an object part has tens; the checks compare
+#: all vertex pairs)
+MAX_ELEMENTS = 1000
 #: the axes a dimension may be measured along (lp extension of Appendix A's "dof: va - vb")
 AXES = ("x", "y", "z")
 #: a dimension name
@@ -199,6 +202,8 @@ def check_structure(model: ObjectModel, path, loc) -> None:
             raise InputError(path, loc(("model",)), f"model {m.name}: {name} is missing")
         if n < lo:
             raise InputError(path, loc(("count", name)), f"model {m.name}: {name} must be at least {lo}, not {n}")
+        if n > MAX_ELEMENTS:
+            raise InputError(path, loc(("count", name)), f"model {m.name}: {name} = {n} is more than {MAX_ELEMENTS}")
     if len(m.edge_vertices) != ne:
         raise InputError(path, loc(("edge", len(m.edge_vertices))),
                          f"model {m.name}: the edge-vertex relation has {len(m.edge_vertices)} edges; nr_of_edges = {ne}")
