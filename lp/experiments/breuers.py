@@ -5,7 +5,8 @@ Setup (docs/experiments-breuers.md says why each choice was made):
 
 - objects: :data:`CUBE`, :data:`T_STIFFENER`, :data:`STRUT`, the polyhedra of the knowledge-base fixture
   :data:`KNOWLEDGE_BASE` (:func:`lp.vss.polyhedron.polyhedral_model`), with the design dimensions of
-  Table 3, at the identity pose (their frames are Table 3's coordinates);
+  Table 3, at the identity pose (their frames are Table 3's coordinates); read when this module is
+  imported, from the repository's fixtures/ (a source checkout, as :mod:`lp.sim.cases`);
 - cameras: Table 4's projection centres and angles, 512 × 512 px, f = :data:`F_PX` px, principal
   point at the centre, no distortion; the angles are read with :func:`R_cam_world_table4`;
 - images: the visible part of each edge (ray-cast hidden-line removal, clipped to the image) as a
