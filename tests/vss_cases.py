@@ -18,7 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from lp.primitives.polyhedra import CUBE, T_STIFFENER
+from lp.experiments.breuers import CUBE, T_STIFFENER
 from lp.vss.knowledge import ObjectModel, Relation, SetParameter
 
 R = Relation
