@@ -3,7 +3,8 @@
     .venv/bin/python benchmarks/vss_opc.py              # about 10 s
     .venv/bin/python benchmarks/vss_opc.py --repeats 2000
 
-Two t-stiffener parts (Table 1's model with its two associations, from tests/vss_cases.py),
+Two t-stiffener parts (Table 1's model with its two associations, fixtures/vss/models.toml; the true
+geometry and the interpretation planes from tests/vss_cases.py),
 each the GR result of one camera on noise-free interpretation planes: A from Table 4's camera
 (edges 1-5 seen: 2 edges with extents, 4 vertices), B from a camera at the far end (edges 2-7:
 7 edges, 8 vertices). Prints, with BLAS/OpenMP threads pinned to 1 (threadpoolctl; the decision
@@ -31,14 +32,14 @@ import numpy as np
 from threadpoolctl import threadpool_limits
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
-from vss_cases import C_T_STIFFENER, T_STIFFENER_MODEL, T_STIFFENER_TRUE, planes_from_truth  # noqa: E402
+from vss_cases import C_T_STIFFENER, T_STIFFENER_TRUE, planes_from_truth  # noqa: E402
 
 from lp.vss.compatibility import associations, compatible, insert, relabel  # noqa: E402
 from lp.vss.engine import reconstruct  # noqa: E402
+from lp.vss.models_toml import read_models_toml  # noqa: E402
 from lp.vss.parts import ObjectPart  # noqa: E402
 
-MODEL = dataclasses.replace(T_STIFFENER_MODEL, edge_perms=((1, 2, 3, 4, 5, 6, 7), (7, 6, 4, 3, 5, 2, 1)),
-                            vertex_perms=((1, 2, 3, 4, 5, 6, 7, 8), (2, 1, 4, 3, 7, 8, 5, 6)))
+MODEL = read_models_toml(Path(__file__).resolve().parents[1] / "fixtures" / "vss" / "models.toml")["t-stiffener"]
 C2 = np.array([5000.0, -2000.0, 4000.0])
 
 

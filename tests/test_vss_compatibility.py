@@ -14,36 +14,36 @@ from lp.errors import InputError
 from lp.vss.compatibility import (OPCOptions, associations, compatible, insert, lateral_distance, merge_extents,
                                   relabel, render_model_data, vertex_within_extent)
 from lp.vss.engine import WorldFact, reconstruct
-from lp.vss.knowledge import ObjectModel, Relation
+from lp.vss.models_toml import read_models_toml
+from lp.vss.polyhedron import check_model
 from lp.vss.parts import ObjectPart, PartEdge, PartVertex, parts_from_dict, parts_to_dict, read_parts, write_parts
 
-from vss_cases import C_T_STIFFENER, T_STIFFENER_MODEL, T_STIFFENER_TRUE, planes_from_truth
+from vss_cases import C_T_STIFFENER, T_STIFFENER_TRUE, planes_from_truth
 
 ROOT = Path(__file__).resolve().parents[1]
 DATA = ROOT / "tests" / "data" / "vss_parts"
 
+KB = read_models_toml(ROOT / "fixtures" / "vss" / "rectangle.toml")
 ROT = ((1, 2, 3, 4), (4, 1, 2, 3), (3, 4, 1, 2), (2, 3, 4, 1))
-MIRROR_E = ((1, 4, 3, 2), (3, 2, 1, 4), (2, 1, 4, 3), (4, 3, 2, 1))
-MIRROR_V = ((2, 1, 4, 3), (4, 3, 2, 1), (3, 2, 1, 4), (1, 4, 3, 2))
 
 
 def rectangle(mirrored=False, perms=True):
-    """fixtures/vss/rectangle.toml in code (the TOML reader is not on main yet)."""
-    ep, vp = (ROT + MIRROR_E, ROT + MIRROR_V) if mirrored else (ROT, ROT)
-    return ObjectModel("rectangle", None, 4, 4, 1, ((1, 2), (2, 3), (3, 4), (4, 1)), ((1, 2, 3, 4),),
-                       ((1, 4), (1, 2), (2, 3), (3, 4)),
-                       (Relation("parallel", (1, 3)), Relation("parallel", (2, 4)), Relation("perpendicular", (1, 4))),
-                       ep if perms else (), vp if perms else ())
+    """The rectangle of §4.5 (fixtures/vss/rectangle.toml); ``mirrored``: with the 8 associations
+    (the fixture's "rectangle-mirrored", named "rectangle" here so that the parts' type matches);
+    ``perms=False``: without its tables (the identity only)."""
+    m = dataclasses.replace(KB["rectangle-mirrored"], name="rectangle") if mirrored else KB["rectangle"]
+    return m if perms else dataclasses.replace(m, edge_perms=(), vertex_perms=())
 
 
-def test_rectangle_fixture_matches_code():
-    tomllib = pytest.importorskip("tomllib")
-    doc = tomllib.loads((ROOT / "fixtures" / "vss" / "rectangle.toml").read_text())
-    for tab, mirrored in zip(doc["model"], (False, True)):
-        m = rectangle(mirrored)
-        assert [tuple(e) for e in tab["edges"]] == list(m.edge_vertices)
-        assert tuple(map(tuple, tab["edge_perms"])) == m.edge_perms
-        assert tuple(map(tuple, tab["vertex_perms"])) == m.vertex_perms
+def test_rectangle_fixture():
+    for name in KB.names():
+        check_model(KB[name])          # the design maps onto itself under every row
+    m = KB["rectangle"]
+    assert m.edge_vertices == ((1, 2), (2, 3), (3, 4), (4, 1)) and m.set_parameters == ()
+    assert m.edge_perms == ROT == m.vertex_perms                       # Table 8
+    assert KB["rectangle-mirrored"].edge_perms[:4] == ROT and len(KB["rectangle-mirrored"].edge_perms) == 8
+    assert {(r.kind, r.args) for r in m.relations} == {("parallel", (1, 3)), ("parallel", (2, 4)),
+                                                       ("perpendicular", (1, 4))}
 
 
 def P(*x):
@@ -101,6 +101,7 @@ def test_table8_associations():
 
 def test_relabel_minus_one_not_applicable():
     m = dataclasses.replace(rectangle(), edge_perms=((1, 2, 3, 4), (-1, 1, 2, 3)), vertex_perms=ROT[:2])
+    assert associations(m)[1].edges == (-1, 1, 2, 3)
     part = ObjectPart("rectangle", (PartEdge(1, P(0, 0, 0), P(1, 0, 0)),))
     assert isinstance(relabel(part, associations(m)[1]), str)
     d = compatible(m, part, part, stop_at_first=False)
@@ -263,8 +264,7 @@ def test_section45_tables_11_12(ops):
 
 # --- t-stiffener from two cameras ------------------------------------------------------------------
 
-TS = dataclasses.replace(T_STIFFENER_MODEL, edge_perms=((1, 2, 3, 4, 5, 6, 7), (7, 6, 4, 3, 5, 2, 1)),
-                         vertex_perms=((1, 2, 3, 4, 5, 6, 7, 8), (2, 1, 4, 3, 7, 8, 5, 6)))
+TS = read_models_toml(ROOT / "fixtures" / "vss" / "models.toml")["t-stiffener"]      # Table 1, two associations
 C2 = np.array([5000.0, -2000.0, 4000.0])
 
 
