@@ -224,7 +224,8 @@ def vertex_within_extent(v, p1, p2, d_margin: float, lateral_tol: float):
 
 
 def _angle_deg(u, w):
-    """The angle (degrees, 0-90) between two unit directions as lines; atan2 keeps small angles exact."""
+    """The angle (degrees, 0-90) between two directions (any lengths) as lines; atan2 keeps small
+    angles exact."""
     u, w = _t(u), _t(w)
     return math.degrees(math.atan2(_cross_norm(u, w), abs(_dot(u, w))))
 
@@ -287,22 +288,29 @@ def _facts(extents, vertices):
 
 
 def _model_data(model, topo, extents, vertices, result):
-    edges = {}
+    """The :class:`ModelData` of a GR run, and per edge its known extent as 3-tuples (for §4.4)."""
+    edges, spans = {}, {}
+    base = result.base
+    vt = {v: f.p for v in range(1, model.n_vertices + 1) if (f := base.vertex[v]) is not None}
     for e in range(1, model.n_edges + 1):
         er = result.edges[e]
         ext = extents.get(e)
         d = er.direction if er.direction is not None else (
             (ext[1] - ext[0]) / np.linalg.norm(ext[1] - ext[0]) if ext is not None else None)
-        pts = list(ext) if ext is not None else []
-        for v in topo.ends[e]:
-            if v in result.vertices:
-                pts.append(result.vertices[v])
         known = None
-        if d is not None and len(pts) >= 2:
-            t = [float(p @ d) for p in pts]
-            known = (pts[int(np.argmin(t))], pts[int(np.argmax(t))])
+        if d is not None:
+            pts = [(p, _t(p)) for p in ext] if ext is not None else []
+            for v in topo.ends[e]:
+                if v in vt:
+                    pts.append((result.vertices[v], vt[v]))
+            if len(pts) >= 2:
+                dt = _t(d)
+                t = [_dot(q, dt) for _, q in pts]
+                lo, hi = t.index(min(t)), t.index(max(t))
+                known = (pts[lo][0], pts[hi][0])
+                spans[e] = (pts[lo][1], pts[hi][1])
         edges[e] = EdgeData(ext, d, er.point, er.complete, known)
-    return ModelData(edges, dict(result.vertices), frozenset(vertices), dict(extents), result)
+    return ModelData(edges, dict(result.vertices), frozenset(vertices), dict(extents), result), spans, vt
 
 
 def _classify(c):
@@ -318,15 +326,12 @@ def _classify(c):
 def _run(model, topo, extents, vertices, opt):
     """Steps 1/3: GR's rules on the data, then §4.4 on the known extents; (ModelData, contradiction)."""
     res = reconstruct(model, (), opt.gr, facts=_facts(extents, vertices))
-    data = _model_data(model, topo, extents, vertices, res)
+    data, spans, vt = _model_data(model, topo, extents, vertices, res)
     if res.contradiction is not None:
         bad = _classify(res.contradiction)
         return dataclasses.replace(data, contradiction=bad), bad
-    verts = [(v, _t(p)) for v, p in data.vertices.items()]
-    for e, ed in data.edges.items():
-        if ed.known_extent is None:
-            continue
-        p1, p2 = _t(ed.known_extent[0]), _t(ed.known_extent[1])
+    verts = list(vt.items())
+    for e, (p1, p2) in spans.items():
         skip = topo.on_edge[e]                     # its ends are at the ends; a T-junction's vertex lies on it
         ends = topo.ends[e]
         for v, p in verts:
@@ -412,22 +417,23 @@ def _compare(data_a, b, opt):
     """Step 2: B's data against the model's after A; the first contradiction or None."""
     for e in b.edges:
         ed = data_a.edges[e.edge]
+        q1, q2 = _t(e.p1), _t(e.p2)
         if ed.direction is not None:
-            ang = _angle_deg(e.direction, ed.direction)
+            ang = _angle_deg(_sub(q2, q1), ed.direction)
             if ang > opt.angle_tol_deg:
                 src = "given" if ed.extent is not None else "derived"
                 return OPCContradiction("direction", f"E{e.edge}", ang, opt.angle_tol_deg,
                                         f"edge {e.edge}: angle {ang:.6g} deg between the part's edge "
                                         f"{e.name or e.edge} and the model's {src} direction exceeds {opt.angle_tol_deg:g}")
         if ed.extent is not None:
-            lat = _lateral((_t(ed.extent[0]), _t(ed.extent[1])), (_t(e.p1), _t(e.p2)))
+            lat = _lateral((_t(ed.extent[0]), _t(ed.extent[1])), (q1, q2))
             if lat > opt.lateral_tol:
                 return OPCContradiction("lateral-distance", f"E{e.edge}", lat, opt.lateral_tol,
                                         f"edge {e.edge}: lateral distance {lat:.6g} mm of the part's edge "
                                         f"{e.name or e.edge} from the model's exceeds {opt.lateral_tol:g}")
         elif ed.complete:
             q, dd = _t(ed.point), _t(ed.direction)
-            lat = max(_cross_norm(_sub(_t(p), q), dd) for p in (e.p1, e.p2))
+            lat = max(_cross_norm(_sub(p, q), dd) for p in (q1, q2))
             if lat > opt.lateral_tol:
                 return OPCContradiction("lateral-distance", f"E{e.edge}", lat, opt.lateral_tol,
                                         f"edge {e.edge}: the part's edge {e.name or e.edge} lies {lat:.6g} mm "
