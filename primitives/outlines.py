@@ -161,9 +161,12 @@ class _SideOutline(_Outline):
         return vadd(base, vscale(t, g))
 
     def line(self, values, center):
-        """(base point, direction g (not unit for a cone)) of the generator; P(t) = base + t g (numpy)."""
-        base, g = self._line([np.asarray(x, float) for x in values], self._centre_tuple(center))
-        return np.array(base, float), np.array(g, float)
+        """(base point, direction g (not unit for a cone)) of the generator; P(t) = base + t g (numpy).
+        NaN, without a warning, when ``center`` sees no such generator (inside the cylinder, or where
+        the cone's tangent condition has no solution): the callers test the result for finiteness."""
+        with np.errstate(invalid="ignore", divide="ignore"):
+            base, g = self._line([np.asarray(x, float) for x in values], self._centre_tuple(center))
+            return np.array(base, float), np.array(g, float)
 
     def init_t(self, values, origin, directions):
         base, g = self.line(values, origin)

@@ -480,7 +480,8 @@ def outline_samples(res, camera: Camera, owners, spacing_px: float, shape, rays,
     within 1e-4 × the shape's size of a curved primitive surface (:func:`lp.primitives.cad.curved_surface_of`)
     is sampled along its projection (:func:`spaced_index`, points on HLR's polyline), matched to the
     solid's outline curve (:func:`match_outline`; the samples then move onto that curve, at its
-    parameters ``t``), and the samples occluded by ``rays`` (None: no ray test; ``tol_px`` as in
+    parameters ``t``), and the samples outside the image (:func:`in_image`, none when the camera has
+    no image size) and those occluded by ``rays`` (None: no ray test; ``tol_px`` as in
     :func:`visible_samples`) dropped. Returns a list of :class:`OutlineSamples`."""
     from lp.primitives import cad
 
@@ -504,7 +505,13 @@ def outline_samples(res, camera: Camera, owners, spacing_px: float, shape, rays,
             exact = np.asarray(curve.points_np([value], tt, camera.pose.C_world), float)
             if exact.shape == p.shape and np.isfinite(exact).all():
                 p = exact
-        if rays is not None:
+        # only the samples inside the image go on (and to the ray test): a long focal length magnifies
+        # the projected outline (f = 320000 px: ~10^6 samples, ~20 s of ray tests per view) while the
+        # image keeps its size
+        inside = in_image(camera.project(p), camera)
+        if not inside.all():
+            p, tt = p[inside], (tt[inside] if tt is not None else None)
+        if rays is not None and len(p):
             z = camera.pose.to_cam(p)[:, 2]
             keep = ~rays.occluded(camera.pose.C_world, p, tol_px * z / min(camera.intrinsics.fx, camera.intrinsics.fy))
             p, tt = p[keep], (tt[keep] if tt is not None else None)

@@ -28,7 +28,7 @@ import sys
 
 from lp.errors import EXIT_ERROR, InputError, LpError, one_line
 
-__all__ = ["main", "build_parser", "error_message", "COMMANDS", "PROG"]
+__all__ = ["main", "build_parser", "error_message", "printable", "COMMANDS", "PROG"]
 
 PROG = "lp"
 
@@ -59,7 +59,14 @@ def error_message(exc: BaseException, scene_path=None) -> str:
     msg = one_line(str(exc)) or type(exc).__name__
     if scene_path is not None and not isinstance(exc, InputError):
         msg = f"{scene_path}: {msg}"
-    return msg
+    return printable(msg)
+
+
+def printable(text: str) -> str:
+    """``text`` with every character that is not printable (control characters such as a carriage
+    return, line and paragraph separators, tabs) written as its Python escape (``\\r``, ``\\x01``):
+    a message quoting a user's value stays one line on a terminal and for ``splitlines``."""
+    return "".join(c if c == " " or c.isprintable() else c.encode("unicode_escape").decode("ascii") for c in text)
 
 
 def _version() -> str:
@@ -108,7 +115,7 @@ def main(argv=None) -> int:
         return exc.exit_code
     except (FileNotFoundError, IsADirectoryError, PermissionError) as exc:
         name = exc.filename if exc.filename is not None else scene_path
-        print(f"{PROG}: error: {name}: {exc.strerror or exc}", file=sys.stderr)
+        print(f"{PROG}: error: {printable(one_line(f'{name}: {exc.strerror or exc}'))}", file=sys.stderr)
         return EXIT_ERROR
     except KeyboardInterrupt:
         print(f"{PROG}: interrupted", file=sys.stderr)

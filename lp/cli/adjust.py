@@ -9,6 +9,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
+from lp.cli import printable
 from lp.errors import EXIT_NOT_CONVERGED, EXIT_NOT_TRUSTWORTHY, EXIT_OK, InputError, one_line
 from lp.outputs import STDOUT, claim_stdout, note_written, write_output
 
@@ -97,7 +98,7 @@ def run(args) -> int:
     if (step or stl) and not scene.parts:
         raise InputError(args.scene, None, f"{'--step' if step else '--stl'}: the scene has no [parts.NAME] to export")
     for w in scene.warnings:
-        print(f"lp: warning: {w}", file=sys.stderr)
+        print(f"lp: warning: {printable(one_line(w))}", file=sys.stderr)
     solution = scene.solve()
     report = scene.report(solution, scale_by_sigma0=False if args.apriori else None)
     n_res = scene.report_options.n_residuals
@@ -117,7 +118,7 @@ def run(args) -> int:
         for path in written:
             note_written(path, f"{Path(path).suffix.lstrip('.').upper() or 'CAD'} of the adjusted part", args.quiet)
     for w in report.warnings:
-        print(f"lp: warning: {one_line(w.message)}", file=sys.stderr)
+        print(f"lp: warning: {printable(one_line(w.message))}", file=sys.stderr)
     if not solution.converged:
         print(f"lp: warning: the adjustment did not converge: {solution.message}", file=sys.stderr)
         return EXIT_NOT_CONVERGED

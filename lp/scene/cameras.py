@@ -176,7 +176,7 @@ def parse_cameras(ctx: ParseContext, data: dict) -> CameraSection:
         else:
             if "file" in tab:
                 fkey = join_key(key, "file")
-                fpath = ctx.resolve(ctx.string(tab["file"], fkey))
+                fpath = ctx.resolve(ctx.string(tab["file"], fkey), fkey)
                 if not fpath.is_file():
                     raise ctx.error(fkey, f"camera file not found: {fpath}")
                 for k in intr_keys:

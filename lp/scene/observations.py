@@ -56,7 +56,7 @@ def _rows(ctx: ParseContext, tab: dict, key: str, columns: tuple, text_columns: 
     if "file" in tab:
         fkey = join_key(key, "file")
         fname = ctx.string(tab["file"], fkey)
-        fpath = ctx.resolve(fname)
+        fpath = ctx.resolve(fname, fkey)
         if not fpath.exists():
             raise ctx.error(fkey, f"file not found: {fpath}")
         data, lines = read_csv_table(fpath, columns, text_columns)

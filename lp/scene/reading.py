@@ -11,6 +11,7 @@ from __future__ import annotations
 import csv
 import difflib
 import math
+import os
 import re
 import tomllib
 from dataclasses import dataclass, field
@@ -25,7 +26,7 @@ from lp.scene.csvlines import csv_lines, regular_file
 from lp.variables import CircleVar, LineVar, Point3Var, PoseVar, Values
 
 __all__ = ["SCENE_EXTENSIONS", "ALIASES", "MAX_MAGNITUDE", "MAX_INTEGER", "MIN_DIRECTION_NORM", "MAX_NESTING", "MIN_F_PX", "MAX_F_PX", "MAX_IMAGE_SIZE_PX",
-           "MAX_VALUES", "MAX_SCENE_BYTES", "ParseContext", "Section", "join_key", "type_name", "expand_names",
+           "MAX_VALUES", "MAX_SCENE_BYTES", "MAX_PATH_BYTES", "MAX_NAME_BYTES", "ParseContext", "Section", "join_key", "type_name", "expand_names",
            "read_document", "read_csv_table"]
 
 #: file extensions of scene files and their format.
@@ -48,6 +49,9 @@ MAX_NESTING = 100
 MAX_VALUES = 10_000_000
 #: the largest scene file read (bytes).
 MAX_SCENE_BYTES = 64 << 20
+#: the longest file path and path component (bytes) a scene may name (Linux's PATH_MAX and NAME_MAX:
+#: the system refuses longer ones with an error, not "not found").
+MAX_PATH_BYTES, MAX_NAME_BYTES = 4096, 255
 
 #: aliases accepted in ``free`` / ``fixed`` lists, per variable kind, besides the tangent names.
 ALIASES = {
@@ -113,10 +117,23 @@ class ParseContext:
         """The InputError (not raised) of ``problem`` at key path ``key`` of this file."""
         return InputError(self.path, key, problem)
 
-    def resolve(self, name: str) -> Path:
-        """A file name of the scene as a path: ``~`` expanded, relative names from the scene's directory."""
-        p = Path(name).expanduser()
-        return p if p.is_absolute() else self.base / p
+    def resolve(self, name: str, key=None) -> Path:
+        """A file name of the scene (the value at ``key``) as a path: ``~`` expanded, relative names from
+        the scene's directory. InputError at ``key`` for a name the system cannot look up (an empty
+        name, a NUL character, an unknown ``~user``, a name or path component longer than the system
+        accepts): asking the system about such a path raises instead of answering "not found"."""
+        if not name.strip():
+            raise self.error(key, "is an empty file name")
+        if "\0" in name:
+            raise self.error(key, "the file name contains a NUL character")
+        try:
+            p = Path(name).expanduser()
+        except RuntimeError:  # ~user of no such user
+            raise self.error(key, f"cannot expand the '~' of the file name {name[:80]!r}") from None
+        p = p if p.is_absolute() else self.base / p
+        if len(os.fsencode(p)) >= MAX_PATH_BYTES or any(len(os.fsencode(c)) > MAX_NAME_BYTES for c in p.parts):
+            raise self.error(key, f"the file name is too long ({len(name)} characters)")
+        return p
 
     # -- typed getters: each returns the checked value or raises InputError at ``key`` ----------
     def table(self, v, key) -> dict:
