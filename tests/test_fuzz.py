@@ -4,7 +4,10 @@
   nesting, a FIFO, a system file as a CSV) gives one line ``lp: error: FILE: KEY: PROBLEM`` with exit
   code 2 (exit 1 for an adjustment that diverged during the iterations), fast;
 - the command-line numbers of ``lp montecarlo`` and ``lp simulate`` out of range: one line naming the option;
-- the fuzzing of mutated fixtures is tools/fuzz_scenes.py (not yet in the suite).
+- the cases the long fuzz run (tools/fuzz_scenes.py) and the fuzzing test (tests/test_fuzz_hypothesis.py)
+  found, each a one-line error now: control characters of a value in the error line, a file name the
+  system cannot look up, a numpy warning before the line, a telephoto camera's outline sampled far
+  outside its image.
 """
 from __future__ import annotations
 
@@ -47,6 +50,11 @@ REPRODUCERS = [
     ("bad_a62.toml", "simulate.points_per_curve: is out of range (20000000)"),
     ("bad_a82.toml", "curves.rim.initial.normal[0]: is out of range"),
     ("bad_a93.toml", "/dev/zero: is not a regular file"),
+    # a 1000x focal length: the outline's samples outside the 200 x 200 px image went through the ray
+    # test (> 60 s); now only the inside ones, none here
+    ("slow_spheroid_f_320000.toml", "parts.spheroid: no visible edge or outline of this part falls in any image"),
+    # the issue's 23.5 s (6.33 GiB before the chunked distances): the height is unseen, quickly
+    ("hang_oom_cylinder_height_6807.toml", "the height of cylinder 'c' is not determined"),
 ]
 
 
@@ -178,3 +186,46 @@ def test_simulate_options_out_of_range(opts, fragment, tmp_path, capsys):
     code = main(["simulate", s, s, "--out", str(tmp_path / "o"), "-q", "--images", "none", *opts])
     assert_one_line_error(code, capsys.readouterr().err, fragment)
     assert not (tmp_path / "o").exists()
+
+
+def test_control_characters_of_a_value_are_escaped_in_the_error_line(capsys):
+    """Fuzz case: a curve type "\\x01\\r" was quoted raw, the carriage return split the error line."""
+    code, err = _adjust(DATA / "noisy_control_characters_in_type.toml", capsys)
+    assert_one_line_error(code, err, r"curves.edge_front.type: unknown curve type '\x01\r'")
+
+
+def test_error_message_escapes_every_unprintable_character():
+    from lp.cli import error_message
+    from lp.errors import InputError
+
+    msg = error_message(InputError("s.toml", "k", "bad 'a\rb\tc\u2028d\x1be' é"))
+    assert msg == r"s.toml: k: bad 'a\rb\tc\u2028d\x1be' é" and len(msg.splitlines()) == 1
+
+
+@pytest.mark.parametrize("name,fragment", [
+    ("(" * 300 + "a" + ")" * 300, "the file name is too long (601 characters)"),
+    ("x" * 5000, "the file name is too long (5000 characters)"),
+    ("~no_such_user_lp_fuzz/o.csv", "cannot expand the '~'"),
+    ("a\x00b.csv", "the file name contains a NUL character"),
+    ("  ", "must not be empty"),
+], ids=["component-601", "path-5000", "tilde-user", "nul", "blank"])
+def test_a_file_name_the_system_cannot_look_up_is_a_one_line_error(name, fragment, tmp_path, capsys):
+    """Fuzz case: a 601-character CSV name raised OSError (File name too long) out of Path.exists()."""
+    import json
+
+    text = (DATA / "bad_a94_fifo.toml").read_text()
+    assert 'file = "fifo.csv"' in text
+    (tmp_path / "s.toml").write_text(text.replace('file = "fifo.csv"', f"file = {json.dumps(name)}"))
+    code, err = _adjust(tmp_path / "s.toml", capsys)
+    assert_one_line_error(code, err, "s.toml: observations[0].file: " + fragment)
+
+
+def test_a_camera_where_a_cone_has_no_outline_gives_no_numpy_warning(capsys):
+    """Fuzz case (table11, the frustum's start 203 m up): its outline's start line is NaN, and numpy's
+    "invalid value encountered in sqrt" was printed before the one-line error."""
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        code, err = _adjust(DATA / "noisy_cone_outline_no_generator.toml", capsys)
+    assert_one_line_error(code, err, "frustum:outline+ in left: no starting curve parameter")
