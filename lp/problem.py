@@ -85,6 +85,10 @@ REASSOCIATION_COST_RATIO = 1.5
 REASSOCIATION_STALL = 0.5
 #: most samples of one curve in one view per re-association
 REASSOCIATION_MAX_SAMPLES = 200_000
+#: most neighbours within REASSOCIATION_CROWD_PX looked up per sample for the crowding test: a sample
+#: with this many is taken as crowded without listing them (where a curve runs into a vanishing point,
+#: all pairs of its samples were ~10^9 pairs and a std::bad_alloc)
+REASSOCIATION_CROWD_NEIGHBOURS = 64
 
 
 @dataclass
@@ -452,14 +456,21 @@ class AnalyzedProblem:
                 return np.minimum(d, arc[-1] - d) if closed else d
 
             # (on every third sample, at most 1.5 px apart: two parts within 3 px still meet there)
+            # (at most REASSOCIATION_CROWD_NEIGHBOURS each: a sample with that many is crowded as such)
             coarse = np.arange(0, n_g, 3)
-            pairs = cKDTree(q_grid[coarse]).query_pairs(REASSOCIATION_CROWD_PX, output_type="ndarray")
+            kq = min(REASSOCIATION_CROWD_NEIGHBOURS + 1, len(coarse))
+            dq, nq = cKDTree(q_grid[coarse]).query(q_grid[coarse], k=kq,
+                                                   distance_upper_bound=np.nextafter(REASSOCIATION_CROWD_PX, np.inf))
+            dq, nq = dq.reshape(len(coarse), -1), nq.reshape(len(coarse), -1)
+            near = np.isfinite(dq)
+            i_near, k_near = np.nonzero(near)
+            pairs = np.stack([coarse[i_near], coarse[nq[i_near, k_near]]], axis=1)
+            far = pairs[along(pairs[:, 0], pairs[:, 1]) > 2 * REASSOCIATION_CROWD_PX].ravel()
+            if kq > REASSOCIATION_CROWD_NEIGHBOURS:
+                far = np.concatenate([far, coarse[near.all(axis=1)]])
             crowded = np.zeros(n_g, bool)
-            if len(pairs):
-                pairs = coarse[pairs]
-                far = pairs[along(pairs[:, 0], pairs[:, 1]) > 2 * REASSOCIATION_CROWD_PX].ravel()
-                for o in (-2, -1, 0, 1, 2):
-                    crowded[np.clip(far + o, 0, n_g - 1)] = True
+            for o in (-2, -1, 0, 1, 2):
+                crowded[np.clip(far + o, 0, n_g - 1)] = True
             # (the sample at the current t stands for the current foot: within half a sample spacing)
             d_now = q_rows - q_grid[j_now]
             off_curve = ~(np.einsum("ni,ni->n", d_now, d_now) <= REASSOCIATION_CROWD_PX ** 2)

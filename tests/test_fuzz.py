@@ -229,3 +229,44 @@ def test_a_camera_where_a_cone_has_no_outline_gives_no_numpy_warning(capsys):
         warnings.simplefilter("error")
         code, err = _adjust(DATA / "noisy_cone_outline_no_generator.toml", capsys)
     assert_one_line_error(code, err, "frustum:outline+ in left: no starting curve parameter")
+
+
+def test_a_curve_running_into_its_vanishing_point_is_reassociated_in_bounded_memory(capsys):
+    """Fuzz case: a 200 m cylinder's outline (table11) crowds ~86,000 grid samples near its vanishing
+    point; the crowding test listed all pairs within 3 px (~10^9) and died of std::bad_alloc under a
+    4 GiB limit. Under 2.5 GiB more than this process holds it now converges (exit 0, the unobserved
+    frustum's warning only)."""
+    import resource
+
+    soft, hard = resource.getrlimit(resource.RLIMIT_AS)
+    with open("/proc/self/statm") as f:
+        vm = int(f.read().split()[0]) * resource.getpagesize()
+    limit = vm + (5 << 29)
+    if hard != resource.RLIM_INFINITY and limit > hard:
+        pytest.skip("the address-space limit is already lower")
+    resource.setrlimit(resource.RLIMIT_AS, (limit, hard))
+    try:
+        code, err = _adjust(DATA / "memory_reassociation_vanishing_point.yaml", capsys)
+    finally:
+        resource.setrlimit(resource.RLIMIT_AS, (soft, hard))
+    lines = err.strip().splitlines()
+    assert code == 0 and len(lines) == 1 and "primitive 'frustum'" in lines[0], err
+
+
+def test_a_camera_file_matrix_of_1e308_rows_is_refused_before_opencv_allocates_it(tmp_path):
+    """Fuzz case: ``rows: 1e308`` in a camera file made OpenCV try to allocate 80 GiB."""
+    from lp.camera import Intrinsics
+    from lp.errors import InputError
+    from lp.scene.opencv import read_camera_yaml, write_camera_yaml
+
+    path = tmp_path / "camera.yml"
+    write_camera_yaml(path, Intrinsics(fx=320.0, fy=320.0, cx=99.5, cy=99.5, width=200, height=200))
+    text = path.read_text()
+    assert read_camera_yaml(path).fx == 320.0
+    lines = text.splitlines()
+    i = next(k for k, ln in enumerate(lines) if ln.startswith("distortion_coefficients"))
+    j = next(k for k in range(i, len(lines)) if lines[k].strip().startswith("rows:"))
+    lines[j] = lines[j].split(":")[0] + ": 1e308"
+    path.write_text("\n".join(lines) + "\n")
+    with pytest.raises(InputError, match=r"distortion_coefficients.rows: must be an integer from 1 to 16, not '1e308'"):
+        read_camera_yaml(path)

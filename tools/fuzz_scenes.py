@@ -436,7 +436,7 @@ def outcome(code, err: str, nan: bool = False) -> str:
     lines = [ln for ln in err.splitlines() if ln.strip()]
     if code is None:
         return "hang"
-    if code == EXIT_MEMORY or "MemoryError" in err or "bad_alloc" in err or "Standard_OutOfMemory" in err:
+    if code == EXIT_MEMORY or (code != 2 and any(m in err for m in ("MemoryError", "bad_alloc", "OutOfMemory"))):
         return "memory"
     if code < 0:
         return "crash"

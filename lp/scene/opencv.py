@@ -10,6 +10,7 @@ Every problem with a file raises :class:`lp.errors.InputError` naming the file, 
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 import cv2
@@ -35,9 +36,36 @@ MAX_CAMERA_BYTES = 16 << 20
 # ----------------------------------------------------------------------------------------------
 
 
+#: the largest ``rows`` / ``cols`` of a matrix of a camera file (the largest is a 1 x 14 distortion row).
+MAX_MATRIX_DIM = 16
+_DIM_LINE = re.compile(r"^(\s*)(rows|cols)\s*:\s*(.*?)\s*$")
+
+
+def _check_matrix_sizes(path: Path) -> None:
+    """InputError naming the matrix key, before OpenCV reads the file, for a ``rows`` or ``cols`` that
+    is not an integer from 1 to :data:`MAX_MATRIX_DIM`: OpenCV allocates rows x cols first (``rows:
+    1e308`` asked for 80 GiB)."""
+    try:
+        lines = path.read_bytes().decode("utf-8", errors="replace").splitlines()
+    except OSError:
+        return  # reported by FileStorage below
+    key = None
+    for ln in lines:
+        top = re.match(r"^([A-Za-z_][\w-]*)\s*:", ln)
+        if top:
+            key = top.group(1)
+        m = _DIM_LINE.match(ln)
+        if m and m.group(1):
+            v = m.group(3)
+            if not (v.isdigit() and 1 <= int(v) <= MAX_MATRIX_DIM):
+                raise InputError(path, f"{key}.{m.group(2)}" if key else m.group(2),
+                                 f"must be an integer from 1 to {MAX_MATRIX_DIM}, not {v[:40]!r}")
+
+
 def _open_for_reading(path: Path) -> cv2.FileStorage:
     """Open ``path`` as a FileStorage, raising InputError if it is missing or does not parse."""
     regular_file(path, None, "camera file", MAX_CAMERA_BYTES)
+    _check_matrix_sizes(path)
     try:
         fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_READ)
     except (cv2.error, SystemError) as e:
