@@ -54,6 +54,7 @@ LONGEST_FIRST = [
     "test_reassociation.py",  # the 50-trial Monte Carlo of the skew cylinders
     "test_measure.py::test_an_edge_of_two_leaves_is_not_used",  # 25 s
     "test_photometry.py",  # 24 s
+    "test_fuzz_hypothesis.py",  # 20-40 s: the fuzzing budget (docs/testing.md, "Fuzzing")
     "test_measure.py::test_points_next_to_a_leaf_the_image_shows_nowhere_near_its_model_are_rejected",  # 23 s
     "test_initial.py", "test_breuers.py", "test_montecarlo.py",  # 11-12 s each
     "test_measure.py::test_blur_fit_is_not_pulled_by_background_clutter",  # 10 s

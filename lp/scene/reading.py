@@ -119,8 +119,9 @@ class ParseContext:
 
     def resolve(self, name: str, key=None) -> Path:
         """A file name of the scene (the value at ``key``) as a path: ``~`` expanded, relative names from
-        the scene's directory. InputError at ``key`` for a name the system cannot look up (a NUL character, an unknown ``~user``, a name or path component longer than the system
-        accepts): asking the system about such a path raises instead of answering "not found"."""
+        the scene's directory. InputError at ``key`` for a name the system cannot look up (a NUL
+        character, an unknown ``~user``, a name or path component longer than the system accepts):
+        asking the system about such a path raises instead of answering "not found"."""
         if "\0" in name:
             raise self.error(key, "the file name contains a NUL character")
         try:
