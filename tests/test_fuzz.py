@@ -270,3 +270,11 @@ def test_a_camera_file_matrix_of_1e308_rows_is_refused_before_opencv_allocates_i
     path.write_text("\n".join(lines) + "\n")
     with pytest.raises(InputError, match=r"distortion_coefficients.rows: must be an integer from 1 to 16, not '1e308'"):
         read_camera_yaml(path)
+
+
+def test_an_error_after_scene_warnings_is_still_the_only_line(capsys):
+    """Fuzz case: a 1000 m cylinder hides the rest of table11; the scene's two warnings (primitives no
+    image observes) were printed before the undetermined error, three lines for exit 2."""
+    code, err = _adjust(DATA / "multiline_warnings_before_undetermined.toml", capsys)
+    assert_one_line_error(code, err, "undetermined parameters: the radius of cylinder 'cylinder1'")
+

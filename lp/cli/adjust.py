@@ -97,9 +97,10 @@ def run(args) -> int:
     scene = load_scene(args.scene)
     if (step or stl) and not scene.parts:
         raise InputError(args.scene, None, f"{'--step' if step else '--stl'}: the scene has no [parts.NAME] to export")
+    solution = scene.solve()
+    # the scene's warnings once the adjustment ran: an error stops with its one line alone
     for w in scene.warnings:
         print(f"lp: warning: {printable(one_line(w))}", file=sys.stderr)
-    solution = scene.solve()
     report = scene.report(solution, scale_by_sigma0=False if args.apriori else None)
     n_res = scene.report_options.n_residuals
     if not args.quiet:
