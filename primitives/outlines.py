@@ -25,6 +25,21 @@ __all__ = [
 ]
 
 
+def _nan_quietly(method):
+    """``method`` (a numpy evaluation of an outline's geometry) run without numpy's invalid-value and
+    division warnings: from a centre inside the solid, or where the tangent condition has no
+    solution, there is no outline and the result is NaN, which its callers test for (the warning
+    would be printed before their one-line error)."""
+    import functools
+
+    @functools.wraps(method)
+    def quiet(*args, **kwargs):
+        with np.errstate(invalid="ignore", divide="ignore"):
+            return method(*args, **kwargs)
+
+    return quiet
+
+
 class _Outline(SurfaceCurve):
     view_dependent = True
 
@@ -73,11 +88,13 @@ class SphereOutline(_Outline):
         centre, rho, u, v, _ = self._circle(values, self._centre_tuple(center))
         return vcomb((1.0, centre), (rho * ops.cos(t), u), (rho * ops.sin(t), v))
 
+    @_nan_quietly
     def circle(self, values, center):
         """(centre, unit normal (towards C), radius) of the contour circle (numpy)."""
         centre, rho, u, v, m = self._circle([np.asarray(x, float) for x in values], self._centre_tuple(center))
         return np.array(centre), np.array(m), float(rho)
 
+    @_nan_quietly
     def init_t(self, values, origin, directions):
         """Per ray, the angle (radians) of its crossing of the contour circle's plane seen from ``origin``."""
         centre, rho, u, v, m = (np.array(x, float) for x in
@@ -122,6 +139,7 @@ class EllipsoidOutline(_Outline):
         x = vcomb((1.0, centre), (rho * ops.cos(t), u), (rho * ops.sin(t), v))
         return vadd(c, vcomb((s[0] * x[0], cols[0]), (s[1] * x[1], cols[1]), (s[2] * x[2], cols[2])))
 
+    @_nan_quietly
     def plane(self, values, center):
         """(a point, unit normal) of the contour's plane (numpy)."""
         c, cols, s, Cp, *_ = self._sphere_space([np.asarray(x, float) for x in values], self._centre_tuple(center))
@@ -129,6 +147,7 @@ class EllipsoidOutline(_Outline):
         N = sum(np.array(cols[i]) * (Cp[i] / s[i]) for i in range(3))
         return c + N / (N @ N), N / np.linalg.norm(N)
 
+    @_nan_quietly
     def init_t(self, values, origin, directions):
         """Per ray, the angle (radians) of its crossing of the contour's plane seen from ``origin``."""
         vals = [np.asarray(x, float) for x in values]
@@ -160,14 +179,15 @@ class _SideOutline(_Outline):
         base, g = self._line(values, self._centre_tuple(center))
         return vadd(base, vscale(t, g))
 
+    @_nan_quietly
     def line(self, values, center):
         """(base point, direction g (not unit for a cone)) of the generator; P(t) = base + t g (numpy).
         NaN, without a warning, when ``center`` sees no such generator (inside the cylinder, or where
         the cone's tangent condition has no solution): the callers test the result for finiteness."""
-        with np.errstate(invalid="ignore", divide="ignore"):
-            base, g = self._line([np.asarray(x, float) for x in values], self._centre_tuple(center))
-            return np.array(base, float), np.array(g, float)
+        base, g = self._line([np.asarray(x, float) for x in values], self._centre_tuple(center))
+        return np.array(base, float), np.array(g, float)
 
+    @_nan_quietly
     def init_t(self, values, origin, directions):
         base, g = self.line(values, origin)
         return ray_line_t(origin, directions, base, g)

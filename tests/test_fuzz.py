@@ -220,15 +220,20 @@ def test_a_file_name_the_system_cannot_look_up_is_a_one_line_error(name, fragmen
     assert_one_line_error(code, err, "s.toml: observations[0].file: " + fragment)
 
 
-def test_a_camera_where_a_cone_has_no_outline_gives_no_numpy_warning(capsys):
-    """Fuzz case (table11, the frustum's start 203 m up): its outline's start line is NaN, and numpy's
-    "invalid value encountered in sqrt" was printed before the one-line error."""
+@pytest.mark.parametrize("name,fragment", [
+    ("noisy_cone_outline_no_generator.toml", "frustum:outline+ in left: no starting curve parameter"),
+    ("noisy_sphere_outline_camera_inside.yaml", "the normal equations are not finite at these values"),
+], ids=["cone", "sphere"])
+def test_a_camera_that_sees_no_outline_gives_no_numpy_warning(name, fragment, capsys):
+    """Fuzz cases: table11 with the frustum's start 203 m up (its outline's start line is NaN), the
+    sphere with a start radius of 6388 mm (both cameras inside it): numpy's "invalid value
+    encountered in sqrt" was printed before the one-line error."""
     import warnings
 
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        code, err = _adjust(DATA / "noisy_cone_outline_no_generator.toml", capsys)
-    assert_one_line_error(code, err, "frustum:outline+ in left: no starting curve parameter")
+        code, err = _adjust(DATA / name, capsys)
+    assert_one_line_error(code, err, fragment)
 
 
 def test_a_curve_running_into_its_vanishing_point_is_reassociated_in_bounded_memory(capsys):
