@@ -568,11 +568,14 @@ class AnalyzedProblem:
         for part, run, gidx in self.parts:
             run.set_state([values[v] for v in part.global_vars()], latents.get(part))
         run_buffers([b for _, run, _ in self.parts for b in run.fused_buffers()])  # every batch, all threads
-        for part, run, gidx in self.parts:
-            S_l, s_l, c = run.fused_result()
-            S[np.ix_(gidx, gidx)] += S_l
-            s[gidx] += s_l
-            cost += c
+        # (a non-finite sum, inf - inf at values far off, is left to the finiteness checks of the callers,
+        # without numpy's warning before their message)
+        with np.errstate(invalid="ignore", over="ignore"):
+            for part, run, gidx in self.parts:
+                S_l, s_l, c = run.fused_result()
+                S[np.ix_(gidx, gidx)] += S_l
+                s[gidx] += s_l
+                cost += c
         self._tie_state = {}
         for tie in self.ties:
             cost += self._tie_schur(tie, values, latents[tie], S, s)

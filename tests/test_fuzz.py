@@ -283,3 +283,16 @@ def test_an_error_after_scene_warnings_is_still_the_only_line(capsys):
     code, err = _adjust(DATA / "multiline_warnings_before_undetermined.toml", capsys)
     assert_one_line_error(code, err, "undetermined parameters: the radius of cylinder 'cylinder1'")
 
+
+
+def test_a_non_finite_normal_equation_sum_gives_no_numpy_warning(capsys):
+    """Fuzz case: the cube's right camera 2740 km away; inf - inf in the gradient's sum printed numpy's
+    "invalid value encountered in add" before the not-converged warning."""
+    import warnings
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        code, err = _adjust(DATA / "noisy_camera_2740_km_away.yaml", capsys)
+    lines = err.strip().splitlines()
+    assert not caught, [str(w.message) for w in caught]
+    assert code == 1 and len(lines) == 1 and lines[0].startswith("lp: warning: the adjustment did not converge"), err
