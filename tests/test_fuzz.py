@@ -4,7 +4,10 @@
   nesting, a FIFO, a system file as a CSV) gives one line ``lp: error: FILE: KEY: PROBLEM`` with exit
   code 2 (exit 1 for an adjustment that diverged during the iterations), fast;
 - the command-line numbers of ``lp montecarlo`` and ``lp simulate`` out of range: one line naming the option;
-- the fuzzing of mutated fixtures is tools/fuzz_scenes.py (not yet in the suite).
+- the cases the long fuzz run (tools/fuzz_scenes.py) and the fuzzing test (tests/test_fuzz_hypothesis.py)
+  found, each a one-line error now: control characters of a value in the error line, a file name the
+  system cannot look up, a numpy warning before the line, a telephoto camera's outline sampled far
+  outside its image.
 """
 from __future__ import annotations
 
@@ -47,6 +50,11 @@ REPRODUCERS = [
     ("bad_a62.toml", "simulate.points_per_curve: is out of range (20000000)"),
     ("bad_a82.toml", "curves.rim.initial.normal[0]: is out of range"),
     ("bad_a93.toml", "/dev/zero: is not a regular file"),
+    # a 1000x focal length: the outline's samples outside the 200 x 200 px image went through the ray
+    # test (> 60 s); now only the inside ones, none here
+    ("slow_spheroid_f_320000.toml", "parts.spheroid: no visible edge or outline of this part falls in any image"),
+    # the issue's 23.5 s (6.33 GiB before the chunked distances): the height is unseen, quickly
+    ("hang_oom_cylinder_height_6807.toml", "the height of cylinder 'c' is not determined"),
 ]
 
 
@@ -178,3 +186,113 @@ def test_simulate_options_out_of_range(opts, fragment, tmp_path, capsys):
     code = main(["simulate", s, s, "--out", str(tmp_path / "o"), "-q", "--images", "none", *opts])
     assert_one_line_error(code, capsys.readouterr().err, fragment)
     assert not (tmp_path / "o").exists()
+
+
+def test_control_characters_of_a_value_are_escaped_in_the_error_line(capsys):
+    """Fuzz case: a curve type "\\x01\\r" was quoted raw, the carriage return split the error line."""
+    code, err = _adjust(DATA / "noisy_control_characters_in_type.toml", capsys)
+    assert_one_line_error(code, err, r"curves.edge_front.type: unknown curve type '\x01\r'")
+
+
+def test_error_message_escapes_every_unprintable_character():
+    from lp.cli import error_message
+    from lp.errors import InputError
+
+    msg = error_message(InputError("s.toml", "k", "bad 'a\rb\tc\u2028d\x1be' é"))
+    assert msg == r"s.toml: k: bad 'a\rb\tc\u2028d\x1be' é" and len(msg.splitlines()) == 1
+
+
+@pytest.mark.parametrize("name,fragment", [
+    ("(" * 300 + "a" + ")" * 300, "the file name is too long (601 characters)"),
+    ("x" * 5000, "the file name is too long (5000 characters)"),
+    ("~no_such_user_lp_fuzz/o.csv", "cannot expand the '~'"),
+    ("a\x00b.csv", "the file name contains a NUL character"),
+    ("  ", "must not be empty"),
+], ids=["component-601", "path-5000", "tilde-user", "nul", "blank"])
+def test_a_file_name_the_system_cannot_look_up_is_a_one_line_error(name, fragment, tmp_path, capsys):
+    """Fuzz case: a 601-character CSV name raised OSError (File name too long) out of Path.exists()."""
+    import json
+
+    text = (DATA / "bad_a94_fifo.toml").read_text()
+    assert 'file = "fifo.csv"' in text
+    (tmp_path / "s.toml").write_text(text.replace('file = "fifo.csv"', f"file = {json.dumps(name)}"))
+    code, err = _adjust(tmp_path / "s.toml", capsys)
+    assert_one_line_error(code, err, "s.toml: observations[0].file: " + fragment)
+
+
+@pytest.mark.parametrize("name,fragment", [
+    ("noisy_cone_outline_no_generator.toml", "frustum:outline+ in left: no starting curve parameter"),
+    ("noisy_sphere_outline_camera_inside.yaml", "the normal equations are not finite at these values"),
+], ids=["cone", "sphere"])
+def test_a_camera_that_sees_no_outline_gives_no_numpy_warning(name, fragment, capsys):
+    """Fuzz cases: table11 with the frustum's start 203 m up (its outline's start line is NaN), the
+    sphere with a start radius of 6388 mm (both cameras inside it): numpy's "invalid value
+    encountered in sqrt" was printed before the one-line error."""
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        code, err = _adjust(DATA / name, capsys)
+    assert_one_line_error(code, err, fragment)
+
+
+def test_a_curve_running_into_its_vanishing_point_is_reassociated_in_bounded_memory(capsys):
+    """Fuzz case: a 200 m cylinder's outline (table11) crowds ~86,000 grid samples near its vanishing
+    point; the crowding test listed all pairs within 3 px (~10^9) and died of std::bad_alloc under a
+    4 GiB limit. Under 2.5 GiB more than this process holds it now converges (exit 0, the unobserved
+    frustum's warning only)."""
+    import resource
+
+    soft, hard = resource.getrlimit(resource.RLIMIT_AS)
+    with open("/proc/self/statm") as f:
+        vm = int(f.read().split()[0]) * resource.getpagesize()
+    limit = vm + (5 << 29)
+    if hard != resource.RLIM_INFINITY and limit > hard:
+        pytest.skip("the address-space limit is already lower")
+    resource.setrlimit(resource.RLIMIT_AS, (limit, hard))
+    try:
+        code, err = _adjust(DATA / "memory_reassociation_vanishing_point.yaml", capsys)
+    finally:
+        resource.setrlimit(resource.RLIMIT_AS, (soft, hard))
+    lines = err.strip().splitlines()
+    assert code == 0 and len(lines) == 1 and "primitive 'frustum'" in lines[0], err
+
+
+def test_a_camera_file_matrix_of_1e308_rows_is_refused_before_opencv_allocates_it(tmp_path):
+    """Fuzz case: ``rows: 1e308`` in a camera file made OpenCV try to allocate 80 GiB."""
+    from lp.camera import Intrinsics
+    from lp.errors import InputError
+    from lp.scene.opencv import read_camera_yaml, write_camera_yaml
+
+    path = tmp_path / "camera.yml"
+    write_camera_yaml(path, Intrinsics(fx=320.0, fy=320.0, cx=99.5, cy=99.5, width=200, height=200))
+    text = path.read_text()
+    assert read_camera_yaml(path).fx == 320.0
+    lines = text.splitlines()
+    i = next(k for k, ln in enumerate(lines) if ln.startswith("distortion_coefficients"))
+    j = next(k for k in range(i, len(lines)) if lines[k].strip().startswith("rows:"))
+    lines[j] = lines[j].split(":")[0] + ": 1e308"
+    path.write_text("\n".join(lines) + "\n")
+    with pytest.raises(InputError, match=r"distortion_coefficients.rows: must be an integer from 1 to 16, not '1e308'"):
+        read_camera_yaml(path)
+
+
+def test_an_error_after_scene_warnings_is_still_the_only_line(capsys):
+    """Fuzz case: a 1000 m cylinder hides the rest of table11; the scene's two warnings (primitives no
+    image observes) were printed before the undetermined error, three lines for exit 2."""
+    code, err = _adjust(DATA / "multiline_warnings_before_undetermined.toml", capsys)
+    assert_one_line_error(code, err, "undetermined parameters: the radius of cylinder 'cylinder1'")
+
+
+
+def test_a_non_finite_normal_equation_sum_gives_no_numpy_warning(capsys):
+    """Fuzz case: the cube's right camera 2740 km away; inf - inf in the gradient's sum printed numpy's
+    "invalid value encountered in add" before the not-converged warning."""
+    import warnings
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        code, err = _adjust(DATA / "noisy_camera_2740_km_away.yaml", capsys)
+    lines = err.strip().splitlines()
+    assert not caught, [str(w.message) for w in caught]
+    assert code == 1 and len(lines) == 1 and lines[0].startswith("lp: warning: the adjustment did not converge"), err
