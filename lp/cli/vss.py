@@ -102,10 +102,14 @@ def run_reconstruct(args) -> int:
     if len(cams) != len(segs):
         raise InputError(None, "--camera/--segments",
                          f"{len(cams)} --camera and {len(segs)} --segments: give one camera file per segments file")
-    for p in [args.model, *cams, *segs]:
+    def check_file(p):
         if not Path(p).is_file():
             raise InputError(p, None, "file not found" if not Path(p).exists() else "not a regular file")
+
+    check_file(args.model)
     model = _model(args.model, args.type_name)
+    for p in [*cams, *segs]:
+        check_file(p)
     views = [read_view(c, s, model.n_edges, args.sigma) for c, s in zip(cams, segs)]
     rec = reconstruct_views(model, views, pose=args.pose)
     gr = rec.gr
