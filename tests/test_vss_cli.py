@@ -155,7 +155,7 @@ def _write(tmp_path, name, text):
 
 
 BAD = [
-    ("unknown type", lambda t: args("t-stiffener")[:4] + ["t-stifener"] + args("t-stiffener")[5:],
+    ("unknown type", lambda t: args("t-stiffener")[:5] + ["t-stifener"] + args("t-stiffener")[6:],
      ["model.opc", "did you mean 't-stiffener'"]),
     ("missing model", lambda t: args("cube", model=t / "none.opc"), ["none.opc", "file not found"]),
     ("bad model file", lambda t: args("cube", model=_write(t, "m.opc", "BEGIN nonsense\n")), ["m.opc"]),
