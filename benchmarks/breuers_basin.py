@@ -1,6 +1,6 @@
 """Benchmark: the convergence basin of the seed-000 adjustment (issue 18, item 4) on the Table 3/4
 setups of ``lp reproduce breuers``: start error against success rate, per start provider
-(lp.experiments.breuers_basin; docs/vss-planes.md, "The convergence basin").
+(lp.experiments.breuers_basin; docs/vss.md, "The convergence basin").
 
     .venv/bin/python benchmarks/breuers_basin.py                 # 40 trials per level, variance 1 px²
     .venv/bin/python benchmarks/breuers_basin.py --trials 100 --variance 2

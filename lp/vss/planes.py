@@ -14,7 +14,7 @@ eigenvalue of ``Σ r̂_i r̂_iᵀ`` (r̂ the unit rays), which for two rays is t
 
 The covariance of ``(n, d)`` is first-order propagation of the endpoints' pixel covariance through
 the undistortion, the cross product (or the eigenvector) and the normalisation; its rank is 2 (``n``
-stays unit and the plane keeps passing through ``C_world``). The derivation is in docs/vss-planes.md.
+stays unit and the plane keeps passing through ``C_world``). The derivation is in docs/vss.md.
 
 Bad input (coincident endpoints, both rays along one line through the centre, a pixel beyond the
 distortion model's fold, non-finite numbers) raises :class:`lp.errors.InputError` naming the segment.

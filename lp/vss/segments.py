@@ -1,7 +1,7 @@
 """The segments file of ``lp vss reconstruct``: the image line segments of one camera, each labelled
 with the model edge it shows (as Structural Matching delivers them), in CSV.
 
-Format (docs/vss-planes.md)::
+Format (docs/vss.md)::
 
     # comment lines and blank lines are skipped
     edge,u1,v1,u2,v2[,sigma]

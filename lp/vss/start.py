@@ -19,7 +19,7 @@ orthogonal to the tangent directions.
 A dimension that moves none of the given vertices (all its defining vertices are missing, e.g. a
 cube's width from three vertices of one side face) is kept at its ``base`` value and listed in
 :attr:`StartFit.undetermined`; any other rank defect raises :class:`lp.errors.ProblemError` naming
-the undetermined component. Derivation and figures: docs/vss-planes.md.
+the undetermined component. Derivation and figures: docs/vss.md.
 """
 from __future__ import annotations
 
