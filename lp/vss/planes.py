@@ -203,11 +203,90 @@ def planes_from_segments(camera: Camera, segments, sigma_px=None, combine: bool 
     for s in segments:
         key = s.edge if combine else id(s)
         groups.setdefault(key, []).append(s)
-    out = []
-    for group in groups.values():
+    out = [None] * len(groups)
+    pairs, slow = [], []
+    for j, group in enumerate(groups.values()):
         q = np.array([p for s in group for p in (np.asarray(s.q1, float), np.asarray(s.q2, float))])
         sig = [default if getattr(s, "sigma", None) is None else float(s.sigma) for s in group]
-        cov = np.array([np.eye(2) * x**2 for x in sig for _ in (0, 1)])
         where = getattr(group[0], "where", None) or f"edge {group[0].edge}"
-        out.append(plane_from_points(camera, q, cov, group[0].edge, where=where))
+        item = (j, q, sig, group[0].edge, where)
+        (pairs if q.shape == (2, 2) and all(np.isfinite(x) and x >= 0 for x in sig) else slow).append(item)
+    if pairs:
+        for j, plane in zip((it[0] for it in pairs), _segment_planes(camera, pairs)):
+            out[j] = plane
+    for j, q, sig, edge, where in slow:
+        out[j] = _group_plane(camera, q, sig, edge, where)
+    # a segment the batch could not take (degenerate input) gets the one-plane path and its error
+    for j, q, sig, edge, where in pairs:
+        if out[j] is None:
+            out[j] = _group_plane(camera, q, sig, edge, where)
+    return out
+
+
+def _group_plane(camera, q, sig, edge, where):
+    """:func:`plane_from_points` of one edge's endpoints ``q`` with one σ per segment ``sig``."""
+    cov = np.array([np.eye(2) * x**2 for x in sig for _ in (0, 1)])
+    return plane_from_points(camera, q, cov, edge, where=where)
+
+
+def _segment_planes(camera: Camera, items) -> list:
+    """The planes of single segments, all at once: ``items`` are ``(j, q (2, 2), [σ], edge, where)``
+    with a finite σ ≥ 0; the same numbers as :func:`plane_from_points` (the two-ray branch, isotropic
+    pixel covariance) up to round-off. A segment whose endpoints coincide, are not finite, cannot be
+    undistorted or whose rays lie on one line through the centre gets None (the caller then runs
+    :func:`plane_from_points` on it, which raises the error)."""
+    g = len(items)
+    Q = np.array([it[1] for it in items])  # (g, 2, 2)
+    var = np.array([it[2][0] for it in items]) ** 2  # (g,)
+    ok = np.all(np.isfinite(Q), axis=(1, 2))
+    ok &= np.linalg.norm(np.where(np.isfinite(Q), Q, 0.0)[:, 1] - np.where(np.isfinite(Q), Q, 0.0)[:, 0], axis=1) >= MIN_SEGMENT_PX
+    if not ok.any():
+        return [None] * g
+    intr = camera.intrinsics
+    Qf = np.where(ok[:, None, None], Q, 0.0).reshape(-1, 2)
+    try:
+        x, y = intr.normalized_from_pixels(Qf)
+    except ValueError:
+        return [None] * g
+    A = np.array([[1.0 / intr.fx, -intr.skew / (intr.fx * intr.fy)], [0.0, 1.0 / intr.fy]])
+    dist = (intr.k1, intr.k2, intr.k3, intr.p1, intr.p2)
+    if any(dist):
+        h = 1e-30
+        ax, ay = distort_normalized(x + 1j * h, y + 0j, *dist)
+        bx, by = distort_normalized(x + 0j, y + 1j * h, *dist)
+        D = np.stack([np.stack([ax.imag, bx.imag], -1), np.stack([ay.imag, by.imag], -1)], -2) / h
+        Jxy = np.linalg.solve(D, np.broadcast_to(A, D.shape)).reshape(g, 2, 2, 2)
+    else:
+        Jxy = np.broadcast_to(A, (g, 2, 2, 2))
+    r = np.stack([x, y, np.ones_like(x)], -1).reshape(g, 2, 3)
+    rn = np.linalg.norm(r, axis=2)  # (g, 2)
+    rh = r / rn[..., None]
+    # ∂r̂/∂(u, v) = (I − r̂ r̂ᵀ)[:, :2] / |r| · ∂(x, y)/∂(u, v)
+    P2 = (np.eye(3)[None, None, :, :2] - rh[..., :, None] * rh[..., None, :2]) / rn[..., None, None]
+    dr = np.einsum("gkij,gkjl->gkil", P2, Jxy)  # (g, 2, 3, 2)
+    c = np.cross(rh[:, 0], rh[:, 1])
+    sn = np.linalg.norm(c, axis=1)
+    ok &= sn > MIN_RAY_ANGLE
+    sn = np.where(ok, sn, 1.0)
+    n_cam = c / sn[:, None]
+    Pn = (np.eye(3)[None] - n_cam[:, :, None] * n_cam[:, None, :]) / sn[:, None, None]
+    # d(r̂1 × r̂2) = dr̂1 × r̂2 + r̂1 × dr̂2 (column by column)
+    d1 = np.cross(dr[:, 0], rh[:, 1, None, :], axisa=1, axisb=2, axisc=1)  # (g, 3, 2)
+    d2 = np.cross(rh[:, 0, None, :], dr[:, 1], axisa=2, axisb=1, axisc=1)
+    dn = np.einsum("gij,gjl->gil", Pn, np.concatenate([d1, d2], axis=2))  # (g, 3, 4)
+    R, C = camera.pose.R_cam_world, camera.pose.C_world
+    n = n_cam @ R  # rows: (Rᵀ n_cam)ᵀ
+    Jn = np.einsum("ji,gjl->gil", R, dn)  # Rᵀ dn
+    J = np.concatenate([Jn, np.einsum("i,gil->gl", C, Jn)[:, None, :]], axis=1)  # (g, 4, 4)
+    cov = var[:, None, None] * np.einsum("gil,gjl->gij", J, J)
+    cov = 0.5 * (cov + np.transpose(cov, (0, 2, 1)))
+    off = n @ C
+    out = []
+    for i, it in enumerate(items):
+        if not ok[i]:
+            out.append(None)
+            continue
+        edge = it[3]
+        out.append(InterpretationPlane(None if edge is None else int(edge), n[i], C.copy(), float(off[i]), cov[i], J[i],
+                                       camera.name, Q[i].copy()))
     return out
