@@ -229,6 +229,13 @@ def _group_plane(camera, q, sig, edge, where):
     return plane_from_points(camera, q, cov, edge, where=where)
 
 
+def _cross_last(a, b) -> np.ndarray:
+    """Cross products along the last axis (broadcasting), without np.cross's overhead."""
+    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
+    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
+    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
+
+
 def _segment_planes(camera: Camera, items) -> list:
     """The planes of single segments, all at once: ``items`` are ``(j, q (2, 2), [σ], edge, where)``
     with a finite σ ≥ 0; the same numbers as :func:`plane_from_points` (the two-ray branch, isotropic
@@ -264,15 +271,15 @@ def _segment_planes(camera: Camera, items) -> list:
     # ∂r̂/∂(u, v) = (I − r̂ r̂ᵀ)[:, :2] / |r| · ∂(x, y)/∂(u, v)
     P2 = (np.eye(3)[None, None, :, :2] - rh[..., :, None] * rh[..., None, :2]) / rn[..., None, None]
     dr = np.einsum("gkij,gkjl->gkil", P2, Jxy)  # (g, 2, 3, 2)
-    c = np.cross(rh[:, 0], rh[:, 1])
+    c = _cross_last(rh[:, 0], rh[:, 1])
     sn = np.linalg.norm(c, axis=1)
     ok &= sn > MIN_RAY_ANGLE
     sn = np.where(ok, sn, 1.0)
     n_cam = c / sn[:, None]
     Pn = (np.eye(3)[None] - n_cam[:, :, None] * n_cam[:, None, :]) / sn[:, None, None]
     # d(r̂1 × r̂2) = dr̂1 × r̂2 + r̂1 × dr̂2 (column by column)
-    d1 = np.cross(dr[:, 0], rh[:, 1, None, :], axisa=1, axisb=2, axisc=1)  # (g, 3, 2)
-    d2 = np.cross(rh[:, 0, None, :], dr[:, 1], axisa=2, axisb=1, axisc=1)
+    d1 = _cross_last(np.swapaxes(dr[:, 0], 1, 2), rh[:, 1, None, :]).swapaxes(1, 2)  # (g, 3, 2)
+    d2 = _cross_last(rh[:, 0, None, :], np.swapaxes(dr[:, 1], 1, 2)).swapaxes(1, 2)
     dn = np.einsum("gij,gjl->gil", Pn, np.concatenate([d1, d2], axis=2))  # (g, 3, 4)
     R, C = camera.pose.R_cam_world, camera.pose.C_world
     n = n_cam @ R  # rows: (Rᵀ n_cam)ᵀ
