@@ -52,7 +52,7 @@ def _median_ms(fn, repeats):
         t = time.perf_counter()
         fn()
         ts.append(time.perf_counter() - t)
-    return 1e3 * float(np.median(ts)), 1e3 * float(np.quantile(ts, 0.9))
+    return 1e3 * float(np.median(ts)), 1e3 * float(np.min(ts))
 
 
 def bench(obj, kb, repeats, adjust_repeats):
@@ -118,7 +118,7 @@ def main(argv=None):
         libs = ", ".join(sorted({f"{i['internal_api']} {i['num_threads']}" for i in threadpool_info()})) or "none"
         print(f"# GR per image vs the adjustment (Python {platform.python_version()}, {platform.machine()}; "
               f"BLAS/OpenMP threads pinned: {libs})")
-        print(f"# medians of {a.repeats} GR runs and {a.adjust_repeats} adjustments (p90 in brackets), ms\n")
+        print(f"# medians of {a.repeats} GR runs and {a.adjust_repeats} adjustments (fastest in brackets), ms\n")
         results = []
         for obj in ("cube", "t-stiffener"):
             r = bench(obj, kb, a.repeats, a.adjust_repeats)
