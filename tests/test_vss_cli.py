@@ -224,3 +224,15 @@ def test_docs_python_api_example_runs():
     first = out.stdout.splitlines()[0]
     assert np.allclose([float(x) for x in re.findall(r"-?\d+\.\d*(?:e[-+]?\d+)?", first)[:3]], [3000.0, 0.0, 1000.0],
                        atol=1e-6), first
+
+
+def test_free_pose_in_one_image_fits_but_cannot_be_adjusted(capsys):
+    """--pose free: GR and the fit work (GR's vertices fix the scale), but one image alone does not
+    fix the polyhedron's scale and position along the viewing direction: the adjustment is
+    undetermined, one error line and exit 2, after GR's result."""
+    code, out, err = run(capsys, *args("cube", "--pose", "free"))
+    assert code == 0, err
+    assert "fit of the free-pose polyhedron" in out
+    code, out, err = run(capsys, *args("cube", "--pose", "free", "--adjust"))
+    assert_one_line_error(code, err, "undetermined parameters", "cube 'cube'")
+    assert out.startswith("GR of a cube") and "adjustment from GR" not in out

@@ -120,14 +120,16 @@ def run_reconstruct(args) -> int:
         text += "\ntrace (fact  rule(input facts) -> new fact):\n" + "\n".join(trace_lines(gr)) + "\n"
         text += "\nTable 2 (per edge: d direction, p point, s plane; x known, + new, . unknown):\n" + table2
     report = solution = None
+    if not args.quiet:  # GR's result first: it stands even when the adjustment is ill-posed
+        out.write(text)
+        out.flush()
     if args.adjust and gr.contradiction is None:
         if rec.start is None:
             raise ProblemError(f"--adjust: no start for the adjustment: {rec.problem}")
         solution, report = adjust_reconstruction(rec, views, scale_by_sigma0=not args.apriori)
-        text += "\nadjustment from GR's start:\n" + report.to_text()
-    if not args.quiet:
-        out.write(text)
-        out.flush()
+        if not args.quiet:
+            out.write("\nadjustment from GR's start:\n" + report.to_text())
+            out.flush()
     doc = result_dict(model, rec, report)
     doc["views"] = [{"camera": str(c), "segments": str(s)} for c, s in zip(cams, segs)]
     page = html_page(model, rec, report, table2 if args.trace else None)
