@@ -38,6 +38,7 @@ from threadpoolctl import threadpool_limits
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from lp.errors import InputError  # noqa: E402
 from lp.vss.compatibility import compatible, insert  # noqa: E402
 from lp.vss.models_toml import read_models_toml  # noqa: E402
 from lp.vss.parts import ObjectPart, PartEdge, PartVertex  # noqa: E402
@@ -163,8 +164,11 @@ def main(argv=None):
             te = time.perf_counter() - t1
             r1 = cluster_parts(parts, KB, 1.0, "exact", pp=pp)
             t2 = time.perf_counter()
-            rc = cluster_parts(parts, KB, 0.5, "comprehensive", pp=pp)
-            tc = time.perf_counter() - t2
+            try:
+                rc = cluster_parts(parts, KB, 0.5, "comprehensive", pp=pp)
+                tc = f"{time.perf_counter() - t2:8.3f} {adjusted_rand(labels_of(rc, n), owner):5.2f}"
+            except InputError:                       # a row of more than max_row = 16 parts
+                tc = f"{'row>16':>8} {'-':>5}"
             th = "-"
             if n <= 10:
                 t3 = time.perf_counter()
@@ -172,7 +176,7 @@ def main(argv=None):
                 th = f"{time.perf_counter() - t3:.2f}"
                 assert abs(rh.objective - rx.objective) <= 1e-9 * max(1.0, rx.objective)
             print(f"  {n:4d} {tt:8.3f} {pp.n_decisions:9d} {te:8.3f} {adjusted_rand(labels_of(rx, n), owner):5.2f} "
-                  f"{tc:8.3f} {adjusted_rand(labels_of(rc, n), owner):5.2f} {th:>10} "
+                  f"{tc} {th:>10} "
                   f"{adjusted_rand(labels_of(r1, n), owner):7.2f}")
 
 

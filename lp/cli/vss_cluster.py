@@ -100,9 +100,10 @@ def render_json(res, path) -> None:
     Path(path).write_text(json.dumps(res.to_dict(), indent=1) + "\n", encoding="utf-8")
 
 
-def render_html(res, path, title="") -> None:
+def render_html(res, path, title="", parts=None) -> None:
     """Write an HTML page: the text report and a plot (embedded PNG) of the parts' centres coloured
-    by cluster, on the two world axes along which the centres spread most."""
+    by cluster (with ``parts``, the :class:`lp.vss.parts.ObjectPart` list, also their edges'
+    extents), on the two world axes along which the centres spread most."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -113,23 +114,27 @@ def render_html(res, path, title="") -> None:
     ax_i = sorted(np.argsort(-(X.max(axis=0) - X.min(axis=0)))[:2]) if len(X) else [0, 1]
     fig = Figure(figsize=(6.5, 5))
     ax = fig.add_subplot(1, 1, 1)
-    cmap = matplotlib.colormaps["tab20"]
+    cmap = matplotlib.colormaps["tab10" if len(res.clusters) <= 10 else "tab20"]
     for k, c in enumerate(res.clusters):
         pts = X[list(c)]
-        col = cmap(k % 20)
+        col = cmap(k % cmap.N)
         ax.scatter(pts[:, ax_i[0]], pts[:, ax_i[1]], color=col, s=40, label=f"{k + 1}", zorder=3)
         if len(c) > 1:
             m = pts.mean(axis=0)
             for p in pts:
                 ax.plot([m[ax_i[0]], p[ax_i[0]]], [m[ax_i[1]], p[ax_i[1]]], color=col, lw=0.8, zorder=2)
         for i in c:
+            if parts is not None:
+                for e in parts[i].edges:
+                    ax.plot([e.p1[ax_i[0]], e.p2[ax_i[0]]], [e.p1[ax_i[1]], e.p2[ax_i[1]]], color=col, lw=2.5,
+                            alpha=0.6, zorder=1)
             ax.annotate(res.labels[i], (X[i, ax_i[0]], X[i, ax_i[1]]), fontsize=8, xytext=(3, 3),
                         textcoords="offset points")
     names = "xyz"
     ax.set_xlabel(f"{names[ax_i[0]]} (mm)")
     ax.set_ylabel(f"{names[ax_i[1]]} (mm)")
     ax.set_aspect("equal", adjustable="datalim")
-    ax.set_title(f"part centres by cluster ({res.method}, w = {res.w:g})", fontsize=9)
+    ax.set_title(f"part centres (dots) and edges by cluster ({res.method}, w = {res.w:g})", fontsize=9)
     if len(res.clusters) <= 20:
         ax.legend(title="cluster", fontsize=7, title_fontsize=7, loc="best")
     fig.tight_layout()
@@ -173,6 +178,6 @@ def run(args) -> int:
     if args.json:
         write_output(args.json, lambda p: render_json(res, p), "clusters JSON", args.quiet, suffix=".json")
     if args.html:
-        write_output(args.html, lambda p: render_html(res, p, str(args.parts)), "clusters HTML", args.quiet,
+        write_output(args.html, lambda p: render_html(res, p, str(args.parts), parts), "clusters HTML", args.quiet,
                      suffix=".html")
     return EXIT_OK
