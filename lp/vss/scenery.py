@@ -8,8 +8,10 @@ Definitions (docs/vss-clustering.md, "Clustering real object parts"):
   (A inserted first and B compared, and B first and A compared): the decision is not symmetric by
   construction (A is inserted under the identity, B tried under each association), so the pair's
   relation is defined as the conjunction, which is symmetric. Each order is decided once and cached,
-  with each part inserted into its model once (``data_a``). :attr:`PartsProblem.asymmetric` lists
-  the pairs whose two orders disagreed (none in the tests and benchmarks).
+  with each part inserted into its model once (``data_a``); the second order is decided only when
+  the first says compatible. :attr:`PartsProblem.asymmetric` lists the pairs whose first order
+  said compatible and the second not (none in the tests and benchmarks; the Fig. 35 test checks
+  both orders of every pair).
 - **Centre** of a part: the mean of its vertices (§5.2); a part without vertices: the mean of its
   edges' extent points (:attr:`lp.vss.parts.ObjectPart.centre`).
 - **The merged model M of a cluster** (Algorithm 2's ``compare(M, p2)``): the cluster's parts
@@ -151,10 +153,10 @@ class PartsProblem:
                 v = False
             else:
                 a = self.decide(*key).compatible
-                b = self.decide(key[1], key[0]).compatible
+                b = a and self.decide(key[1], key[0]).compatible      # the second order only when needed
                 if a != b:
                     self.asymmetric.append(key)
-                v = a and b
+                v = b
             self._pair[key] = v
         return v
 
