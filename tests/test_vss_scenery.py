@@ -199,3 +199,52 @@ def test_cluster_parts_bad_method_and_w():
         cluster_parts(fig35_parts(), KB, 0.5, "exakt")
     with pytest.raises(InputError, match="w: must be a number in"):
         cluster_parts(fig35_parts(), KB, 2.0, "greedy")
+
+
+def test_pairwise_compatible_triple_that_does_not_merge():
+    # 1 = A's bottom-left corner, 2 = A's top-right corner (A = x 0..90, y 20..100), 3 = a right
+    # segment at x = 40: 1 ~ 3 (a narrower rectangle), 2 ~ 3 (3 read as a left side under the 180°
+    # association: x 40..90), 1 ~ 2 (A), but the three make no rectangle
+    s = 50.0
+
+    def P(x, y):
+        return np.array([x * s, y * s, 0.0])
+    from lp.vss.parts import PartEdge
+    parts = [ObjectPart("rectangle", (PartEdge(1, P(0, 20), P(27, 20)), PartEdge(4, P(0, 60), P(0, 20))),
+                        (PartVertex(1, P(0, 20)),), name="1"),
+             ObjectPart("rectangle", (PartEdge(2, P(90, 48), P(90, 100)), PartEdge(3, P(90, 100), P(55, 100))),
+                        (PartVertex(3, P(90, 100)),), name="2"),
+             ObjectPart("rectangle", (PartEdge(2, P(40, 38), P(40, 57)),), (), name="3")]
+    pp = PartsProblem(parts, KB)
+    assert pp.table().all()
+    assert pp.merged((0, 1, 2)) is None and pp.incompleteness((0, 1, 2)) == 1.0
+    assert pp.merged((0, 1)) is not None and pp.merged((1, 2))[1] == {1: 1, 2: 3}
+    # Algorithm 2 with compare(M, p2): 3 (nearest) joins 1, then 2 fails against M{1,3}
+    res = cluster_parts(parts, KB, 0.5, "greedy", pp=pp)
+    assert res.cluster_labels() == [["1", "3"], ["2"]]
+    # without compare(M, p2), pair tests alone would take all three
+    prob = cl.make_problem(pp.table(), centres=pp.centres, incompleteness=pp.incompleteness)
+    assert cl.greedy(prob) == ((0, 1, 2),)
+    # the unmergeable cluster is not proper (joint): exact and exhaustive never take it (at w = 1 it
+    # would tie with {1,2} + {3})
+    assert (0, 1, 2) not in cluster_parts(parts, KB, 1.0, "exact", pp=pp).clusters
+    assert (0, 1, 2) not in cluster_parts(parts, KB, 1.0, "exhaustive", pp=pp).clusters
+    assert not cl.is_proper(pp.problem(), ((0, 1, 2),))
+
+
+@pytest.mark.parametrize("seed", (0, 1, 2, 3, 5))
+def test_exact_equals_exhaustive_with_joint(seed):
+    # clustering's joint (added for the bridge): a random rule that refuses some clusters of 3+
+    base = cl.random_problem(8, seed, p_confuse=0.6)
+    bad = {c for c in cl.proper_clusters(base) if len(c) == 3 and (sum(c) + seed) % 3 == 0}
+    assert bad
+
+    def joint(c):
+        return not any(set(b) <= set(c) for b in bad)
+    prob = cl.make_problem(base.compatible, distance=base.distance, incompleteness=base.incompleteness_fn,
+                           joint=joint)
+    for w in (0.5, 1.0):
+        px, ph = cl.exact(prob, w), cl.exhaustive(prob, w)
+        assert cl.is_proper(prob, px) and cl.is_proper(prob, ph)
+        assert cl.objective(prob, px, w) == pytest.approx(cl.objective(prob, ph, w), rel=1e-9, abs=1e-12)
+        assert all(not any(set(b) <= set(c) for b in bad) for c in px)

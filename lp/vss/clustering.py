@@ -11,7 +11,10 @@ The input is an abstract :class:`ClusteringProblem`, independent of how compatib
 - ``incompleteness(cluster)``: the fraction of incomplete elementary object parts (EOPs) of the
   object the parts of a cluster make (§5.2; from the GR engine, or :func:`coverage_incompleteness`);
 - optionally ``merge_compatible(cluster, part)``: Algorithm 2's ``compare(M, p2)``, the test of a
-  part against the model M merged from a cluster (default: compatible with every member).
+  part against the model M merged from a cluster (default: compatible with every member);
+- optionally ``joint(cluster)``: whether a cluster of three or more pairwise compatible parts makes
+  one object (its parts merge without contradiction); a cluster failing it is not proper, nor is
+  any cluster holding it (default: pairwise compatibility suffices).
 
 **Objective (§5.2), as read here.** A partition is *proper* when every pair of parts in each of its
 clusters is compatible. Its cost is
@@ -100,6 +103,7 @@ class ClusteringProblem:
     incompleteness_fn: Callable
     merge_compatible: Callable | None
     labels: tuple
+    joint: Callable | None = None
     _cache: dict = field(default_factory=dict, repr=False)
 
     @property
@@ -128,14 +132,15 @@ class ClusteringProblem:
 
 
 def make_problem(compatible, *, centres=None, distance=None, incompleteness=None,
-                 merge_compatible=None, labels=None, distance_scale="max") -> ClusteringProblem:
+                 merge_compatible=None, labels=None, distance_scale="max", joint=None) -> ClusteringProblem:
     """Check and assemble a :class:`ClusteringProblem`.
 
     Takes ``compatible`` (n × n, bool or 0/1, symmetric; the diagonal is ignored and taken as
     True); exactly one of ``centres`` ((n, k) part centres, mm) or ``distance`` ((n, n), symmetric,
     ≥ 0, finite); ``incompleteness`` (a callable of a sorted tuple of part indices → [0, 1];
     required); optionally ``merge_compatible(cluster, part) -> bool`` for Algorithm 2 and
-    ``labels`` (n names). ``distance_scale``: ``"max"`` (default; L = the largest distance
+    ``labels`` (n names) and ``joint(cluster) -> bool`` (module docstring; asked for sorted
+    tuples of three or more pairwise compatible parts). ``distance_scale``: ``"max"`` (default; L = the largest distance
     between two distinct compatible parts, 1 when there is none or it is 0), ``"none"`` (L = 1,
     the raw reading) or a positive number (L in the distance unit).
     Returns the problem. Raises :class:`InputError` with a one-line message on bad input.
@@ -180,6 +185,8 @@ def make_problem(compatible, *, centres=None, distance=None, incompleteness=None
         raise _err("incompleteness", "a callable of a cluster (tuple of part indices) is required")
     if merge_compatible is not None and not callable(merge_compatible):
         raise _err("merge_compatible", "must be callable(cluster, part) -> bool")
+    if joint is not None and not callable(joint):
+        raise _err("joint", "must be callable(cluster) -> bool")
     if labels is None:
         labels = tuple(str(i + 1) for i in range(n))
     else:
@@ -204,7 +211,7 @@ def make_problem(compatible, *, centres=None, distance=None, incompleteness=None
             raise _err("distance_scale", f"must be a finite length > 0, got {distance_scale!r}")
     return ClusteringProblem(compatible=C, distance=D, d=D / scale, scale=scale,
                              incompleteness_fn=incompleteness, merge_compatible=merge_compatible,
-                             labels=labels)
+                             labels=labels, joint=joint)
 
 
 def coverage_incompleteness(covers: Sequence, all_eops) -> Callable:
@@ -258,11 +265,14 @@ def _check_w(w):
 
 def _cluster_proper(problem, c) -> bool:
     C = problem.compatible
-    return all(C[a, b] for a, b in combinations(c, 2))
+    if not all(C[a, b] for a, b in combinations(c, 2)):
+        return False
+    return problem.joint is None or len(c) < 3 or bool(problem.joint(tuple(sorted(c))))
 
 
 def is_proper(problem: ClusteringProblem, partition) -> bool:
-    """True when every pair of parts within each cluster of ``partition`` is compatible (§5.2).
+    """True when every pair of parts within each cluster of ``partition`` is compatible (§5.2)
+    and, when the problem has ``joint``, each cluster of three or more passes it.
 
     Raises :class:`InputError` when ``partition`` is not a partition of the problem's parts.
     """
@@ -306,13 +316,16 @@ def _cliques(problem, nodes, must=None):
     C, d = problem.compatible, problem.d
     nodes = list(nodes)
 
+    joint = problem.joint
+
     def grow(clique, s, cand):
         yield tuple(clique), s
         for idx, v in enumerate(cand):
             ds = sum(d[v, u] for u in clique)
             rest = [u for u in cand[idx + 1:] if C[v, u]]
             clique.append(v)
-            yield from grow(clique, s + ds, rest)
+            if joint is None or len(clique) < 3 or joint(tuple(sorted(clique))):
+                yield from grow(clique, s + ds, rest)       # a cluster that fails joint: nor its supersets
             clique.pop()
 
     if must is None:
@@ -341,7 +354,8 @@ def maximal_proper_clusters(problem: ClusteringProblem, containing=None) -> list
     out = []
     for c in proper_clusters(problem, containing):
         cs = set(c)
-        if not any(all(C[v, u] for u in c) for v in range(problem.n) if v not in cs):
+        if not any(all(C[v, u] for u in c) and _cluster_proper(problem, c + (v,))
+                   for v in range(problem.n) if v not in cs):
             out.append(c)
     return sorted(out)
 

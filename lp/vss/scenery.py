@@ -19,7 +19,8 @@ Definitions (docs/vss-clustering.md, "Clustering real object parts"):
   by :func:`lp.vss.compatibility.compatible` against the data merged so far (``data_a``), which
   gives the association the part takes in the cluster and the merged data. ``compare(M, p2)`` is
   that decision for p2 against M. A cluster whose pairs are compatible but whose parts cannot all
-  be merged (a contradiction appears only with three or more) has no M.
+  be merged (a contradiction appears only with three or more) has no M; it is not a proper
+  cluster (clustering's ``joint``): no method chooses it.
 - **Incompleteness** of a cluster: incomplete EOPs / all EOPs of its model, from the status flags
   of the GR run on M's data (:attr:`lp.vss.engine.GRResult.eop`). The EOPs counted are every
   vertex, edge and face of the model. A vertex is complete when its parameters 1-3 are valid; a
@@ -27,8 +28,8 @@ Definitions (docs/vss-clustering.md, "Clustering real object parts"):
   parameters 1-6 (a point and the direction: its line) are valid and both of its end vertices are
   complete (its extent is then known). An edge's parameters 7-10 (the 2-D segment of an image) and
   11-19 (a second point or a plane) are not asked for: world data never give the former, and the
-  latter say nothing the line and the end vertices do not. A cluster without M counts as
-  incompleteness 1 (no object), so that the exact methods never prefer it.
+  latter say nothing the line and the end vertices do not. A cluster without M (never chosen)
+  counts as incompleteness 1.
 
 :func:`cluster_parts` runs one of the four methods and returns a :class:`ClusterResult`. Greedy
 (Algorithm 2) decides only the pairs it needs when the distance scale is given as a number
@@ -196,8 +197,11 @@ class PartsProblem:
         return out
 
     def _extend(self, c, prev, p):
-        d = compatible(self._models[c[0]], self.parts[c[0]], self.parts[p], self.options, data_a=prev[0])
-        self.n_decisions += 1
+        if len(c) == 1:                    # M of one part is its insertion: the pair's decision (cached)
+            d = self.decide(c[0], p)
+        else:
+            d = compatible(self._models[c[0]], self.parts[c[0]], self.parts[p], self.options, data_a=prev[0])
+            self.n_decisions += 1
         if not d.compatible:
             return None
         return d.data, {**prev[1], p: d.association.index}
@@ -226,7 +230,12 @@ class PartsProblem:
     def problem(self, distance_scale="max") -> cl.ClusteringProblem:
         """The full :class:`lp.vss.clustering.ClusteringProblem` (decides every pair)."""
         return cl.make_problem(self.table(), centres=self.centres, incompleteness=self.incompleteness,
-                               merge_compatible=self.compare, labels=self.labels, distance_scale=distance_scale)
+                               merge_compatible=self.compare, labels=self.labels, distance_scale=distance_scale,
+                               joint=self.joint)
+
+    def joint(self, cluster) -> bool:
+        """Whether the cluster's parts merge into one model (its M exists): clustering's ``joint``."""
+        return self.merged(cluster) is not None
 
 
 @dataclass(frozen=True)
