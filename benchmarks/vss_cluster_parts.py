@@ -112,12 +112,14 @@ def median_us(fn, repeats):
 
 
 def timed(fn, repeats=3):
-    best, out = np.inf, None
+    """(best wall time, best CPU time of this process, result) of ``repeats`` runs; the CPU time
+    is the steadier figure on a shared machine."""
+    best, cpu, out = np.inf, np.inf, None
     for _ in range(repeats):
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.process_time()
         out = fn()
-        best = min(best, time.perf_counter() - t)
-    return best, out
+        best, cpu = min(best, time.perf_counter() - t), min(cpu, time.process_time() - c)
+    return best, cpu, out
 
 
 def main(argv=None):
@@ -140,12 +142,12 @@ def main(argv=None):
         print(f"  insert(A) alone:                  {median_us(lambda: insert(MODEL, a), 200):8.0f}")
 
         print("\n## 2. greedy on 50 parts (10 t-stiffeners × 5 parts), time incl. every decision; best of 3")
-        print(f"  {'seed':>4} {'mode':>6} {'time s':>7} {'decisions':>9} {'inserts':>7} {'clusters':>8} {'ARI':>5}")
+        print(f"  {'seed':>4} {'mode':>6} {'wall s':>7} {'CPU s':>6} {'decisions':>9} {'inserts':>7} {'clusters':>8} {'ARI':>5}")
         for seed in (1, 2, 3) if not args.quick else (1,):
             parts, owner = stiffener_parts(10, 5, seed=seed)
             for mode, scale in (("full", "max"), ("lazy", 3000.0)):
-                t, res = timed(lambda: cluster_parts(parts, KB, 0.5, "greedy", distance_scale=scale))
-                print(f"  {seed:4d} {mode:>6} {t:7.3f} {res.n_decisions:9d} {res.n_inserts:7d} {len(res.clusters):8d} "
+                t, c, res = timed(lambda: cluster_parts(parts, KB, 0.5, "greedy", distance_scale=scale))
+                print(f"  {seed:4d} {mode:>6} {t:7.3f} {c:6.3f} {res.n_decisions:9d} {res.n_inserts:7d} {len(res.clusters):8d} "
                       f"{adjusted_rand(labels_of(res, len(parts)), owner):5.2f}")
         print("  goal: < 1 s")
 
