@@ -288,8 +288,8 @@ class ClusterResult:
         }
 
 
-def _lazy_greedy(pp: PartsProblem, order=None, sort="increasing"):
-    """Algorithm 2 as :func:`lp.vss.clustering.greedy` runs it, deciding pairs on demand."""
+def _lazy_greedy(pp: PartsProblem, order=None):
+    """Algorithm 2 as :func:`lp.vss.clustering.greedy` runs it (nearest first), deciding pairs on demand."""
     L1 = list(range(pp.n)) if order is None else [int(i) for i in order]
     if sorted(L1) != list(range(pp.n)):
         raise InputError(None, "order", f"must be a permutation of the {pp.n} part indices")
@@ -300,9 +300,8 @@ def _lazy_greedy(pp: PartsProblem, order=None, sort="increasing"):
         L2 = [p for p in L1 if pp.pair(p1, p)]
         dist = {p: float(np.linalg.norm(X[p] - X[p1])) for p in L2}
         pos = {p: k for k, p in enumerate(L2)}
-        sign = -1.0 if sort == "decreasing" else 1.0
-        # ties within TIE_RTOL keep the list order: sort by rounded-to-tolerance groups as greedy does
-        ranked = sorted(L2, key=lambda p: sign * dist[p])
+        # ties within TIE_RTOL keep the list order, as greedy's do
+        ranked = sorted(L2, key=dist.__getitem__)
         out, i = [], 0
         while i < len(ranked):
             j, ref = i + 1, dist[ranked[i]]
