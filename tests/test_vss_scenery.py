@@ -248,3 +248,13 @@ def test_exact_equals_exhaustive_with_joint(seed):
         assert cl.is_proper(prob, px) and cl.is_proper(prob, ph)
         assert cl.objective(prob, px, w) == pytest.approx(cl.objective(prob, ph, w), rel=1e-9, abs=1e-12)
         assert all(not any(set(b) <= set(c) for b in bad) for c in px)
+
+
+def test_through_lp_cli_main_wired_temporarily(monkeypatch, capsys):
+    import lp.cli as lpcli
+    monkeypatch.setattr(lpcli, "COMMANDS", lpcli.COMMANDS + ("vss_cluster",))
+    assert lpcli.main(["vss_cluster", str(FIG35_JSON), "--model", str(RECT_TOML), "-q"]) == 0
+    assert "{1,2,3}" in capsys.readouterr().out
+    assert lpcli.main(["vss_cluster", str(FIG35_JSON), "--model", str(RECT_TOML), "--method", "exakt"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err == "lp: error: <input>: --method: unknown method 'exakt'; did you mean 'exact'?"
