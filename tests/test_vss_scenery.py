@@ -253,7 +253,7 @@ def test_exact_equals_exhaustive_with_joint(seed):
 def test_through_lp_cli_main_wired_temporarily(monkeypatch, capsys):
     import lp.cli as lpcli
     monkeypatch.setattr(lpcli, "COMMANDS", lpcli.COMMANDS + ("vss_cluster",))
-    assert lpcli.main(["vss_cluster", str(FIG35_JSON), "--model", str(RECT_TOML), "-q"]) == 0
+    assert lpcli.main(["vss_cluster", str(FIG35_JSON), "--model", str(RECT_TOML)]) == 0
     assert "{1,2,3}" in capsys.readouterr().out
     assert lpcli.main(["vss_cluster", str(FIG35_JSON), "--model", str(RECT_TOML), "--method", "exakt"]) == 2
     err = capsys.readouterr().err.strip()
