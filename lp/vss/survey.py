@@ -52,7 +52,7 @@ from lp.vss.segments import Segment
 
 __all__ = ["SurveyPart", "SurveyCamera", "SurveyScene", "ImagePart", "Cluster", "SurveyResult",
            "METHODS", "load_survey", "look_at_camera", "truth_value", "image_segments", "adjusted_rand_index",
-           "cluster_parts", "scene_images", "image_parts", "cluster_and_fuse", "run_survey", "survey_metrics", "SURVEY_GR", "SURVEY_OPC"]
+           "cluster_parts", "scene_images", "image_parts", "cluster_and_fuse", "run_survey", "survey_metrics", "survey_summary", "format_summary", "SURVEY_GR", "SURVEY_OPC"]
 
 #: the clustering methods of :func:`cluster_parts`
 METHODS = ("greedy", "comprehensive", "exact")
@@ -612,3 +612,80 @@ def survey_metrics(result: SurveyResult) -> dict:
         "fused_vertex_mean": stat(fused_err, np.mean), "fused_vertex_max": stat(fused_err, np.max),
         "fused_gr_vertex_mean": stat(fused_gr_err, np.mean),
     }
+
+
+def survey_summary(result: SurveyResult, metrics: dict | None = None) -> dict:
+    """A plain (JSON-able) summary of one run: ``method``, ``metrics`` (:func:`survey_metrics`),
+    ``lost`` (image parts GR lost, with why) and ``objects``: per cluster its type, members
+    (``part@camera`` names), true object (when the cluster is pure), fusion status (``converged``,
+    ``problem``, ``held``), σ0, redundancy and, per adjusted parameter of the object, value, σ (a
+    priori), unit and true value."""
+    scene = result.scene
+    objects = []
+    for ci, c in enumerate(result.clusters, 1):
+        members = [result.image_parts[result.parts[m]] for m in c.members]
+        names = [f"{scene.parts[ip.truth].name}@{scene.cameras[ip.camera].name}" for ip in members]
+        objs = {ip.truth for ip in members}
+        true_name = scene.parts[objs.pop()].name if len(objs) == 1 else None
+        o = {"object": ci, "type": c.type, "members": names, "truth": true_name, "problem": c.problem}
+        if c.fused is not None:
+            f = c.fused
+            rep = f.report
+            o.update(converged=bool(f.solution.converged), held=list(f.held), images=f.n_images,
+                     segments=f.n_segments, sigma0=float(rep.sigma0), dof=int(rep.dof))
+            tv = None
+            if true_name is not None:
+                tp = next(p for p in scene.parts if p.name == true_name)
+                tv = truth_value(scene, tp)
+            params = []
+            for i, n in enumerate(f.poly.tangent_names):
+                if n.startswith("rot_"):
+                    continue
+                val = float(f.value[f.poly.additive[i]]) if f.poly.additive[i] is not None else None
+                row = {"name": n, "value": val, "unit": "mm",
+                       "sigma": None if n in f.held else float(f.solution.sigma(f.poly)[i]),
+                       "truth": None if tv is None else float(tv[f.poly.additive[i]])}
+                params.append(row)
+            R = f.value[:9].reshape(3, 3)
+            kappa = math.degrees(math.atan2(R[1, 0], R[0, 0]))
+            k_i = f.poly.tangent_names.index("rot_z")
+            k_row = {"name": "heading", "value": kappa, "unit": "deg",
+                     "sigma": math.degrees(float(f.solution.sigma(f.poly)[k_i])), "truth": None}
+            if tv is not None:
+                Rt = tv[:9].reshape(3, 3)
+                k_row["truth"] = math.degrees(math.atan2(Rt[1, 0], Rt[0, 0]))
+            params.insert(2, k_row)
+            o["parameters"] = params
+        objects.append(o)
+    lost = [{"part": f"{scene.parts[ip.truth].name}@{scene.cameras[ip.camera].name}", "problem": ip.problem}
+            for ip in result.image_parts if ip.part is None]
+    return {"method": result.method, "metrics": metrics if metrics is not None else survey_metrics(result),
+            "lost": lost, "objects": objects}
+
+
+def format_summary(summary: dict) -> str:
+    """The text of :func:`survey_summary`: one block per object (members, σ0, each parameter's
+    value ± σ and its error against the truth), the lost parts and the metrics."""
+    lines = [f"survey: method {summary['method']}"]
+    for o in summary["objects"]:
+        head = f"object {o['object']}: {o['type']}"
+        head += f" = {o['truth']}" if o["truth"] else " (mixes true objects)"
+        head += f", {len(o['members'])} parts: {', '.join(o['members'])}"
+        lines.append(head)
+        if "parameters" not in o:
+            lines.append(f"    not fused: {o['problem']}")
+            continue
+        st = "converged" if o["converged"] else "NOT converged"
+        lines.append(f"    fused over {o['images']} images, {o['segments']} segments: {st}, σ0 {o['sigma0']:.3g}, "
+                     f"dof {o['dof']}" + (f"; held at the start (not seen): {', '.join(o['held'])}" if o["held"] else ""))
+        for p in o["parameters"]:
+            sig = "held" if p["sigma"] is None else f"± {p['sigma']:.3g}"
+            err = "" if p["truth"] is None else f"   error {p['value'] - p['truth']:+.3g}"
+            lines.append(f"    {p['name']:<12} {p['value']:12.2f} {sig:>10} {p['unit']}{err}")
+    if summary["lost"]:
+        lines.append(f"lost image parts ({len(summary['lost'])}):")
+        lines += [f"    {x['part']}: {x['problem']}" for x in summary["lost"]]
+    m = summary["metrics"]
+    lines.append("metrics: " + ", ".join(
+        f"{k} {v:.4g}" if isinstance(v, float) else f"{k} {v}" for k, v in m.items()))
+    return "\n".join(lines) + "\n"
