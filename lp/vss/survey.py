@@ -317,13 +317,14 @@ def image_segments(scene: SurveyScene, camera: Camera, n_samples: int = 300, mar
             _, i0, i1 = best
 
             def refine(t_in, t_out, seen=seen):
-                for _ in range(40):
-                    m = 0.5 * (t_in + t_out)
-                    if seen(m)[0]:
-                        t_in = m
-                    else:
-                        t_out = m
-                return t_in
+                # the visibility boundary between a seen t_in and an unseen t_out: three levels of a
+                # 33-point grid (one vectorised test each), to 1/(300·32³) of the edge
+                for _ in range(3):
+                    g = np.linspace(t_in, t_out, 33)
+                    ok = seen(g)
+                    k = max(int(np.argmin(ok)), 1) if not ok.all() else 32
+                    t_in, t_out = g[k - 1], g[k]
+                return float(t_in)
 
             t0 = ts[i0] if i0 == 0 else refine(ts[i0], ts[i0 - 1])
             t1 = ts[i1] if i1 == n_samples - 1 else refine(ts[i1], ts[i1 + 1])
