@@ -16,7 +16,7 @@ from lp.vss.reconstruct import View, reconstruct_views
 from lp.vss.segments import Segment
 from lp.vss.survey import (METHODS, SurveyCamera, SurveyPart, SurveyScene, adjusted_rand_index, cluster_parts,
                            image_segments, load_survey, look_at_camera, run_survey, survey_metrics, truth_value,
-                           _poly)
+                           part_polyhedron)
 from stats import assert_mahalanobis
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -48,7 +48,7 @@ def stiffener(scene):
 
 def test_each_image_shows_part_of_the_stiffener(stiffener):
     sc, views = stiffener
-    n_edges = len(_poly(sc, sc.parts[0]).model.edges)
+    n_edges = len(part_polyhedron(sc, sc.parts[0]).model.edges)
     shown = [{s.edge for s in segs} for _, segs in views]
     assert all(0 < len(s) < n_edges for s in shown), shown
     assert set().union(*shown) == set(range(1, n_edges + 1))
@@ -128,7 +128,7 @@ def noise_free(scene):
 def test_survey_scene_has_occlusion_and_frame_cuts(scene):
     from lp.vss.survey import scene_images
     cams, images = scene_images(scene)
-    n_edges = [len(_poly(scene, p).model.edges) for p in scene.parts]
+    n_edges = [len(part_polyhedron(scene, p).model.edges) for p in scene.parts]
     # every image cuts some part by its frame or hides some of its edges; no image shows every part whole
     for segs in images:
         assert any(len(segs.get(j, [])) < n_edges[j] for j in range(len(scene.parts)))
@@ -149,7 +149,7 @@ def test_noise_free_survey_recovers_every_object(scene, noise_free):
         j = {r.image_parts[r.parts[k]].truth for k in c.members}
         assert len(j) == 1
         tp = scene.parts[j.pop()]
-        assert np.abs(c.fused.vertices - _poly(scene, tp).vertices(truth_value(scene, tp))).max() < 1e-6
+        assert np.abs(c.fused.vertices - part_polyhedron(scene, tp).vertices(truth_value(scene, tp))).max() < 1e-6
     # greedy merges every compatible part: the same partition here
     assert survey_metrics(noise_free["greedy"])["ari"] == 1.0
 

@@ -51,7 +51,7 @@ from lp.vss.rules import GROptions
 from lp.vss.segments import Segment
 
 __all__ = ["SurveyPart", "SurveyCamera", "SurveyScene", "ImagePart", "Cluster", "SurveyResult",
-           "METHODS", "load_survey", "look_at_camera", "truth_value", "image_segments", "adjusted_rand_index",
+           "METHODS", "load_survey", "look_at_camera", "part_polyhedron", "truth_value", "image_segments", "adjusted_rand_index",
            "cluster_parts", "scene_images", "image_parts", "cluster_and_fuse", "run_survey", "survey_metrics", "survey_summary", "format_summary", "SURVEY_GR", "SURVEY_OPC"]
 
 #: the clustering methods of :func:`cluster_parts`
@@ -257,13 +257,14 @@ def look_at_camera(cam: SurveyCamera) -> Camera:
     return Camera(intr, Pose(np.vstack([x, y, z]), C), name=cam.name)
 
 
-def _poly(scene, part):
+def part_polyhedron(scene: SurveyScene, part: SurveyPart) -> PolyhedronVar:
+    """The ground-pose :class:`lp.primitives.polyhedra.PolyhedronVar` of a true part's model."""
     return PolyhedronVar(part.name, model=polyhedral_model(scene.kb[part.type]), pose="ground")
 
 
 def truth_value(scene: SurveyScene, part: SurveyPart) -> np.ndarray:
     """The ambient value of a true part's ground-pose polyhedron."""
-    poly = _poly(scene, part)
+    poly = part_polyhedron(scene, part)
     d = np.array(poly.model.design, float)
     for i, n in enumerate(poly.model.dim_names):
         d[i] = part.dims.get(n, d[i])
@@ -273,7 +274,7 @@ def truth_value(scene: SurveyScene, part: SurveyPart) -> np.ndarray:
 def image_segments(scene: SurveyScene, camera: Camera, n_samples: int = 300, margin_px: float = 1.0) -> dict:
     """Noise-free visible segments in one camera: {part index: [(0-based edge, q_start, q_end)]}
     (module docstring, step 1); parts with none are left out."""
-    polys = [_poly(scene, p) for p in scene.parts]
+    polys = [part_polyhedron(scene, p) for p in scene.parts]
     Vs = [poly.vertices(truth_value(scene, p)) for poly, p in zip(polys, scene.parts)]
     faces, owner = [], []
     for j, (poly, V) in enumerate(zip(polys, Vs)):
@@ -553,7 +554,7 @@ def run_survey(scene: SurveyScene, rng: np.random.Generator | None, method: str 
 
 
 def _vertex_error(scene, j, vertices: dict):
-    V = _poly(scene, scene.parts[j]).vertices(truth_value(scene, scene.parts[j]))
+    V = part_polyhedron(scene, scene.parts[j]).vertices(truth_value(scene, scene.parts[j]))
     return [float(np.linalg.norm(np.asarray(p) - V[v - 1])) for v, p in vertices.items()]
 
 
