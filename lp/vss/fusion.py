@@ -26,7 +26,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from lp.errors import InputError, LpError, ProblemError, UndeterminedError
+from lp.errors import InputError, ProblemError, UndeterminedError
 from lp.primitives.polyhedra import PolyEdgePoints, PolyhedronVar
 from lp.problem import Problem, SolveOptions
 from lp.sim.curves import camera_variables
@@ -181,8 +181,6 @@ def fuse(model, part_views, start=None, *, pose: str = "ground", name: str | Non
                 raise
             held.extend(new)
             continue
-        except LpError:
-            raise
         break
     else:  # pragma: no cover - every component held
         raise ProblemError(f"fusion of {poly.label}: nothing is determined by the segments")
