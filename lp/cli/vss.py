@@ -17,6 +17,7 @@ from typing import Callable
 
 from lp.errors import EXIT_ERROR, EXIT_NOT_CONVERGED, EXIT_NOT_TRUSTWORTHY, EXIT_OK, InputError, ProblemError, one_line
 from lp.outputs import claim_stdout, write_output
+from lp.cli import vss_cluster, vss_survey
 
 __all__ = ["HELP", "DESCRIPTION", "EPILOG", "SUBCOMMANDS", "Subcommand", "add_arguments", "run",
            "reconstruct_arguments", "run_reconstruct"]
@@ -208,14 +209,24 @@ SUBCOMMANDS = {
         description=RECONSTRUCT_DESCRIPTION, epilog=RECONSTRUCT_EPILOG,
         add_arguments=reconstruct_arguments, run=run_reconstruct,
     ),
+    "cluster": Subcommand(
+        help=vss_cluster.HELP, description=vss_cluster.DESCRIPTION, epilog=vss_cluster.EPILOG,
+        add_arguments=vss_cluster.add_arguments, run=vss_cluster.run,
+    ),
+    "survey": Subcommand(
+        help=vss_survey.HELP, description=vss_survey.DESCRIPTION, epilog=vss_survey.EPILOG,
+        add_arguments=vss_survey.add_arguments, run=vss_survey.run,
+    ),
 }
 
-HELP = "seed 000's Vision Survey System: " + ", ".join(SUBCOMMANDS) + " (GR from labelled segments)"
+HELP = "seed 000's Vision Survey System: " + ", ".join(SUBCOMMANDS) + " (GR, OPC clustering, fused adjustment)"
 
 DESCRIPTION = """\
 Seed 000's Eindhoven Vision Survey System: object models in a knowledge base (model.opc or TOML),
 Geometrical Reconstruction (GR) by production rules from labelled line segments, and GR's result
-as the start of the adjustment (GR -> GM). docs/vss.md.
+as the start of the adjustment (GR -> GM); object-part compatibility (OPC) and clustering of parts
+seen from several viewpoints; the survey pipeline of a simulated workpiece, fused by one adjustment
+per object. docs/vss.md, docs/vss-opc.md, docs/vss-clustering.md, docs/vss-survey.md.
 """
 
 EPILOG = """\
