@@ -40,7 +40,8 @@ from lp.errors import InputError
 from lp.vss.facts import (DIRECTION, FACE, LINE, PLANE, POINT, VERTEX, EOPTables, Fact, FactBase, Source,
                           eop_tables)
 from lp.vss.knowledge import EOP_EDGE, EOP_FACE, EOP_VERTEX
-from lp.vss.rules import (DISPATCH, Candidate, Contradiction, GROptions, Topology, distance_point_line,
+from lp.vss.precision import Precision
+from lp.vss.rules import (DISPATCH, JUDGED, Candidate, Contradiction, GROptions, Topology, distance_point_line,
                           distance_point_plane, line_angle_deg)
 
 __all__ = ["GROptions", "Contradiction", "Step", "EdgeResult", "Remainder", "GRResult", "reconstruct",
@@ -247,14 +248,25 @@ def _image_facts(planes, n_edges):
 # --- the engine -----------------------------------------------------------------------------------
 
 class _Engine:
-    def __init__(self, model, opt):
+    def __init__(self, model, opt, covariances=None):
         self.opt = opt
         self.topo = Topology(model, mutual=opt.perpendicular3_mutual)
         self.base = FactBase(model.n_edges, model.n_vertices, model.n_faces)
         self.trace = []
+        self.judge = None
+        if covariances is not None:
+            self.judge = Precision(self.base, covariances, opt.k_sigma, opt.floor_mm, opt.floor_rad, opt.sin_min,
+                                   opt.k_parallel)
+
+    def _kfail(self, c, rule_fact, g, known, floor):
+        """(contradiction?, threshold) of the kσ test of discrepancy g between candidate c and a known fact."""
+        bad, _, _, thr = self.judge.exceeds(g, (c, known) if rule_fact else (known, c), floor)
+        return bad, thr
 
     def merge(self, c: Candidate, source: Source | None = None):
         """The new fact for candidate c, or None when it is known; raises Contradiction."""
+        if self.judge is not None and source is None:
+            return self._merge_k(c)
         b, opt, e = self.base, self.opt, c.element
         if c.kind == DIRECTION or c.kind == LINE:
             known = b.direction[e]
@@ -328,6 +340,89 @@ class _Engine:
             source = Source("rule", None, c.rule, c.inputs)
         return b.add(c.kind, e, c.p, c.d, source)
 
+    def _merge_k(self, c: Candidate):
+        """merge() with the kσ tests of the propagated precision (GROptions.k_sigma): the same
+        decisions as the fixed tolerances, a contradiction when the discrepancy exceeds k σ
+        instead of the fixed tolerance; a fact derived again within it is dropped (the first
+        derivation is kept: the facts derived from it stand)."""
+        b, opt, e, J = self.base, self.opt, c.element, self.judge
+        sig = f"; beyond {J.k:g} sigma of the propagated precision"
+        if c.kind == DIRECTION or c.kind == LINE:
+            known = b.direction[e]
+            if known is not None:
+                ang = line_angle_deg(c.d, known.d)
+                if ang > opt.floor_deg * J.k:
+                    bad, thr = self._kfail(c, True, J.direction_gap, known, opt.floor_rad)
+                    if bad:
+                        raise Contradiction(c.rule, c.inputs + (known.id,),
+                                            f"angle between the derived and the known direction of edge {e} (deg)",
+                                            ang, math.degrees(thr), relation=c.relation, detail=sig.lstrip("; "))
+            if c.kind == DIRECTION:
+                if known is not None:
+                    return None
+            else:
+                kl = b.line[e]
+                if kl is not None:
+                    bad, thr = self._kfail(c, True, J.point_line_gap, kl, opt.floor_mm)
+                    if bad:
+                        raise Contradiction(c.rule, c.inputs + (kl.id,),
+                                            f"distance of the derived line of edge {e} from its known line (mm)",
+                                            distance_point_line(c.p, kl.p, kl.d), thr, relation=c.relation,
+                                            detail=sig.lstrip("; "))
+                    return None
+                for pt in b.points[e]:
+                    bad, thr = J.exceeds(J.point_line_gap, (pt, c), opt.floor_mm)[0::3]
+                    if bad:
+                        raise Contradiction(c.rule, c.inputs + (pt.id,),
+                                            f"distance of a known point of edge {e} from its derived line (mm)",
+                                            distance_point_line(pt.p, c.p, c.d), thr, relation=c.relation,
+                                            detail=sig.lstrip("; "))
+        elif c.kind == POINT:
+            kl = b.line[e]
+            if kl is not None:
+                bad, thr = self._kfail(c, True, J.point_line_gap, kl, opt.floor_mm)
+                if bad:
+                    raise Contradiction(c.rule, c.inputs + (kl.id,),
+                                        f"distance of a point of edge {e} from its known line (mm)",
+                                        distance_point_line(c.p, kl.p, kl.d), thr, relation=c.relation,
+                                        detail=sig.lstrip("; "))
+            tol2 = opt.vertex_tol * opt.vertex_tol
+            for pt in b.points[e]:
+                q = pt.p
+                if (c.p[0] - q[0]) ** 2 + (c.p[1] - q[1]) ** 2 + (c.p[2] - q[2]) ** 2 <= tol2:
+                    return None
+        elif c.kind == PLANE:
+            for q in b.planes[e]:
+                if abs(q.d[0] * c.d[0] + q.d[1] * c.d[1] + q.d[2] * c.d[2]) >= opt.cos_tol and \
+                        distance_point_plane(c.p, q.d, q.p) <= opt.meet_distance:
+                    return None
+        elif c.kind == VERTEX:
+            kv = b.vertex[e]
+            if kv is not None:
+                bad, thr = self._kfail(c, True, J.point_gap, kv, opt.floor_mm)
+                if bad:
+                    q = kv.p
+                    gap = math.sqrt((c.p[0] - q[0]) ** 2 + (c.p[1] - q[1]) ** 2 + (c.p[2] - q[2]) ** 2)
+                    raise Contradiction(c.rule, c.inputs + (kv.id,),
+                                        f"distance of the derived vertex {e} from its known position (mm)",
+                                        gap, thr, relation=c.relation, detail=sig.lstrip("; "))
+                return None
+        elif c.kind == FACE:
+            kf = b.face[e]
+            if kf is not None:
+                bad, thr = self._kfail(c, True, J.direction_gap, kf, opt.floor_rad)
+                if bad:
+                    raise Contradiction(c.rule, c.inputs + (kf.id,),
+                                        f"angle between the derived and the known plane of face {e} (deg)",
+                                        line_angle_deg(c.d, kf.d), math.degrees(thr), detail=sig.lstrip("; "))
+                bad, thr = self._kfail(c, True, J.point_plane_gap, kf, opt.floor_mm)
+                if bad:
+                    raise Contradiction(c.rule, c.inputs + (kf.id,),
+                                        f"distance of the derived plane of face {e} from its known plane (mm)",
+                                        distance_point_plane(c.p, kf.d, kf.p), thr, detail=sig.lstrip("; "))
+                return None
+        return b.add(c.kind, e, c.p, c.d, Source("rule", None, c.rule, c.inputs))
+
     def run(self, initial):
         data = deque()
         for kind, e, p, d, src in initial:
@@ -336,11 +431,12 @@ class _Engine:
             if f is not None:
                 self.trace.append(Step(src.kind, (), f.id))
                 data.append(f)
-        base, topo, opt, trace = self.base, self.topo, self.opt, self.trace
+        base, topo, opt, trace, judge = self.base, self.topo, self.opt, self.trace, self.judge
         while data:
             datum = data.popleft()
             for rule in DISPATCH[datum.kind]:     # the checks, then the rules in RULES order
-                cands = rule(datum, base, topo, opt)
+                cands = rule(datum, base, topo, opt, judge) if judge is not None and rule in JUDGED else \
+                    rule(datum, base, topo, opt)
                 if not cands:
                     continue
                 new = []
@@ -365,8 +461,11 @@ def reconstruct(model, planes=(), options: GROptions | None = None) -> GRResult:
     """
     opt = options if options is not None else GROptions()
     _check_model(model)
+    planes = list(planes)
     initial = _model_facts(model) + _image_facts(planes, model.n_edges)
-    eng = _Engine(model, opt)
+    covs = [getattr(pl, "cov", None) for pl in planes]
+    use_k = opt.k_sigma is not None and planes and all(c is not None for c in covs)
+    eng = _Engine(model, opt, covs if use_k else None)
     contradiction = None
     try:
         eng.run(initial)

@@ -5,7 +5,9 @@ Each rule is a function ``rule(datum, base, topo, opt) -> list[Candidate]``: it 
 facts known so far (``base``, a :class:`lp.vss.facts.FactBase`) by the object structure (``topo``,
 a :class:`Topology`) and returns the facts it concludes (:class:`Candidate`; the engine decides
 whether they are new, known, or contradict what is known). A rule that finds the data contradicting
-the model raises :class:`Contradiction`. Every rule is tried with the datum in every premise role,
+the model raises :class:`Contradiction`; the rules of :data:`JUDGED` take a fifth argument
+``judge`` (a :class:`lp.vss.precision.Precision`, or None) that replaces their fixed tolerance by
+the kσ test of the propagated precision (:class:`GROptions`, ``k_sigma``). Every rule is tried with the datum in every premise role,
 so the order in which facts arrive does not change what is derived.
 
 The rules, with their equations rebuilt from the geometry (the OCR garbles the paper's; lines are
@@ -60,7 +62,7 @@ from lp.vss.facts import DIRECTION, FACE, LINE, PLANE, POINT, VERTEX, Fact, Fact
 
 __all__ = [
     "GROptions", "Contradiction", "Candidate", "Topology", "RULES", "CHECKS", "RULE_NAMES", "TRIGGERS",
-    "DISPATCH",
+    "DISPATCH", "JUDGED",
     "intersect_lines", "intersect_line_plane", "intersect_planes", "perpendicular_to_both",
     "perpendicular_in_plane", "plane_of_lines", "line_angle_deg", "distance_point_line",
     "distance_point_plane",
@@ -86,7 +88,25 @@ class GROptions:
     - ``d_margin`` (10 mm): §4.4's margin at the ends of an edge;
     - ``distance_margin`` (0 mm): slack on a distance relation's [min, max];
     - ``perpendicular3_mutual`` (True): ``perpendicular(a, b, c)`` makes a, b, c mutually
-      perpendicular (all six argument orders of R4, and a ⊥ b is checked).
+      perpendicular (all six argument orders of R4, and a ⊥ b is checked);
+    - ``k_sigma`` (5): when every interpretation plane carries a covariance (``cov``, as
+      :class:`lp.vss.planes.InterpretationPlane` does), the contradiction tests follow the data's
+      precision instead of the fixed ``meet_distance``, ``vertex_tol`` and ``angle_tol_deg``: a
+      discrepancy is a contradiction when its Mahalanobis length, with the covariance propagated to
+      first order from the planes (:mod:`lp.vss.precision`), exceeds ``k_sigma`` (false alarm per
+      test on honest data: P(χ²_r > 25) ≤ 1.5e-5 for r ≤ 3). The fixed tolerances then still
+      decide identity (two points of an edge, two planes) and §4.4's vertex-within-edge test, and
+      ``distance_margin`` is the least margin of a distance relation. None: the fixed tolerances
+      everywhere (also the case for planes without covariance);
+    - ``floor_mm`` (0.01 mm) and ``floor_deg`` (0.001°): the absolute floors of the kσ test (added
+      in quadrature to the propagated σ: round-off and exact data never make a contradiction below
+      k times them);
+    - ``k_parallel`` (2): with the kσ tests, R4 and R5 cross two directions (or a direction and a
+      normal) whose angle is below 30° only when its sine is more than ``k_sigma`` σ from zero if
+      the result's direction is known already (a second derivation that could contradict it), more
+      than ``k_parallel`` σ if it is not; R9 takes two face edges as parallel unless the sine is
+      more than ``k_sigma`` σ (near the degenerate case the first-order precision of a cross
+      product's direction is not to be trusted).
     """
 
     meet_distance: float = 10.0
@@ -96,8 +116,19 @@ class GROptions:
     d_margin: float = 10.0
     distance_margin: float = 0.0
     perpendicular3_mutual: bool = True
+    k_sigma: float | None = 5.0
+    floor_mm: float = 0.01
+    floor_deg: float = 0.001
+    k_parallel: float = 2.0
 
     def __post_init__(self):
+        if self.k_sigma is not None and not (isinstance(self.k_sigma, (int, float)) and math.isfinite(self.k_sigma)
+                                             and self.k_sigma > 0):
+            raise ValueError(f"GROptions.k_sigma must be a finite number > 0 or None, got {self.k_sigma!r}")
+        for name in ("floor_mm", "floor_deg", "k_parallel"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise ValueError(f"GROptions.{name} must be a finite number > 0, got {v!r}")
         for name in ("meet_distance", "vertex_tol", "angle_tol_deg", "min_angle_deg", "d_margin",
                      "distance_margin"):
             v = getattr(self, name)
@@ -106,6 +137,7 @@ class GROptions:
         object.__setattr__(self, "sin_min", math.sin(math.radians(self.min_angle_deg)))
         object.__setattr__(self, "cos_tol", math.cos(math.radians(self.angle_tol_deg)))
         object.__setattr__(self, "sin_tol", math.sin(math.radians(self.angle_tol_deg)))
+        object.__setattr__(self, "floor_rad", math.radians(self.floor_deg))
 
 
 class Contradiction(LpError):
@@ -343,6 +375,23 @@ class Topology:
 
 # --- the rules ------------------------------------------------------------------------------------
 
+def _sig(judge):
+    """The note a kσ contradiction adds to its message."""
+    return "" if judge is None else f"; beyond {judge.k:g} sigma of the propagated precision"
+
+
+#: below this sine of their angle the kσ test checks that two directions are not parallel within
+#: their precision before R4 or R5 crosses them (above it the cross product is well defined)
+SIGNIFICANCE_SIN = 0.5
+
+
+def _significant(judge, a, b, opt, strict=True):
+    """With the kσ test: the sine of the angle of a and b (directions or normals) is large, or
+    significant: more than ``k_sigma`` σ from 0 (``strict``), else more than ``k_parallel`` σ."""
+    return abs(_norm(_cross(a.d, b.d))) >= SIGNIFICANCE_SIN or judge.significant(judge.sine_between, (a, b),
+                                                                                 opt.floor_rad, strict)
+
+
 def _ids(*facts):
     if len(facts) == 2:
         a, b = facts[0].id, facts[1].id
@@ -350,7 +399,7 @@ def _ids(*facts):
     return tuple(sorted(f.id for f in facts))
 
 
-def rule_1(datum: Fact, base: FactBase, topo: Topology, opt: GROptions) -> list:
+def rule_1(datum: Fact, base: FactBase, topo: Topology, opt: GROptions, judge=None) -> list:
     """R1, line ∩ line (module docstring). Raises :class:`Contradiction` when the lines pass
     farther apart than ``meet_distance``."""
     if datum.kind != LINE:
@@ -364,9 +413,13 @@ def rule_1(datum: Fact, base: FactBase, topo: Topology, opt: GROptions) -> list:
         if res is None:
             continue
         mid, gap = res
-        if gap > opt.meet_distance:
+        if judge is None:
+            bad, thr = gap > opt.meet_distance, opt.meet_distance
+        else:
+            bad, m, _, thr = judge.exceeds(judge.line_line_gap, (datum, lb), opt.floor_mm)
+        if bad:
             raise Contradiction("R1", _ids(datum, lb), f"gap between edges {datum.element} and {b} (mm)",
-                                gap, opt.meet_distance, detail=f"they meet at vertex {v} by the structure")
+                                gap, thr, detail=f"they meet at vertex {v} by the structure" + _sig(judge))
         out.append(Candidate(VERTEX, v, mid, None, "R1", _ids(datum, lb)))
     return out
 
@@ -429,7 +482,7 @@ def _direction_datum(datum):
     return datum.kind == DIRECTION or datum.kind == LINE
 
 
-def rule_4(datum: Fact, base: FactBase, topo: Topology, opt: GROptions) -> list:
+def rule_4(datum: Fact, base: FactBase, topo: Topology, opt: GROptions, judge=None) -> list:
     """R4, perpendicular to two directions (module docstring)."""
     if not _direction_datum(datum):
         return []
@@ -439,19 +492,19 @@ def rule_4(datum: Fact, base: FactBase, topo: Topology, opt: GROptions) -> list:
         if do is None:
             continue
         d = perpendicular_to_both(datum.d, do.d, opt.sin_min)
-        if d is not None:
+        if d is not None and (judge is None or _significant(judge, datum, do, opt, base.direction[target] is not None)):
             out.append(Candidate(DIRECTION, target, None, d, "R4", _ids(datum, do), rel))
     return out
 
 
-def rule_5(datum: Fact, base: FactBase, topo: Topology, opt: GROptions) -> list:
+def rule_5(datum: Fact, base: FactBase, topo: Topology, opt: GROptions, judge=None) -> list:
     """R5, perpendicular to a direction within a plane (module docstring)."""
     out = []
     if _direction_datum(datum):
         for b, rel in topo.perp[datum.element]:
             for pl in base.planes[b]:
                 d = perpendicular_in_plane(datum.d, pl.d, opt.sin_min)
-                if d is not None:
+                if d is not None and (judge is None or _significant(judge, datum, pl, opt, base.direction[b] is not None)):
                     out.append(Candidate(DIRECTION, b, None, d, "R5", _ids(datum, pl), rel))
     elif datum.kind == PLANE:
         for a, rel in topo.perp[datum.element]:
@@ -459,7 +512,8 @@ def rule_5(datum: Fact, base: FactBase, topo: Topology, opt: GROptions) -> list:
             if da is None:
                 continue
             d = perpendicular_in_plane(da.d, datum.d, opt.sin_min)
-            if d is not None:
+            if d is not None and (judge is None or _significant(judge, da, datum, opt,
+                                                                base.direction[datum.element] is not None)):
                 out.append(Candidate(DIRECTION, datum.element, None, d, "R5", _ids(datum, da), rel))
     return out
 
@@ -497,7 +551,7 @@ def rule_8(datum: Fact, base: FactBase, topo: Topology, opt: GROptions) -> list:
     return out
 
 
-def rule_9(datum: Fact, base: FactBase, topo: Topology, opt: GROptions) -> list:
+def rule_9(datum: Fact, base: FactBase, topo: Topology, opt: GROptions, judge=None) -> list:
     """R9, face plane from two complete edges (module docstring). Raises :class:`Contradiction`
     when two non-parallel edges of the face are farther apart than ``meet_distance``."""
     if datum.kind != LINE:
@@ -509,13 +563,20 @@ def rule_9(datum: Fact, base: FactBase, topo: Topology, opt: GROptions) -> list:
             lg = base.line[g] if g != e else None
             if lg is None:
                 continue
-            res = plane_of_lines(datum.p, datum.d, lg.p, lg.d, opt.sin_min, opt.meet_distance)
+            sin_min = opt.sin_min
+            if judge is not None and not _significant(judge, datum, lg, opt):
+                sin_min = 2.0            # parallel within their precision: the parallel branch
+            res = plane_of_lines(datum.p, datum.d, lg.p, lg.d, sin_min, opt.meet_distance)
             if res is None:
                 continue
             n, p, gap = res
-            if gap > opt.meet_distance:
+            if judge is None or gap == 0.0:
+                bad, thr = gap > opt.meet_distance, opt.meet_distance
+            else:
+                bad, m, _, thr = judge.exceeds(judge.line_line_gap, (datum, lg), opt.floor_mm)
+            if bad:
                 raise Contradiction("R9", _ids(datum, lg), f"distance between edges {e} and {g} of face {f} (mm)",
-                                    gap, opt.meet_distance, detail="the edges of a face must be coplanar")
+                                    gap, thr, detail="the edges of a face must be coplanar" + _sig(judge))
             out.append(Candidate(FACE, f, p, n, "R9", _ids(datum, lg)))
     return out
 
@@ -534,22 +595,29 @@ def rule_face_edge(datum: Fact, base: FactBase, topo: Topology, opt: GROptions) 
     return [Candidate(PLANE, e, datum.p, datum.d, "face-edge", (datum.id,)) for e in topo.face_edges[datum.element]]
 
 
-def check_perpendicular(datum: Fact, base: FactBase, topo: Topology, opt: GROptions) -> list:
+def check_perpendicular(datum: Fact, base: FactBase, topo: Topology, opt: GROptions, judge=None) -> list:
     """``check-perpendicular``: raises :class:`Contradiction` when a perpendicular pair with both
     directions known departs from 90° by more than ``angle_tol_deg``; derives nothing."""
     if not _direction_datum(datum):
         return []
     for b, rel in topo.perp[datum.element]:
         db = base.direction[b]
-        if db is not None and abs(_dot(datum.d, db.d)) > opt.sin_tol:
+        if db is None:
+            continue
+        if judge is None:
+            bad, thr = abs(_dot(datum.d, db.d)) > opt.sin_tol, opt.angle_tol_deg
+        else:
+            bad, m, x, thr = judge.exceeds(judge.cos_between, (datum, db), opt.floor_rad)
+            thr = math.degrees(thr)
+        if bad:
             dev = 90.0 - line_angle_deg(datum.d, db.d)
             raise Contradiction("check-perpendicular", _ids(datum, db),
                                 f"departure from 90 deg of edges {datum.element} and {b} (deg)",
-                                dev, opt.angle_tol_deg, relation=rel)
+                                dev, thr, relation=rel, detail=_sig(judge).lstrip("; "))
     return []
 
 
-def check_distance(datum: Fact, base: FactBase, topo: Topology, opt: GROptions) -> list:
+def check_distance(datum: Fact, base: FactBase, topo: Topology, opt: GROptions, judge=None) -> list:
     """``check-distance``: raises :class:`Contradiction` when both vertices of a distance relation
     are known and their distance is outside [min − m, max + m]; derives nothing."""
     if datum.kind != VERTEX:
@@ -560,6 +628,13 @@ def check_distance(datum: Fact, base: FactBase, topo: Topology, opt: GROptions) 
             continue
         m = opt.distance_margin + 1e-9 * max(1.0, rel.high)   # + a round-off guard: a bound is not flipped by it
         dist = _norm(_sub(datum.p, fw.p))
+        if judge is not None and (dist < rel.low - m or dist > rel.high + m):
+            bound = rel.low if dist < rel.low else rel.high
+            bad, _, _, thr = judge.exceeds(lambda vals: (judge.distance_between(vals)[0] - bound,), (datum, fw),
+                                           opt.floor_mm)
+            if not bad:
+                continue
+            m = max(m, thr)
         if dist < rel.low - m:
             raise Contradiction("check-distance", _ids(datum, fw), f"shortfall of |v{datum.element} - v{w}| = "
                                 f"{dist:.6g} mm below the minimum (mm)", rel.low - dist, m, relation=rel)
@@ -636,6 +711,9 @@ TRIGGERS = {
     rule_8: (DIRECTION, LINE), rule_9: (LINE,), rule_insert: (VERTEX,), rule_face_edge: (FACE,),
     check_perpendicular: (DIRECTION, LINE), check_distance: (VERTEX,), check_vertex_within_edge: (VERTEX,),
 }
+#: the rules and checks that take the kσ test (a :class:`lp.vss.precision.Precision`) as a fifth
+#: argument ``judge``; without it (None) they use the fixed tolerances
+JUDGED = frozenset((rule_1, rule_4, rule_5, rule_9, check_perpendicular, check_distance))
 #: fact kind -> the checks and then the rules (in :data:`RULES` order) that can take it as datum
 DISPATCH = {k: tuple(r for r in CHECKS + RULES if k in TRIGGERS[r])
             for k in (DIRECTION, POINT, PLANE, LINE, VERTEX, FACE)}

@@ -1,0 +1,335 @@
+"""The precision of GR's facts to first order, and the kσ contradiction test (docs/vss-gr.md,
+"Thresholds that follow the data").
+
+Every interpretation plane with a covariance (``cov``, the 4 × 4 covariance of ``(n, d)``, as
+:class:`lp.vss.planes.InterpretationPlane` has) contributes independent standard-normal noise
+components ``z`` (one per non-zero eigenvalue of its covariance, normally 2). A fact's *sensitivity*
+``S`` is the 6 × len(z) matrix ``∂(p, d)/∂z`` (rows 0-2 its point, 3-5 its direction or normal; None
+for an exact fact: a model set-parameter, or a plane without covariance). The sensitivity of a
+derived fact is that of its rule's kernel (re-run on the input facts: :func:`replay`) chained with
+its inputs' sensitivities; the kernel's Jacobian is taken by forward differences in the input
+coordinates that carry noise. Facts derived from the same planes are correlated, and the chain
+keeps that: two derivations of one vertex from overlapping planes are compared with the covariance
+of their *difference*.
+
+:class:`Precision.exceeds` is the contradiction test: a discrepancy ``δ = g(facts)`` (a vector:
+vertex minus vertex, a direction's departure from the known one, the signed gap of two lines ...)
+is a contradiction when its Mahalanobis length ``m = sqrt(δᵀ (J Jᵀ + f² I)⁻¹ δ)`` exceeds
+``k`` (``J = ∂δ/∂z``, ``f`` the absolute floor in the units of δ). For honest data with Gaussian
+pixel noise and a linear enough chain, m² is χ² with r = rank degrees of freedom, so the
+false-alarm probability of one test is ``P(χ²_r > k²)``: for k = 5, 5.7e-7 (r = 1), 3.7e-6 (r = 2),
+1.5e-5 (r = 3).
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from lp.vss.facts import LINE, PLANE, POINT
+from lp.vss.rules import intersect_line_plane, intersect_lines, intersect_planes, plane_of_lines
+
+__all__ = ["Precision", "replay", "false_alarm_probability", "direction_gap", "point_line_gap", "point_gap",
+           "point_plane_gap", "line_line_gap", "cos_between", "sine_between", "distance_between"]
+
+
+def false_alarm_probability(k: float, rank: int) -> float:
+    """P(χ²_rank > k²): the probability that one kσ test (Mahalanobis length above k) fires on
+    honest Gaussian data, for rank 1, 2 or 3."""
+    x = k * k
+    if rank == 1:
+        return math.erfc(k / math.sqrt(2.0))
+    if rank == 2:
+        return math.exp(-x / 2.0)
+    if rank == 3:
+        return math.erfc(k / math.sqrt(2.0)) + math.sqrt(2.0 * x / math.pi) * math.exp(-x / 2.0)
+    raise ValueError("rank must be 1, 2 or 3")
+
+
+def _unit(v):
+    n = math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
+    return (v[0] / n, v[1] / n, v[2] / n)
+
+
+def _cross(a, b):
+    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
+
+
+def replay(rule: str, kind: str, inputs: list, p_ref=None, d_ref=None, sin_min: float = 0.0):
+    """Re-run the kernel of ``rule`` that concluded a fact of ``kind`` on ``inputs`` (a list of
+    ``(kind, p, d)`` of its input facts, in the order of the fact's source) and return its
+    ``(p, d)`` (tuples or None). ``p_ref`` and ``d_ref``, the stored fact's values, pick the
+    sign of a sign-free direction and (R9) which line's point is the face's point."""
+    p = d = None
+    if rule == "R1":
+        (_, p1, d1), (_, p2, d2) = inputs
+        p = intersect_lines(p1, _unit(d1), p2, _unit(d2))[0]
+    elif rule == "R2":
+        (_, pl, dl), = [x for x in inputs if x[0] != PLANE]
+        (_, c, n), = [x for x in inputs if x[0] == PLANE]
+        p = intersect_line_plane(pl, _unit(dl), _unit(n), c)
+    elif rule == "R3":
+        (_, c1, n1), (_, c2, n2) = inputs
+        p, d = intersect_planes(_unit(n1), c1, _unit(n2), c2)
+    elif rule == "R4":
+        (_, _, d1), (_, _, d2) = inputs
+        d = _unit(_cross(d1, d2))
+    elif rule == "R5":
+        (_, _, n), = [x for x in inputs if x[0] == PLANE]
+        (_, _, da), = [x for x in inputs if x[0] != PLANE]
+        d = _unit(_cross(da, n))
+    elif rule in ("R6", "R8"):
+        (_, pi, di), = inputs
+        d = _unit(di)
+        if kind == LINE:
+            p = pi
+    elif rule == "R7":
+        (_, p, _), = [x for x in inputs if x[0] == POINT]
+        (_, _, d), = [x for x in inputs if x[0] != POINT]
+        d = _unit(d)
+    elif rule == "R9":
+        a, b = inputs
+        if p_ref is not None and b[1] == tuple(p_ref) and a[1] != tuple(p_ref):
+            a, b = b, a
+        n, p, _ = plane_of_lines(a[1], _unit(a[2]), b[1], _unit(b[2]), sin_min, 0.0)
+        d = n
+    elif rule == "insert":
+        (_, p, _), = inputs
+    elif rule == "face-edge":
+        (_, p, d), = inputs
+        d = _unit(d)
+    else:
+        raise ValueError(f"no kernel to replay for rule {rule!r}")
+    if d is not None and d_ref is not None and d[0] * d_ref[0] + d[1] * d_ref[1] + d[2] * d_ref[2] < 0:
+        d = (-d[0], -d[1], -d[2])
+    return p, d
+
+
+class Precision:
+    """The sensitivities of the facts of one GR run and the kσ test (module docstring).
+
+    ``base``: the run's :class:`lp.vss.facts.FactBase`; ``covariances``: per image plane (in input
+    order, the ``ref`` of its :class:`lp.vss.facts.Source`) its 4 × 4 covariance of ``(n, d)`` or
+    None; ``k``: the test's k; ``floor_mm`` and ``floor_rad``: the absolute floors of lengths and
+    angles; ``sin_min``: GR's parallelism threshold (R9's parallel case)."""
+
+    def __init__(self, base, covariances, k: float, floor_mm: float, floor_rad: float, sin_min: float = 0.0,
+                 k_parallel: float = 3.0):
+        self.base, self.k, self.floor_mm, self.floor_rad, self.sin_min = base, float(k), floor_mm, floor_rad, sin_min
+        self.k_parallel = float(k_parallel)
+        blocks, n = [], 0
+        for cov in covariances:
+            if cov is None:
+                blocks.append(None)
+                continue
+            c = np.asarray(cov, float).reshape(4, 4)
+            w, U = np.linalg.eigh(0.5 * (c + c.T))
+            keep = w > 1e-12 * max(float(w.max()), 0.0) if w.max() > 0 else np.zeros(4, bool)
+            L = U[:, keep] * np.sqrt(w[keep])
+            blocks.append((n, L))
+            n += L.shape[1]
+        self.n_z = n
+        self._blocks = blocks
+        self._S: dict = {}
+
+    # --- sensitivities ----------------------------------------------------------------------------
+
+    def _image(self, fact):
+        blk = self._blocks[fact.source.ref]
+        if blk is None or blk[1].shape[1] == 0:
+            return None
+        col, L = blk
+        S = np.zeros((6, self.n_z))
+        nrm, pt = np.asarray(fact.d), np.asarray(fact.p)
+        dn, doff = L[:3], L[3]
+        S[3:, col:col + L.shape[1]] = dn
+        dp = np.outer(nrm, doff - pt @ dn)        # keeps n·p = d: δp = n (δd − δn·p)
+        if np.abs(dp).max() > 1e-9 * max(1.0, float(np.abs(pt).max())) * max(float(np.abs(dn).max()), 1e-300):
+            S[:3, col:col + L.shape[1]] = dp
+        return S
+
+    def sensitivity(self, fact):
+        """``∂(p, d)/∂z`` of a fact (6 × n_z), or None when it is exact; memoised per fact id."""
+        if fact.id in self._S:
+            return self._S[fact.id]
+        src = fact.source
+        if src.kind == "image":
+            S = self._image(fact)
+        elif src.kind == "rule":
+            S = self._derived(src.rule, fact.kind, [self.base.facts[i] for i in src.inputs], fact.p, fact.d)
+        else:
+            S = None
+        self._S[fact.id] = S
+        return S
+
+    def candidate_sensitivity(self, c):
+        """The sensitivity of a :class:`lp.vss.rules.Candidate` (not yet a fact)."""
+        return self._derived(c.rule, c.kind, [self.base.facts[i] for i in c.inputs], c.p, c.d)
+
+    def _derived(self, rule, kind, facts, p_ref, d_ref):
+        items = [(f, self.sensitivity(f)) for f in facts]
+        if all(S is None for _, S in items):
+            return None
+        sin_min = self.sin_min
+        if rule == "R9":             # which line's point, and which branch: decided once, on the nominal values
+            if p_ref is not None and facts[1].p == tuple(p_ref) and facts[0].p != tuple(p_ref):
+                items.reverse()
+            u = _cross(_unit(facts[0].d), _unit(facts[1].d))
+            un = math.sqrt(u[0] * u[0] + u[1] * u[1] + u[2] * u[2])
+            crossed = d_ref is not None and un > 1e-12 and abs(u[0] * d_ref[0] + u[1] * d_ref[1] + u[2] * d_ref[2]) / un > 1 - 1e-9
+            sin_min = 0.0 if crossed else 2.0
+
+        def fn(vals):
+            return replay(rule, kind, vals, None, d_ref, sin_min)
+
+        out = self._jacobian(fn, items)
+        return out
+
+    def _jacobian(self, fn, items):
+        """6 × n_z sensitivity of the output (p, d) of ``fn`` over ``items`` [(fact-like, S)]."""
+        base_vals = [(f.kind, f.p, f.d) for f, _ in items]
+        p0, d0 = fn(base_vals)
+        y0 = np.r_[p0 if p0 is not None else (0.0, 0.0, 0.0), d0 if d0 is not None else (0.0, 0.0, 0.0)]
+        J = np.zeros((6, self.n_z))
+        for i, (f, S) in enumerate(items):
+            if S is None:
+                continue
+            for part, vec in ((0, f.p), (1, f.d)):
+                if vec is None:
+                    continue
+                for j in range(3):
+                    srow = S[3 * part + j]
+                    if not srow.any():
+                        continue
+                    h = 1e-7 * (max(1.0, abs(vec[j])) if part == 0 else 1.0)
+                    v = list(vec)
+                    v[j] += h
+                    vals = list(base_vals)
+                    vals[i] = (f.kind, tuple(v), f.d) if part == 0 else (f.kind, f.p, tuple(v))
+                    p1, d1 = fn(vals)
+                    y1 = np.r_[p1 if p1 is not None else (0.0, 0.0, 0.0), d1 if d1 is not None else (0.0, 0.0, 0.0)]
+                    J += np.outer((y1 - y0) / h, srow)
+        return J
+
+    # --- the test ---------------------------------------------------------------------------------
+
+    def mahalanobis(self, g, items, floor: float):
+        """``(δ, m)``: the discrepancy ``δ = g(values)`` (a vector; ``values`` the ``(kind, p, d)``
+        of ``items``, a list of ``(fact-like, S)``) and its Mahalanobis length with covariance
+        ``J Jᵀ + floor² I``."""
+        vals = [(f.kind, f.p, f.d) for f, _ in items]
+        delta = np.atleast_1d(np.asarray(g(vals), float))
+        nrm = float(np.linalg.norm(delta))
+        if nrm <= self.k * floor:                       # within the floor: cannot exceed k
+            return delta, nrm / floor if floor > 0 else (0.0 if nrm == 0 else math.inf)
+        J = np.zeros((delta.size, self.n_z))
+        for i, (f, S) in enumerate(items):
+            if S is None:
+                continue
+            for part, vec in ((0, f.p), (1, f.d)):
+                if vec is None:
+                    continue
+                for j in range(3):
+                    srow = S[3 * part + j]
+                    if not srow.any():
+                        continue
+                    h = 1e-7 * (max(1.0, abs(vec[j])) if part == 0 else 1.0)
+                    v = list(vec)
+                    v[j] += h
+                    vv = list(vals)
+                    vv[i] = (f.kind, tuple(v), f.d) if part == 0 else (f.kind, f.p, tuple(v))
+                    J += np.outer((np.atleast_1d(np.asarray(g(vv), float)) - delta) / h, srow)
+        if not np.all(np.isfinite(J)):
+            return delta, 0.0                            # no first-order precision: not significant
+        w, U = np.linalg.eigh(J @ J.T)
+        m2 = float(np.sum((U.T @ delta) ** 2 / (np.clip(w, 0.0, None) + floor * floor)))
+        return delta, math.sqrt(max(m2, 0.0))
+
+    def significant(self, g, facts, floor: float, strict: bool = True) -> bool:
+        """Whether the quantity ``g`` over ``facts`` (e.g. the sine of the angle of two
+        directions) is more than k σ from zero (``strict``; else more than ``k_parallel`` σ):
+        rules whose result degenerates at zero (R4, R5, R9) take the data as parallel when it is
+        not."""
+        return self.exceeds(g, facts, floor)[1] > (self.k if strict else self.k_parallel)
+
+    def exceeds(self, g, facts, floor: float):
+        """``(exceeds, m, |δ|, threshold)`` of the kσ test of ``g`` over ``facts`` (facts or
+        candidates; a candidate's sensitivity is computed from its inputs). ``threshold`` is the
+        length |δ| would have at m = k in δ's direction (for the message)."""
+        items = []
+        for f in facts:
+            items.append((f, self.candidate_sensitivity(f) if not hasattr(f, "id") else self.sensitivity(f)))
+        delta, m = self.mahalanobis(g, items, floor)
+        nrm = float(np.linalg.norm(delta))
+        thr = nrm * self.k / m if m > 0 else math.inf
+        return m > self.k, m, nrm, thr
+
+
+# the discrepancy functions of the tests, on (kind, p, d) values -------------------------------------
+
+def _proj_out(v, u):
+    u = _unit(u)
+    s = v[0] * u[0] + v[1] * u[1] + v[2] * u[2]
+    return (v[0] - s * u[0], v[1] - s * u[1], v[2] - s * u[2])
+
+
+def direction_gap(vals):
+    """A direction's departure from a known one, in the known one's normal plane (rad, 3-vector)."""
+    (_, _, a), (_, _, b) = vals
+    a, b = _unit(a), _unit(b)
+    if a[0] * b[0] + a[1] * b[1] + a[2] * b[2] < 0:
+        a = (-a[0], -a[1], -a[2])
+    return _proj_out(a, b)
+
+
+def point_line_gap(vals):
+    """The offset of a point (first value's p) from a line (second value's p, d), mm, 3-vector."""
+    (_, x, _), (_, p, d) = vals
+    return _proj_out((x[0] - p[0], x[1] - p[1], x[2] - p[2]), d)
+
+
+def point_gap(vals):
+    """Point minus point (mm, 3-vector)."""
+    (_, a, _), (_, b, _) = vals
+    return (a[0] - b[0], a[1] - b[1], a[2] - b[2])
+
+
+def point_plane_gap(vals):
+    """Signed distance of a point (first value's p) from a plane (second value's p, normal d), mm."""
+    (_, x, _), (_, c, n) = vals
+    n = _unit(n)
+    return (n[0] * (x[0] - c[0]) + n[1] * (x[1] - c[1]) + n[2] * (x[2] - c[2]),)
+
+
+def line_line_gap(vals):
+    """Signed length of the common normal of two lines (mm)."""
+    (_, p1, d1), (_, p2, d2) = vals
+    n = _unit(_cross(d1, d2))
+    return (n[0] * (p1[0] - p2[0]) + n[1] * (p1[1] - p2[1]) + n[2] * (p1[2] - p2[2]),)
+
+
+def cos_between(vals):
+    """The cosine of two directions (≈ the departure from 90° in rad)."""
+    (_, _, a), (_, _, b) = vals
+    a, b = _unit(a), _unit(b)
+    return (a[0] * b[0] + a[1] * b[1] + a[2] * b[2],)
+
+
+def sine_between(vals):
+    """|a × b| of two unit directions (the sine of their angle)."""
+    (_, _, a), (_, _, b) = vals
+    a, b = _unit(a), _unit(b)
+    c = _cross(a, b)
+    return (math.sqrt(c[0] * c[0] + c[1] * c[1] + c[2] * c[2]),)
+
+
+def distance_between(vals):
+    """|v − w| of two vertices (mm)."""
+    (_, a, _), (_, b, _) = vals
+    return (math.sqrt((a[0] - b[0]) ** 2 + (a[1] - b[1]) ** 2 + (a[2] - b[2]) ** 2),)
+
+
+for _g in (direction_gap, point_line_gap, point_gap, point_plane_gap, line_line_gap, cos_between, sine_between,
+           distance_between):
+    setattr(Precision, _g.__name__, staticmethod(_g))
+del _g
