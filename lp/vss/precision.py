@@ -33,6 +33,13 @@ __all__ = ["Precision", "replay", "false_alarm_probability", "direction_gap", "p
            "point_plane_gap", "line_line_gap", "cos_between", "sine_between", "distance_between"]
 
 
+#: the least ratio of a minor to the major axis of a discrepancy's first-order standard ellipsoid:
+#: the second-order terms of a large error along the major axis leak into the minor ones (a
+#: direction's departure of θ along one axis moves it by θ²/2 along another), so the first-order
+#: covariance is not trusted to be thinner than this
+MINOR_AXIS_RATIO = 0.2
+
+
 def false_alarm_probability(k: float, rank: int) -> float:
     """P(χ²_rank > k²): the probability that one kσ test (Mahalanobis length above k) fires on
     honest Gaussian data, for rank 1, 2 or 3."""
@@ -242,7 +249,8 @@ class Precision:
         if not np.all(np.isfinite(J)):
             return delta, 0.0                            # no first-order precision: not significant
         w, U = np.linalg.eigh(J @ J.T)
-        m2 = float(np.sum((U.T @ delta) ** 2 / (np.clip(w, 0.0, None) + floor * floor)))
+        w = np.maximum(np.clip(w, 0.0, None), MINOR_AXIS_RATIO ** 2 * float(w.max(initial=0.0)))
+        m2 = float(np.sum((U.T @ delta) ** 2 / (w + floor * floor)))
         return delta, math.sqrt(max(m2, 0.0))
 
     def significant(self, g, facts, floor: float, strict: bool = True) -> bool:

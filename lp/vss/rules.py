@@ -101,7 +101,7 @@ class GROptions:
     - ``floor_mm`` (0.01 mm) and ``floor_deg`` (0.001°): the absolute floors of the kσ test (added
       in quadrature to the propagated σ: round-off and exact data never make a contradiction below
       k times them);
-    - ``k_parallel`` (2): with the kσ tests, R4 and R5 cross two directions (or a direction and a
+    - ``k_parallel`` (1): with the kσ tests, R4 and R5 cross two directions (or a direction and a
       normal) whose angle is below 30° only when its sine is more than ``k_sigma`` σ from zero if
       the result's direction is known already (a second derivation that could contradict it), more
       than ``k_parallel`` σ if it is not; R9 takes two face edges as parallel unless the sine is
@@ -119,7 +119,7 @@ class GROptions:
     k_sigma: float | None = 5.0
     floor_mm: float = 0.01
     floor_deg: float = 0.001
-    k_parallel: float = 2.0
+    k_parallel: float = 1.0
 
     def __post_init__(self):
         if self.k_sigma is not None and not (isinstance(self.k_sigma, (int, float)) and math.isfinite(self.k_sigma)
