@@ -40,6 +40,10 @@ __all__ = ["Precision", "replay", "false_alarm_probability", "direction_gap", "p
 MINOR_AXIS_RATIO = 0.2
 
 
+_MISSING = object()
+_ZERO = (0.0, 0.0, 0.0)
+
+
 def false_alarm_probability(k: float, rank: int) -> float:
     """P(χ²_rank > k²): the probability that one kσ test (Mahalanobis length above k) fires on
     honest Gaussian data, for rank 1, 2 or 3."""
@@ -138,6 +142,9 @@ class Precision:
         self.n_z = n
         self._blocks = blocks
         self._S: dict = {}
+        self._C: dict = {}
+        self._nz: dict = {}
+        self._keep: list = []
 
     # --- sensitivities ----------------------------------------------------------------------------
 
@@ -157,13 +164,14 @@ class Precision:
 
     def sensitivity(self, fact):
         """``∂(p, d)/∂z`` of a fact (6 × n_z), or None when it is exact; memoised per fact id."""
-        if fact.id in self._S:
-            return self._S[fact.id]
+        S = self._S.get(fact.id, _MISSING)
+        if S is not _MISSING:
+            return S
         src = fact.source
         if src.kind == "image":
             S = self._image(fact)
         elif src.kind == "rule":
-            S = self._derived(src.rule, fact.kind, [self.base.facts[i] for i in src.inputs], fact.p, fact.d)
+            S = self._derived(src.rule, fact.kind, fact.element, src.inputs, fact.p, fact.d)
         else:
             S = None
         self._S[fact.id] = S
@@ -171,11 +179,17 @@ class Precision:
 
     def candidate_sensitivity(self, c):
         """The sensitivity of a :class:`lp.vss.rules.Candidate` (not yet a fact)."""
-        return self._derived(c.rule, c.kind, [self.base.facts[i] for i in c.inputs], c.p, c.d)
+        return self._derived(c.rule, c.kind, c.element, c.inputs, c.p, c.d)
 
-    def _derived(self, rule, kind, facts, p_ref, d_ref):
+    def _derived(self, rule, kind, element, inputs, p_ref, d_ref):
+        key = (rule, kind, element, inputs, p_ref, d_ref)
+        S = self._C.get(key, _MISSING)
+        if S is not _MISSING:
+            return S
+        facts = [self.base.facts[i] for i in inputs]
         items = [(f, self.sensitivity(f)) for f in facts]
         if all(S is None for _, S in items):
+            self._C[key] = None
             return None
         sin_min = self.sin_min
         if rule == "R9":             # which line's point, and which branch: decided once, on the nominal values
@@ -187,70 +201,66 @@ class Precision:
             sin_min = 0.0 if crossed else 2.0
 
         def fn(vals):
-            return replay(rule, kind, vals, None, d_ref, sin_min)
+            p, d = replay(rule, kind, vals, None, d_ref, sin_min)
+            return (p if p is not None else _ZERO) + (d if d is not None else _ZERO)
 
-        out = self._jacobian(fn, items)
-        return out
+        S, _ = self._jacobian(fn, items)
+        self._C[key] = S
+        return S
 
     def _jacobian(self, fn, items):
-        """6 × n_z sensitivity of the output (p, d) of ``fn`` over ``items`` [(fact-like, S)]."""
-        base_vals = [(f.kind, f.p, f.d) for f, _ in items]
-        p0, d0 = fn(base_vals)
-        y0 = np.r_[p0 if p0 is not None else (0.0, 0.0, 0.0), d0 if d0 is not None else (0.0, 0.0, 0.0)]
-        J = np.zeros((6, self.n_z))
+        """``∂fn/∂z`` (len(fn) × n_z) of a function of the ``(kind, p, d)`` of ``items``
+        [(fact-like, S)], by forward differences in the input coordinates that carry noise."""
+        vals = [(f.kind, f.p, f.d) for f, _ in items]
+        y0 = fn(vals)
+        cols, rows = [], []
         for i, (f, S) in enumerate(items):
             if S is None:
                 continue
-            for part, vec in ((0, f.p), (1, f.d)):
-                if vec is None:
-                    continue
-                for j in range(3):
-                    srow = S[3 * part + j]
-                    if not srow.any():
-                        continue
-                    h = 1e-7 * (max(1.0, abs(vec[j])) if part == 0 else 1.0)
-                    v = list(vec)
-                    v[j] += h
-                    vals = list(base_vals)
-                    vals[i] = (f.kind, tuple(v), f.d) if part == 0 else (f.kind, f.p, tuple(v))
-                    p1, d1 = fn(vals)
-                    y1 = np.r_[p1 if p1 is not None else (0.0, 0.0, 0.0), d1 if d1 is not None else (0.0, 0.0, 0.0)]
-                    J += np.outer((y1 - y0) / h, srow)
-        return J
-
-    # --- the test ---------------------------------------------------------------------------------
+            nz = self._nz.get(id(S))
+            if nz is None:
+                nz = tuple(r for r in range(6) if S[r].any())
+                self._nz[id(S)] = nz
+                self._keep.append(S)
+            kind, p, d = vals[i]
+            for r in nz:
+                if r < 3:
+                    h = 1e-7 * max(1.0, abs(p[r]))
+                    v = list(p)
+                    v[r] += h
+                    vals[i] = (kind, tuple(v), d)
+                else:
+                    h = 1e-7
+                    v = list(d)
+                    v[r - 3] += h
+                    vals[i] = (kind, p, tuple(v))
+                y1 = fn(vals)
+                cols.append([(a - b) / h for a, b in zip(y1, y0)])
+                rows.append(S[r])
+            vals[i] = (kind, p, d)
+        if not cols:
+            return np.zeros((len(y0), self.n_z)), y0
+        return np.array(cols).T @ np.array(rows), y0
 
     def mahalanobis(self, g, items, floor: float):
-        """``(δ, m)``: the discrepancy ``δ = g(values)`` (a vector; ``values`` the ``(kind, p, d)``
-        of ``items``, a list of ``(fact-like, S)``) and its Mahalanobis length with covariance
-        ``J Jᵀ + floor² I``."""
-        vals = [(f.kind, f.p, f.d) for f, _ in items]
-        delta = np.atleast_1d(np.asarray(g(vals), float))
-        nrm = float(np.linalg.norm(delta))
+        """``(δ, m)``: the discrepancy ``δ = g(values)`` (a tuple; ``values`` the ``(kind, p, d)``
+        of ``items``, a list of ``(fact-like, S)``) and its Mahalanobis length with the
+        first-order covariance ``J Jᵀ`` (minor axes at least :data:`MINOR_AXIS_RATIO` of the
+        major one) plus ``floor² I``."""
+        delta = g([(f.kind, f.p, f.d) for f, _ in items])
+        nrm = math.sqrt(sum(x * x for x in delta))
         if nrm <= self.k * floor:                       # within the floor: cannot exceed k
-            return delta, nrm / floor if floor > 0 else (0.0 if nrm == 0 else math.inf)
-        J = np.zeros((delta.size, self.n_z))
-        for i, (f, S) in enumerate(items):
-            if S is None:
-                continue
-            for part, vec in ((0, f.p), (1, f.d)):
-                if vec is None:
-                    continue
-                for j in range(3):
-                    srow = S[3 * part + j]
-                    if not srow.any():
-                        continue
-                    h = 1e-7 * (max(1.0, abs(vec[j])) if part == 0 else 1.0)
-                    v = list(vec)
-                    v[j] += h
-                    vv = list(vals)
-                    vv[i] = (f.kind, tuple(v), f.d) if part == 0 else (f.kind, f.p, tuple(v))
-                    J += np.outer((np.atleast_1d(np.asarray(g(vv), float)) - delta) / h, srow)
+            return delta, nrm / floor
+        J, _ = self._jacobian(g, items)
         if not np.all(np.isfinite(J)):
             return delta, 0.0                            # no first-order precision: not significant
+        dv = np.array(delta)
+        if len(delta) == 1:
+            w = float(J[0] @ J[0])
+            return delta, abs(delta[0]) / math.sqrt(w + floor * floor)
         w, U = np.linalg.eigh(J @ J.T)
         w = np.maximum(np.clip(w, 0.0, None), MINOR_AXIS_RATIO ** 2 * float(w.max(initial=0.0)))
-        m2 = float(np.sum((U.T @ delta) ** 2 / (w + floor * floor)))
+        m2 = float(np.sum((U.T @ dv) ** 2 / (w + floor * floor)))
         return delta, math.sqrt(max(m2, 0.0))
 
     def significant(self, g, facts, floor: float, strict: bool = True) -> bool:
@@ -268,7 +278,7 @@ class Precision:
         for f in facts:
             items.append((f, self.candidate_sensitivity(f) if not hasattr(f, "id") else self.sensitivity(f)))
         delta, m = self.mahalanobis(g, items, floor)
-        nrm = float(np.linalg.norm(delta))
+        nrm = math.sqrt(sum(x * x for x in delta))
         thr = nrm * self.k / m if m > 0 else math.inf
         return m > self.k, m, nrm, thr
 
