@@ -6,7 +6,9 @@ setups of ``lp reproduce breuers``: start error against success rate, per start 
     .venv/bin/python benchmarks/breuers_basin.py --trials 100 --variance 2
 
 Prints the trial counts, the BLAS threads (pinned to 1 with threadpoolctl), the markdown table, the
-failure counts per row, the wall time, and as the last line the rows as JSON.
+failure counts per row, the basin with and without GR (GR's start on the same images: its start error
+against the perturbed levels' and its success rate), the wall time, and as the last line the rows
+(perturbed, noisy true vertices, GR) as JSON.
 """
 from __future__ import annotations
 
@@ -16,7 +18,8 @@ import time
 
 from threadpoolctl import threadpool_info, threadpool_limits
 
-from lp.experiments.breuers_basin import LEVELS, SUCCESS_SIGMAS, markdown_table, run_basin
+from lp.experiments.breuers_basin import (LEVELS, SUCCESS_SIGMAS, gr_comparison_table, markdown_table, run_basin,
+                                          run_gr_basin)
 
 
 def main(argv=None) -> int:
@@ -33,6 +36,9 @@ def main(argv=None) -> int:
         t = time.perf_counter()
         rows = run_basin(trials=args.trials, variance=args.variance, seed=args.seed)
         wall = time.perf_counter() - t
+        t = time.perf_counter()
+        gr_rows = run_gr_basin(trials=args.trials, variance=args.variance, seed=args.seed)
+        wall_gr = time.perf_counter() - t
     print()
     print(markdown_table(rows))
     print("failures (counted trials: no start / adjustment raised / not converged / other minimum):")
@@ -41,9 +47,16 @@ def main(argv=None) -> int:
         if other:
             print(f"  {r.object:<12} {r.level.label:<12} {r.provider:<20} {r.no_start} / {r.raised} / "
                   f"{r.not_converged} / {r.wrong_minimum}")
+    print("\nwith and without GR (start error: RMS vertex distance from the truth, % of the largest dimension; "
+          "GR's start is the polyhedron fitted to GR's vertices on the same images):\n")
+    print(gr_comparison_table([r for r in rows if r.provider == "perturbed"], gr_rows))
+    for r in gr_rows:
+        if r.references - r.success:
+            print(f"  GR {r.object}: no start / raised / not converged / other minimum: {r.no_start} / {r.raised} / "
+                  f"{r.not_converged} / {r.wrong_minimum}")
     print(f"\nwall time {wall:.1f} s for {sum(r.references for r in rows)} adjustments from provider starts "
-          f"(+ {len({r.object for r in rows}) * args.trials} from the truth)")
-    print(json.dumps([r.to_dict() for r in rows]))
+          f"(+ {len({r.object for r in rows}) * args.trials} from the truth); GR rows {wall_gr:.1f} s")
+    print(json.dumps([r.to_dict() for r in rows + gr_rows]))
     return 0
 
 

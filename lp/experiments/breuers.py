@@ -42,7 +42,12 @@ from lp.problem import Problem, SolveOptions
 from lp.rotations import Rx, Ry, Rz
 from lp.sim.curves import camera_variables
 from lp.variables import Values
+from lp.vss.models_toml import load_knowledge_base
 from lp.vss.polyhedron import load_polyhedra
+from lp.vss.reconstruct import View as GRView
+from lp.vss.reconstruct import reconstruct_views
+from lp.vss.rules import GROptions
+from lp.vss.segments import Segment
 
 #: the knowledge base the three objects come from (seed 000 Appendix A, Table 1; docs/vss.md)
 KNOWLEDGE_BASE = Path(__file__).resolve().parent.parent.parent / "fixtures" / "vss" / "model.opc"
@@ -71,6 +76,8 @@ DESCRIPTIONS = {
 MODELS = load_polyhedra(KNOWLEDGE_BASE, ("cube", "t-stiffener", "strut"), DESCRIPTIONS)
 #: the cube, t-stiffener and strut of the knowledge base as polyhedra
 CUBE, T_STIFFENER, STRUT = MODELS["cube"], MODELS["t-stiffener"], MODELS["strut"]
+#: name -> :class:`lp.vss.knowledge.ObjectModel` of the knowledge base (what GR reads)
+KB_MODELS = load_knowledge_base(KNOWLEDGE_BASE)
 
 #: image size (px), seed 000 §2.8
 WIDTH = HEIGHT = 512
@@ -211,8 +218,28 @@ def make_scene(obj: str, f_px: float = F_PX, pose: str = "ground") -> Scene:
 
 
 @dataclass
+class GRTrial:
+    """GR on one trial's image (:func:`gr_trial`): ``ok`` (a start came out), ``problem`` (why
+    not), the ``vertex_errors`` (mm) of the vertices GR derived (``vertices``, 1-based), the angle
+    error of edge 4's direction as GR derived it (t-stiffener; None elsewhere or when underived),
+    the fitted ``start`` (ambient value) and the adjustment from it (``gm_converged``,
+    ``gm_iterations``; ``gm_vertex_errors`` against the truth)."""
+
+    ok: bool
+    problem: str | None = None
+    vertices: tuple = ()
+    vertex_errors: np.ndarray | None = None
+    angle_error_deg: float | None = None
+    start: np.ndarray | None = None
+    gm_converged: bool | None = None
+    gm_iterations: int = 0
+    gm_vertex_errors: np.ndarray | None = None
+
+
+@dataclass
 class TrialResult:
-    """One trial: convergence, iterations, and (when converged) the vertex and edge-4 angle errors."""
+    """One trial: convergence, iterations, and (when converged) the vertex and edge-4 angle errors;
+    ``gr`` the :class:`GRTrial` on the same noisy segments (None when GR was not run)."""
 
     converged: bool
     message: str
@@ -220,6 +247,7 @@ class TrialResult:
     vertex_errors: np.ndarray | None = None
     angle_error_deg: float | None = None
     value: np.ndarray | None = None
+    gr: GRTrial | None = None
 
 
 def fit(scene: Scene, edge_index, q, sigma: float, start=None, options: SolveOptions | None = None):
@@ -242,20 +270,65 @@ def sigma_px(value: float, noise: str = "variance") -> float:
     return float(np.sqrt(value)) if noise == "variance" else float(value)
 
 
+def gr_segments(edge_index, q) -> tuple:
+    """The :class:`lp.vss.segments.Segment` list (1-based model edges) of :func:`noisy_segments`'
+    ``(edge_index, q)``: consecutive rows of q are a segment's two endpoints."""
+    return tuple(Segment(int(edge_index[2 * j]) + 1, q[2 * j], q[2 * j + 1]) for j in range(len(edge_index) // 2))
+
+
+def gr_reconstruct(scene: Scene, edge_index, q, sigma: float, options=None):
+    """GR (:func:`lp.vss.reconstruct.reconstruct_views`) of the scene's object from noisy segments
+    whose endpoints have σ ``sigma`` px: the :class:`lp.vss.reconstruct.Reconstruction`."""
+    view = GRView(scene.camera, gr_segments(edge_index, q), float(sigma))
+    return reconstruct_views(KB_MODELS[scene.obj], [view], options, pose=scene.poly.pose)
+
+
+def gr_trial(scene: Scene, edge_index, q, sigma: float, gm: bool = True, options: SolveOptions | None = None,
+             gr_options=None) -> GRTrial:
+    """GR on one noisy image and, with ``gm``, the adjustment from GR's start (GR → GM), with
+    ``options`` as :func:`fit`'s; a :class:`GRTrial`."""
+    rec = gr_reconstruct(scene, edge_index, q, sigma, gr_options)
+    V = scene.poly.vertices(scene.truth)
+    verts = tuple(sorted(rec.gr.vertices))
+    errs = np.array([np.linalg.norm(rec.gr.vertices[k] - V[k - 1]) for k in verts]) if verts else np.zeros(0)
+    ang = None
+    if scene.obj == "t-stiffener":
+        d = rec.gr.edges[ANGLE_EDGE + 1].direction
+        if d is not None:
+            a, b = scene.poly.model.edges[ANGLE_EDGE]
+            w = V[b] - V[a]
+            ang = float(np.degrees(np.arccos(min(1.0, abs(float(d @ w)) / (np.linalg.norm(d) * np.linalg.norm(w))))))
+    if not rec.ok:
+        return GRTrial(False, rec.problem, verts, errs, ang)
+    out = GRTrial(True, None, verts, errs, ang, rec.start.value)
+    if gm:
+        try:
+            sol = fit(scene, edge_index, q, sigma if sigma > 0 else 1.0, start=rec.start.value, options=options)
+            out.gm_converged, out.gm_iterations = bool(sol.converged), int(sol.iterations)
+            if sol.converged:
+                out.gm_vertex_errors = vertex_errors(scene.poly, sol.values[scene.poly], scene.truth)
+        except LpError:
+            out.gm_converged = False
+    return out
+
+
 def run_trial(scene: Scene, variance: float, rng: np.random.Generator, options: SolveOptions | None = None,
-              noise: str = "variance") -> TrialResult:
-    """One noisy image (the table's noise number ``variance``, read as ``noise``) and its adjustment."""
+              noise: str = "variance", gr: bool = False) -> TrialResult:
+    """One noisy image (the table's noise number ``variance``, read as ``noise``) and its adjustment
+    from the hand-made start (:func:`initial_value`); with ``gr`` also GR on the same noisy
+    segments and the adjustment from GR's start (:func:`gr_trial`, in ``TrialResult.gr``)."""
     sigma = sigma_px(variance, noise)
     e, q = noisy_segments(scene.segments, sigma, rng)
+    g = gr_trial(scene, e, q, sigma, options=options) if gr else None
     try:
         sol = fit(scene, e, q, sigma if sigma > 0 else 1.0, options=options)
     except LpError as exc:
-        return TrialResult(False, str(exc))
+        return TrialResult(False, str(exc), gr=g)
     v = sol.values[scene.poly]
     if not sol.converged:
-        return TrialResult(False, sol.message, sol.iterations, value=v)
+        return TrialResult(False, sol.message, sol.iterations, value=v, gr=g)
     ang = edge_angle_error_deg(scene.poly, v, scene.truth, ANGLE_EDGE) if scene.obj == "t-stiffener" else None
-    return TrialResult(True, sol.message, sol.iterations, vertex_errors(scene.poly, v, scene.truth), ang, v)
+    return TrialResult(True, sol.message, sol.iterations, vertex_errors(scene.poly, v, scene.truth), ang, v, gr=g)
 
 
 def trial_rng(seed: int, obj: str, variance: float, trial: int) -> np.random.Generator:
@@ -406,6 +479,15 @@ class Row:
     iterations: tuple = (0, 0)
     crb: CrbPrediction | None = None
     f_px: float = F_PX
+    gr_trials: int = 0
+    gr_success: int = 0
+    ours_gr_mean: float | None = None
+    ours_gr_max: float | None = None
+    ours_gr_max_angle: float | None = None
+    gr_vertices: int = 0
+    gr_gm_converged: int = 0
+    gr_gm_same: int = 0
+    gr_failures: list = field(default_factory=list)
 
     @property
     def converged_fraction(self) -> float:
@@ -439,6 +521,10 @@ class Row:
         c = self.crb
         d.update({"crb_mean": c and c.mean, "crb_mean_lo": c and c.lo, "crb_mean_hi": c and c.hi,
                   "crb_rms": c and c.rms, "f_px_crb_equals_gm": self.f_for_gm_px()})
+        d.update({"ours_gr_mean": self.ours_gr_mean, "ours_gr_max": self.ours_gr_max,
+                  "ours_gr_max_angle": self.ours_gr_max_angle, "gr_trials": self.gr_trials, "gr_success": self.gr_success,
+                  "gr_vertices": self.gr_vertices, "gr_gm_converged": self.gr_gm_converged,
+                  "gr_gm_same_minimum": self.gr_gm_same})
         return d
 
     def meets_targets(self) -> bool:
@@ -454,22 +540,44 @@ def summarize(obj: str, variance: float, results: list, noise: str = "variance",
     its = [r.iterations for r in ok]
     errs = np.concatenate([r.vertex_errors for r in ok]) if ok else np.zeros(0)
     angles = [r.angle_error_deg for r in ok if r.angle_error_deg is not None]
+    grs = [r.gr for r in results if r.gr is not None]
+    gok = [g for g in grs if g.ok]
+    gerr = np.concatenate([g.vertex_errors for g in gok]) if gok else np.zeros(0)
+    gang = [g.angle_error_deg for g in gok if g.angle_error_deg is not None]
+    same = 0
+    for r in results:       # the adjustment from GR's start ends where the hand-made start's does (1e-3 mm)
+        g = r.gr
+        if g is not None and g.gm_converged and r.converged and np.abs(g.gm_vertex_errors - r.vertex_errors).max() <= GR_GM_SAME_MM:
+            same += 1
+    gr_fields = dict(
+        gr_trials=len(grs), gr_success=len(gok), ours_gr_mean=float(gerr.mean()) if gerr.size else None,
+        ours_gr_max=float(gerr.max()) if gerr.size else None, ours_gr_max_angle=float(max(gang)) if gang else None,
+        gr_vertices=max((len(g.vertices) for g in gok), default=0),
+        gr_gm_converged=sum(1 for g in gok if g.gm_converged), gr_gm_same=same,
+        gr_failures=[g.problem for g in grs if not g.ok])
     return Row(
         table=OBJECTS[obj].table, object=obj, variance=float(variance), trials=len(results), converged=len(ok),
         ours_mean=float(errs.mean()) if errs.size else None, ours_max=float(errs.max()) if errs.size else None,
         ours_max_angle=float(max(angles)) if angles else None,
         ours_mean_angle=float(np.mean(angles)) if angles else None,
         failures=[r.message for r in results if not r.converged], noise=noise,
-        iterations=(min(its), max(its)) if its else (0, 0), crb=crb, f_px=f_px,
+        iterations=(min(its), max(its)) if its else (0, 0), crb=crb, f_px=f_px, **gr_fields,
     )
 
 
+#: the adjustments from GR's start and from the hand-made start reach "the same minimum" when their
+#: vertex errors differ by at most this (mm; both stop at steps below 1e-3 σ)
+GR_GM_SAME_MM = 0.1
+
+
 def run_experiment(trials: int = TRIALS, seed: int = 2024, variances=VARIANCES, objects=None,
-                   progress: bool = True, f_px: float = F_PX, noise: str = "variance") -> list:
+                   progress: bool = True, f_px: float = F_PX, noise: str = "variance", gr: bool = True) -> list:
     """Every object at every noise level, ``trials`` trials each; returns the :class:`Row` list in
     table order, each with its Cramér-Rao prediction (:func:`crb_prediction`). ``noise`` says how the
     tables' numbers are read (:func:`sigma_px`). With ``progress`` a bar counts the trials on stderr,
-    if stderr is a terminal (:func:`lp.progress.progress`)."""
+    if stderr is a terminal (:func:`lp.progress.progress`). With ``gr`` (default) every trial also runs
+    GR on the same noisy segments and the adjustment from GR's start (:func:`gr_trial`): the rows'
+    ``ours_gr_*`` and ``gr_*`` fields; the GM figures do not depend on it (same draws)."""
     objects = list(objects or sorted(OBJECTS, key=lambda o: OBJECTS[o].table))
     scenes = {o: make_scene(o, f_px) for o in objects}
     jobs = [(o, v, k) for o in objects for v in variances for k in range(trials)]
@@ -478,7 +586,7 @@ def run_experiment(trials: int = TRIALS, seed: int = 2024, variances=VARIANCES, 
     it = progress_bar(jobs, desc=f"reproduce breuers ({noise})", unit="trial", enabled=progress)
     results: dict = {}
     for o, v, k in it:
-        results.setdefault((o, v), []).append(run_trial(scenes[o], v, trial_rng(seed, o, v, k), noise=noise))
+        results.setdefault((o, v), []).append(run_trial(scenes[o], v, trial_rng(seed, o, v, k), noise=noise, gr=gr))
     jac = {o: vertex_jacobian(scenes[o].poly, scenes[o].truth) for o in objects}
     crb = {(o, v): crb_prediction(truth_covariance(scenes[o], sigma_px(v, noise)), jac[o], trials=trials)
            for o in objects for v in variances}
@@ -520,28 +628,38 @@ def markdown_tables(rows: list) -> str:
             continue
         crb_head = (f"CRB mean [mm] | CRB: 95 % of a {sel[0].trials}-trial mean [mm] | f for CRB = GM [px]")
         out.append(f"### {titles[table]}\n")
+        with_gr = any(r.gr_trials for r in sel)
         if table == 7:
+            gr_head = ("**ours GR mean [mm]** | **ours GR max [mm]** | **ours GR max angle e4 [°]** | GR ok | "
+                       if with_gr else "")
             out.append("| variance | σ [px] | GM mean [mm] | GM max [mm] | GM max angle e4 [°] | GR mean [mm] | GR max [mm] | "
                        "GR max angle e4 [°] | **ours mean [mm]** | **ours max [mm]** | **ours max angle e4 [°]** | converged | "
-                       + crb_head + " |")
-            out.append("|" + " ---: |" * 15)
+                       + gr_head + crb_head + " |")
+            out.append("|" + " ---: |" * (15 + 4 * with_gr))
         else:
+            gr_head = "**ours GR mean [mm]** | **ours GR max [mm]** | GR ok | " if with_gr else ""
             out.append("| variance | σ [px] | GM mean [mm] | GM max [mm] | GR mean [mm] | GR max [mm] | "
-                       "**ours mean [mm]** | **ours max [mm]** | converged | " + crb_head + " |")
-            out.append("|" + " ---: |" * 12)
+                       "**ours mean [mm]** | **ours max [mm]** | converged | " + gr_head + crb_head + " |")
+            out.append("|" + " ---: |" * (12 + 3 * with_gr))
         for r in sel:
             p = r.paper()
             conv = f"{r.converged}/{r.trials}"
             crb = " | ".join(_crb_cells(r))
+            gr = ""
+            if with_gr:
+                gr = f"**{_f(r.ours_gr_mean)}** | **{_f(r.ours_gr_max)}** | "
+                if table == 7:
+                    gr += f"**{_f(r.ours_gr_max_angle, 3)}** | "
+                gr += f"{r.gr_success}/{r.gr_trials} | "
             if table == 7:
                 out.append(f"| {r.variance:g} | {sigma_px(r.variance, r.noise):.3f} | {_paper_f(p['paper_gm_mean'])} | {_paper_f(p['paper_gm_max'])} | "
                            f"{_paper_f(p['paper_gm_max_angle'])} | {_paper_f(p['paper_gr_mean'])} | {_paper_f(p['paper_gr_max'])} | "
                            f"{_paper_f(p['paper_gr_max_angle'])} | **{_f(r.ours_mean)}** | **{_f(r.ours_max)}** | "
-                           f"**{_f(r.ours_max_angle, 3)}** | {conv} | {crb} |")
+                           f"**{_f(r.ours_max_angle, 3)}** | {conv} | {gr}{crb} |")
             else:
                 out.append(f"| {r.variance:g} | {sigma_px(r.variance, r.noise):.3f} | {_paper_f(p['paper_gm_mean'])} | {_paper_f(p['paper_gm_max'])} | "
                            f"{_paper_f(p['paper_gr_mean'])} | {_paper_f(p['paper_gr_max'])} | **{_f(r.ours_mean)}** | "
-                           f"**{_f(r.ours_max)}** | {conv} | {crb} |")
+                           f"**{_f(r.ours_max)}** | {conv} | {gr}{crb} |")
         out.append("")
     return "\n".join(out)
 
@@ -896,6 +1014,60 @@ def _differences_section(rows, alt_rows, readings, noise, scaling, f_limit) -> s
     return "\n".join(out)
 
 
+def gr_ratios(rows: list) -> list:
+    """Per row with GR results: ``(row, ours GR mean / ours GM mean, paper GR mean / paper GM mean or
+    None)``."""
+    out = []
+    for r in rows:
+        if r.ours_gr_mean is None or not r.ours_mean:
+            continue
+        p = r.paper()
+        paper = p["paper_gr_mean"] / p["paper_gm_mean"] if p["paper_gm_mean"] else None
+        out.append((r, r.ours_gr_mean / r.ours_mean, paper))
+    return out
+
+
+def _gr_section(rows: list) -> str:
+    """The "GR against GM" section of the page: GR's success, GR → GM, and the error ratios."""
+    sel = [r for r in rows if r.gr_trials]
+    if not sel:
+        return ""
+    ok, n = sum(r.gr_success for r in sel), sum(r.gr_trials for r in sel)
+    conv = sum(r.gr_gm_converged for r in sel)
+    same = sum(r.gr_gm_same for r in sel)
+    rat = gr_ratios(sel)
+    ours = [x for _, x, _ in rat]
+    paper = [y for _, _, y in rat if y is not None]
+    by_obj = {}
+    for r, x, _ in rat:
+        by_obj.setdefault(r.object, []).append(x)
+    out = ["## GR against GM (our GR: lp.vss)", ""]
+    out.append(
+        f"The *ours GR* columns are lp's Geometrical Reconstruction (`lp.vss.reconstruct.reconstruct_views`: "
+        f"interpretation planes of the same noisy segments as our GM's, with their covariance from the row's σ; the "
+        f"production rules of seed 000 §2.4-2.5; contradictions tested at {GROptions().k_sigma:g} σ of the precision propagated "
+        f"along the rule chain, docs/vss-gr.md). Its vertex errors are those of the vertices the rules derive "
+        f"(every vertex of each object, the cube's hidden v8 included), the t-stiffener's angle that of the direction "
+        f"GR derives for edge 4. **GR gave a result in {ok} of {n} trials** "
+        + ("(every one)." if ok == n else "; the failures: " + "; ".join(sorted({p for r in sel for p in r.gr_failures})) + ".")
+        + f" **GR → GM:** the adjustment started from GR's result (the polyhedron fitted to GR's vertices, "
+        f"`lp.vss.start`) instead of the hand-made start converged in {conv} of {ok} trials, and in {same} of them "
+        f"it ended where the adjustment from the hand-made start did (vertex errors within {GR_GM_SAME_MM:g} mm).")
+    out.append("")
+    lines = ", ".join(f"{o} {min(v):.2f}–{max(v):.2f}" for o, v in by_obj.items())
+    out.append(
+        f"**How much larger GR's errors are.** Our GR mean vertex error is {min(ours):.2f}–{max(ours):.2f} times our "
+        f"GM's ({lines}; median {float(np.median(ours)):.2f}); the paper's is {min(paper):.2f}–{max(paper):.2f} times "
+        f"its GM's (median {float(np.median(paper)):.2f}) where it has both, its \"about two times larger\". Why: GR "
+        f"derives each vertex from a chain of rules (a line from two planes, a vertex from that line and a third "
+        f"plane, the next line through that vertex ...), so each result carries the errors of every plane and every "
+        f"earlier result on its chain, and the first derivation of a fact is kept even when a later one would be "
+        f"better; the adjustment uses every endpoint of every segment at once with its weight, and its errors are "
+        f"those of an efficient estimator (the CRB columns).")
+    return "\n".join(out)
+
+
+
 def _image_vertical_deg(scene: Scene) -> float:
     """Angle (degrees) between the image of a world vertical through the object's centroid and the
     image's vertical (v) axis."""
@@ -943,7 +1115,7 @@ def markdown_page(rows: list, trials: int, seed: int, alt_rows: list | None = No
     return PAGE.format(
         trials=trials, seed=seed, f_px=F_PX, main_reading=reading[noise], f_mm=F_PX * 6.0 / WIDTH,
         f_limit=f_limit, f_limit_obj=min(OBJECTS, key=framing_limit_f_px),
-        tables=markdown_tables(rows), alt=alt,
+        tables=markdown_tables(rows), alt=alt, gr_section=_gr_section(rows),
         targets=_targets_section(rows, alt_rows, names, mc, f_limit),
         differences=_differences_section(rows, alt_rows, names, noise, scaling, f_limit),
         segments=_segments_table(scenes), evidence=_evidence_table(ev), width=WIDTH, **_angle_figures(ev, scenes),
@@ -974,7 +1146,10 @@ the same data (see *Targets*). `--json PATH` writes an object with `experiment`,
 `paper_gr_max_angle` (null where the paper has none), ours `ours_mean`, `ours_max`, `ours_max_angle`,
 `ours_mean_angle`, `converged_fraction`, and the bound: `crb_mean` (mm), `crb_mean_lo`, `crb_mean_hi`
 (the 95 % range of a `trials`-trial mean), `crb_rms` and `f_px_crb_equals_gm` (the focal length at which
-`crb_mean` would equal `paper_gm_mean`; null without a GM value). Code:
+`crb_mean` would equal `paper_gm_mean`; null without a GM value), and our GR's (*GR against GM* below):
+`ours_gr_mean`, `ours_gr_max` (mm), `ours_gr_max_angle` (degrees, t-stiffener; null elsewhere), over the
+trials where GR gave a result, `gr_trials`, `gr_success`, `gr_vertices` (vertices GR derived),
+`gr_gm_converged` (adjustments from GR's start that converged) and `gr_gm_same_minimum`. Code:
 `fixtures/vss/model.opc` (the models, read by `lp.vss`, docs/vss.md), `primitives/polyhedra.py`
 (polyhedra, edge curves, hidden lines), `lp/experiments/breuers.py`
 (setup, trials, this page); tests: `tests/test_breuers.py`.
@@ -1039,6 +1214,8 @@ flange edge on the camera's side). "converged" counts trials whose adjustment me
 ## Results ({main_reading})
 
 {tables}{alt}
+
+{gr_section}
 
 {targets}
 

@@ -13,7 +13,15 @@ truth, and the adjustment from the start each provider gives. A start provider i
 - :func:`noisy_true_vertices_start`: :func:`lp.vss.start.polyhedron_start` from the true vertices that
   the image shows (the ends of visible edge runs), each coordinate disturbed by N(0, (f·size)²/3) so
   the RMS vertex displacement is the level's fraction f of the object's size. It is a **stand-in for
-  GR** that tests the vertices → start plumbing; it is not GR (GR's vertices come from the image).
+  GR** that tests the vertices → start plumbing; it is not GR (GR's vertices come from the image);
+- :func:`gr_start`: GR itself (:func:`lp.experiments.breuers.gr_reconstruct`) on the trial's noisy
+  image, and the polyhedron fitted to its vertices. It needs the image (its attribute ``needs_image``:
+  :func:`run_basin` then passes ``image=(edge_index, q, sigma)``) and does not depend on the level:
+  :func:`run_gr_basin` runs it once per trial.
+
+Every row also keeps each start's error (:func:`start_error`: the RMS distance of its vertices from the
+true ones as a fraction of the object's largest dimension), so GR's start errors can be set against
+the perturbed levels' (:func:`gr_comparison_table`).
 
 **Success** of a trial: the adjustment from the provider's start converged and every vertex lies within
 :data:`SUCCESS_SIGMAS` × σ_v of the reference solution's, σ_v the largest vertex standard deviation
@@ -31,12 +39,15 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from lp.errors import LpError
-from lp.experiments.breuers import OBJECTS, fit, make_scene, noisy_segments, truth_covariance, vertex_jacobian
+from lp.errors import ProblemError
+from lp.experiments.breuers import (OBJECTS, fit, gr_reconstruct, make_scene, noisy_segments, truth_covariance,
+                                    vertex_jacobian)
 from lp.rotations import Rz, exp_so3
 from lp.vss.start import polyhedron_start
 
-__all__ = ["Level", "LEVELS", "SUCCESS_SIGMAS", "VARIANCE", "BasinRow", "perturbed_start",
-           "noisy_true_vertices_start", "visible_vertices", "vertex_sigma_max", "run_basin", "markdown_table"]
+__all__ = ["Level", "LEVELS", "GR_LEVEL", "SUCCESS_SIGMAS", "VARIANCE", "BasinRow", "perturbed_start",
+           "noisy_true_vertices_start", "gr_start", "start_error", "visible_vertices", "vertex_sigma_max", "run_basin",
+           "run_gr_basin", "markdown_table", "gr_comparison_table"]
 
 
 @dataclass(frozen=True)
@@ -80,6 +91,34 @@ def perturbed_start(scene, rng: np.random.Generator, level: Level) -> np.ndarray
         w = rng.normal(size=3)
         R = R @ exp_so3(np.radians(level.heading_deg) * w / np.linalg.norm(w))
     return poly.value_from(R, t, d)
+
+
+#: the level GR's rows carry (GR's start does not depend on a level)
+GR_LEVEL = Level(0.0, 0.0)
+
+
+def gr_start(scene, rng: np.random.Generator, level: Level, image=None) -> np.ndarray:
+    """GR's start on the trial's noisy image ``image = (edge_index, q, sigma)``: the polyhedron fitted
+    to the vertices GR derives (:func:`lp.experiments.breuers.gr_reconstruct`); ``rng`` and ``level`` are
+    not used. Raises :class:`lp.errors.ProblemError` when GR gives no start (a contradiction, too few
+    vertices), or without an image."""
+    if image is None:
+        raise ProblemError("gr_start needs the trial's image")
+    e, q, sigma = image
+    rec = gr_reconstruct(scene, e, q, sigma)
+    if not rec.ok:
+        raise ProblemError(rec.problem)
+    return rec.start.value
+
+
+gr_start.needs_image = True
+
+
+def start_error(scene, value) -> float:
+    """The error of a start: the RMS distance (over all vertices) of its vertices from the true ones,
+    as a fraction of the object's largest design dimension."""
+    d = np.linalg.norm(scene.poly.vertices(value) - scene.poly.vertices(scene.truth), axis=1)
+    return float(np.sqrt(np.mean(d**2)) / np.max(scene.poly.model.design))
 
 
 def visible_vertices(scene, tol: float = 1e-6) -> list:
@@ -133,6 +172,7 @@ class BasinRow:
     wrong_minimum: int = 0
     tolerance_mm: float = 0.0
     iterations: list = field(default_factory=list)
+    start_errors: list = field(default_factory=list)
 
     @property
     def success_rate(self) -> float:
@@ -146,7 +186,9 @@ class BasinRow:
                 "converged": self.converged, "success": self.success, "success_rate": self.success_rate,
                 "no_start": self.no_start, "raised": self.raised, "not_converged": self.not_converged,
                 "wrong_minimum": self.wrong_minimum, "tolerance_mm": self.tolerance_mm,
-                "iterations_median": float(np.median(self.iterations)) if self.iterations else None}
+                "iterations_median": float(np.median(self.iterations)) if self.iterations else None,
+                "start_error_median": float(np.median(self.start_errors)) if self.start_errors else None,
+                "start_error_max": float(np.max(self.start_errors)) if self.start_errors else None}
 
 
 def run_basin(start_fns: dict | None = None, objects=None, levels=LEVELS, trials: int = 20, variance: float = VARIANCE,
@@ -186,10 +228,15 @@ def run_basin(start_fns: dict | None = None, objects=None, levels=LEVELS, trials
                         continue
                     row.references += 1
                     try:
-                        start = start_fn(scene, np.random.default_rng([seed, oi, li, i, pi]), level)
+                        srng = np.random.default_rng([seed, oi, li, i, pi])
+                        if getattr(start_fn, "needs_image", False):
+                            start = start_fn(scene, srng, level, image=(e, q, sigma))
+                        else:
+                            start = start_fn(scene, srng, level)
                     except LpError:
                         row.no_start += 1
                         continue
+                    row.start_errors.append(start_error(scene, start))
                     try:
                         sol = fit(scene, e, q, sigma, start=start, options=options)
                     except LpError:
@@ -225,4 +272,27 @@ def markdown_table(rows: list) -> str:
                          if r.references else "–")
         tol = next(r.tolerance_mm for r in rows if r.object == obj)
         lines.append(f"| {obj} | {level.label} | {tol:.1f} | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def run_gr_basin(objects=None, trials: int = 20, variance: float = VARIANCE, seed: int = 1818, options=None,
+                 reference_options=None, success_sigmas: float = SUCCESS_SIGMAS) -> list:
+    """GR's start (:func:`gr_start`) on the images of :func:`run_basin` (same ``seed``, ``trials``,
+    ``variance``: trial i sees the same image): one :class:`BasinRow` per object, at :data:`GR_LEVEL`."""
+    return run_basin({"GR": gr_start}, objects, (GR_LEVEL,), trials, variance, seed, options, reference_options,
+                     success_sigmas)
+
+
+def gr_comparison_table(perturbed_rows: list, gr_rows: list) -> str:
+    """Markdown: per object, the perturbed starts' error (median of :func:`start_error`, % of the size)
+    and success at each level, then GR's start error (median and max) and success — the basin with and
+    without GR."""
+    lines = ["| object | start | start error, median (max) [% of size] | success |", "| --- | --- | ---: | ---: |"]
+    for obj in dict.fromkeys(r.object for r in perturbed_rows + gr_rows):
+        for r in [x for x in perturbed_rows if x.object == obj] + [x for x in gr_rows if x.object == obj]:
+            name = "GR" if r.level == GR_LEVEL else f"{r.provider} {r.level.label}"
+            err = (f"{100 * np.median(r.start_errors):.1f} ({100 * np.max(r.start_errors):.1f})" if r.start_errors
+                   else "–")
+            ok = f"{r.success}/{r.references} ({100 * r.success_rate:.0f} %)" if r.references else "–"
+            lines.append(f"| {obj} | {name} | {err} | {ok} |")
     return "\n".join(lines) + "\n"
