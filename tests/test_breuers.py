@@ -181,7 +181,7 @@ def test_reduced_experiment():
     every trial converges; the mean vertex error is below the paper's GR mean and within 1.3 times
     its GM mean (cube 1.10, t-stiffener 0.90 times GM; the strut has no GM value at variance 1).
     Strictly at or below GM is not met for the cube (docs/experiments-breuers.md)."""
-    rows = B.run_experiment(trials=25, seed=2024, variances=(1.0,), progress=False)
+    rows = B.run_experiment(trials=25, seed=2024, variances=(1.0,), progress=False, gr=False)
     assert [r.object for r in rows] == ["cube", "strut", "t-stiffener"]
     for r in rows:
         p = r.paper()
@@ -212,9 +212,15 @@ def test_cli_reproduce_writes_json_rows_and_page(tmp_path):
     assert len(rows) == 12
     keys = {"table", "object", "variance", "paper_gm_mean", "paper_gm_max", "paper_gr_mean", "paper_gr_max",
             "ours_mean", "ours_max", "converged_fraction", "paper_gm_max_angle", "paper_gr_max_angle", "ours_max_angle",
-            "crb_mean", "crb_mean_lo", "crb_mean_hi", "crb_rms", "f_px_crb_equals_gm"}
+            "crb_mean", "crb_mean_lo", "crb_mean_hi", "crb_rms", "f_px_crb_equals_gm",
+            "ours_gr_mean", "ours_gr_max", "ours_gr_max_angle", "gr_trials", "gr_success", "gr_gm_converged"}
     for r in rows:
         assert keys <= set(r), keys - set(r)
+        assert r["gr_trials"] == 1 and r["gr_success"] == 1 and r["gr_gm_converged"] == 1
+        assert np.isfinite(r["ours_gr_mean"]) and r["ours_gr_max"] >= r["ours_gr_mean"] > 0
+        assert (r["ours_gr_max_angle"] is not None) == (r["object"] == "t-stiffener")
+        if r["ours_gr_max_angle"] is not None:
+            assert np.isfinite(r["ours_gr_max_angle"])
         assert 0 < r["crb_mean_lo"] < r["crb_mean"] < r["crb_mean_hi"]
         assert (r["f_px_crb_equals_gm"] is None) == (r["paper_gm_mean"] is None)
     strut = {r["variance"]: r for r in rows if r["object"] == "strut"}
@@ -225,6 +231,27 @@ def test_cli_reproduce_writes_json_rows_and_page(tmp_path):
     text = md.read_text()
     assert "Table 5" in text and "Table 6" in text and "Table 7" in text and "17.2303" in text
     assert "CRB mean [mm]" in text and "## Targets" in text and "framing limit" in text
+    assert "ours GR mean [mm]" in text and "## GR against GM" in text and "GR gave a result in" in text
+
+
+def test_gr_start_then_gm_converges_on_the_three_objects():
+    """GR → GM: one noisy trial per object at variance 1 (the reproduction's draw): GR gives a start
+    and the adjustment from it converges to the minimum the hand-made start reaches."""
+    for obj in OBJECTS:
+        sc = B.make_scene(obj)
+        r = B.run_trial(sc, 1.0, B.trial_rng(2024, obj, 1.0, 0), gr=True)
+        assert r.converged and r.gr.ok and r.gr.gm_converged, (obj, r.gr.problem)
+        assert np.abs(r.gr.gm_vertex_errors - r.vertex_errors).max() < B.GR_GM_SAME_MM
+        assert r.gr.vertices == tuple(range(1, len(sc.poly.vertices(sc.truth)) + 1))  # every vertex, hidden ones too
+
+
+def test_gr_leaves_the_gm_figures_unchanged():
+    """Same seeds, same draws: the GM part of a trial is the same with and without GR."""
+    sc = B.make_scene("t-stiffener")
+    a = B.run_trial(sc, 0.5, B.trial_rng(7, "t-stiffener", 0.5, 1))
+    b = B.run_trial(sc, 0.5, B.trial_rng(7, "t-stiffener", 0.5, 1), gr=True)
+    np.testing.assert_array_equal(a.value, b.value)
+    assert a.gr is None and b.gr.ok and b.gr.angle_error_deg is not None
 
 
 def test_models_registry():
@@ -292,7 +319,7 @@ def test_our_means_lie_in_the_crb_ranges():
     efficient estimator the count outside is Binomial(12, 0.05): at most binom_max(12, 0.05, 2e-5)
     = 5 may be (6 or more: probability 1.1e-5; a mis-weighted adjustment, every other endpoint
     weighted 10 times, puts 7 rows outside)."""
-    rows = B.run_experiment(trials=25, seed=2024, progress=False)
+    rows = B.run_experiment(trials=25, seed=2024, progress=False, gr=False)
     assert len(rows) == 12 and all(r.crb is not None for r in rows)
     out = B.outside_crb_range(rows)
     # false-failure probability 1.1e-5 (Binomial(12, 0.05) > 5)

@@ -5,8 +5,9 @@ import pytest
 
 from lp.errors import ProblemError
 from lp.experiments.breuers import make_scene
-from lp.experiments.breuers_basin import (Level, markdown_table, noisy_true_vertices_start, perturbed_start, run_basin,
-                                          visible_vertices)
+from lp.experiments.breuers_basin import (GR_LEVEL, Level, gr_comparison_table, gr_start, markdown_table,
+                                          noisy_true_vertices_start, perturbed_start, run_basin, run_gr_basin,
+                                          start_error, visible_vertices)
 from lp.problem import SolveOptions
 
 
@@ -63,3 +64,25 @@ def test_failures_are_counted_by_kind():
     zero = run_basin({"perturbed": perturbed_start}, objects=["cube"], levels=(Level(0.01, 2.0),), trials=2,
                      success_sigmas=0.0)
     assert (zero[0].converged, zero[0].wrong_minimum, zero[0].success) == (2, 2, 0)
+
+
+def test_gr_start_needs_the_image_and_is_the_truth_without_noise(cube):
+    from lp.primitives.polyhedra import noisy_segments
+
+    with pytest.raises(ProblemError):
+        gr_start(cube, None, GR_LEVEL)
+    e, q = noisy_segments(cube.segments, 0.0, None)
+    v = gr_start(cube, None, GR_LEVEL, image=(e, q, 1.0))
+    assert start_error(cube, v) < 1e-12 and start_error(cube, cube.truth) == 0.0
+
+
+def test_gr_basin_rows_and_comparison_table():
+    """GR's start on the basin's images (the same as run_basin's for the same seed): it succeeds on
+    every counted trial of a small fixed set, and its start errors are recorded."""
+    gr = run_gr_basin(objects=["cube", "strut"], trials=2)
+    assert [(r.object, r.provider, r.level, r.references, r.success) for r in gr] == [
+        ("cube", "GR", GR_LEVEL, 2, 2), ("strut", "GR", GR_LEVEL, 2, 2)]
+    assert all(len(r.start_errors) == 2 and 0 < min(r.start_errors) < 0.5 for r in gr)
+    pert = run_basin({"perturbed": perturbed_start}, objects=["cube"], levels=(Level(0.01, 2.0),), trials=2)
+    table = gr_comparison_table(pert, gr)
+    assert "| cube | GR |" in table and "| cube | perturbed 1 % / 2° |" in table and "2/2 (100 %)" in table

@@ -5,6 +5,7 @@ deterministic."""
 from __future__ import annotations
 
 import math
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -428,3 +429,104 @@ def test_determinism():
     assert a.trace == b.trace and a.facts == b.facts
     a, b = _t_stiffener(), _t_stiffener()
     assert a.trace == b.trace and a.facts == b.facts
+
+
+# --- thresholds that follow the data (kσ tests of the propagated precision) -----------------------
+
+def _noisy_cube(sigma=1.0, trial=0):
+    from lp.experiments import breuers as B
+    from lp.primitives.polyhedra import noisy_segments
+
+    sc = B.make_scene("cube")
+    e, q = noisy_segments(sc.segments, sigma, B.trial_rng(2024, "cube", sigma * sigma, trial))
+    return B, sc, e, q
+
+
+def test_false_alarm_probabilities_of_the_k_sigma_test():
+    from lp.vss.precision import false_alarm_probability
+
+    assert false_alarm_probability(5.0, 1) == pytest.approx(5.733e-7, rel=1e-3)
+    assert false_alarm_probability(5.0, 2) == pytest.approx(math.exp(-12.5), rel=1e-12)
+    assert false_alarm_probability(5.0, 3) == pytest.approx(1.54e-5, rel=1e-2)
+
+
+def test_k_sigma_honest_input_passes_and_a_20_sigma_defect_is_caught():
+    """The cube at σ = 1 px (a fixed draw): GR with the default kσ tests derives every vertex; with
+    the old fixed tolerances (k_sigma=None) the same honest data stop on a contradiction. Each of
+    the nine segments moved sideways by 20 σ (both endpoints) is a contradiction."""
+    B, sc, e, q = _noisy_cube()
+    honest = B.gr_reconstruct(sc, e, q, 1.0)
+    assert honest.ok and sorted(honest.gr.vertices) == list(range(1, 9))
+    assert not B.gr_reconstruct(sc, e, q, 1.0, GROptions(k_sigma=None)).gr.ok
+    for j in range(len(e) // 2):
+        moved = q.copy()
+        t = q[2 * j + 1] - q[2 * j]
+        moved[2 * j:2 * j + 2] += 20.0 * np.array([-t[1], t[0]]) / np.linalg.norm(t)
+        res = B.gr_reconstruct(sc, e, moved, 1.0)
+        c = res.gr.contradiction
+        assert isinstance(c, Contradiction) and "sigma" in str(c), (int(e[2 * j]) + 1, res.problem)
+        assert c.value > c.threshold > 0
+
+
+def test_first_order_sensitivities_match_the_rule_chain():
+    """The sensitivity of every derived vertex (lp.vss.precision) against re-running GR on planes
+    moved along one noise component: agreement to 1e-3 of the largest entry."""
+    from lp.vss.precision import Precision
+
+    B, sc, e, q = _noisy_cube(0.7)
+    rec = B.gr_reconstruct(sc, e, q, 0.7)
+    assert rec.ok
+    opt = GROptions()
+    P = Precision(rec.gr.base, [pl.cov for pl in rec.planes], opt.k_sigma, opt.floor_mm, opt.floor_rad, opt.sin_min)
+    facts = {v: rec.gr.base.vertex[v] for v in rec.gr.vertices}
+    S = {v: P.sensitivity(f)[:3] for v, f in facts.items()}
+    h = 1e-4
+    for col in (0, 5, P.n_z - 1):
+        moved = []
+        for k, pl in enumerate(rec.planes):
+            c0, L = P._blocks[k]
+            z = np.zeros(L.shape[1])
+            if c0 <= col < c0 + L.shape[1]:
+                z[col - c0] = h
+            dn = L @ z
+            n = pl.normal + dn[:3]
+            moved.append(SimpleNamespace(edge=pl.edge, normal=n / np.linalg.norm(n), point=pl.point, cov=pl.cov))
+        res = reconstruct(B.KB_MODELS["cube"], moved)      # the same decisions: the same chain
+        assert res.ok and [(s.rule, s.inputs) for s in res.trace] == [(s.rule, s.inputs) for s in rec.gr.trace]
+        for v in facts:
+            fd = (res.vertices[v] - rec.gr.vertices[v]) / h
+            scale = max(np.abs(S[v]).max(), 1e-9)
+            assert np.abs(fd - S[v][:, col]).max() <= 1e-3 * scale + 1e-6, (v, col)
+
+
+def test_noise_free_gr_with_covariances_recovers_table_3_to_round_off():
+    """Exact segments through the whole pipeline (planes with covariance: the kσ tests at their
+    floors) give Table 3's objects to 1e-9 mm, with σ = 1 px and σ = 0."""
+    from lp.experiments import breuers as B
+    from lp.primitives.polyhedra import noisy_segments
+
+    for obj in ("cube", "t-stiffener", "strut"):
+        sc = B.make_scene(obj)
+        e, q = noisy_segments(sc.segments, 0.0, None)
+        V = sc.poly.vertices(sc.truth)
+        for sigma in (1.0, 0.0):
+            rec = B.gr_reconstruct(sc, e, q, sigma)
+            assert rec.ok, (obj, rec.problem)
+            assert max(np.abs(p - V[v - 1]).max() for v, p in rec.gr.vertices.items()) < TOL, obj
+            assert np.abs(sc.poly.vertices(rec.start.value) - V).max() < TOL, obj
+
+
+def test_gr_succeeds_on_noisy_table_3_4_data():
+    """Deterministic draws (the reproduction's seed, trials 0-2 of every variance): GR gives a start
+    on every one, for the three objects."""
+    from lp.experiments import breuers as B
+    from lp.primitives.polyhedra import noisy_segments
+
+    for obj in ("cube", "t-stiffener", "strut"):
+        sc = B.make_scene(obj)
+        for var in B.VARIANCES:
+            for k in range(3):
+                s = math.sqrt(var)
+                e, q = noisy_segments(sc.segments, s, B.trial_rng(2024, obj, var, k))
+                rec = B.gr_reconstruct(sc, e, q, s)
+                assert rec.ok, (obj, var, k, rec.problem)
