@@ -29,6 +29,10 @@ class Experiment:
     run: Callable
 
 
+#: trials per object and start-error level of the basin table on the breuers page (at most --trials)
+BASIN_PAGE_TRIALS = 20
+
+
 def breuers_arguments(p) -> None:
     """Add the options of ``lp reproduce breuers`` to the argparse parser ``p``."""
     p.add_argument("--json", metavar="PATH", help="write the rows (one per table, object and variance) and the "
@@ -66,7 +70,12 @@ def run_breuers(args) -> int:
     if args.markdown:
         other = "std" if noise == "variance" else "variance"
         alt = run_experiment(trials=args.trials, seed=args.seed, progress=not args.quiet, noise=other)
-        page = markdown_page(rows, args.trials, args.seed, alt, noise)
+        from lp.experiments.breuers_basin import gr_comparison_table, perturbed_start, run_basin, run_gr_basin
+
+        n_basin = min(BASIN_PAGE_TRIALS, args.trials)
+        basin = gr_comparison_table(run_basin({"perturbed": perturbed_start}, trials=n_basin, seed=args.seed),
+                                    run_gr_basin(trials=n_basin, seed=args.seed))
+        page = markdown_page(rows, args.trials, args.seed, alt, noise, gr_basin=basin)
         write_output(args.markdown, lambda p: p.write_text(page), "Markdown page", args.quiet)
     if args.json:
         write_output(args.json, lambda p: write_json(rows, p, args.seed), "JSON rows", args.quiet)

@@ -1027,7 +1027,7 @@ def gr_ratios(rows: list) -> list:
     return out
 
 
-def _gr_section(rows: list) -> str:
+def _gr_section(rows: list, gr_basin: str | None = None) -> str:
     """The "GR against GM" section of the page: GR's success, GR → GM, and the error ratios."""
     sel = [r for r in rows if r.gr_trials]
     if not sel:
@@ -1064,6 +1064,25 @@ def _gr_section(rows: list) -> str:
         f"earlier result on its chain, and the first derivation of a fact is kept even when a later one would be "
         f"better; the adjustment uses every endpoint of every segment at once with its weight, and its errors are "
         f"those of an efficient estimator (the CRB columns).")
+    st = [r for r in sel if r.object == "t-stiffener" and r.ours_gr_max_angle is not None]
+    if st:
+        def rng(xs):
+            return f"{min(xs):.2f}–{max(xs):.2f}°"
+
+        out += ["", f"**The t-stiffener's edge 4.** Our GR's max angle error is {rng([r.ours_gr_max_angle for r in st])}, "
+                f"the paper's GR's {rng([r.paper()['paper_gr_max_angle'] for r in st])}; our GM's is "
+                f"{rng([r.ours_max_angle for r in st])}, the paper's GM's {rng([r.paper()['paper_gm_max_angle'] for r in st])}. "
+                "So our GR's directions are about as good as the paper's GR's, but here the adjustment gets the "
+                "direction better than GR, as the paper expected it would if its GM were iterated to convergence "
+                "(its explanation of its Table 7)."]
+    if gr_basin:
+        out += ["", "**The convergence basin with and without GR** (`lp.experiments.breuers_basin`, the image "
+                "variance 1 px², the basin's own draws; full runs: `benchmarks/breuers_basin.py`). Without GR the "
+                "adjustment starts from the truth moved by a given error (dimensions and position by a fraction of "
+                "the size, the heading by an angle); GR's start does not depend on such a level, so its row gives "
+                "the distribution of its start errors (the RMS distance of the start's vertices from the true ones, "
+                "as a fraction of the largest dimension) and its success rate on the same images. Success: "
+                "converged, and every vertex within 3 σ_v of the adjustment from the truth.", "", gr_basin]
     return "\n".join(out)
 
 
@@ -1091,13 +1110,16 @@ def _angle_figures(ev: list, scenes: list) -> dict:
             "vert_strut": vert["strut"], "vert_tst": vert["t-stiffener"]}
 
 
-def markdown_page(rows: list, trials: int, seed: int, alt_rows: list | None = None, noise: str = "variance") -> str:
+def markdown_page(rows: list, trials: int, seed: int, alt_rows: list | None = None, noise: str = "variance",
+                  gr_basin: str | None = None) -> str:
     """The whole docs/experiments-breuers.md page: setup, conventions, the tables and the discussion.
 
     ``rows`` are the main tables (noise read as ``noise``); ``alt_rows``, if given, the same
     experiment with the other reading of the tables' noise number. The page also runs the
     Monte-Carlo efficiency check (:func:`efficiency_check`, seed ``seed + 1``) and the 1/f scaling
-    check (:func:`crb_focal_scaling`)."""
+    check (:func:`crb_focal_scaling`). ``gr_basin``, if given, is the markdown of the basin with and
+    without GR (:func:`lp.experiments.breuers_basin.gr_comparison_table`, composed by the command line),
+    put in the "GR against GM" section."""
     scenes = [make_scene(o) for o in sorted(OBJECTS, key=lambda o: OBJECTS[o].table)]
     reading = {"variance": "σ = sqrt(the table's number), i.e. the number is a variance in px² (the issue's reading)",
                "std": "σ = the table's number in px"}
@@ -1115,7 +1137,7 @@ def markdown_page(rows: list, trials: int, seed: int, alt_rows: list | None = No
     return PAGE.format(
         trials=trials, seed=seed, f_px=F_PX, main_reading=reading[noise], f_mm=F_PX * 6.0 / WIDTH,
         f_limit=f_limit, f_limit_obj=min(OBJECTS, key=framing_limit_f_px),
-        tables=markdown_tables(rows), alt=alt, gr_section=_gr_section(rows),
+        tables=markdown_tables(rows), alt=alt, gr_section=_gr_section(rows, gr_basin),
         targets=_targets_section(rows, alt_rows, names, mc, f_limit),
         differences=_differences_section(rows, alt_rows, names, noise, scaling, f_limit),
         segments=_segments_table(scenes), evidence=_evidence_table(ev), width=WIDTH, **_angle_figures(ev, scenes),
