@@ -21,6 +21,12 @@ off by more than ``vertex_tol``, a point or line of an edge off its known line b
 added to all_data and recorded in the trace. After each rule its new facts are put in front of the
 data list (in the order derived), so the next datum is the newest fact.
 
+When every interpretation plane carries a covariance (``cov``) and ``GROptions.k_sigma`` is set
+(the default), the contradiction tests of the merge and of the rules in
+:data:`lp.vss.rules.JUDGED` are kσ tests of the precision propagated from the planes
+(:class:`lp.vss.precision.Precision`) instead of the fixed ``angle_tol_deg``, ``vertex_tol`` and
+``meet_distance``; a fact derived again within them is dropped (the first derivation is kept).
+
 The result (:class:`GRResult`) holds the vertices, edges and faces, Appendix D's EOP tables, the
 trace, what could not be derived, and the contradiction that stopped GR (None when none did).
 :func:`trace_rows` and :func:`render_table2` render the trace as the seed's Table 2 (which
