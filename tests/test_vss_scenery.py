@@ -258,3 +258,20 @@ def test_through_lp_cli_main_wired_temporarily(monkeypatch, capsys):
     assert lpcli.main(["vss_cluster", str(FIG35_JSON), "--model", str(RECT_TOML), "--method", "exakt"]) == 2
     err = capsys.readouterr().err.strip()
     assert err == "lp: error: <input>: --method: unknown method 'exakt'; did you mean 'exact'?"
+
+
+def test_command_on_a_survey_scene_noise_free(tmp_path, capsys):
+    """SCENE.toml in place of PARTS.json: GR per image gives the parts; noise-free, the exact
+    clustering puts the images of each true object together and never mixes two objects."""
+    root = Path(__file__).resolve().parent.parent
+    js = tmp_path / "c.json"
+    code, out, err = cli([root / "fixtures" / "vss" / "survey.toml", "--model", root / "fixtures" / "vss" / "model.opc",
+                          "--method", "exact", "--w", "0.9", "--noise-free", "--json", js], capsys)
+    assert code == 0, err
+    clusters = json.loads(js.read_text())["clusters"]
+    names = [c["parts"] for c in clusters]
+    assert all(len({n.split("@")[0] for n in c}) == 1 for c in names)   # no cluster mixes two objects
+    assert sum(len(c) for c in names) >= 15                           # parts of the 20 images reconstructed
+    code, _, err = cli([root / "fixtures" / "vss" / "survey.toml", "--model", root / "fixtures" / "vss" / "model.opc",
+                        "--seed", "-1"], capsys)
+    assert code == 2 and err.count("\n") == 1 and "--seed" in err

@@ -18,7 +18,7 @@ from pathlib import Path
 from lp.errors import EXIT_OK, InputError
 from lp.outputs import claim_stdout, write_output
 
-__all__ = ["HELP", "DESCRIPTION", "EPILOG", "add_arguments", "run", "render_text", "render_json", "render_html"]
+__all__ = ["HELP", "DESCRIPTION", "EPILOG", "add_arguments", "run", "render_text", "render_json", "render_html", "scene_parts"]
 
 HELP = "cluster object parts into objects (OPC decisions, seed 000 §5)"
 
@@ -43,13 +43,18 @@ The parts file: {"parts": [{"name", "model", "edges": [{"edge", "p1", "p2"}], "v
 
 def add_arguments(p) -> None:
     """Add the options of ``lp vss cluster`` to the argparse parser ``p``."""
-    p.add_argument("parts", metavar="PARTS.json", help="the object parts (lp.vss.parts JSON)")
+    p.add_argument("parts", metavar="PARTS.json|SCENE.toml",
+                   help="the object parts (lp.vss.parts JSON), or a survey scene (lp.vss.survey TOML) whose "
+                        "images GR turns into parts first")
     p.add_argument("--model", required=True, metavar="MODEL.opc|.toml", help="the knowledge base")
     p.add_argument("--w", type=float, default=0.5, help="weight of incompleteness against distance, 0..1 (default 0.5)")
     p.add_argument("--method", default="greedy", help="greedy (default), comprehensive, exact or exhaustive")
     p.add_argument("--distance-scale", default="max", metavar="L",
                    help="L of the objective: 'max' (default: the largest distance of two compatible parts), "
                         "'none' (raw mm) or a length in mm (then greedy decides only the pairs it needs)")
+    p.add_argument("--seed", type=int, default=0,
+                   help="SCENE.toml only: the seed of the segment-noise draw (default 0)")
+    p.add_argument("--noise-free", action="store_true", help="SCENE.toml only: segments without noise")
     p.add_argument("--json", metavar="PATH", help="write the result as JSON to PATH ('-': stdout)")
     p.add_argument("--html", metavar="PATH", help="write an HTML page with a plot to PATH ('-': stdout)")
     p.add_argument("--quiet", "-q", action="store_true", help="no table, no names of the files written")
@@ -150,6 +155,22 @@ def render_html(res, path, title="", parts=None) -> None:
     Path(path).write_text(page, encoding="utf-8")
 
 
+def scene_parts(path, seed: int, noise_free: bool = False) -> list:
+    """The object parts of a survey scene (:func:`lp.vss.survey.load_survey`): GR of every labelled
+    part in every image (:func:`lp.vss.survey.image_parts`, one noise draw from ``seed`` unless
+    ``noise_free``); parts GR could not reconstruct are left out. Raises InputError for a bad scene
+    file or seed."""
+    import numpy as np
+
+    from lp.vss.survey import image_parts, load_survey
+
+    if not 0 <= seed < 2**63:
+        raise InputError(None, "--seed", f"must be an integer in [0, 2**63), not {seed}")
+    scene = load_survey(path)
+    rng = None if noise_free else np.random.default_rng(seed)
+    return [ip.part for ip in image_parts(scene, rng) if ip.part is not None]
+
+
 def run(args) -> int:
     """Run ``lp vss cluster`` for the parsed ``args``: print the report (stderr when ``--json -``
     or ``--html -`` takes stdout), write the JSON and HTML files. Returns
@@ -171,7 +192,10 @@ def run(args) -> int:
     scale = _scale(args.distance_scale)
     to_stdout = claim_stdout(**{"--json": args.json, "--html": args.html})
     kb = load_knowledge_base(args.model)
-    parts = read_parts(args.parts)
+    if Path(args.parts).suffix.lower() == ".toml":
+        parts = scene_parts(args.parts, args.seed, args.noise_free)
+    else:
+        parts = read_parts(args.parts)
     res = cluster_parts(parts, kb, args.w, args.method, distance_scale=scale, path=args.parts)
     if not args.quiet:
         (sys.stderr if to_stdout else sys.stdout).write(render_text(res))
