@@ -258,7 +258,7 @@ def test_section45_tables_11_12(ops):
     assert d3.data.given_vertices == {1, 3}
     assert np.allclose(d3.data.vertices[2], [6000, 0, 0], atol=1e-9)
     assert np.allclose(d3.data.vertices[4], [0, 4000, 0], atol=1e-9)
-    doc = (ROOT / "docs" / "vss-opc.md").read_text()
+    doc = (ROOT / "docs" / "vss.md").read_text()
     assert t11 in doc and t12 in doc
 
 

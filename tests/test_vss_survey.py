@@ -14,8 +14,10 @@ from lp.vss.fusion import PartView, fuse, map_edge, merged_vertices
 from lp.vss.parts import ObjectPart
 from lp.vss.reconstruct import View, reconstruct_views
 from lp.vss.segments import Segment
-from lp.vss.survey import (METHODS, SurveyCamera, SurveyPart, SurveyScene, adjusted_rand_index, cluster_parts,
-                           image_segments, load_survey, look_at_camera, run_survey, survey_metrics, truth_value,
+from lp.vss.clustering import objective
+from lp.vss.scenery import PartsProblem, cluster_parts
+from lp.vss.survey import (METHODS, SurveyCamera, SurveyPart, SurveyScene, adjusted_rand_index, cluster_and_fuse,
+                           image_segments, scene_scale, load_survey, look_at_camera, run_survey, survey_metrics, truth_value,
                            part_polyhedron)
 from stats import assert_mahalanobis
 
@@ -139,24 +141,61 @@ def test_survey_scene_has_occlusion_and_frame_cuts(scene):
 
 
 def test_noise_free_survey_recovers_every_object(scene, noise_free):
-    r = noise_free["exact"]
+    """Noise-free: greedy (it merges every compatible part, nearest first) recovers every object,
+    fused to the truth. Exact finds §5.2's optimum, which splits an object whose halves are each
+    complete by GR's EOP flags (merging them adds pair distance and no completeness): its clusters
+    are pure, each fused to the truth, and its J is at most that of the true partition."""
+    r = noise_free["greedy"]
     m = survey_metrics(r)
     assert m["ari"] == 1.0
     assert m["recovered"] == m["completed"] == len(scene.parts) == m["n_objects"]
     assert m["fused_vertex_max"] < 1e-6 and m["gr_vertex_max"] < 1e-6
+    for name in METHODS:
+        for c in noise_free[name].clusters:
+            assert c.problem is None and c.fused.held == (), (name, c)
+            j = {r.image_parts[r.parts[k]].truth for k in c.members}
+            assert len(j) == 1, (name, c)
+            tp = scene.parts[j.pop()]
+            assert np.abs(c.fused.vertices - part_polyhedron(scene, tp).vertices(truth_value(scene, tp))).max() < 1e-6
+    ex = noise_free["exact"]
+    parts = [ex.image_parts[i].part for i in ex.parts]
+    truth = [ex.image_parts[i].truth for i in ex.parts]
+    true_partition = [tuple(k for k, t in enumerate(truth) if t == j) for j in sorted(set(truth))]
+    pp = PartsProblem(parts, scene.kb, scene.opc)
+    prob = pp.problem(scene_scale(parts))
+    J_exact = objective(prob, [c.members for c in ex.clusters], scene.w)
+    assert J_exact <= objective(prob, true_partition, scene.w) + 1e-12
+    split = [tp for tp in true_partition if tp not in {c.members for c in ex.clusters}]
+    assert all(pp.incompleteness(c.members) == 0.0 for c in ex.clusters
+               if any(set(c.members) < set(tp) for tp in split))
+
+
+def test_survey_clusters_through_scenery(scene, noise_free):
+    """The survey's clusters are lp.vss.scenery.cluster_parts' on the same parts with the scene's
+    distance scale (the largest centre distance), associations mapped to rows of Table 8."""
+    r = noise_free["exact"]
+    parts = [r.image_parts[i].part for i in r.parts]
+    X = np.array([p.centre for p in parts])
+    L = scene_scale(parts)
+    assert L == max(np.linalg.norm(a - b) for a in X for b in X) > 0
+    res = cluster_parts(parts, scene.kb, scene.w, "exact", scene.opc, distance_scale=L)
+    assert res.scale == L
+    assert tuple(c.members for c in r.clusters) == res.clusters
     for c in r.clusters:
-        assert c.problem is None and c.fused.held == ()
-        j = {r.image_parts[r.parts[k]].truth for k in c.members}
-        assert len(j) == 1
-        tp = scene.parts[j.pop()]
-        assert np.abs(c.fused.vertices - part_polyhedron(scene, tp).vertices(truth_value(scene, tp))).max() < 1e-6
-    # greedy merges every compatible part: the same partition here
-    assert survey_metrics(noise_free["greedy"])["ari"] == 1.0
+        assert c.associations[0] is None
+        for m, a in zip(c.members[1:], c.associations[1:]):
+            assert a.index == res.associations[m]
 
 
-def test_cluster_parts_rejects_an_unknown_method(scene):
-    with pytest.raises(InputError, match="method"):
-        cluster_parts([], scene.kb, 0.5, "random")
+def test_unknown_method_is_rejected(scene, noise_free):
+    r = noise_free["exact"]
+    with pytest.raises(InputError, match="method: must be one of greedy, comprehensive, exact"):
+        cluster_and_fuse(scene, r.image_parts, "random")
+    with pytest.raises(InputError, match="method: must be one of"):   # scenery has it; n ≤ 10 only
+        run_survey(scene, None, "exhaustive")
+    parts = [r.image_parts[i].part for i in r.parts]
+    with pytest.raises(InputError, match="unknown method 'exactt'; did you mean 'exact'"):
+        cluster_parts(parts, scene.kb, 0.5, "exactt", scene.opc)
 
 
 BAD = [

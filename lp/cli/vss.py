@@ -226,7 +226,7 @@ Seed 000's Eindhoven Vision Survey System: object models in a knowledge base (mo
 Geometrical Reconstruction (GR) by production rules from labelled line segments, and GR's result
 as the start of the adjustment (GR -> GM); object-part compatibility (OPC) and clustering of parts
 seen from several viewpoints; the survey pipeline of a simulated workpiece, fused by one adjustment
-per object. docs/vss.md, docs/vss-opc.md, docs/vss-clustering.md, docs/vss-survey.md.
+per object. docs/vss.md (its OPC, clustering and survey parts too).
 """
 
 EPILOG = """\

@@ -37,7 +37,7 @@ example:
   lp vss cluster fixtures/vss/fig35_parts.json --model fixtures/vss/rectangle.toml --method exact --w 1
 
 The parts file: {"parts": [{"name", "model", "edges": [{"edge", "p1", "p2"}], "vertices": [{"vertex", "p"}]}]}
-(world mm; docs/vss-clustering.md). Exit 2 on bad input (file, key and problem named).
+(world mm; docs/vss.md). Exit 2 on bad input (file, key and problem named).
 """
 
 

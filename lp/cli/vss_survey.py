@@ -18,7 +18,7 @@ HELP = "simulate a survey scene: GR per image, cluster the object parts, fuse ea
 
 DESCRIPTION = """\
 Read SCENE (TOML: the knowledge base, the parts with their type, dimensions and ground pose, the
-cameras with position, look-at point, focal length, image size and segment σ; docs/vss-survey.md),
+cameras with position, look-at point, focal length, image size and segment σ; docs/vss.md),
 simulate the images (hidden-line removal against every part, the image frame, noise of the scene's
 seed), reconstruct every labelled part of every image by GR, cluster the object parts (OPC decision
 of every pair; --method greedy, comprehensive or exact, the scene's w) and adjust each cluster's

@@ -54,7 +54,7 @@ stated, deterministic rules, so no decision flips on round-off.
 
 The two scenes of the seed's figures are rebuilt with a small 2-D decision procedure
 (:class:`RectangleModel`): :func:`fig35_scene` (ten parts, Table 13) and :func:`fig36_scene`
-(three parts a–b–c). docs/vss-clustering.md tells how.
+(three parts a–b–c). docs/vss.md ("Clustering of object parts") tells how.
 """
 from __future__ import annotations
 
@@ -577,7 +577,7 @@ def exact(problem: ClusteringProblem, w: float, *, method: str = "auto",
     at most ``dp_max`` parts); ``"auto"`` (default): DP for a component of ≤ ``dp_max`` parts with
     more than 2000 candidates (dense compatibility, where HiGHS is slow), the ILP otherwise.
     The limit is the number of proper clusters, not n: sparse compatibility solves with hundreds
-    of parts; a fully compatible component has 2^k − 1 candidates (docs/vss-clustering.md gives
+    of parts; a fully compatible component has 2^k − 1 candidates (docs/vss.md gives
     the times). Returns the canonical optimal partition (among equal optima, the solver's pick).
     Raises :class:`InputError` when the candidates exceed ``max_candidates`` (raise it or use a
     heuristic) or for a bad method, :class:`ProblemError` if the solver fails.

@@ -17,7 +17,7 @@ Any contradiction fails the association; the parts are compatible when one assoc
 :func:`compatible` returns a :class:`Decision`: the first association (table order) that fits with
 the merged :class:`ModelData`, and the :class:`OPCContradiction` of each association tried before.
 
-Lateral edge distance (Fig. 29, rebuilt from the geometry; docs/vss-opc.md): of the four pairs
+Lateral edge distance (Fig. 29, rebuilt from the geometry; docs/vss.md): of the four pairs
 (p_i,a, p_j,b) take the pair (m, n) farthest apart and c = p_i,m − p_j,n; then
 
     D_lat = max(|c| sin∠(p_i,1 − p_i,2, c), |c| sin∠(p_j,1 − p_j,2, c)) = max(|û_i × c|, |û_j × c|),
@@ -217,7 +217,7 @@ def _within(v, p1, p2, d_margin, lateral_tol):
 def vertex_within_extent(v, p1, p2, d_margin: float, lateral_tol: float):
     """§4.4, Fig. 31: whether point ``v`` lies within the extent p1-p2 of an edge, i.e.
     ``|v − p1| < |p1 − p2| − d_margin`` and ``|v − p2| < |p1 − p2| − d_margin`` (the OCR prints
-    "+ d_margin"; with + a vertex at an end of its own edge would lie "within" it: docs/vss-opc.md),
+    "+ d_margin"; with + a vertex at an end of its own edge would lie "within" it: docs/vss.md),
     and v within ``lateral_tol`` of the line p1-p2. Returns v's distance from the nearer end when it
     lies within, else None."""
     return _within(_t(v), _t(p1), _t(p2), d_margin, lateral_tol)

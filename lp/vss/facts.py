@@ -157,7 +157,7 @@ class EOPTables:
 
     Flags: 1 valid; 2 ("special") on parameters 11-13 of an edge when they hold a point of a plane
     containing the edge rather than a second point on the edge (the seed gives the flag no meaning;
-    this is lp's reading, docs/vss-gr.md). Parameters 7-10 are 1 when an image gave the edge an
+    this is lp's reading, docs/vss.md). Parameters 7-10 are 1 when an image gave the edge an
     interpretation plane (their values, pixels, are not kept by GR and stay 0).
     """
 

@@ -9,7 +9,7 @@ the model raises :class:`Contradiction`. Every rule is tried with the datum in e
 so the order in which facts arrive does not change what is derived.
 
 The rules, with their equations rebuilt from the geometry (the OCR garbles the paper's; lines are
-``p + λ d`` with unit ``d``, planes ``n · (x − c) = 0`` with unit ``n``; docs/vss-gr.md):
+``p + λ d`` with unit ``d``, planes ``n · (x − c) = 0`` with unit ``n``; docs/vss.md):
 
 - ``R1`` line ∩ line (Fig. 13): edges a and b meet at vertex v by the structure and both lines are
   complete → v is the midpoint of their shortest connection: with ``b = d1·d2``, ``w = p1 − p2``,

@@ -1,7 +1,7 @@
 """Clustering real object parts (seed 000 §5 on §4's decision): the bridge from a list of
 :class:`lp.vss.parts.ObjectPart` to :mod:`lp.vss.clustering`'s abstract problem.
 
-Definitions (docs/vss-clustering.md, "Clustering real object parts"):
+Definitions (docs/vss.md, "Clustering real object parts"):
 
 - **Pair compatibility.** Parts of different model types are never compatible. Two parts of one
   type are compatible when :func:`lp.vss.compatibility.compatible` says so *in both orders*

@@ -1,7 +1,7 @@
 """A simulated survey (seed 000 §3-5, issue 19 item 4): a workpiece of several objects of the
 knowledge base seen from a few viewpoints, reconstructed image by image, clustered and fused.
 
-The scene (:class:`SurveyScene`, read from TOML by :func:`load_survey`; docs/vss-survey.md gives the
+The scene (:class:`SurveyScene`, read from TOML by :func:`load_survey`; docs/vss.md gives the
 format) holds parts of known types, dimensions and ground poses, cameras (position, look-at point,
 focal length, image size, segment σ), the clustering weight and method, GR and OPC thresholds and
 a seed. :func:`run_survey` runs the pipeline on one noise draw:
@@ -15,12 +15,12 @@ a seed. :func:`run_survey` runs the pipeline on one noise draw:
 2. **GR per labelled part per image** (:func:`lp.vss.reconstruct.reconstruct_views` with the scene's
    GR options) → :class:`lp.vss.parts.ObjectPart` (world mm) by :meth:`ObjectPart.from_gr`; a part
    whose GR stops on a contradiction or yields no element is lost (counted);
-3. **clustering** (:func:`cluster_parts`): per model type, the OPC decision of every pair
-   (:func:`lp.vss.compatibility.compatible`), the clustering problem of §5.2 (centres = part centres,
-   incompleteness = 1 − covered EOPs / all EOPs, edges and vertices) and the greedy, comprehensive or
-   exact method of :mod:`lp.vss.clustering`;
+3. **clustering** (:func:`lp.vss.scenery.cluster_parts`, the one implementation: OPC of every pair
+   in both orders, the merged model M of a cluster, incompleteness from the EOP status flags of GR
+   on M's data) by the greedy, comprehensive or exact method, with the distance scale L the size of
+   the scene (:func:`scene_scale`);
 4. **fusion** (:func:`lp.vss.fusion.fuse`) of every cluster: segments of all its parts, labels mapped
-   by the association each part fits the cluster's first part with.
+   by the association under which each part joined the cluster's merged model.
 
 :func:`survey_metrics` compares with the truth: the adjusted Rand index of the clustering
 (:func:`adjusted_rand_index`), objects completed, mean vertex errors of GR per part and of the fused
@@ -40,22 +40,24 @@ from lp.camera import Camera, Intrinsics, Pose
 from lp.errors import InputError, LpError
 from lp.primitives.polyhedra import PolyhedronVar, occluded
 from lp.rotations import Rz
-from lp.vss.clustering import comprehensive, exact, greedy, make_problem
-from lp.vss.compatibility import OPCOptions, compatible
+from lp.vss.compatibility import OPCOptions, associations
 from lp.vss.fusion import PartView, fuse
 from lp.vss.models_toml import load_knowledge_base
 from lp.vss.parts import ObjectPart
 from lp.vss.polyhedron import check_model, polyhedral_model
 from lp.vss.reconstruct import View, reconstruct_views
 from lp.vss.rules import GROptions
+from lp.vss.scenery import METHODS as SCENERY_METHODS
+from lp.vss.scenery import cluster_parts
 from lp.vss.segments import Segment
 
 __all__ = ["SurveyPart", "SurveyCamera", "SurveyScene", "ImagePart", "Cluster", "SurveyResult",
            "METHODS", "load_survey", "look_at_camera", "part_polyhedron", "truth_value", "image_segments", "adjusted_rand_index",
-           "cluster_parts", "scene_images", "image_parts", "cluster_and_fuse", "run_survey", "survey_metrics", "survey_summary", "format_summary", "SURVEY_GR", "SURVEY_OPC"]
+           "scene_scale", "scene_images", "image_parts", "cluster_and_fuse", "run_survey", "survey_metrics", "survey_summary", "format_summary", "SURVEY_GR", "SURVEY_OPC"]
 
-#: the clustering methods of :func:`cluster_parts`
-METHODS = ("greedy", "comprehensive", "exact")
+#: the clustering methods the survey offers (those of :func:`lp.vss.scenery.cluster_parts` but the
+#: exhaustive enumeration, which is limited to 10 parts)
+METHODS = tuple(m for m in SCENERY_METHODS if m != "exhaustive")
 
 #: GR's thresholds for 0.5-1 px segments at the survey's distances (GR's defaults, 10 mm and 1°,
 #: stop on contradictions at 0.5 px: issue 18's measurement); a scene file may override them
@@ -147,7 +149,7 @@ _OPC_KEYS = ("lateral_tol", "vertex_tol", "angle_tol_deg", "d_margin")
 
 
 def load_survey(path) -> SurveyScene:
-    """The :class:`SurveyScene` of a TOML file (docs/vss-survey.md). The knowledge base path is
+    """The :class:`SurveyScene` of a TOML file (docs/vss.md, "The survey scene"). The knowledge base path is
     relative to the file. Raises :class:`lp.errors.InputError` (``FILE: key: problem``) for an
     unreadable file, bad TOML, unknown or missing keys, bad numbers, an unknown model or dimension,
     duplicate names, a camera looking along the vertical or at its own position."""
@@ -382,8 +384,10 @@ class ImagePart:
 @dataclass(frozen=True, eq=False)
 class Cluster:
     """One cluster: ``members`` (indices into :attr:`SurveyResult.parts`), the ``type``, each member's
-    ``associations`` (relative to the first member; None for the first), the ``fused`` result
-    (:class:`lp.vss.fusion.Fused`, None when fusion failed) and ``problem``."""
+    ``associations`` (the :class:`lp.vss.compatibility.Association` under which it joined the
+    cluster's merged model, whose frame is the first member's; None for the first, and for every
+    member of a cluster whose parts do not merge), the ``fused`` result (:class:`lp.vss.fusion.Fused`,
+    None when fusion failed or was not asked for) and ``problem``."""
 
     type: str
     members: tuple
@@ -406,69 +410,21 @@ class SurveyResult:
     method: str
 
 
-def cluster_parts(parts, kb, w: float, method: str, options: OPCOptions | None = None,
-                  distance_scale="scene"):
-    """Cluster object parts (:class:`lp.vss.parts.ObjectPart`, any model types) into objects: per
-    type, OPC of every pair (:func:`lp.vss.compatibility.compatible`), the §5.2 problem
-    (:func:`lp.vss.clustering.make_problem`: part centres; incompleteness = 1 − the fraction of the
-    model's edges and vertices that the cluster's parts hold, labels as given) and ``method``
-    (``greedy``, ``comprehensive``, ``exact``) with weight ``w``. Returns a list of
-    ``(type, members, associations)``: members are indices into ``parts``, associations the
-    :class:`lp.vss.compatibility.Association` under which each member fits the first (None for the
-    first). ``distance_scale``: the length L of the objective's distance term (§5.2's reading in
-    :mod:`lp.vss.clustering`): ``"scene"`` (default) the largest distance between the centres of
-    any two parts (all types), so that L is the size of the scene and not, as with
-    :func:`lp.vss.clustering.make_problem`'s ``"max"``, the size of one object (which makes merging
-    two halves of one object cost as much as it gains); or anything ``make_problem`` takes.
-    Raises :class:`lp.errors.InputError` for an unknown method or model."""
-    if method not in METHODS:
-        raise InputError(None, "method", f"must be one of {', '.join(METHODS)}, got {method!r}")
-    opt = options or OPCOptions()
-    out = []
-    if isinstance(distance_scale, str) and distance_scale == "scene":
-        X = np.array([p.centre for p in parts]) if parts else np.zeros((0, 3))
-        D = np.sqrt(((X[:, None, :] - X[None, :, :]) ** 2).sum(axis=2)) if len(X) else np.zeros((0, 0))
-        distance_scale = float(D.max()) if D.size and D.max() > 0 else 1.0
-    by_type = {}
-    for i, p in enumerate(parts):
-        by_type.setdefault(p.model, []).append(i)
-    for typ, idx in by_type.items():
-        if typ not in kb.models:
-            raise InputError(None, "parts", f"no model {typ!r} in the knowledge base")
-        model = kb[typ]
-        n = len(idx)
-        decisions = {}
-        C = np.eye(n, dtype=bool)
-        for a in range(n):
-            for b in range(a + 1, n):
-                d = compatible(model, parts[idx[a]], parts[idx[b]], opt)
-                decisions[(a, b)] = d
-                C[a, b] = C[b, a] = d.compatible
-        eops = {("e", k) for k in range(1, model.n_edges + 1)} | {("v", k) for k in range(1, model.n_vertices + 1)}
-        covers = [{("e", e.edge) for e in parts[i].edges} | {("v", v.vertex) for v in parts[i].vertices} for i in idx]
+def scene_scale(parts) -> float:
+    """The survey's distance scale L (mm): the largest distance between the centres of any two of
+    ``parts`` (:class:`lp.vss.parts.ObjectPart`, all types); 1.0 when there are fewer than two or
+    all centres coincide.
 
-        def incompleteness(c, covers=covers, eops=eops):
-            u = set().union(*(covers[i] for i in c))
-            return 1.0 - len(u & eops) / len(eops)
-
-        problem = make_problem(C, centres=np.array([parts[i].centre for i in idx]), incompleteness=incompleteness,
-                               distance_scale=distance_scale)
-        if method == "greedy":
-            P = greedy(problem)
-        elif method == "comprehensive":
-            P = comprehensive(problem, w)
-        else:
-            P = exact(problem, w)
-        for c in P:
-            ref = c[0]
-            assocs = [None]
-            for m in c[1:]:
-                d = decisions.get((ref, m))
-                if d is None:  # ref > m cannot happen (clusters are sorted), but be safe
-                    d = compatible(model, parts[idx[ref]], parts[idx[m]], opt)
-                assocs.append(d.association)
-            out.append((typ, tuple(idx[m] for m in c), tuple(assocs)))
-    return out
+    The survey passes this number to :func:`lp.vss.scenery.cluster_parts` rather than its
+    ``"max"``: "max" is the largest distance between two *compatible* parts, in a survey the size
+    of one object, which makes merging two halves of one object cost as much in distance as it
+    gains in completeness; with L the size of the scene the distance term only separates parts
+    that are far apart in the scene. (A number also lets greedy decide only the pairs it needs.)"""
+    X = np.array([p.centre for p in parts], float).reshape(-1, 3)
+    if len(X) < 2:
+        return 1.0
+    D = float(np.sqrt(((X[:, None, :] - X[None, :, :]) ** 2).sum(axis=2)).max())
+    return D if D > 0 else 1.0
 
 
 def scene_images(scene: SurveyScene) -> tuple:
@@ -516,18 +472,32 @@ def image_parts(scene: SurveyScene, rng: np.random.Generator | None) -> tuple:
 
 def cluster_and_fuse(scene: SurveyScene, parts_of_images, method: str, fuse_clusters: bool = True) -> SurveyResult:
     """Steps 3-4 on the :class:`ImagePart` list of :func:`image_parts`: clustering by ``method``
-    (:func:`cluster_parts` with the scene's w and OPC options) and the fusion of every cluster.
-    Returns a :class:`SurveyResult`."""
+    (:func:`lp.vss.scenery.cluster_parts` with the scene's w and OPC options and the distance scale
+    :func:`scene_scale`) and the fusion of every cluster, each part's labels mapped by the association
+    under which it joined its cluster's merged model. Returns a :class:`SurveyResult`. Raises
+    :class:`lp.errors.InputError` for an unknown method."""
     if method not in METHODS:
         raise InputError(None, "method", f"must be one of {', '.join(METHODS)}, got {method!r}")
     cams, _ = scene_images(scene)
     ips = tuple(parts_of_images)
     used = tuple(i for i, ip in enumerate(ips) if ip.part is not None)
-    groups = cluster_parts([ips[i].part for i in used], scene.kb, scene.w, method, scene.opc)
     clusters = []
-    for typ, members, assocs in groups:
+    if used:
+        parts = [ips[i].part for i in used]
+        res = cluster_parts(parts, scene.kb, scene.w, method, scene.opc, distance_scale=scene_scale(parts))
+        groups = res.clusters
+    else:
+        groups, res = (), None
+    for members in groups:
+        typ = ips[used[members[0]]].part.model
+        rows = associations(scene.kb[typ])
+        idx = [res.associations.get(m) for m in members]
+        # the first part is M's frame (the identity); the others by the row they joined M under
+        assocs = (None,) + tuple(None if a is None else rows[a - 1] for a in idx[1:])
         fused, problem = None, None
-        if fuse_clusters:
+        if len(members) > 1 and any(a is None for a in idx):
+            problem = "the cluster's parts do not merge into one model"
+        elif fuse_clusters:
             pvs = []
             for m, a in zip(members, assocs):
                 ip = ips[used[m]]
@@ -538,7 +508,7 @@ def cluster_and_fuse(scene: SurveyScene, parts_of_images, method: str, fuse_clus
                     problem = f"the adjustment did not converge: {fused.solution.message}"
             except LpError as exc:
                 problem = str(exc)
-        clusters.append(Cluster(typ, members, assocs, fused, problem))
+        clusters.append(Cluster(typ, tuple(members), assocs, fused, problem))
     return SurveyResult(scene, cams, ips, used, tuple(clusters), method)
 
 
