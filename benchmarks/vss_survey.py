@@ -1,7 +1,7 @@
 """The simulated survey (issue 19 item 4, lp.vss.survey) over noise draws: clustering and fusion
 against the truth, per clustering method.
 
-    .venv/bin/python benchmarks/vss_survey.py                   # 20 draws, about 1.5 min
+    .venv/bin/python benchmarks/vss_survey.py                   # 20 draws, about 30 s
     .venv/bin/python benchmarks/vss_survey.py --draws 50 --figure docs/img/vss_survey.png
 
 The scene is fixtures/vss/survey.toml (a deck plate, three t-stiffeners, two webs; four cameras;
