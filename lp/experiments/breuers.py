@@ -1046,7 +1046,7 @@ def _gr_section(rows: list, gr_basin: str | None = None) -> str:
         f"The *ours GR* columns are lp's Geometrical Reconstruction (`lp.vss.reconstruct.reconstruct_views`: "
         f"interpretation planes of the same noisy segments as our GM's, with their covariance from the row's σ; the "
         f"production rules of seed 000 §2.4-2.5; contradictions tested at {GROptions().k_sigma:g} σ of the precision propagated "
-        f"along the rule chain, docs/vss-gr.md). Its vertex errors are those of the vertices the rules derive "
+        f"along the rule chain, docs/vss.md). Its vertex errors are those of the vertices the rules derive "
         f"(every vertex of each object, the cube's hidden v8 included), the t-stiffener's angle that of the direction "
         f"GR derives for edge 4. **GR gave a result in {ok} of {n} trials** "
         + ("(every one)." if ok == n else "; the failures: " + "; ".join(sorted({p for r in sel for p in r.gr_failures})) + ".")

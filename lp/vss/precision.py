@@ -1,4 +1,4 @@
-"""The precision of GR's facts to first order, and the kσ contradiction test (docs/vss-gr.md,
+"""The precision of GR's facts to first order, and the kσ contradiction test (docs/vss.md,
 "Thresholds that follow the data").
 
 Every interpretation plane with a covariance (``cov``, the 4 × 4 covariance of ``(n, d)``, as
