@@ -70,7 +70,7 @@ from lp.vss.partitions import bell, rgs_to_partition, set_partitions
 __all__ = [
     "ClusteringProblem", "make_problem", "coverage_incompleteness", "canonical", "format_partition",
     "is_proper", "cluster_cost", "objective", "proper_clusters", "maximal_proper_clusters",
-    "greedy", "comprehensive", "exact", "exhaustive", "random_problem",
+    "greedy", "greedy_search", "comprehensive", "exact", "exhaustive", "random_problem",
     "RectangleModel", "RectanglePart", "rectangle_problem", "fig35_scene", "fig36_scene",
     "TIE_RTOL", "MAX_ROW_LIMIT",
 ]
@@ -372,21 +372,47 @@ def _order(problem, order):
     return L
 
 
-def _sorted_by_distance(problem, p1, cands, descending):
-    """cands sorted by distance to p1 (nearest first, or farthest first); distances equal within
+def _sorted_by_distance(distance, p1, cands, descending):
+    """cands sorted by ``distance(p1, p)`` (nearest first, or farthest first); distances equal within
     TIE_RTOL keep the input-list order (stable), so round-off cannot flip the order."""
-    D = problem.distance
-    ranked = sorted(cands, key=lambda p: (-D[p1, p]) if descending else D[p1, p])
+    d = {p: float(distance(p1, p)) for p in cands}
+    ranked = sorted(cands, key=lambda p: -d[p] if descending else d[p])
     pos = {p: k for k, p in enumerate(cands)}
     out, i = [], 0
     while i < len(ranked):
         j = i + 1
-        ref = D[p1, ranked[i]]
-        while j < len(ranked) and abs(D[p1, ranked[j]] - ref) <= TIE_RTOL * max(1.0, abs(ref)):
+        ref = d[ranked[i]]
+        while j < len(ranked) and abs(d[ranked[j]] - ref) <= TIE_RTOL * max(1.0, abs(ref)):
             j += 1
         out.extend(sorted(ranked[i:j], key=pos.__getitem__))
         i = j
     return out
+
+
+def greedy_search(order: list, pair: Callable, distance: Callable, merge_compatible: Callable | None = None,
+                  sort: str = "increasing") -> tuple:
+    """Algorithm 2 (:func:`greedy`) on callables, so that a caller can decide pairs on demand:
+    ``order`` the 0-based parts in L1's order; ``pair(i, j)`` their compatibility (asked only for the
+    pairs the algorithm needs); ``distance(i, j)``; ``merge_compatible(cluster, p2)`` the compare
+    against the merged model (``cluster`` a sorted tuple; None: pairwise compatibility alone).
+    Returns the canonical partition. Raises :class:`InputError` for a bad ``sort``."""
+    if sort not in ("increasing", "decreasing"):
+        raise _err("sort", f"must be 'increasing' or 'decreasing', got {sort!r}")
+    L1 = list(order)
+    clusters = []
+    while L1:
+        p1 = L1.pop(0)
+        L2 = _sorted_by_distance(distance, p1, [p for p in L1 if pair(p1, p)], sort == "decreasing")
+        cluster = [p1]
+        taken = set()
+        for p2 in L2:
+            if all(pair(m, p2) for m in cluster) and (
+                    merge_compatible is None or merge_compatible(tuple(sorted(cluster)), p2)):
+                cluster.append(p2)
+                taken.add(p2)
+        L1 = [p for p in L1 if p not in taken]
+        clusters.append(cluster)
+    return canonical(clusters)
 
 
 def greedy(problem: ClusteringProblem, *, order=None, sort="increasing") -> tuple:
@@ -403,26 +429,9 @@ def greedy(problem: ClusteringProblem, *, order=None, sort="increasing") -> tupl
     Returns the canonical partition (always proper). Raises :class:`InputError` for a bad
     ``order`` or ``sort``.
     """
-    if sort not in ("increasing", "decreasing"):
-        raise _err("sort", f"must be 'increasing' or 'decreasing', got {sort!r}")
-    C = problem.compatible
-    L1 = _order(problem, order)
-    clusters = []
-    while L1:
-        p1 = L1.pop(0)
-        L2 = [p for p in L1 if C[p1, p]]
-        L2 = _sorted_by_distance(problem, p1, L2, sort == "decreasing")
-        cluster = [p1]
-        taken = set()
-        for p2 in L2:
-            if all(C[m, p2] for m in cluster) and (
-                    problem.merge_compatible is None
-                    or problem.merge_compatible(tuple(sorted(cluster)), p2)):
-                cluster.append(p2)
-                taken.add(p2)
-        L1 = [p for p in L1 if p not in taken]
-        clusters.append(cluster)
-    return canonical(clusters)
+    C, D = problem.compatible, problem.distance
+    return greedy_search(_order(problem, order), lambda i, j: bool(C[i, j]), lambda i, j: D[i, j],
+                         problem.merge_compatible, sort)
 
 
 def comprehensive(problem: ClusteringProblem, w: float, *, order=None, max_row: int = 16,

@@ -289,34 +289,12 @@ class ClusterResult:
 
 
 def _lazy_greedy(pp: PartsProblem, order=None):
-    """Algorithm 2 as :func:`lp.vss.clustering.greedy` runs it (nearest first), deciding pairs on demand."""
+    """Algorithm 2 (:func:`lp.vss.clustering.greedy_search`, nearest first), deciding pairs on demand."""
     L1 = list(range(pp.n)) if order is None else [int(i) for i in order]
     if sorted(L1) != list(range(pp.n)):
         raise InputError(None, "order", f"must be a permutation of the {pp.n} part indices")
     X = pp.centres
-    clusters = []
-    while L1:
-        p1 = L1.pop(0)
-        L2 = [p for p in L1 if pp.pair(p1, p)]
-        dist = {p: float(np.linalg.norm(X[p] - X[p1])) for p in L2}
-        pos = {p: k for k, p in enumerate(L2)}
-        # ties within TIE_RTOL keep the list order, as greedy's do
-        ranked = sorted(L2, key=dist.__getitem__)
-        out, i = [], 0
-        while i < len(ranked):
-            j, ref = i + 1, dist[ranked[i]]
-            while j < len(ranked) and abs(dist[ranked[j]] - ref) <= cl.TIE_RTOL * max(1.0, abs(ref)):
-                j += 1
-            out.extend(sorted(ranked[i:j], key=pos.__getitem__))
-            i = j
-        cluster = [p1]
-        for p2 in out:
-            if all(pp.pair(m, p2) for m in cluster) and pp.compare(tuple(cluster), p2):
-                cluster.append(p2)
-        taken = set(cluster)
-        L1 = [p for p in L1 if p not in taken]
-        clusters.append(cluster)
-    return cl.canonical(clusters)
+    return cl.greedy_search(L1, pp.pair, lambda i, j: float(np.linalg.norm(X[j] - X[i])), pp.compare)
 
 
 def cluster_parts(parts, kb, w: float = 0.5, method: str = "greedy", options: OPCOptions | None = None, *,
