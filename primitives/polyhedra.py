@@ -402,16 +402,17 @@ def occluded(points, center, faces_world, skip=(), tol=1e-9):
 
 
 def visible_segments(poly: PolyhedronVar, value, camera, n_samples: int = 400, margin_px: float = 1.0,
-                     min_length_px: float = 5.0) -> list:
+                     min_length_px: float = 5.0, occluders=()) -> list:
     """The visible part of each edge in a camera: list of (edge index, t_start, t_end, q_start,
     q_end) with pixels (2,) of the ends, for edges with a visible run of at least ``min_length_px``.
 
     Hidden-line removal by ray casting against the model's faces (those containing the edge are
-    skipped), plus the image frame (``margin_px`` inside it) and z_cam > 0. An edge split by an
-    occluder keeps its longest visible run; run ends are refined by bisection.
+    skipped) and the world polygons ``occluders`` (each (k, 3), convex planar: other objects' faces),
+    plus the image frame (``margin_px`` inside it) and z_cam > 0. An edge split by an occluder keeps
+    its longest visible run; run ends are refined by bisection.
     """
     V = poly.vertices(value)
-    faces = [V[list(f)] for f in poly.model.faces]
+    faces = [V[list(f)] for f in poly.model.faces] + [np.asarray(f, float) for f in occluders]
     w, h = camera.intrinsics.width, camera.intrinsics.height
     out = []
     for k, (a, b) in enumerate(poly.model.edges):

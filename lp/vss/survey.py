@@ -6,10 +6,10 @@ format) holds parts of known types, dimensions and ground poses, cameras (positi
 focal length, image size, segment σ), the clustering weight and method, GR and OPC thresholds and
 a seed. :func:`run_survey` runs the pipeline on one noise draw:
 
-1. **images** (:func:`image_segments`): every edge of every part, hidden-line removed against the
-   faces of *all* parts (:func:`lp.primitives.polyhedra.occluded`; a part's own faces that contain
-   the edge are skipped), clipped to the image frame (1 px margin) and to z_cam > 0; an edge split
-   by an occluder keeps its longest visible run (as :func:`lp.primitives.polyhedra.visible_segments`);
+1. **images** (:func:`image_segments`): every edge of every part, hidden-line removed by
+   :func:`lp.primitives.polyhedra.visible_segments` with the faces of all the other parts as
+   occluders (a part's own faces that contain the edge are skipped), clipped to the image frame
+   (1 px margin) and to z_cam > 0; an edge split by an occluder keeps its longest visible run;
    runs shorter than ``min_length_px`` are dropped. Both endpoints get N(0, σ²) noise on u and v. The
    segments carry their true model edge numbers: Structural Matching's labels are given;
 2. **GR per labelled part per image** (:func:`lp.vss.reconstruct.reconstruct_views` with the scene's
@@ -38,7 +38,7 @@ from scipy.special import comb
 
 from lp.camera import Camera, Intrinsics, Pose
 from lp.errors import InputError, LpError
-from lp.primitives.polyhedra import PolyhedronVar, occluded
+from lp.primitives.polyhedra import PolyhedronVar, visible_segments
 from lp.rotations import Rz
 from lp.vss.compatibility import OPCOptions, associations
 from lp.vss.fusion import PartView, fuse
@@ -278,62 +278,12 @@ def image_segments(scene: SurveyScene, camera: Camera, n_samples: int = 300, mar
     (module docstring, step 1); parts with none are left out."""
     polys = [part_polyhedron(scene, p) for p in scene.parts]
     Vs = [poly.vertices(truth_value(scene, p)) for poly, p in zip(polys, scene.parts)]
-    faces, owner = [], []
-    for j, (poly, V) in enumerate(zip(polys, Vs)):
-        for fi, f in enumerate(poly.model.faces):
-            faces.append(V[list(f)])
-            owner.append((j, fi))
-    w, h = camera.intrinsics.width, camera.intrinsics.height
     out = {}
-    for j, (poly, V) in enumerate(zip(polys, Vs)):
-        segs = []
-        for k, (a, b) in enumerate(poly.model.edges):
-            skip = {i for i, (o, fi) in enumerate(owner) if o == j and a in poly.model.faces[fi] and b in poly.model.faces[fi]}
-
-            def seen(t, a=a, b=b, skip=skip):
-                t = np.atleast_1d(np.asarray(t, float))
-                P = V[a] + t[:, None] * (V[b] - V[a])
-                z = camera.pose.to_cam(P)[:, 2]
-                ok = z > 0
-                q = np.full((len(t), 2), np.nan)
-                if ok.any():
-                    q[ok] = camera.project(P[ok])
-                with np.errstate(invalid="ignore"):
-                    ok &= (q[:, 0] >= -0.5 + margin_px) & (q[:, 0] <= w - 0.5 - margin_px)
-                    ok &= (q[:, 1] >= -0.5 + margin_px) & (q[:, 1] <= h - 0.5 - margin_px)
-                with np.errstate(invalid="ignore", divide="ignore"):
-                    ok &= ~occluded(P, camera.pose.C_world, faces, skip)
-                return ok
-
-            ts = np.linspace(0.0, 1.0, n_samples)
-            vis = seen(ts)
-            if not vis.any():
-                continue
-            best, start = (0, -1, -1), None
-            for i, v in enumerate(np.append(vis, False)):
-                if v and start is None:
-                    start = i
-                elif not v and start is not None:
-                    if i - start > best[0]:
-                        best = (i - start, start, i - 1)
-                    start = None
-            _, i0, i1 = best
-
-            def refine(t_in, t_out, seen=seen):
-                # the visibility boundary between a seen t_in and an unseen t_out: three levels of a
-                # 33-point grid (one vectorised test each), to 1/(300·32³) of the edge
-                for _ in range(3):
-                    g = np.linspace(t_in, t_out, 33)
-                    ok = seen(g)
-                    k = max(int(np.argmin(ok)), 1) if not ok.all() else 32
-                    t_in, t_out = g[k - 1], g[k]
-                return float(t_in)
-
-            t0 = ts[i0] if i0 == 0 else refine(ts[i0], ts[i0 - 1])
-            t1 = ts[i1] if i1 == n_samples - 1 else refine(ts[i1], ts[i1 + 1])
-            q0, q1 = (camera.project(V[a] + t * (V[b] - V[a])) for t in (t0, t1))
-            if np.linalg.norm(q1 - q0) >= scene.min_length_px:
-                segs.append((k, q0, q1))
+    for j, (poly, part) in enumerate(zip(polys, scene.parts)):
+        others = [V[list(f)] for i, (other, V) in enumerate(zip(polys, Vs)) if i != j for f in other.model.faces]
+        segs = [(k, q0, q1) for k, _, _, q0, q1 in
+                visible_segments(poly, truth_value(scene, part), camera, n_samples=n_samples, margin_px=margin_px,
+                                 min_length_px=scene.min_length_px, occluders=others)]
         if segs:
             out[j] = segs
     return out
