@@ -274,11 +274,13 @@ class Precision:
         """``(exceeds, m, |δ|, threshold)`` of the kσ test of ``g`` over ``facts`` (facts or
         candidates; a candidate's sensitivity is computed from its inputs). ``threshold`` is the
         length |δ| would have at m = k in δ's direction (for the message)."""
-        items = []
-        for f in facts:
-            items.append((f, self.candidate_sensitivity(f) if not hasattr(f, "id") else self.sensitivity(f)))
-        delta, m = self.mahalanobis(g, items, floor)
+        delta = g([(f.kind, f.p, f.d) for f in facts])
         nrm = math.sqrt(sum(x * x for x in delta))
+        if nrm <= self.k * floor:                       # within the floor: cannot exceed k (no sensitivities needed)
+            m = nrm / floor
+        else:
+            items = [(f, self.candidate_sensitivity(f) if not hasattr(f, "id") else self.sensitivity(f)) for f in facts]
+            delta, m = self.mahalanobis(g, items, floor)
         thr = nrm * self.k / m if m > 0 else math.inf
         return m > self.k, m, nrm, thr
 
