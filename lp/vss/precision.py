@@ -29,7 +29,7 @@ import numpy as np
 from lp.vss.facts import LINE, PLANE, POINT
 from lp.vss.rules import intersect_line_plane, intersect_lines, intersect_planes, plane_of_lines
 
-__all__ = ["Precision", "replay", "false_alarm_probability", "direction_gap", "point_line_gap", "point_gap",
+__all__ = ["Precision", "replay", "kernel_jacobian", "false_alarm_probability", "direction_gap", "point_line_gap", "point_gap",
            "point_plane_gap", "line_line_gap", "cos_between", "sine_between", "distance_between"]
 
 
@@ -204,7 +204,9 @@ class Precision:
             p, d = replay(rule, kind, vals, None, d_ref, sin_min)
             return (p if p is not None else _ZERO) + (d if d is not None else _ZERO)
 
-        S, _ = self._jacobian(fn, items)
+        vals = [(f.kind, f.p, f.d) for f, _ in items]
+        G = kernel_jacobian(rule, kind, vals, d_ref, sin_min)
+        S = self._chain(G, items, 6) if G is not None else self._jacobian(fn, items)[0]
         self._C[key] = S
         return S
 
@@ -242,6 +244,15 @@ class Precision:
             return np.zeros((len(y0), self.n_z)), y0
         return np.array(cols).T @ np.array(rows), y0
 
+    def _chain(self, G, items, rows):
+        """``Σ G_i S_i`` (rows × n_z) over the inputs that carry noise."""
+        J = None
+        for Gi, (_, S) in zip(G, items):
+            if S is None or Gi is None:
+                continue
+            J = Gi @ S if J is None else J + Gi @ S
+        return np.zeros((rows, self.n_z)) if J is None else J
+
     def mahalanobis(self, g, items, floor: float):
         """``(δ, m)``: the discrepancy ``δ = g(values)`` (a tuple; ``values`` the ``(kind, p, d)``
         of ``items``, a list of ``(fact-like, S)``) and its Mahalanobis length with the
@@ -251,7 +262,9 @@ class Precision:
         nrm = math.sqrt(sum(x * x for x in delta))
         if nrm <= self.k * floor:                       # within the floor: cannot exceed k
             return delta, nrm / floor
-        J, _ = self._jacobian(g, items)
+        jac = _G_JAC.get(g)
+        G = jac([(f.kind, f.p, f.d) for f, _ in items]) if jac is not None else None
+        J = self._chain(G, items, len(delta)) if G is not None else self._jacobian(g, items)[0]
         if not np.all(np.isfinite(J)):
             return delta, 0.0                            # no first-order precision: not significant
         dv = np.array(delta)
@@ -348,6 +361,264 @@ def distance_between(vals):
     (_, a, _), (_, b, _) = vals
     return (math.sqrt((a[0] - b[0]) ** 2 + (a[1] - b[1]) ** 2 + (a[2] - b[2]) ** 2),)
 
+
+
+# --- analytic Jacobians of the kernels and of the discrepancies -------------------------------------
+# Each returns, per input value (in the order given), the Jacobian of the output with respect to the
+# input's (p, d) as a (rows × 6) array (None: the output does not depend on it); the kernels' output
+# is (p, d) (6 rows, zeros where the fact has no p or d), a discrepancy's its δ. They are the exact
+# derivatives of what :func:`replay` and the discrepancy functions compute (inputs normalised by
+# ``_unit`` first: the Jacobian of v/|v| is (I − u uᵀ)/|v|); tests/test_vss_gr.py compares them
+# with forward differences.
+
+_I3 = np.eye(3)
+_Z3 = np.zeros((3, 3))
+
+
+def _nrm_jac(v):
+    """(v/|v|, its Jacobian (I − u uᵀ)/|v|)."""
+    n = math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
+    a, b, c = v[0] / n, v[1] / n, v[2] / n
+    r = 1.0 / n
+    ab, ac, bc = -a * b * r, -a * c * r, -b * c * r
+    return (a, b, c), np.array(((r - a * a * r, ab, ac), (ab, r - b * b * r, bc), (ac, bc, r - c * c * r)))
+
+
+def _outer(a, b):
+    return np.array(((a[0] * b[0], a[0] * b[1], a[0] * b[2]), (a[1] * b[0], a[1] * b[1], a[1] * b[2]),
+                     (a[2] * b[0], a[2] * b[1], a[2] * b[2])))
+
+
+def _skew(a):
+    """[a]×: [a]× b = a × b."""
+    return np.array(((0.0, -a[2], a[1]), (a[2], 0.0, -a[0]), (-a[1], a[0], 0.0)))
+
+
+def _blk(pp=None, pd=None, dp=None, dd=None):
+    """The 6 × 6 Jacobian of a kernel's (p, d) with respect to one input's (p, d) from 3 × 3 blocks."""
+    G = np.zeros((6, 6))
+    if pp is not None:
+        G[:3, :3] = pp
+    if pd is not None:
+        G[:3, 3:] = pd
+    if dp is not None:
+        G[3:, :3] = dp
+    if dd is not None:
+        G[3:, 3:] = dd
+    return G
+
+
+def _sgn(d, d_ref):
+    return -1.0 if d_ref is not None and d[0] * d_ref[0] + d[1] * d_ref[1] + d[2] * d_ref[2] < 0 else 1.0
+
+
+def _unit_cross_jac(a, b):
+    """(unit(a × b), ∂/∂a, ∂/∂b) of the normalised cross product."""
+    u, M = _nrm_jac(_cross(a, b))
+    return u, -M @ _skew(b), M @ _skew(a)
+
+
+def kernel_jacobian(rule: str, kind: str, inputs: list, d_ref=None, sin_min: float = 0.0):
+    """The Jacobian of :func:`replay` (``p_ref`` None) with respect to each input's ``(p, d)``: a
+    list of 6 × 6 arrays (rows: the output's p then d, zero where it has none; columns: the input's
+    p then d), one per input in order; None for a rule without an analytic form."""
+    if rule in ("R6", "R8", "face-edge"):
+        (_, pi, di), = inputs
+        u, M = _nrm_jac(di)
+        return [_blk(pp=_I3 if (kind == LINE or rule == "face-edge") else None, dd=_sgn(u, d_ref) * M)]
+    if rule == "insert":
+        return [_blk(pp=_I3)]
+    if rule == "R7":
+        out = []
+        for k, p, d in inputs:
+            if k == POINT:
+                out.append(_blk(pp=_I3))
+            else:
+                u, M = _nrm_jac(d)
+                out.append(_blk(dd=_sgn(u, d_ref) * M))
+        return out
+    if rule == "R4":
+        (_, _, d1), (_, _, d2) = inputs
+        u, A, B = _unit_cross_jac(d1, d2)
+        s = _sgn(u, d_ref)
+        return [_blk(dd=s * A), _blk(dd=s * B)]
+    if rule == "R5":
+        ia = [i for i, x in enumerate(inputs) if x[0] != PLANE][0]
+        ip = [i for i, x in enumerate(inputs) if x[0] == PLANE][0]
+        u, A, B = _unit_cross_jac(inputs[ia][2], inputs[ip][2])
+        s = _sgn(u, d_ref)
+        out = [None, None]
+        out[ia], out[ip] = _blk(dd=s * A), _blk(dd=s * B)
+        return out
+    if rule == "R1":
+        (_, p1, d1), (_, p2, d2) = inputs
+        e1, M1 = _nrm_jac(d1)
+        e2, M2 = _nrm_jac(d2)
+        b = e1[0] * e2[0] + e1[1] * e2[1] + e1[2] * e2[2]
+        den = 1.0 - b * b
+        w = (p1[0] - p2[0], p1[1] - p2[1], p1[2] - p2[2])
+        s1 = e1[0] * w[0] + e1[1] * w[1] + e1[2] * w[2]
+        s2 = e2[0] * w[0] + e2[1] * w[1] + e2[2] * w[2]
+        lam, mu = (b * s2 - s1) / den, (s2 - b * s1) / den
+        # gradients of λ and μ w.r.t. p1 (p2: the negatives), e1 and e2 (from db = e2·de1 + e1·de2,
+        # ds_i = w·de_i + e_i·dw, d(den) = −2 b db)
+        ra, rb = s2 + 2.0 * b * lam, s1 - 2.0 * b * mu
+        q = 1.0 / den
+        gl_p = tuple((b * e2[i] - e1[i]) * q for i in range(3))
+        gm_p = tuple((e2[i] - b * e1[i]) * q for i in range(3))
+        gl_1 = tuple((ra * e2[i] - w[i]) * q for i in range(3))
+        gm_1 = tuple((-rb * e2[i] - b * w[i]) * q for i in range(3))
+        gl_2 = tuple((ra * e1[i] + b * w[i]) * q for i in range(3))
+        gm_2 = tuple((w[i] - rb * e1[i]) * q for i in range(3))
+        X = _outer(e1, gl_p) + _outer(e2, gm_p)      # mid = (p1 + p2 + λ e1 + μ e2)/2
+        blocks = (0.5 * (_I3 + X), 0.5 * (lam * _I3 + _outer(e1, gl_1) + _outer(e2, gm_1)),
+                  0.5 * (_I3 - X), 0.5 * (mu * _I3 + _outer(e1, gl_2) + _outer(e2, gm_2)))
+        return [_blk(pp=blocks[0], pd=blocks[1] @ M1), _blk(pp=blocks[2], pd=blocks[3] @ M2)]
+    if rule == "R2":
+        il = [i for i, x in enumerate(inputs) if x[0] != PLANE][0]
+        ip = [i for i, x in enumerate(inputs) if x[0] == PLANE][0]
+        (_, pl, dl), (_, c, nn) = inputs[il], inputs[ip]
+        e, Me = _nrm_jac(dl)
+        n, Mn = _nrm_jac(nn)
+        E, N = np.array(e), np.array(n)
+        t = n[0] * e[0] + n[1] * e[1] + n[2] * e[2]
+        v = (c[0] - pl[0], c[1] - pl[1], c[2] - pl[2])
+        h = n[0] * v[0] + n[1] * v[1] + n[2] * v[2]
+        eN = _outer(E, N) / t
+        out = [None, None]
+        out[il] = _blk(pp=_I3 - eN, pd=((h / t) * _I3 - (h / (t * t)) * _outer(E, N)) @ Me)
+        out[ip] = _blk(pp=eN, pd=(_outer(E, np.array(v)) / t - (h / (t * t)) * _outer(E, E)) @ Mn)
+        return out
+    if rule == "R3":
+        (_, c1, n1), (_, c2, n2) = inputs
+        u1, M1 = _nrm_jac(n1)
+        u2, M2 = _nrm_jac(n2)
+        u = _cross(u1, u2)
+        den = u[0] * u[0] + u[1] * u[1] + u[2] * u[2]
+        d, Md = _nrm_jac(u)
+        sd = _sgn(d, d_ref)
+        U1, U2, Ua = np.array(u1), np.array(u2), np.array(u)
+        v = ((c1[0] - c2[0]) * 0.5, (c1[1] - c2[1]) * 0.5, (c1[2] - c2[2]) * 0.5)
+        V = np.array(v)
+        h1 = u1[0] * v[0] + u1[1] * v[1] + u1[2] * v[2]
+        h2 = -(u2[0] * v[0] + u2[1] * v[1] + u2[2] * v[2])
+        k = u1[0] * u2[0] + u1[1] * u2[1] + u1[2] * u2[2]
+        alpha, beta = (h1 - k * h2) / den, (h2 - k * h1) / den
+        # gradients w.r.t. (c1, u1, c2, u2)
+        g_h1 = (0.5 * U1, V, -0.5 * U1, np.zeros(3))
+        g_h2 = (-0.5 * U2, np.zeros(3), 0.5 * U2, -V)
+        g_k = (np.zeros(3), U2, np.zeros(3), U1)
+        g_den = (np.zeros(3), 2.0 * np.cross(U2, Ua), np.zeros(3), -2.0 * np.cross(U1, Ua))
+        g_a = [(g_h1[j] - k * g_h2[j] - h2 * g_k[j] - alpha * g_den[j]) / den for j in range(4)]
+        g_b = [(g_h2[j] - k * g_h1[j] - h1 * g_k[j] - beta * g_den[j]) / den for j in range(4)]
+        # x = (c1 + c2)/2 + α u1 + β u2
+        X = [_outer(U1, g_a[j]) + _outer(U2, g_b[j]) for j in range(4)]
+        X[0] = X[0] + 0.5 * _I3
+        X[2] = X[2] + 0.5 * _I3
+        X[1] = X[1] + alpha * _I3
+        X[3] = X[3] + beta * _I3
+        Dd1 = sd * Md @ (-_skew(u2))
+        Dd2 = sd * Md @ _skew(u1)
+        return [_blk(pp=X[0], pd=X[1] @ M1, dd=Dd1 @ M1), _blk(pp=X[2], pd=X[3] @ M2, dd=Dd2 @ M2)]
+    if rule == "R9":
+        (_, p1, d1), (_, p2, d2) = inputs
+        e1, M1 = _nrm_jac(d1)
+        e2, M2 = _nrm_jac(d2)
+        c = _cross(e1, e2)
+        s = math.sqrt(c[0] * c[0] + c[1] * c[1] + c[2] * c[2])
+        if s > sin_min and s > 1e-12:
+            n, A, B = _unit_cross_jac(e1, e2)
+            sg = _sgn(n, d_ref)
+            return [_blk(pp=_I3, dd=sg * A @ M1), _blk(dd=sg * B @ M2)]
+        w = (p2[0] - p1[0], p2[1] - p1[1], p2[2] - p1[2])
+        n, A, B = _unit_cross_jac(e1, w)
+        sg = _sgn(n, d_ref)
+        return [_blk(pp=_I3, dp=-sg * B, dd=sg * A @ M1), _blk(dp=sg * B)]
+    return None
+
+
+def _row(x):
+    return np.array((x,), float)
+
+
+def _hs(A, B):
+    """[A B] of two (rows × 3) blocks."""
+    out = np.empty((A.shape[0], 6))
+    out[:, :3] = A
+    out[:, 3:] = B
+    return out
+
+
+def _zp(B):
+    """[0 B]: a (rows × 6) Jacobian with no dependence on p."""
+    out = np.zeros((B.shape[0], 6))
+    out[:, 3:] = B
+    return out
+
+
+_PT = np.hstack((_I3, _Z3))
+
+
+def _jac_direction_gap(vals):
+    (_, _, a), (_, _, b) = vals
+    ua, Ma = _nrm_jac(a)
+    ub, Mb = _nrm_jac(b)
+    ab = ua[0] * ub[0] + ua[1] * ub[1] + ua[2] * ub[2]
+    sa = -1.0 if ab < 0 else 1.0
+    A = (sa * ua[0], sa * ua[1], sa * ua[2])
+    P = _I3 - _outer(ub, ub)
+    return [_zp(sa * (P @ Ma)), _zp(-(_outer(ub, A) + (sa * ab) * _I3) @ Mb)]
+
+
+def _jac_point_line_gap(vals):
+    (_, x, _), (_, p, d) = vals
+    u, M = _nrm_jac(d)
+    v = (x[0] - p[0], x[1] - p[1], x[2] - p[2])
+    P = _I3 - _outer(u, u)
+    return [_hs(P, _Z3), _hs(-P, -(_outer(u, v) + (v[0] * u[0] + v[1] * u[1] + v[2] * u[2]) * _I3) @ M)]
+
+
+def _jac_point_gap(vals):
+    return [_PT, -_PT]
+
+
+def _jac_point_plane_gap(vals):
+    (_, x, _), (_, c, n) = vals
+    u, M = _nrm_jac(n)
+    w = _row((x[0] - c[0], x[1] - c[1], x[2] - c[2]))
+    return [np.array(((u[0], u[1], u[2], 0.0, 0.0, 0.0),)), _hs(-_row(u), w @ M)]
+
+
+def _jac_line_line_gap(vals):
+    (_, p1, d1), (_, p2, d2) = vals
+    n, A, B = _unit_cross_jac(d1, d2)
+    N = _row(n)
+    w = _row((p1[0] - p2[0], p1[1] - p2[1], p1[2] - p2[2]))
+    return [_hs(N, w @ A), _hs(-N, w @ B)]
+
+
+def _jac_cos_between(vals):
+    (_, _, a), (_, _, b) = vals
+    ua, Ma = _nrm_jac(a)
+    ub, Mb = _nrm_jac(b)
+    return [_zp(_row(ub) @ Ma), _zp(_row(ua) @ Mb)]
+
+
+def _jac_sine_between(vals):
+    (_, _, a), (_, _, b) = vals
+    ua, Ma = _nrm_jac(a)
+    ub, Mb = _nrm_jac(b)
+    c = _cross(ua, ub)
+    s = math.sqrt(c[0] * c[0] + c[1] * c[1] + c[2] * c[2])
+    if s <= 1e-12:
+        return None                      # |a × b| is not differentiable at parallel directions
+    C = _row(c) / s
+    return [_zp(-(C @ _skew(ub)) @ Ma), _zp((C @ _skew(ua)) @ Mb)]
+
+
+_G_JAC = {direction_gap: _jac_direction_gap, point_line_gap: _jac_point_line_gap, point_gap: _jac_point_gap,
+          point_plane_gap: _jac_point_plane_gap, line_line_gap: _jac_line_line_gap, cos_between: _jac_cos_between,
+          sine_between: _jac_sine_between}
 
 for _g in (direction_gap, point_line_gap, point_gap, point_plane_gap, line_line_gap, cos_between, sine_between,
            distance_between):
