@@ -253,11 +253,14 @@ class Precision:
             J = Gi @ S if J is None else J + Gi @ S
         return np.zeros((rows, self.n_z)) if J is None else J
 
-    def mahalanobis(self, g, items, floor: float):
+    def mahalanobis(self, g, items, floor: float, limit: float | None = None):
         """``(δ, m)``: the discrepancy ``δ = g(values)`` (a tuple; ``values`` the ``(kind, p, d)``
         of ``items``, a list of ``(fact-like, S)``) and its Mahalanobis length with the
         first-order covariance ``J Jᵀ`` (minor axes at least :data:`MINOR_AXIS_RATIO` of the
-        major one) plus ``floor² I``."""
+        major one) plus ``floor² I``. With ``limit``, a vector δ whose m is certainly at most
+        ``limit`` (every guarded eigenvalue is at least MINOR_AXIS_RATIO² × the largest diagonal
+        element of ``J Jᵀ``, so ``m ≤ |δ| / sqrt(that + floor²)``) returns that bound (≤ limit)
+        instead of m, without the eigen-decomposition."""
         delta = g([(f.kind, f.p, f.d) for f, _ in items])
         nrm = math.sqrt(sum(x * x for x in delta))
         if nrm <= self.k * floor:                       # within the floor: cannot exceed k
@@ -271,6 +274,11 @@ class Precision:
         if len(delta) == 1:
             w = float(J[0] @ J[0])
             return delta, abs(delta[0]) / math.sqrt(w + floor * floor)
+        if limit is not None:
+            lo = MINOR_AXIS_RATIO ** 2 * float(np.einsum("ij,ij->i", J, J).max())
+            bound = nrm / math.sqrt(lo + floor * floor)
+            if bound <= limit:
+                return delta, bound
         w, U = np.linalg.eigh(J @ J.T)
         w = np.maximum(np.clip(w, 0.0, None), MINOR_AXIS_RATIO ** 2 * float(w.max(initial=0.0)))
         m2 = float(np.sum((U.T @ dv) ** 2 / (w + floor * floor)))
@@ -281,19 +289,25 @@ class Precision:
         directions) is more than k σ from zero (``strict``; else more than ``k_parallel`` σ):
         rules whose result degenerates at zero (R4, R5, R9) take the data as parallel when it is
         not."""
-        return self.exceeds(g, facts, floor)[1] > (self.k if strict else self.k_parallel)
+        limit = self.k if strict else self.k_parallel
+        return self.exceeds(g, facts, floor, limit)[1] > limit
 
-    def exceeds(self, g, facts, floor: float):
+    def exceeds(self, g, facts, floor: float, limit: float | None = None):
         """``(exceeds, m, |δ|, threshold)`` of the kσ test of ``g`` over ``facts`` (facts or
-        candidates; a candidate's sensitivity is computed from its inputs). ``threshold`` is the
-        length |δ| would have at m = k in δ's direction (for the message)."""
+        candidates; a candidate's sensitivity is computed from its inputs, and only when the
+        discrepancy is beyond k × the floor). ``threshold`` is the length |δ| would have at m = k
+        in δ's direction (for the message). ``m`` is exact when above ``limit`` (default k);
+        at or below it, it may be an upper bound of m that is ≤ ``limit`` (a cheap screen:
+        :meth:`mahalanobis`); ``limit=0`` always gives the exact m."""
+        if limit is None:
+            limit = self.k
         delta = g([(f.kind, f.p, f.d) for f in facts])
         nrm = math.sqrt(sum(x * x for x in delta))
         if nrm <= self.k * floor:                       # within the floor: cannot exceed k (no sensitivities needed)
             m = nrm / floor
         else:
             items = [(f, self.candidate_sensitivity(f) if not hasattr(f, "id") else self.sensitivity(f)) for f in facts]
-            delta, m = self.mahalanobis(g, items, floor)
+            delta, m = self.mahalanobis(g, items, floor, limit if limit > 0 else None)
         thr = nrm * self.k / m if m > 0 else math.inf
         return m > self.k, m, nrm, thr
 
@@ -508,7 +522,7 @@ def kernel_jacobian(rule: str, kind: str, inputs: list, d_ref=None, sin_min: flo
         g_h1 = (0.5 * U1, V, -0.5 * U1, np.zeros(3))
         g_h2 = (-0.5 * U2, np.zeros(3), 0.5 * U2, -V)
         g_k = (np.zeros(3), U2, np.zeros(3), U1)
-        g_den = (np.zeros(3), 2.0 * np.cross(U2, Ua), np.zeros(3), -2.0 * np.cross(U1, Ua))
+        g_den = (np.zeros(3), 2.0 * np.array(_cross(u2, u)), np.zeros(3), -2.0 * np.array(_cross(u1, u)))
         g_a = [(g_h1[j] - k * g_h2[j] - h2 * g_k[j] - alpha * g_den[j]) / den for j in range(4)]
         g_b = [(g_h2[j] - k * g_h1[j] - h1 * g_k[j] - beta * g_den[j]) / den for j in range(4)]
         # x = (c1 + c2)/2 + α u1 + β u2
