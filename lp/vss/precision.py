@@ -143,6 +143,7 @@ class Precision:
         self._blocks = blocks
         self._S: dict = {}
         self._C: dict = {}
+        self._T: dict = {}           # the tests done: facts and candidates do not change, nor do their tests
         self._nz: dict = {}
         self._keep: list = []
 
@@ -268,9 +269,8 @@ class Precision:
         jac = _G_JAC.get(g)
         G = jac([(f.kind, f.p, f.d) for f, _ in items]) if jac is not None else None
         J = self._chain(G, items, len(delta)) if G is not None else self._jacobian(g, items)[0]
-        if not np.all(np.isfinite(J)):
+        if not math.isfinite(float(J.sum())) and not np.isfinite(J).all():
             return delta, 0.0                            # no first-order precision: not significant
-        dv = np.array(delta)
         if len(delta) == 1:
             w = float(J[0] @ J[0])
             return delta, abs(delta[0]) / math.sqrt(w + floor * floor)
@@ -279,6 +279,7 @@ class Precision:
             bound = nrm / math.sqrt(lo + floor * floor)
             if bound <= limit:
                 return delta, bound
+        dv = np.array(delta)
         w, U = np.linalg.eigh(J @ J.T)
         w = np.maximum(np.clip(w, 0.0, None), MINOR_AXIS_RATIO ** 2 * float(w.max(initial=0.0)))
         m2 = float(np.sum((U.T @ dv) ** 2 / (w + floor * floor)))
@@ -301,6 +302,13 @@ class Precision:
         :meth:`mahalanobis`); ``limit=0`` always gives the exact m."""
         if limit is None:
             limit = self.k
+        key = (g, tuple(f.id if hasattr(f, "id") else f[:6] for f in facts), floor, limit)
+        out = self._T.get(key)
+        if out is None:
+            out = self._T[key] = self._exceeds(g, facts, floor, limit)
+        return out
+
+    def _exceeds(self, g, facts, floor, limit):
         delta = g([(f.kind, f.p, f.d) for f in facts])
         nrm = math.sqrt(sum(x * x for x in delta))
         if nrm <= self.k * floor:                       # within the floor: cannot exceed k (no sensitivities needed)
