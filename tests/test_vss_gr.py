@@ -499,6 +499,109 @@ def test_first_order_sensitivities_match_the_rule_chain():
             assert np.abs(fd - S[v][:, col]).max() <= 1e-3 * scale + 1e-6, (v, col)
 
 
+
+def _central_jacobian(fn, vals, i, h=1e-6):
+    """Central differences of fn (tuple-valued, on (kind, p, d) values) in input i's (p, d)."""
+    cols = []
+    y0 = np.asarray(fn(vals), float)
+    for r in range(6):
+        kind, p, d = vals[i]
+        if (p if r < 3 else d) is None:
+            cols.append(np.zeros_like(y0))
+            continue
+        ys = []
+        for sgn in (1.0, -1.0):
+            v = list(vals)
+            base = list(p if r < 3 else d)
+            step = h * max(1.0, abs(base[r % 3]))
+            base[r % 3] += sgn * step
+            v[i] = (kind, tuple(base), d) if r < 3 else (kind, p, tuple(base))
+            ys.append(np.asarray(fn(v), float))
+        cols.append((ys[0] - ys[1]) / (2.0 * step))
+    return np.array(cols).T
+
+
+def test_analytic_kernel_and_discrepancy_jacobians_match_central_differences():
+    """lp.vss.precision's analytic Jacobians (kernel_jacobian, and those of the discrepancy
+    functions) against central differences of replay / the discrepancy on random non-degenerate
+    geometry (fixed seed; coordinates ~100 mm): agreement to 1e-6 (the differences' own error is
+    ~1e-8 here)."""
+    from lp.vss import precision as P
+    from lp.vss.facts import DIRECTION, FACE, LINE, PLANE, POINT, VERTEX
+
+    rng = np.random.default_rng(18)
+
+    def pt():
+        return tuple(rng.normal(size=3) * 100.0)
+
+    def un():
+        v = rng.normal(size=3)
+        return tuple(v / np.linalg.norm(v))
+
+    cases = [("R1", VERTEX, [(LINE, pt(), un()), (LINE, pt(), un())], 0.0),
+             ("R2", VERTEX, [(LINE, pt(), un()), (PLANE, pt(), un())], 0.0),
+             ("R2", VERTEX, [(PLANE, pt(), un()), (LINE, pt(), un())], 0.0),
+             ("R3", LINE, [(PLANE, pt(), un()), (PLANE, pt(), un())], 0.0),
+             ("R4", DIRECTION, [(LINE, pt(), un()), (DIRECTION, None, un())], 0.0),
+             ("R5", DIRECTION, [(PLANE, pt(), un()), (LINE, pt(), un())], 0.0),
+             ("R5", DIRECTION, [(DIRECTION, None, un()), (PLANE, pt(), un())], 0.0),
+             ("R6", DIRECTION, [(DIRECTION, None, un())], 0.0), ("R6", LINE, [(LINE, pt(), un())], 0.0),
+             ("R8", LINE, [(LINE, pt(), un())], 0.0),
+             ("R7", LINE, [(POINT, pt(), None), (DIRECTION, None, un())], 0.0),
+             ("R7", LINE, [(LINE, pt(), un()), (POINT, pt(), None)], 0.0),
+             ("R9", FACE, [(LINE, pt(), un()), (LINE, pt(), un())], 0.0),
+             ("R9", FACE, [(LINE, pt(), un()), (LINE, pt(), un())], 2.0),      # the parallel branch
+             ("insert", POINT, [(VERTEX, pt(), None)], 0.0), ("face-edge", PLANE, [(FACE, pt(), un())], 0.0)]
+    for rule, kind, vals, sin_min in cases:
+        for d_ref in (un(), None):
+            def fn(v, rule=rule, kind=kind, d_ref=d_ref, sin_min=sin_min):
+                p, d = P.replay(rule, kind, v, None, d_ref, sin_min)
+                return (p or (0.0, 0.0, 0.0)) + (d or (0.0, 0.0, 0.0))
+
+            G = P.kernel_jacobian(rule, kind, vals, d_ref, sin_min)
+            assert G is not None and len(G) == len(vals), rule
+            for i in range(len(vals)):
+                fd = _central_jacobian(fn, vals, i)
+                assert np.abs(G[i] - fd).max() <= 1e-6, (rule, i, np.abs(G[i] - fd).max())
+    for g in (P.direction_gap, P.point_line_gap, P.point_gap, P.point_plane_gap, P.line_line_gap, P.cos_between,
+              P.sine_between):
+        for _ in range(3):
+            vals = [(LINE, pt(), un()), (LINE, pt(), un())]
+            G = P._G_JAC[g](vals)
+            for i in range(2):
+                fd = _central_jacobian(g, vals, i)
+                assert np.abs(G[i] - fd).max() <= 1e-6, (g.__name__, i)
+
+
+def test_screened_k_sigma_tests_decide_as_the_exact_ones():
+    """Precision.exceeds' shortcuts (the floor screen, the bound before the eigen-decomposition)
+    give the same decision as the exact m (limit=0), and a screened m is an upper bound of the
+    exact one, on every pair of same-kind facts of a noisy cube's GR (σ = 1 px; deterministic)."""
+    from lp.vss.precision import Precision
+
+    B, sc, e, q = _noisy_cube(1.0)
+    rec = B.gr_reconstruct(sc, e, q, 1.0)
+    opt = GROptions()
+    tests = [(Precision.point_gap, "vertex", opt.floor_mm), (Precision.direction_gap, "direction", opt.floor_rad),
+             (Precision.point_line_gap, "line", opt.floor_mm)]
+    n = 0
+    for g, kind, floor in tests:
+        facts = [f for f in rec.gr.facts if f.kind == kind]
+        for a in facts:
+            for b in facts:
+                if a.id == b.id:
+                    continue
+                P1 = Precision(rec.gr.base, [pl.cov for pl in rec.planes], opt.k_sigma, floor, floor)
+                P2 = Precision(rec.gr.base, [pl.cov for pl in rec.planes], opt.k_sigma, floor, floor)
+                for limit in (opt.k_sigma, 1.0):
+                    fast = P1.exceeds(g, (a, b), floor, limit)
+                    exact = P2.exceeds(g, (a, b), floor, 0.0)
+                    assert (fast[1] > limit) == (exact[1] > limit)
+                    assert fast[1] >= exact[1] * (1 - 1e-12)
+                    n += 1
+    assert n > 100
+
+
 def test_noise_free_gr_with_covariances_recovers_table_3_to_round_off():
     """Exact segments through the whole pipeline (planes with covariance: the kσ tests at their
     floors) give Table 3's objects to 1e-9 mm, with σ = 1 px and σ = 0."""
