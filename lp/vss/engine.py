@@ -366,7 +366,11 @@ class _Engine:
         instead of the fixed tolerance; a fact derived again within it is dropped (the first
         derivation is kept: the facts derived from it stand)."""
         b, opt, e, J = self.base, self.opt, c.element, self.judge
-        sig = f"; beyond {J.k:g} sigma of the propagated precision"
+        sig = "; beyond 5 sigma of the propagated precision" if J.k == 5.0 else \
+            f"; beyond {J.k:g} sigma of the propagated precision"
+        # a discrepancy below half of k × the floor cannot exceed k σ (m ≤ |δ| / floor): no test
+        # (half: the distances below and the discrepancy functions round differently)
+        near = 0.5 * J.k * opt.floor_mm
         if c.kind == DIRECTION or c.kind == LINE:
             known = b.direction[e]
             if known is not None:
@@ -383,6 +387,8 @@ class _Engine:
             else:
                 kl = b.line[e]
                 if kl is not None:
+                    if distance_point_line(c.p, kl.p, kl.d) < near:
+                        return None
                     bad, thr = self._kfail(c, True, J.point_line_gap, kl, opt.floor_mm)
                     if bad:
                         raise Contradiction(c.rule, c.inputs + (kl.id,),
@@ -391,6 +397,8 @@ class _Engine:
                                             detail=sig.lstrip("; "))
                     return None
                 for pt in b.points[e]:
+                    if distance_point_line(pt.p, c.p, c.d) < near:
+                        continue
                     bad, thr = J.exceeds(J.point_line_gap, (pt, c), opt.floor_mm)[0::3]
                     if bad:
                         raise Contradiction(c.rule, c.inputs + (pt.id,),
@@ -399,7 +407,7 @@ class _Engine:
                                             detail=sig.lstrip("; "))
         elif c.kind == POINT:
             kl = b.line[e]
-            if kl is not None:
+            if kl is not None and distance_point_line(c.p, kl.p, kl.d) >= near:
                 bad, thr = self._kfail(c, True, J.point_line_gap, kl, opt.floor_mm)
                 if bad:
                     raise Contradiction(c.rule, c.inputs + (kl.id,),
@@ -419,10 +427,12 @@ class _Engine:
         elif c.kind == VERTEX:
             kv = b.vertex[e]
             if kv is not None:
+                q = kv.p
+                gap = math.sqrt((c.p[0] - q[0]) ** 2 + (c.p[1] - q[1]) ** 2 + (c.p[2] - q[2]) ** 2)
+                if gap < near:
+                    return None
                 bad, thr = self._kfail(c, True, J.point_gap, kv, opt.floor_mm)
                 if bad:
-                    q = kv.p
-                    gap = math.sqrt((c.p[0] - q[0]) ** 2 + (c.p[1] - q[1]) ** 2 + (c.p[2] - q[2]) ** 2)
                     raise Contradiction(c.rule, c.inputs + (kv.id,),
                                         f"distance of the derived vertex {e} from its known position (mm)",
                                         gap, thr, relation=c.relation, detail=sig.lstrip("; "))
@@ -430,12 +440,14 @@ class _Engine:
         elif c.kind == FACE:
             kf = b.face[e]
             if kf is not None:
-                bad, thr = self._kfail(c, True, J.direction_gap, kf, opt.floor_rad)
+                bad, thr = (False, 0.0) if line_angle_deg(c.d, kf.d) < 0.5 * J.k * opt.floor_deg else \
+                    self._kfail(c, True, J.direction_gap, kf, opt.floor_rad)
                 if bad:
                     raise Contradiction(c.rule, c.inputs + (kf.id,),
                                         f"angle between the derived and the known plane of face {e} (deg)",
                                         line_angle_deg(c.d, kf.d), math.degrees(thr), detail=sig.lstrip("; "))
-                bad, thr = self._kfail(c, True, J.point_plane_gap, kf, opt.floor_mm)
+                bad, thr = (False, 0.0) if distance_point_plane(c.p, kf.d, kf.p) < near else \
+                    self._kfail(c, True, J.point_plane_gap, kf, opt.floor_mm)
                 if bad:
                     raise Contradiction(c.rule, c.inputs + (kf.id,),
                                         f"distance of the derived plane of face {e} from its known plane (mm)",
