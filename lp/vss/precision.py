@@ -279,10 +279,13 @@ class Precision:
             bound = nrm / math.sqrt(lo + floor * floor)
             if bound <= limit:
                 return delta, bound
-        dv = np.array(delta)
         w, U = np.linalg.eigh(J @ J.T)
-        w = np.maximum(np.clip(w, 0.0, None), MINOR_AXIS_RATIO ** 2 * float(w.max(initial=0.0)))
-        m2 = float(np.sum((U.T @ dv) ** 2 / (w + floor * floor)))
+        w = w.tolist()
+        lo = MINOR_AXIS_RATIO ** 2 * max(max(w), 0.0)
+        f2 = floor * floor
+        m2 = 0.0
+        for x, wi in zip((np.array(delta) @ U).tolist(), w):
+            m2 += x * x / (max(wi, 0.0, lo) + f2)
         return delta, math.sqrt(max(m2, 0.0))
 
     def significant(self, g, facts, floor: float, strict: bool = True) -> bool:
