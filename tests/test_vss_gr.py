@@ -567,7 +567,7 @@ def test_analytic_kernel_and_discrepancy_jacobians_match_central_differences():
               P.sine_between):
         for _ in range(3):
             vals = [(LINE, pt(), un()), (LINE, pt(), un())]
-            G = P._G_JAC[g](vals)
+            G = P.discrepancy_jacobian(g, vals)
             for i in range(2):
                 fd = _central_jacobian(g, vals, i)
                 assert np.abs(G[i] - fd).max() <= 1e-6, (g.__name__, i)

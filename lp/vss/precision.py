@@ -7,8 +7,12 @@ components ``z`` (one per non-zero eigenvalue of its covariance, normally 2). A 
 ``S`` is the 6 × len(z) matrix ``∂(p, d)/∂z`` (rows 0-2 its point, 3-5 its direction or normal; None
 for an exact fact: a model set-parameter, or a plane without covariance). The sensitivity of a
 derived fact is that of its rule's kernel (re-run on the input facts: :func:`replay`) chained with
-its inputs' sensitivities; the kernel's Jacobian is taken by forward differences in the input
-coordinates that carry noise. Facts derived from the same planes are correlated, and the chain
+its inputs' sensitivities; the kernel's Jacobian is analytic (:func:`kernel_jacobian`: the
+derivatives of line ∩ line, line ∩ plane, plane ∩ plane, the normalised cross products, the plane
+of two lines and the copies, with the normalisation of the inputs), as are those of the
+discrepancies below; forward differences remain only for a discrepancy function without one (a
+distance relation's). Sensitivities are computed when a test first needs them and memoised, and
+so are the tests. Facts derived from the same planes are correlated, and the chain
 keeps that: two derivations of one vertex from overlapping planes are compared with the covariance
 of their *difference*.
 
@@ -18,7 +22,9 @@ is a contradiction when its Mahalanobis length ``m = sqrt(δᵀ (J Jᵀ + f² I)
 ``k`` (``J = ∂δ/∂z``, ``f`` the absolute floor in the units of δ). For honest data with Gaussian
 pixel noise and a linear enough chain, m² is χ² with r = rank degrees of freedom, so the
 false-alarm probability of one test is ``P(χ²_r > k²)``: for k = 5, 5.7e-7 (r = 1), 3.7e-6 (r = 2),
-1.5e-5 (r = 3).
+1.5e-5 (r = 3). Two screens decide without the full test: ``|δ| ≤ k f`` (then m ≤ k, and no
+sensitivities are needed) and, for a vector δ, the bound ``m ≤ |δ| / sqrt(MINOR_AXIS_RATIO² ×
+max_i (J Jᵀ)_ii + f²)`` (no eigen-decomposition when it is at most the test's limit).
 """
 from __future__ import annotations
 
@@ -29,7 +35,7 @@ import numpy as np
 from lp.vss.facts import LINE, PLANE, POINT
 from lp.vss.rules import intersect_line_plane, intersect_lines, intersect_planes, plane_of_lines
 
-__all__ = ["Precision", "replay", "kernel_jacobian", "false_alarm_probability", "direction_gap", "point_line_gap", "point_gap",
+__all__ = ["Precision", "replay", "kernel_jacobian", "discrepancy_jacobian", "false_alarm_probability", "direction_gap", "point_line_gap", "point_gap",
            "point_plane_gap", "line_line_gap", "cos_between", "sine_between", "distance_between"]
 
 
@@ -266,8 +272,7 @@ class Precision:
         nrm = math.sqrt(sum(x * x for x in delta))
         if nrm <= self.k * floor:                       # within the floor: cannot exceed k
             return delta, nrm / floor
-        jac = _G_JAC.get(g)
-        G = jac([(f.kind, f.p, f.d) for f, _ in items]) if jac is not None else None
+        G = discrepancy_jacobian(g, [(f.kind, f.p, f.d) for f, _ in items])
         J = self._chain(G, items, len(delta)) if G is not None else self._jacobian(g, items)[0]
         if not math.isfinite(float(J.sum())) and not np.isfinite(J).all():
             return delta, 0.0                            # no first-order precision: not significant
@@ -644,6 +649,15 @@ def _jac_sine_between(vals):
 _G_JAC = {direction_gap: _jac_direction_gap, point_line_gap: _jac_point_line_gap, point_gap: _jac_point_gap,
           point_plane_gap: _jac_point_plane_gap, line_line_gap: _jac_line_line_gap, cos_between: _jac_cos_between,
           sine_between: _jac_sine_between}
+
+
+def discrepancy_jacobian(g, vals):
+    """The analytic Jacobian of the discrepancy function ``g`` (one of this module's) at ``vals``
+    (a list of ``(kind, p, d)``) with respect to each value's ``(p, d)``: a list of len(δ) × 6
+    arrays; None when ``g`` has none (then :class:`Precision` takes forward differences) or is
+    not differentiable there (the sine of parallel directions)."""
+    jac = _G_JAC.get(g)
+    return jac(vals) if jac is not None else None
 
 for _g in (direction_gap, point_line_gap, point_gap, point_plane_gap, line_line_gap, cos_between, sine_between,
            distance_between):
