@@ -135,12 +135,15 @@ class Precision:
         self.base, self.k, self.floor_mm, self.floor_rad, self.sin_min = base, float(k), floor_mm, floor_rad, sin_min
         self.k_parallel = float(k_parallel)
         blocks, n = [], 0
+        given = [np.asarray(cov, float).reshape(4, 4) for cov in covariances if cov is not None]
+        if given:
+            c = np.array(given)
+            eig = iter(zip(*np.linalg.eigh(0.5 * (c + c.transpose(0, 2, 1)))))     # all planes at once
         for cov in covariances:
             if cov is None:
                 blocks.append(None)
                 continue
-            c = np.asarray(cov, float).reshape(4, 4)
-            w, U = np.linalg.eigh(0.5 * (c + c.T))
+            w, U = next(eig)
             keep = w > 1e-12 * max(float(w.max()), 0.0) if w.max() > 0 else np.zeros(4, bool)
             L = U[:, keep] * np.sqrt(w[keep])
             blocks.append((n, L))
@@ -279,12 +282,13 @@ class Precision:
         if len(delta) == 1:
             w = float(J[0] @ J[0])
             return delta, abs(delta[0]) / math.sqrt(w + floor * floor)
+        C = J @ J.T
         if limit is not None:
-            lo = MINOR_AXIS_RATIO ** 2 * float(np.einsum("ij,ij->i", J, J).max())
+            lo = MINOR_AXIS_RATIO ** 2 * float(C.diagonal().max())
             bound = nrm / math.sqrt(lo + floor * floor)
             if bound <= limit:
                 return delta, bound
-        w, U = np.linalg.eigh(J @ J.T)
+        w, U = np.linalg.eigh(C)
         w = w.tolist()
         lo = MINOR_AXIS_RATIO ** 2 * max(max(w), 0.0)
         f2 = floor * floor
@@ -442,10 +446,21 @@ def _sgn(d, d_ref):
     return -1.0 if d_ref is not None and d[0] * d_ref[0] + d[1] * d_ref[1] + d[2] * d_ref[2] < 0 else 1.0
 
 
+def _m_skew(u, n, a):
+    """((I − u uᵀ)/n) [a]× = ([a]× − u (u × a)ᵀ)/n, as nested tuples."""
+    w = _cross(u, a)
+    r = 1.0 / n
+    return ((-u[0] * w[0] * r, (-a[2] - u[0] * w[1]) * r, (a[1] - u[0] * w[2]) * r),
+            ((a[2] - u[1] * w[0]) * r, -u[1] * w[1] * r, (-a[0] - u[1] * w[2]) * r),
+            ((-a[1] - u[2] * w[0]) * r, (a[0] - u[2] * w[1]) * r, -u[2] * w[2] * r))
+
+
 def _unit_cross_jac(a, b):
     """(unit(a × b), ∂/∂a, ∂/∂b) of the normalised cross product."""
-    u, M = _nrm_jac(_cross(a, b))
-    return u, -M @ _skew(b), M @ _skew(a)
+    c = _cross(a, b)
+    n = math.sqrt(c[0] * c[0] + c[1] * c[1] + c[2] * c[2])
+    u = (c[0] / n, c[1] / n, c[2] / n)
+    return u, -np.array(_m_skew(u, n, b)), np.array(_m_skew(u, n, a))
 
 
 def kernel_jacobian(rule: str, kind: str, inputs: list, d_ref=None, sin_min: float = 0.0):
@@ -590,14 +605,24 @@ _PT = np.hstack((_I3, _Z3))
 
 
 def _jac_direction_gap(vals):
+    # δ = A − (A·u_b) u_b, A = ± u_a: ∂δ/∂a = ±(I − u_b u_bᵀ)(I − u_a u_aᵀ)/|a|
+    # = ±(I − u_b u_bᵀ − u_a u_aᵀ + c u_b u_aᵀ)/|a| (c = u_a·u_b), and ∂δ/∂b
+    # = −(u_b Aᵀ + c' I)(I − u_b u_bᵀ)/|b| = −(u_b Aᵀ + c' I − 2 c' u_b u_bᵀ)/|b| (c' = A·u_b)
     (_, _, a), (_, _, b) = vals
-    ua, Ma = _nrm_jac(a)
-    ub, Mb = _nrm_jac(b)
-    ab = ua[0] * ub[0] + ua[1] * ub[1] + ua[2] * ub[2]
-    sa = -1.0 if ab < 0 else 1.0
+    na = math.sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2])
+    nb = math.sqrt(b[0] * b[0] + b[1] * b[1] + b[2] * b[2])
+    ua = (a[0] / na, a[1] / na, a[2] / na)
+    ub = (b[0] / nb, b[1] / nb, b[2] / nb)
+    c = ua[0] * ub[0] + ua[1] * ub[1] + ua[2] * ub[2]
+    sa = -1.0 if c < 0 else 1.0
     A = (sa * ua[0], sa * ua[1], sa * ua[2])
-    P = _I3 - _outer(ub, ub)
-    return [_zp(sa * (P @ Ma)), _zp(-(_outer(ub, A) + (sa * ab) * _I3) @ Mb)]
+    cp = sa * c
+    ra, rb = sa / na, -1.0 / nb
+    Ja = tuple((0.0, 0.0, 0.0) + tuple(((i == j) - ub[i] * ub[j] - ua[i] * ua[j] + c * ub[i] * ua[j]) * ra
+                                       for j in range(3)) for i in range(3))
+    Jb = tuple((0.0, 0.0, 0.0) + tuple((ub[i] * A[j] + cp * (i == j) - 2.0 * cp * ub[i] * ub[j]) * rb
+                                       for j in range(3)) for i in range(3))
+    return [np.array(Ja), np.array(Jb)]
 
 
 def _jac_point_line_gap(vals):
