@@ -388,8 +388,12 @@ SIGNIFICANCE_SIN = 0.5
 def _significant(judge, a, b, opt, strict=True):
     """With the kσ test: the sine of the angle of a and b (directions or normals) is large, or
     significant: more than ``k_sigma`` σ from 0 (``strict``), else more than ``k_parallel`` σ."""
-    return abs(_norm(_cross(a.d, b.d))) >= SIGNIFICANCE_SIN or judge.significant(judge.sine_between, (a, b),
-                                                                                 opt.floor_rad, strict)
+    s = _norm(_cross(a.d, b.d))
+    if s >= SIGNIFICANCE_SIN:
+        return True
+    if s < 0.5 * (judge.k if strict else judge.k_parallel) * opt.floor_rad:
+        return False             # within half the limit times the floor: m ≤ s / floor cannot pass it
+    return judge.significant(judge.sine_between, (a, b), opt.floor_rad, strict)
 
 
 def _ids(*facts):
@@ -415,6 +419,8 @@ def rule_1(datum: Fact, base: FactBase, topo: Topology, opt: GROptions, judge=No
         mid, gap = res
         if judge is None:
             bad, thr = gap > opt.meet_distance, opt.meet_distance
+        elif gap < 0.5 * judge.k * opt.floor_mm:       # cannot exceed k σ (m ≤ gap / floor)
+            bad = False
         else:
             bad, m, _, thr = judge.exceeds(judge.line_line_gap, (datum, lb), opt.floor_mm)
         if bad:
@@ -572,6 +578,8 @@ def rule_9(datum: Fact, base: FactBase, topo: Topology, opt: GROptions, judge=No
             n, p, gap = res
             if judge is None or gap == 0.0:
                 bad, thr = gap > opt.meet_distance, opt.meet_distance
+            elif gap < 0.5 * judge.k * opt.floor_mm:   # cannot exceed k σ (m ≤ gap / floor)
+                bad = False
             else:
                 bad, m, _, thr = judge.exceeds(judge.line_line_gap, (datum, lg), opt.floor_mm)
             if bad:
@@ -606,6 +614,8 @@ def check_perpendicular(datum: Fact, base: FactBase, topo: Topology, opt: GROpti
             continue
         if judge is None:
             bad, thr = abs(_dot(datum.d, db.d)) > opt.sin_tol, opt.angle_tol_deg
+        elif abs(_dot(datum.d, db.d)) < 0.5 * judge.k * opt.floor_rad:    # cannot exceed k σ
+            bad = False
         else:
             bad, m, x, thr = judge.exceeds(judge.cos_between, (datum, db), opt.floor_rad)
             thr = math.degrees(thr)
