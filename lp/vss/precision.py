@@ -418,6 +418,10 @@ def _nrm_jac(v):
     return (a, b, c), np.array(((r - a * a * r, ab, ac), (ab, r - b * b * r, bc), (ac, bc, r - c * c * r)))
 
 
+def _scale3(s, a):
+    return (s * a[0], s * a[1], s * a[2])
+
+
 def _outer(a, b):
     return np.array(((a[0] * b[0], a[0] * b[1], a[0] * b[2]), (a[1] * b[0], a[1] * b[1], a[1] * b[2]),
                      (a[2] * b[0], a[2] * b[1], a[2] * b[2])))
@@ -540,30 +544,32 @@ def kernel_jacobian(rule: str, kind: str, inputs: list, d_ref=None, sin_min: flo
         u2, M2 = _nrm_jac(n2)
         u = _cross(u1, u2)
         den = u[0] * u[0] + u[1] * u[1] + u[2] * u[2]
-        d, Md = _nrm_jac(u)
+        sn = math.sqrt(den)
+        d = (u[0] / sn, u[1] / sn, u[2] / sn)
         sd = _sgn(d, d_ref)
-        U1, U2, Ua = np.array(u1), np.array(u2), np.array(u)
         v = ((c1[0] - c2[0]) * 0.5, (c1[1] - c2[1]) * 0.5, (c1[2] - c2[2]) * 0.5)
-        V = np.array(v)
         h1 = u1[0] * v[0] + u1[1] * v[1] + u1[2] * v[2]
         h2 = -(u2[0] * v[0] + u2[1] * v[1] + u2[2] * v[2])
         k = u1[0] * u2[0] + u1[1] * u2[1] + u1[2] * u2[2]
         alpha, beta = (h1 - k * h2) / den, (h2 - k * h1) / den
-        # gradients w.r.t. (c1, u1, c2, u2)
-        g_h1 = (0.5 * U1, V, -0.5 * U1, np.zeros(3))
-        g_h2 = (-0.5 * U2, np.zeros(3), 0.5 * U2, -V)
-        g_k = (np.zeros(3), U2, np.zeros(3), U1)
-        g_den = (np.zeros(3), 2.0 * np.array(_cross(u2, u)), np.zeros(3), -2.0 * np.array(_cross(u1, u)))
-        g_a = [(g_h1[j] - k * g_h2[j] - h2 * g_k[j] - alpha * g_den[j]) / den for j in range(4)]
-        g_b = [(g_h2[j] - k * g_h1[j] - h1 * g_k[j] - beta * g_den[j]) / den for j in range(4)]
-        # x = (c1 + c2)/2 + α u1 + β u2
-        X = [_outer(U1, g_a[j]) + _outer(U2, g_b[j]) for j in range(4)]
-        X[0] = X[0] + 0.5 * _I3
-        X[2] = X[2] + 0.5 * _I3
-        X[1] = X[1] + alpha * _I3
-        X[3] = X[3] + beta * _I3
-        Dd1 = sd * Md @ (-_skew(u2))
-        Dd2 = sd * Md @ _skew(u1)
+        # gradients of h1, h2, k, den w.r.t. c1, u1, c2, u2 (x = (c1 + c2)/2 + α u1 + β u2)
+        z = (0.0, 0.0, 0.0)
+        w1, w2 = _cross(u2, u), _cross(u1, u)
+        g_h1 = (_scale3(0.5, u1), v, _scale3(-0.5, u1), z)
+        g_h2 = (_scale3(-0.5, u2), z, _scale3(0.5, u2), _scale3(-1.0, v))
+        g_k = (z, u2, z, u1)
+        g_den = (z, _scale3(2.0, w1), z, _scale3(-2.0, w2))
+        q = 1.0 / den
+        X = []
+        for jj in range(4):
+            a1, a2, a3, a4 = g_h1[jj], g_h2[jj], g_k[jj], g_den[jj]
+            ga = tuple((a1[c] - k * a2[c] - h2 * a3[c] - alpha * a4[c]) * q for c in range(3))
+            gb = tuple((a2[c] - k * a1[c] - h1 * a3[c] - beta * a4[c]) * q for c in range(3))
+            diag = 0.5 if jj % 2 == 0 else (alpha if jj == 1 else beta)
+            X.append(np.array(tuple(tuple(u1[r] * ga[c] + u2[r] * gb[c] + (diag if r == c else 0.0) for c in range(3))
+                                    for r in range(3))))
+        Dd1 = -np.array(_m_skew(d, sn, u2)) * sd
+        Dd2 = np.array(_m_skew(d, sn, u1)) * sd
         return [_blk(pp=X[0], pd=X[1] @ M1, dd=Dd1 @ M1), _blk(pp=X[2], pd=X[3] @ M2, dd=Dd2 @ M2)]
     if rule == "R9":
         (_, p1, d1), (_, p2, d2) = inputs
