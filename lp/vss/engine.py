@@ -366,8 +366,7 @@ class _Engine:
         instead of the fixed tolerance; a fact derived again within it is dropped (the first
         derivation is kept: the facts derived from it stand)."""
         b, opt, e, J = self.base, self.opt, c.element, self.judge
-        sig = "; beyond 5 sigma of the propagated precision" if J.k == 5.0 else \
-            f"; beyond {J.k:g} sigma of the propagated precision"
+        sig = f"; beyond {J.k:g} sigma of the propagated precision"
         # a discrepancy below half of k × the floor cannot exceed k σ (m ≤ |δ| / floor): no test
         # (half: the distances below and the discrepancy functions round differently)
         near = 0.5 * J.k * opt.floor_mm
