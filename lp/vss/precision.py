@@ -7,8 +7,12 @@ components ``z`` (one per non-zero eigenvalue of its covariance, normally 2). A 
 ``S`` is the 6 × len(z) matrix ``∂(p, d)/∂z`` (rows 0-2 its point, 3-5 its direction or normal; None
 for an exact fact: a model set-parameter, or a plane without covariance). The sensitivity of a
 derived fact is that of its rule's kernel (re-run on the input facts: :func:`replay`) chained with
-its inputs' sensitivities; the kernel's Jacobian is taken by forward differences in the input
-coordinates that carry noise. Facts derived from the same planes are correlated, and the chain
+its inputs' sensitivities; the kernel's Jacobian is analytic (:func:`kernel_jacobian`: the
+derivatives of line ∩ line, line ∩ plane, plane ∩ plane, the normalised cross products, the plane
+of two lines and the copies, with the normalisation of the inputs), as are those of the
+discrepancies below; forward differences remain only for a discrepancy function without one (a
+distance relation's). Sensitivities are computed when a test first needs them and memoised, and
+so are the tests. Facts derived from the same planes are correlated, and the chain
 keeps that: two derivations of one vertex from overlapping planes are compared with the covariance
 of their *difference*.
 
@@ -18,7 +22,9 @@ is a contradiction when its Mahalanobis length ``m = sqrt(δᵀ (J Jᵀ + f² I)
 ``k`` (``J = ∂δ/∂z``, ``f`` the absolute floor in the units of δ). For honest data with Gaussian
 pixel noise and a linear enough chain, m² is χ² with r = rank degrees of freedom, so the
 false-alarm probability of one test is ``P(χ²_r > k²)``: for k = 5, 5.7e-7 (r = 1), 3.7e-6 (r = 2),
-1.5e-5 (r = 3).
+1.5e-5 (r = 3). Two screens decide without the full test: ``|δ| ≤ k f`` (then m ≤ k, and no
+sensitivities are needed) and, for a vector δ, the bound ``m ≤ |δ| / sqrt(MINOR_AXIS_RATIO² ×
+max_i (J Jᵀ)_ii + f²)`` (no eigen-decomposition when it is at most the test's limit).
 """
 from __future__ import annotations
 
@@ -29,7 +35,7 @@ import numpy as np
 from lp.vss.facts import LINE, PLANE, POINT
 from lp.vss.rules import intersect_line_plane, intersect_lines, intersect_planes, plane_of_lines
 
-__all__ = ["Precision", "replay", "false_alarm_probability", "direction_gap", "point_line_gap", "point_gap",
+__all__ = ["Precision", "replay", "kernel_jacobian", "discrepancy_jacobian", "false_alarm_probability", "direction_gap", "point_line_gap", "point_gap",
            "point_plane_gap", "line_line_gap", "cos_between", "sine_between", "distance_between"]
 
 
@@ -129,12 +135,15 @@ class Precision:
         self.base, self.k, self.floor_mm, self.floor_rad, self.sin_min = base, float(k), floor_mm, floor_rad, sin_min
         self.k_parallel = float(k_parallel)
         blocks, n = [], 0
+        given = [np.asarray(cov, float).reshape(4, 4) for cov in covariances if cov is not None]
+        if given:
+            c = np.array(given)
+            eig = iter(zip(*np.linalg.eigh(0.5 * (c + c.transpose(0, 2, 1)))))     # all planes at once
         for cov in covariances:
             if cov is None:
                 blocks.append(None)
                 continue
-            c = np.asarray(cov, float).reshape(4, 4)
-            w, U = np.linalg.eigh(0.5 * (c + c.T))
+            w, U = next(eig)
             keep = w > 1e-12 * max(float(w.max()), 0.0) if w.max() > 0 else np.zeros(4, bool)
             L = U[:, keep] * np.sqrt(w[keep])
             blocks.append((n, L))
@@ -143,6 +152,7 @@ class Precision:
         self._blocks = blocks
         self._S: dict = {}
         self._C: dict = {}
+        self._T: dict = {}           # the tests done: facts and candidates do not change, nor do their tests
         self._nz: dict = {}
         self._keep: list = []
 
@@ -204,7 +214,9 @@ class Precision:
             p, d = replay(rule, kind, vals, None, d_ref, sin_min)
             return (p if p is not None else _ZERO) + (d if d is not None else _ZERO)
 
-        S, _ = self._jacobian(fn, items)
+        vals = [(f.kind, f.p, f.d) for f, _ in items]
+        G = kernel_jacobian(rule, kind, vals, d_ref, sin_min)
+        S = self._chain(G, items, 6) if G is not None else self._jacobian(fn, items)[0]
         self._C[key] = S
         return S
 
@@ -242,25 +254,47 @@ class Precision:
             return np.zeros((len(y0), self.n_z)), y0
         return np.array(cols).T @ np.array(rows), y0
 
-    def mahalanobis(self, g, items, floor: float):
+    def _chain(self, G, items, rows):
+        """``Σ G_i S_i`` (rows × n_z) over the inputs that carry noise."""
+        J = None
+        for Gi, (_, S) in zip(G, items):
+            if S is None or Gi is None:
+                continue
+            J = Gi @ S if J is None else J + Gi @ S
+        return np.zeros((rows, self.n_z)) if J is None else J
+
+    def mahalanobis(self, g, items, floor: float, limit: float | None = None):
         """``(δ, m)``: the discrepancy ``δ = g(values)`` (a tuple; ``values`` the ``(kind, p, d)``
         of ``items``, a list of ``(fact-like, S)``) and its Mahalanobis length with the
         first-order covariance ``J Jᵀ`` (minor axes at least :data:`MINOR_AXIS_RATIO` of the
-        major one) plus ``floor² I``."""
+        major one) plus ``floor² I``. With ``limit``, a vector δ whose m is certainly at most
+        ``limit`` (every guarded eigenvalue is at least MINOR_AXIS_RATIO² × the largest diagonal
+        element of ``J Jᵀ``, so ``m ≤ |δ| / sqrt(that + floor²)``) returns that bound (≤ limit)
+        instead of m, without the eigen-decomposition."""
         delta = g([(f.kind, f.p, f.d) for f, _ in items])
         nrm = math.sqrt(sum(x * x for x in delta))
         if nrm <= self.k * floor:                       # within the floor: cannot exceed k
             return delta, nrm / floor
-        J, _ = self._jacobian(g, items)
-        if not np.all(np.isfinite(J)):
+        G = discrepancy_jacobian(g, [(f.kind, f.p, f.d) for f, _ in items])
+        J = self._chain(G, items, len(delta)) if G is not None else self._jacobian(g, items)[0]
+        if not math.isfinite(float(J.sum())) and not np.isfinite(J).all():
             return delta, 0.0                            # no first-order precision: not significant
-        dv = np.array(delta)
         if len(delta) == 1:
             w = float(J[0] @ J[0])
             return delta, abs(delta[0]) / math.sqrt(w + floor * floor)
-        w, U = np.linalg.eigh(J @ J.T)
-        w = np.maximum(np.clip(w, 0.0, None), MINOR_AXIS_RATIO ** 2 * float(w.max(initial=0.0)))
-        m2 = float(np.sum((U.T @ dv) ** 2 / (w + floor * floor)))
+        C = J @ J.T
+        if limit is not None:
+            lo = MINOR_AXIS_RATIO ** 2 * float(C.diagonal().max())
+            bound = nrm / math.sqrt(lo + floor * floor)
+            if bound <= limit:
+                return delta, bound
+        w, U = np.linalg.eigh(C)
+        w = w.tolist()
+        lo = MINOR_AXIS_RATIO ** 2 * max(max(w), 0.0)
+        f2 = floor * floor
+        m2 = 0.0
+        for x, wi in zip((np.array(delta) @ U).tolist(), w):
+            m2 += x * x / (max(wi, 0.0, lo) + f2)
         return delta, math.sqrt(max(m2, 0.0))
 
     def significant(self, g, facts, floor: float, strict: bool = True) -> bool:
@@ -268,17 +302,32 @@ class Precision:
         directions) is more than k σ from zero (``strict``; else more than ``k_parallel`` σ):
         rules whose result degenerates at zero (R4, R5, R9) take the data as parallel when it is
         not."""
-        return self.exceeds(g, facts, floor)[1] > (self.k if strict else self.k_parallel)
+        limit = self.k if strict else self.k_parallel
+        return self.exceeds(g, facts, floor, limit)[1] > limit
 
-    def exceeds(self, g, facts, floor: float):
+    def exceeds(self, g, facts, floor: float, limit: float | None = None):
         """``(exceeds, m, |δ|, threshold)`` of the kσ test of ``g`` over ``facts`` (facts or
-        candidates; a candidate's sensitivity is computed from its inputs). ``threshold`` is the
-        length |δ| would have at m = k in δ's direction (for the message)."""
-        items = []
-        for f in facts:
-            items.append((f, self.candidate_sensitivity(f) if not hasattr(f, "id") else self.sensitivity(f)))
-        delta, m = self.mahalanobis(g, items, floor)
+        candidates; a candidate's sensitivity is computed from its inputs, and only when the
+        discrepancy is beyond k × the floor). ``threshold`` is the length |δ| would have at m = k
+        in δ's direction (for the message). ``m`` is exact when above ``limit`` (default k);
+        at or below it, it may be an upper bound of m that is ≤ ``limit`` (a cheap screen:
+        :meth:`mahalanobis`); ``limit=0`` always gives the exact m."""
+        if limit is None:
+            limit = self.k
+        key = (g, tuple(f.id if hasattr(f, "id") else f[:6] for f in facts), floor, limit)
+        out = self._T.get(key)
+        if out is None:
+            out = self._T[key] = self._exceeds(g, facts, floor, limit)
+        return out
+
+    def _exceeds(self, g, facts, floor, limit):
+        delta = g([(f.kind, f.p, f.d) for f in facts])
         nrm = math.sqrt(sum(x * x for x in delta))
+        if nrm <= self.k * floor:                       # within the floor: cannot exceed k (no sensitivities needed)
+            m = nrm / floor
+        else:
+            items = [(f, self.candidate_sensitivity(f) if not hasattr(f, "id") else self.sensitivity(f)) for f in facts]
+            delta, m = self.mahalanobis(g, items, floor, limit if limit > 0 else None)
         thr = nrm * self.k / m if m > 0 else math.inf
         return m > self.k, m, nrm, thr
 
@@ -346,6 +395,300 @@ def distance_between(vals):
     (_, a, _), (_, b, _) = vals
     return (math.sqrt((a[0] - b[0]) ** 2 + (a[1] - b[1]) ** 2 + (a[2] - b[2]) ** 2),)
 
+
+
+# --- analytic Jacobians of the kernels and of the discrepancies -------------------------------------
+# Each returns, per input value (in the order given), the Jacobian of the output with respect to the
+# input's (p, d) as a (rows × 6) array (None: the output does not depend on it); the kernels' output
+# is (p, d) (6 rows, zeros where the fact has no p or d), a discrepancy's its δ. They are the exact
+# derivatives of what :func:`replay` and the discrepancy functions compute (inputs normalised by
+# ``_unit`` first: the Jacobian of v/|v| is (I − u uᵀ)/|v|); tests/test_vss_gr.py compares them
+# with forward differences.
+
+_I3 = np.eye(3)
+_Z3 = np.zeros((3, 3))
+
+
+def _nrm_jac(v):
+    """(v/|v|, its Jacobian (I − u uᵀ)/|v|)."""
+    n = math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
+    a, b, c = v[0] / n, v[1] / n, v[2] / n
+    r = 1.0 / n
+    ab, ac, bc = -a * b * r, -a * c * r, -b * c * r
+    return (a, b, c), np.array(((r - a * a * r, ab, ac), (ab, r - b * b * r, bc), (ac, bc, r - c * c * r)))
+
+
+def _scale3(s, a):
+    return (s * a[0], s * a[1], s * a[2])
+
+
+def _outer(a, b):
+    return np.array(((a[0] * b[0], a[0] * b[1], a[0] * b[2]), (a[1] * b[0], a[1] * b[1], a[1] * b[2]),
+                     (a[2] * b[0], a[2] * b[1], a[2] * b[2])))
+
+
+def _skew(a):
+    """[a]×: [a]× b = a × b."""
+    return np.array(((0.0, -a[2], a[1]), (a[2], 0.0, -a[0]), (-a[1], a[0], 0.0)))
+
+
+def _blk(pp=None, pd=None, dp=None, dd=None):
+    """The 6 × 6 Jacobian of a kernel's (p, d) with respect to one input's (p, d) from 3 × 3 blocks."""
+    G = np.zeros((6, 6))
+    if pp is not None:
+        G[:3, :3] = pp
+    if pd is not None:
+        G[:3, 3:] = pd
+    if dp is not None:
+        G[3:, :3] = dp
+    if dd is not None:
+        G[3:, 3:] = dd
+    return G
+
+
+def _sgn(d, d_ref):
+    return -1.0 if d_ref is not None and d[0] * d_ref[0] + d[1] * d_ref[1] + d[2] * d_ref[2] < 0 else 1.0
+
+
+def _m_skew(u, n, a):
+    """((I − u uᵀ)/n) [a]× = ([a]× − u (u × a)ᵀ)/n, as nested tuples."""
+    w = _cross(u, a)
+    r = 1.0 / n
+    return ((-u[0] * w[0] * r, (-a[2] - u[0] * w[1]) * r, (a[1] - u[0] * w[2]) * r),
+            ((a[2] - u[1] * w[0]) * r, -u[1] * w[1] * r, (-a[0] - u[1] * w[2]) * r),
+            ((-a[1] - u[2] * w[0]) * r, (a[0] - u[2] * w[1]) * r, -u[2] * w[2] * r))
+
+
+def _unit_cross_jac(a, b):
+    """(unit(a × b), ∂/∂a, ∂/∂b) of the normalised cross product."""
+    c = _cross(a, b)
+    n = math.sqrt(c[0] * c[0] + c[1] * c[1] + c[2] * c[2])
+    u = (c[0] / n, c[1] / n, c[2] / n)
+    return u, -np.array(_m_skew(u, n, b)), np.array(_m_skew(u, n, a))
+
+
+def kernel_jacobian(rule: str, kind: str, inputs: list, d_ref=None, sin_min: float = 0.0):
+    """The Jacobian of :func:`replay` (``p_ref`` None) with respect to each input's ``(p, d)``: a
+    list of 6 × 6 arrays (rows: the output's p then d, zero where it has none; columns: the input's
+    p then d), one per input in order; None for a rule without an analytic form."""
+    if rule in ("R6", "R8", "face-edge"):
+        (_, pi, di), = inputs
+        u, M = _nrm_jac(di)
+        return [_blk(pp=_I3 if (kind == LINE or rule == "face-edge") else None, dd=_sgn(u, d_ref) * M)]
+    if rule == "insert":
+        return [_blk(pp=_I3)]
+    if rule == "R7":
+        out = []
+        for k, p, d in inputs:
+            if k == POINT:
+                out.append(_blk(pp=_I3))
+            else:
+                u, M = _nrm_jac(d)
+                out.append(_blk(dd=_sgn(u, d_ref) * M))
+        return out
+    if rule == "R4":
+        (_, _, d1), (_, _, d2) = inputs
+        u, A, B = _unit_cross_jac(d1, d2)
+        s = _sgn(u, d_ref)
+        return [_blk(dd=s * A), _blk(dd=s * B)]
+    if rule == "R5":
+        ia = [i for i, x in enumerate(inputs) if x[0] != PLANE][0]
+        ip = [i for i, x in enumerate(inputs) if x[0] == PLANE][0]
+        u, A, B = _unit_cross_jac(inputs[ia][2], inputs[ip][2])
+        s = _sgn(u, d_ref)
+        out = [None, None]
+        out[ia], out[ip] = _blk(dd=s * A), _blk(dd=s * B)
+        return out
+    if rule == "R1":
+        (_, p1, d1), (_, p2, d2) = inputs
+        e1, M1 = _nrm_jac(d1)
+        e2, M2 = _nrm_jac(d2)
+        b = e1[0] * e2[0] + e1[1] * e2[1] + e1[2] * e2[2]
+        den = 1.0 - b * b
+        w = (p1[0] - p2[0], p1[1] - p2[1], p1[2] - p2[2])
+        s1 = e1[0] * w[0] + e1[1] * w[1] + e1[2] * w[2]
+        s2 = e2[0] * w[0] + e2[1] * w[1] + e2[2] * w[2]
+        lam, mu = (b * s2 - s1) / den, (s2 - b * s1) / den
+        # gradients of λ and μ w.r.t. p1 (p2: the negatives), e1 and e2 (from db = e2·de1 + e1·de2,
+        # ds_i = w·de_i + e_i·dw, d(den) = −2 b db)
+        ra, rb = s2 + 2.0 * b * lam, s1 - 2.0 * b * mu
+        q = 1.0 / den
+        gl_p = tuple((b * e2[i] - e1[i]) * q for i in range(3))
+        gm_p = tuple((e2[i] - b * e1[i]) * q for i in range(3))
+        gl_1 = tuple((ra * e2[i] - w[i]) * q for i in range(3))
+        gm_1 = tuple((-rb * e2[i] - b * w[i]) * q for i in range(3))
+        gl_2 = tuple((ra * e1[i] + b * w[i]) * q for i in range(3))
+        gm_2 = tuple((w[i] - rb * e1[i]) * q for i in range(3))
+        X = _outer(e1, gl_p) + _outer(e2, gm_p)      # mid = (p1 + p2 + λ e1 + μ e2)/2
+        blocks = (0.5 * (_I3 + X), 0.5 * (lam * _I3 + _outer(e1, gl_1) + _outer(e2, gm_1)),
+                  0.5 * (_I3 - X), 0.5 * (mu * _I3 + _outer(e1, gl_2) + _outer(e2, gm_2)))
+        return [_blk(pp=blocks[0], pd=blocks[1] @ M1), _blk(pp=blocks[2], pd=blocks[3] @ M2)]
+    if rule == "R2":
+        il = [i for i, x in enumerate(inputs) if x[0] != PLANE][0]
+        ip = [i for i, x in enumerate(inputs) if x[0] == PLANE][0]
+        (_, pl, dl), (_, c, nn) = inputs[il], inputs[ip]
+        e, Me = _nrm_jac(dl)
+        n, Mn = _nrm_jac(nn)
+        E, N = np.array(e), np.array(n)
+        t = n[0] * e[0] + n[1] * e[1] + n[2] * e[2]
+        v = (c[0] - pl[0], c[1] - pl[1], c[2] - pl[2])
+        h = n[0] * v[0] + n[1] * v[1] + n[2] * v[2]
+        eN = _outer(E, N) / t
+        out = [None, None]
+        out[il] = _blk(pp=_I3 - eN, pd=((h / t) * _I3 - (h / (t * t)) * _outer(E, N)) @ Me)
+        out[ip] = _blk(pp=eN, pd=(_outer(E, np.array(v)) / t - (h / (t * t)) * _outer(E, E)) @ Mn)
+        return out
+    if rule == "R3":
+        (_, c1, n1), (_, c2, n2) = inputs
+        u1, M1 = _nrm_jac(n1)
+        u2, M2 = _nrm_jac(n2)
+        u = _cross(u1, u2)
+        den = u[0] * u[0] + u[1] * u[1] + u[2] * u[2]
+        sn = math.sqrt(den)
+        d = (u[0] / sn, u[1] / sn, u[2] / sn)
+        sd = _sgn(d, d_ref)
+        v = ((c1[0] - c2[0]) * 0.5, (c1[1] - c2[1]) * 0.5, (c1[2] - c2[2]) * 0.5)
+        h1 = u1[0] * v[0] + u1[1] * v[1] + u1[2] * v[2]
+        h2 = -(u2[0] * v[0] + u2[1] * v[1] + u2[2] * v[2])
+        k = u1[0] * u2[0] + u1[1] * u2[1] + u1[2] * u2[2]
+        alpha, beta = (h1 - k * h2) / den, (h2 - k * h1) / den
+        # gradients of h1, h2, k, den w.r.t. c1, u1, c2, u2 (x = (c1 + c2)/2 + α u1 + β u2)
+        z = (0.0, 0.0, 0.0)
+        w1, w2 = _cross(u2, u), _cross(u1, u)
+        g_h1 = (_scale3(0.5, u1), v, _scale3(-0.5, u1), z)
+        g_h2 = (_scale3(-0.5, u2), z, _scale3(0.5, u2), _scale3(-1.0, v))
+        g_k = (z, u2, z, u1)
+        g_den = (z, _scale3(2.0, w1), z, _scale3(-2.0, w2))
+        q = 1.0 / den
+        X = []
+        for jj in range(4):
+            a1, a2, a3, a4 = g_h1[jj], g_h2[jj], g_k[jj], g_den[jj]
+            ga = tuple((a1[c] - k * a2[c] - h2 * a3[c] - alpha * a4[c]) * q for c in range(3))
+            gb = tuple((a2[c] - k * a1[c] - h1 * a3[c] - beta * a4[c]) * q for c in range(3))
+            diag = 0.5 if jj % 2 == 0 else (alpha if jj == 1 else beta)
+            X.append(np.array(tuple(tuple(u1[r] * ga[c] + u2[r] * gb[c] + (diag if r == c else 0.0) for c in range(3))
+                                    for r in range(3))))
+        Dd1 = -np.array(_m_skew(d, sn, u2)) * sd
+        Dd2 = np.array(_m_skew(d, sn, u1)) * sd
+        return [_blk(pp=X[0], pd=X[1] @ M1, dd=Dd1 @ M1), _blk(pp=X[2], pd=X[3] @ M2, dd=Dd2 @ M2)]
+    if rule == "R9":
+        (_, p1, d1), (_, p2, d2) = inputs
+        e1, M1 = _nrm_jac(d1)
+        e2, M2 = _nrm_jac(d2)
+        c = _cross(e1, e2)
+        s = math.sqrt(c[0] * c[0] + c[1] * c[1] + c[2] * c[2])
+        if s > sin_min and s > 1e-12:
+            n, A, B = _unit_cross_jac(e1, e2)
+            sg = _sgn(n, d_ref)
+            return [_blk(pp=_I3, dd=sg * A @ M1), _blk(dd=sg * B @ M2)]
+        w = (p2[0] - p1[0], p2[1] - p1[1], p2[2] - p1[2])
+        n, A, B = _unit_cross_jac(e1, w)
+        sg = _sgn(n, d_ref)
+        return [_blk(pp=_I3, dp=-sg * B, dd=sg * A @ M1), _blk(dp=sg * B)]
+    return None
+
+
+def _row(x):
+    return np.array((x,), float)
+
+
+def _hs(A, B):
+    """[A B] of two (rows × 3) blocks."""
+    out = np.empty((A.shape[0], 6))
+    out[:, :3] = A
+    out[:, 3:] = B
+    return out
+
+
+def _zp(B):
+    """[0 B]: a (rows × 6) Jacobian with no dependence on p."""
+    out = np.zeros((B.shape[0], 6))
+    out[:, 3:] = B
+    return out
+
+
+_PT = np.hstack((_I3, _Z3))
+
+
+def _jac_direction_gap(vals):
+    # δ = A − (A·u_b) u_b, A = ± u_a: ∂δ/∂a = ±(I − u_b u_bᵀ)(I − u_a u_aᵀ)/|a|
+    # = ±(I − u_b u_bᵀ − u_a u_aᵀ + c u_b u_aᵀ)/|a| (c = u_a·u_b), and ∂δ/∂b
+    # = −(u_b Aᵀ + c' I)(I − u_b u_bᵀ)/|b| = −(u_b Aᵀ + c' I − 2 c' u_b u_bᵀ)/|b| (c' = A·u_b)
+    (_, _, a), (_, _, b) = vals
+    na = math.sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2])
+    nb = math.sqrt(b[0] * b[0] + b[1] * b[1] + b[2] * b[2])
+    ua = (a[0] / na, a[1] / na, a[2] / na)
+    ub = (b[0] / nb, b[1] / nb, b[2] / nb)
+    c = ua[0] * ub[0] + ua[1] * ub[1] + ua[2] * ub[2]
+    sa = -1.0 if c < 0 else 1.0
+    A = (sa * ua[0], sa * ua[1], sa * ua[2])
+    cp = sa * c
+    ra, rb = sa / na, -1.0 / nb
+    Ja = tuple((0.0, 0.0, 0.0) + tuple(((i == j) - ub[i] * ub[j] - ua[i] * ua[j] + c * ub[i] * ua[j]) * ra
+                                       for j in range(3)) for i in range(3))
+    Jb = tuple((0.0, 0.0, 0.0) + tuple((ub[i] * A[j] + cp * (i == j) - 2.0 * cp * ub[i] * ub[j]) * rb
+                                       for j in range(3)) for i in range(3))
+    return [np.array(Ja), np.array(Jb)]
+
+
+def _jac_point_line_gap(vals):
+    (_, x, _), (_, p, d) = vals
+    u, M = _nrm_jac(d)
+    v = (x[0] - p[0], x[1] - p[1], x[2] - p[2])
+    P = _I3 - _outer(u, u)
+    return [_hs(P, _Z3), _hs(-P, -(_outer(u, v) + (v[0] * u[0] + v[1] * u[1] + v[2] * u[2]) * _I3) @ M)]
+
+
+def _jac_point_gap(vals):
+    return [_PT, -_PT]
+
+
+def _jac_point_plane_gap(vals):
+    (_, x, _), (_, c, n) = vals
+    u, M = _nrm_jac(n)
+    w = _row((x[0] - c[0], x[1] - c[1], x[2] - c[2]))
+    return [np.array(((u[0], u[1], u[2], 0.0, 0.0, 0.0),)), _hs(-_row(u), w @ M)]
+
+
+def _jac_line_line_gap(vals):
+    (_, p1, d1), (_, p2, d2) = vals
+    n, A, B = _unit_cross_jac(d1, d2)
+    N = _row(n)
+    w = _row((p1[0] - p2[0], p1[1] - p2[1], p1[2] - p2[2]))
+    return [_hs(N, w @ A), _hs(-N, w @ B)]
+
+
+def _jac_cos_between(vals):
+    (_, _, a), (_, _, b) = vals
+    ua, Ma = _nrm_jac(a)
+    ub, Mb = _nrm_jac(b)
+    return [_zp(_row(ub) @ Ma), _zp(_row(ua) @ Mb)]
+
+
+def _jac_sine_between(vals):
+    (_, _, a), (_, _, b) = vals
+    ua, Ma = _nrm_jac(a)
+    ub, Mb = _nrm_jac(b)
+    c = _cross(ua, ub)
+    s = math.sqrt(c[0] * c[0] + c[1] * c[1] + c[2] * c[2])
+    if s <= 1e-12:
+        return None                      # |a × b| is not differentiable at parallel directions
+    C = _row(c) / s
+    return [_zp(-(C @ _skew(ub)) @ Ma), _zp((C @ _skew(ua)) @ Mb)]
+
+
+_G_JAC = {direction_gap: _jac_direction_gap, point_line_gap: _jac_point_line_gap, point_gap: _jac_point_gap,
+          point_plane_gap: _jac_point_plane_gap, line_line_gap: _jac_line_line_gap, cos_between: _jac_cos_between,
+          sine_between: _jac_sine_between}
+
+
+def discrepancy_jacobian(g, vals):
+    """The analytic Jacobian of the discrepancy function ``g`` (one of this module's) at ``vals``
+    (a list of ``(kind, p, d)``) with respect to each value's ``(p, d)``: a list of len(δ) × 6
+    arrays; None when ``g`` has none (then :class:`Precision` takes forward differences) or is
+    not differentiable there (the sine of parallel directions)."""
+    jac = _G_JAC.get(g)
+    return jac(vals) if jac is not None else None
 
 for _g in (direction_gap, point_line_gap, point_gap, point_plane_gap, line_line_gap, cos_between, sine_between,
            distance_between):
