@@ -55,6 +55,8 @@ REPRODUCERS = [
     ("slow_spheroid_f_320000.toml", "parts.spheroid: no visible edge or outline of this part falls in any image"),
     # the 23.5 s (6.33 GiB before the chunked distances): the height is unseen, quickly
     ("hang_oom_cylinder_height_6807.toml", "the height of cylinder 'c' is not determined"),
+    # the long run with seed 1 (case 8749): a subnormal σ overflowed 1/σ (a RuntimeWarning before the line)
+    ("simulate_sigma_subnormal.yaml", "simulate.sigma_px: must be 0 (noise-free) or at least 1e-06 px"),
 ]
 
 

@@ -203,6 +203,9 @@ def parse_simulate(ctx: ParseContext, tab, cameras: dict, curves: dict, true: Va
     if "sigma_px" in tab:  # 0: noise-free points, weighted with σ = 1 px
         opt.sigma_px = ctx.number(tab["sigma_px"], "simulate.sigma_px", nonnegative=True,
                                   maximum=MAX_SIGMA_PX)
+        if 0.0 < opt.sigma_px < MIN_SIGMA_PX:
+            raise ctx.error("simulate.sigma_px", f"must be 0 (noise-free) or at least {MIN_SIGMA_PX:g} px, "
+                                                 f"not {opt.sigma_px:g}")
     if "spacing_px" in tab:
         opt.spacing_px = ctx.number(tab["spacing_px"], "simulate.spacing_px", minimum=MIN_SPACING_PX,
                                     maximum=MAX_IMAGE_SIZE_PX)
