@@ -215,10 +215,50 @@ class Precision:
             return (p if p is not None else _ZERO) + (d if d is not None else _ZERO)
 
         vals = [(f.kind, f.p, f.d) for f, _ in items]
+        S = self._copy_kernel(rule, kind, vals, items, d_ref)
+        if S is not None:
+            self._C[key] = S
+            return S
         G = kernel_jacobian(rule, kind, vals, d_ref, sin_min)
         S = self._chain(G, items, 6) if G is not None else self._jacobian(fn, items)[0]
         self._C[key] = S
         return S
+
+    def _copy_kernel(self, rule, kind, vals, items, d_ref):
+        """The chained sensitivity of the kernels that copy a point and/or normalise a direction
+        (insert, R6, R8, R7, face-edge), block by block (what ``kernel_jacobian`` and ``_chain``
+        give, without the 6 × 6 products); None for the other rules."""
+        if rule == "insert":
+            S_in = items[0][1]
+            S = np.zeros((6, self.n_z))
+            if S_in is not None:
+                S[:3] = S_in[:3]
+            return S
+        if rule in ("R6", "R8", "face-edge"):
+            S_in = items[0][1]
+            S = np.zeros((6, self.n_z))
+            if S_in is not None:
+                if kind == LINE or rule == "face-edge":
+                    S[:3] = S_in[:3]
+                u, M = _nrm_jac(vals[0][2])
+                if _sgn(u, d_ref) < 0:
+                    M = -M
+                S[3:] = M @ S_in[3:]
+            return S
+        if rule == "R7":
+            S = np.zeros((6, self.n_z))
+            for (k, _, d), (_, S_in) in zip(vals, items):
+                if S_in is None:
+                    continue
+                if k == POINT:
+                    S[:3] += S_in[:3]
+                else:
+                    u, M = _nrm_jac(d)
+                    if _sgn(u, d_ref) < 0:
+                        M = -M
+                    S[3:] += M @ S_in[3:]
+            return S
+        return None
 
     def _jacobian(self, fn, items):
         """``∂fn/∂z`` (len(fn) × n_z) of a function of the ``(kind, p, d)`` of ``items``
