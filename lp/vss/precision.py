@@ -258,6 +258,21 @@ class Precision:
                         M = -M
                     S[3:] += M @ S_in[3:]
             return S
+        if rule == "R4" or rule == "R5":
+            if rule == "R5":
+                ia = 0 if vals[0][0] != PLANE else 1
+                order = (ia, 1 - ia)
+            else:
+                order = (0, 1)
+            u, A, B = _unit_cross_jac(vals[order[0]][2], vals[order[1]][2])
+            if _sgn(u, d_ref) < 0:
+                A, B = -A, -B
+            S = np.zeros((6, self.n_z))
+            for i, M in zip(order, (A, B)):
+                S_in = items[i][1]
+                if S_in is not None:
+                    S[3:] += M @ S_in[3:]
+            return S
         return None
 
     def _jacobian(self, fn, items):
@@ -315,8 +330,19 @@ class Precision:
         nrm = math.sqrt(sum(x * x for x in delta))
         if nrm <= self.k * floor:                       # within the floor: cannot exceed k
             return delta, nrm / floor
-        G = discrepancy_jacobian(g, [(f.kind, f.p, f.d) for f, _ in items])
-        J = self._chain(G, items, len(delta)) if G is not None else self._jacobian(g, items)[0]
+        if g is point_gap:                               # ∂δ = [I 0] ∂a − [I 0] ∂b
+            (_, Sa), (_, Sb) = items
+            J = (Sa[:3] if Sb is None else Sa[:3] - Sb[:3]) if Sa is not None else (
+                -Sb[:3] if Sb is not None else np.zeros((3, self.n_z)))
+        elif g is direction_gap:                         # δ depends on the directions alone
+            Ja, Jb = _jac_direction_gap3([(f.kind, f.p, f.d) for f, _ in items])
+            J = np.zeros((3, self.n_z))
+            for M, (_, S) in zip((Ja, Jb), items):
+                if S is not None:
+                    J += M @ S[3:]
+        else:
+            G = discrepancy_jacobian(g, [(f.kind, f.p, f.d) for f, _ in items])
+            J = self._chain(G, items, len(delta)) if G is not None else self._jacobian(g, items)[0]
         if not math.isfinite(float(J.sum())) and not np.isfinite(J).all():
             return delta, 0.0                            # no first-order precision: not significant
         if len(delta) == 1:
@@ -669,6 +695,23 @@ def _jac_direction_gap(vals):
     Jb = tuple((0.0, 0.0, 0.0) + tuple((ub[i] * A[j] + cp * (i == j) - 2.0 * cp * ub[i] * ub[j]) * rb
                                        for j in range(3)) for i in range(3))
     return [np.array(Ja), np.array(Jb)]
+
+
+def _jac_direction_gap3(vals):
+    """The 3 × 3 direction blocks of :func:`_jac_direction_gap` (its p columns are zero)."""
+    (_, _, a), (_, _, b) = vals
+    na = math.sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2])
+    nb = math.sqrt(b[0] * b[0] + b[1] * b[1] + b[2] * b[2])
+    ua = (a[0] / na, a[1] / na, a[2] / na)
+    ub = (b[0] / nb, b[1] / nb, b[2] / nb)
+    c = ua[0] * ub[0] + ua[1] * ub[1] + ua[2] * ub[2]
+    sa = -1.0 if c < 0 else 1.0
+    A = (sa * ua[0], sa * ua[1], sa * ua[2])
+    cp = sa * c
+    ra, rb = sa / na, -1.0 / nb
+    Ja = [[((i == j) - ub[i] * ub[j] - ua[i] * ua[j] + c * ub[i] * ua[j]) * ra for j in range(3)] for i in range(3)]
+    Jb = [[(ub[i] * A[j] + cp * (i == j) - 2.0 * cp * ub[i] * ub[j]) * rb for j in range(3)] for i in range(3)]
+    return np.array(Ja), np.array(Jb)
 
 
 def _jac_point_line_gap(vals):
