@@ -122,6 +122,79 @@ def replay(rule: str, kind: str, inputs: list, p_ref=None, d_ref=None, sin_min: 
     return p, d
 
 
+def _quad_inv3(x, a, b, c, d, e, f):
+    """xᵀ M⁻¹ x for the symmetric M = [[a, d, e], [d, b, f], [e, f, c]] (positive definite), by
+    its adjugate."""
+    A00, A11, A22 = b * c - f * f, a * c - e * e, a * b - d * d
+    A01, A02, A12 = e * f - d * c, d * f - e * b, d * e - a * f
+    det = a * A00 + d * A01 + e * A02
+    x0, x1, x2 = x
+    q = (A00 * x0 * x0 + A11 * x1 * x1 + A22 * x2 * x2
+         + 2.0 * (A01 * x0 * x1 + A02 * x0 * x2 + A12 * x1 * x2))
+    return q / det
+
+
+def _eigvec3(a, b, c, d, e, f, w):
+    """A unit eigenvector of the symmetric [[a, d, e], [d, b, f], [e, f, c]] for its simple
+    eigenvalue ``w`` (the largest cross product of two rows of M − w I), or None."""
+    r0, r1, r2 = (a - w, d, e), (d, b - w, f), (e, f, c - w)
+    best, bn = None, 0.0
+    for u, v in ((r0, r1), (r0, r2), (r1, r2)):
+        x = _cross(u, v)
+        n = x[0] * x[0] + x[1] * x[1] + x[2] * x[2]
+        if n > bn:
+            best, bn = x, n
+    if best is None or not bn > 0.0:
+        return None
+    n = math.sqrt(bn)
+    return (best[0] / n, best[1] / n, best[2] / n)
+
+
+def _guarded_mahalanobis3(delta, a, b, c, d, e, f, f2):
+    """``sqrt(δᵀ (C' + f2 I)⁻¹ δ)`` for the symmetric 3 × 3 ``C = [[a, d, e], [d, b, f], [e, f, c]]``
+    with its eigenvalues raised to at least MINOR_AXIS_RATIO² × the largest (and 0), in plain floats:
+    closed-form eigenvalues (the trigonometric solution of the characteristic cubic), the raised
+    eigenvalues' eigenvectors from cross products of rows, the quadratic form by the adjugate of
+    a matrix whose eigenvalues are at least the guard. None when the closed form does not apply
+    (a diagonal C, a zero floor, an eigenvector it cannot separate): then numpy's ``eigh``."""
+    if f2 <= 0.0:
+        return None
+    p1 = d * d + e * e + f * f
+    if p1 == 0.0:
+        return None
+    q = (a + b + c) / 3.0
+    aq, bq, cq = a - q, b - q, c - q
+    p = math.sqrt((aq * aq + bq * bq + cq * cq + 2.0 * p1) / 6.0)
+    if not p > 0.0:
+        return None
+    r = (aq * (bq * cq - f * f) - d * (d * cq - f * e) + e * (d * f - bq * e)) / (2.0 * p * p * p)
+    r = -1.0 if r < -1.0 else (1.0 if r > 1.0 else r)
+    phi = math.acos(r) / 3.0
+    w1 = q + 2.0 * p * math.cos(phi)
+    w3 = q + 2.0 * p * math.cos(phi + 2.0 * math.pi / 3.0)
+    w2 = 3.0 * q - w1 - w3
+    if w1 <= 0.0:
+        return math.sqrt(sum(x * x for x in delta) / f2)      # every eigenvalue raised to 0
+    lo = MINOR_AXIS_RATIO ** 2 * w1
+    if w3 >= lo:                                         # nothing raised: C + f² I itself
+        m2 = _quad_inv3(delta, a + f2, b + f2, c + f2, d, e, f)
+    elif w2 >= lo:                                       # the minor axis raised: C + (lo − w3) u3 u3ᵀ
+        u = _eigvec3(a, b, c, d, e, f, w3)
+        if u is None:
+            return None
+        t = lo - w3
+        m2 = _quad_inv3(delta, a + f2 + t * u[0] * u[0], b + f2 + t * u[1] * u[1], c + f2 + t * u[2] * u[2],
+                        d + t * u[0] * u[1], e + t * u[0] * u[2], f + t * u[1] * u[2])
+    else:                                                # both minor axes raised: lo I + (w1 − lo) u1 u1ᵀ
+        u = _eigvec3(a, b, c, d, e, f, w1)
+        if u is None:
+            return None
+        x = u[0] * delta[0] + u[1] * delta[1] + u[2] * delta[2]
+        nn = delta[0] * delta[0] + delta[1] * delta[1] + delta[2] * delta[2]
+        m2 = (nn - x * x) / (lo + f2) + x * x / (w1 + f2)
+    return math.sqrt(max(m2, 0.0))
+
+
 class Precision:
     """The sensitivities of the facts of one GR run and the kσ test (module docstring).
 
@@ -343,17 +416,34 @@ class Precision:
         else:
             G = discrepancy_jacobian(g, [(f.kind, f.p, f.d) for f, _ in items])
             J = self._chain(G, items, len(delta)) if G is not None else self._jacobian(g, items)[0]
-        if not math.isfinite(float(J.sum())) and not np.isfinite(J).all():
-            return delta, 0.0                            # no first-order precision: not significant
         if len(delta) == 1:
             w = float(J[0] @ J[0])
+            if not math.isfinite(w):
+                return delta, 0.0                        # no first-order precision: not significant
             return delta, abs(delta[0]) / math.sqrt(w + floor * floor)
-        C = J @ J.T
-        if limit is not None:
-            lo = MINOR_AXIS_RATIO ** 2 * float(C.diagonal().max())
-            bound = nrm / math.sqrt(lo + floor * floor)
-            if bound <= limit:
-                return delta, bound
+        if len(delta) == 3:
+            C = (J @ J.T).tolist()
+            (a, d, e), (_, b, f), (_, _, c) = C
+            if not math.isfinite(a + b + c):
+                return delta, 0.0                        # no first-order precision: not significant
+            if limit is not None:
+                lo = MINOR_AXIS_RATIO ** 2 * max(a, b, c)
+                bound = nrm / math.sqrt(lo + floor * floor)
+                if bound <= limit:
+                    return delta, bound
+            m = _guarded_mahalanobis3(delta, a, b, c, d, e, f, floor * floor)
+            if m is not None:
+                return delta, m
+            C = np.array(C)
+        else:
+            if not math.isfinite(float(J.sum())) and not np.isfinite(J).all():
+                return delta, 0.0                        # no first-order precision: not significant
+            C = J @ J.T
+            if limit is not None:
+                lo = MINOR_AXIS_RATIO ** 2 * float(C.diagonal().max())
+                bound = nrm / math.sqrt(lo + floor * floor)
+                if bound <= limit:
+                    return delta, bound
         w, U = np.linalg.eigh(C)
         w = w.tolist()
         lo = MINOR_AXIS_RATIO ** 2 * max(max(w), 0.0)
