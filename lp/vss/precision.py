@@ -331,6 +331,13 @@ class Precision:
                         M = -M
                     S[3:] += M @ S_in[3:]
             return S
+        if rule == "R1" or rule == "R2":
+            rows = _r1_rows(vals) if rule == "R1" else _r2_rows(vals)
+            S = np.zeros((6, self.n_z))
+            for R, (_, S_in) in zip(rows, items):
+                if S_in is not None:
+                    S[:3] += np.array(R) @ S_in
+            return S
         if rule == "R4" or rule == "R5":
             if rule == "R5":
                 ia = 0 if vals[0][0] != PLANE else 1
@@ -621,6 +628,72 @@ def _unit_cross_jac(a, b):
     n = math.sqrt(c[0] * c[0] + c[1] * c[1] + c[2] * c[2])
     u = (c[0] / n, c[1] / n, c[2] / n)
     return u, -np.array(_m_skew(u, n, b)), np.array(_m_skew(u, n, a))
+
+
+def _times_unit_jac(B, u, n):
+    """B ((I − u uᵀ)/n) for a 3 × 3 B (rows as sequences) and a unit u: (B − (B u) uᵀ)/n."""
+    r = 1.0 / n
+    out = []
+    for row in B:
+        s = row[0] * u[0] + row[1] * u[1] + row[2] * u[2]
+        out.append(((row[0] - s * u[0]) * r, (row[1] - s * u[1]) * r, (row[2] - s * u[2]) * r))
+    return out
+
+
+def _r1_rows(inputs):
+    """The p rows (3 × 6 per input, nested lists) of R1's kernel Jacobian, in plain floats (the
+    same as :func:`kernel_jacobian`'s; its d rows are zero)."""
+    (_, p1, d1), (_, p2, d2) = inputs
+    n1 = math.sqrt(d1[0] * d1[0] + d1[1] * d1[1] + d1[2] * d1[2])
+    n2 = math.sqrt(d2[0] * d2[0] + d2[1] * d2[1] + d2[2] * d2[2])
+    e1 = (d1[0] / n1, d1[1] / n1, d1[2] / n1)
+    e2 = (d2[0] / n2, d2[1] / n2, d2[2] / n2)
+    b = e1[0] * e2[0] + e1[1] * e2[1] + e1[2] * e2[2]
+    den = 1.0 - b * b
+    w = (p1[0] - p2[0], p1[1] - p2[1], p1[2] - p2[2])
+    s1 = e1[0] * w[0] + e1[1] * w[1] + e1[2] * w[2]
+    s2 = e2[0] * w[0] + e2[1] * w[1] + e2[2] * w[2]
+    lam, mu = (b * s2 - s1) / den, (s2 - b * s1) / den
+    ra, rb = s2 + 2.0 * b * lam, s1 - 2.0 * b * mu
+    q = 1.0 / den
+    R = range(3)
+    gl_p = [(b * e2[i] - e1[i]) * q for i in R]
+    gm_p = [(e2[i] - b * e1[i]) * q for i in R]
+    gl_1 = [(ra * e2[i] - w[i]) * q for i in R]
+    gm_1 = [(-rb * e2[i] - b * w[i]) * q for i in R]
+    gl_2 = [(ra * e1[i] + b * w[i]) * q for i in R]
+    gm_2 = [(w[i] - rb * e1[i]) * q for i in R]
+    X = [[e1[i] * gl_p[j] + e2[i] * gm_p[j] for j in R] for i in R]
+    B1 = [[0.5 * ((lam if i == j else 0.0) + e1[i] * gl_1[j] + e2[i] * gm_1[j]) for j in R] for i in R]
+    B3 = [[0.5 * ((mu if i == j else 0.0) + e1[i] * gl_2[j] + e2[i] * gm_2[j]) for j in R] for i in R]
+    P1, P2 = _times_unit_jac(B1, e1, n1), _times_unit_jac(B3, e2, n2)
+    return ([[0.5 * ((i == j) + X[i][j]) for j in R] + list(P1[i]) for i in R],
+            [[0.5 * ((i == j) - X[i][j]) for j in R] + list(P2[i]) for i in R])
+
+
+def _r2_rows(inputs):
+    """The p rows (3 × 6 per input, nested lists, in the inputs' order) of R2's kernel Jacobian
+    in plain floats (the same as :func:`kernel_jacobian`'s; its d rows are zero)."""
+    il = 0 if inputs[0][0] != PLANE else 1
+    ip = 1 - il
+    (_, pl, dl), (_, c, nn) = inputs[il], inputs[ip]
+    ne = math.sqrt(dl[0] * dl[0] + dl[1] * dl[1] + dl[2] * dl[2])
+    nm = math.sqrt(nn[0] * nn[0] + nn[1] * nn[1] + nn[2] * nn[2])
+    e = (dl[0] / ne, dl[1] / ne, dl[2] / ne)
+    n = (nn[0] / nm, nn[1] / nm, nn[2] / nm)
+    t = n[0] * e[0] + n[1] * e[1] + n[2] * e[2]
+    v = (c[0] - pl[0], c[1] - pl[1], c[2] - pl[2])
+    h = n[0] * v[0] + n[1] * v[1] + n[2] * v[2]
+    R = range(3)
+    eN = [[e[i] * n[j] / t for j in R] for i in R]
+    ht, htt = h / t, h / (t * t)
+    Bl = [[(ht if i == j else 0.0) - htt * e[i] * n[j] for j in R] for i in R]
+    Bp = [[e[i] * v[j] / t - htt * e[i] * e[j] for j in R] for i in R]
+    Pl, Pp = _times_unit_jac(Bl, e, ne), _times_unit_jac(Bp, n, nm)
+    out = [None, None]
+    out[il] = [[(i == j) - eN[i][j] for j in R] + list(Pl[i]) for i in R]
+    out[ip] = [list(eN[i]) + list(Pp[i]) for i in R]
+    return out
 
 
 def kernel_jacobian(rule: str, kind: str, inputs: list, d_ref=None, sin_min: float = 0.0):
