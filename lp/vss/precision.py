@@ -398,15 +398,17 @@ class Precision:
             J = Gi @ S if J is None else J + Gi @ S
         return np.zeros((rows, self.n_z)) if J is None else J
 
-    def mahalanobis(self, g, items, floor: float, limit: float | None = None):
+    def mahalanobis(self, g, items, floor: float, limit: float | None = None, delta=None):
         """``(δ, m)``: the discrepancy ``δ = g(values)`` (a tuple; ``values`` the ``(kind, p, d)``
         of ``items``, a list of ``(fact-like, S)``) and its Mahalanobis length with the
         first-order covariance ``J Jᵀ`` (minor axes at least :data:`MINOR_AXIS_RATIO` of the
         major one) plus ``floor² I``. With ``limit``, a vector δ whose m is certainly at most
         ``limit`` (every guarded eigenvalue is at least MINOR_AXIS_RATIO² × the largest diagonal
         element of ``J Jᵀ``, so ``m ≤ |δ| / sqrt(that + floor²)``) returns that bound (≤ limit)
-        instead of m, without the eigen-decomposition."""
-        delta = g([(f.kind, f.p, f.d) for f, _ in items])
+        instead of m, without the eigen-decomposition. ``delta``: δ when the caller has it."""
+        vals = [(f.kind, f.p, f.d) for f, _ in items]
+        if delta is None:
+            delta = g(vals)
         nrm = math.sqrt(sum(x * x for x in delta))
         if nrm <= self.k * floor:                       # within the floor: cannot exceed k
             return delta, nrm / floor
@@ -415,13 +417,13 @@ class Precision:
             J = (Sa[:3] if Sb is None else Sa[:3] - Sb[:3]) if Sa is not None else (
                 -Sb[:3] if Sb is not None else np.zeros((3, self.n_z)))
         elif g is direction_gap:                         # δ depends on the directions alone
-            Ja, Jb = _jac_direction_gap3([(f.kind, f.p, f.d) for f, _ in items])
+            Ja, Jb = _jac_direction_gap3(vals)
             J = np.zeros((3, self.n_z))
             for M, (_, S) in zip((Ja, Jb), items):
                 if S is not None:
                     J += M @ S[3:]
         else:
-            G = discrepancy_jacobian(g, [(f.kind, f.p, f.d) for f, _ in items])
+            G = discrepancy_jacobian(g, vals)
             J = self._chain(G, items, len(delta)) if G is not None else self._jacobian(g, items)[0]
         if len(delta) == 1:
             w = float(J[0] @ J[0])
@@ -490,7 +492,7 @@ class Precision:
             m = nrm / floor
         else:
             items = [(f, self.candidate_sensitivity(f) if not hasattr(f, "id") else self.sensitivity(f)) for f in facts]
-            delta, m = self.mahalanobis(g, items, floor, limit if limit > 0 else None)
+            delta, m = self.mahalanobis(g, items, floor, limit if limit > 0 else None, delta)
         thr = nrm * self.k / m if m > 0 else math.inf
         return m > self.k, m, nrm, thr
 
