@@ -893,36 +893,55 @@ def _jac_point_gap(vals):
 
 def _jac_point_plane_gap(vals):
     (_, x, _), (_, c, n) = vals
-    u, M = _nrm_jac(n)
-    w = _row((x[0] - c[0], x[1] - c[1], x[2] - c[2]))
-    return [np.array(((u[0], u[1], u[2], 0.0, 0.0, 0.0),)), _hs(-_row(u), w @ M)]
+    nn = math.sqrt(n[0] * n[0] + n[1] * n[1] + n[2] * n[2])
+    u = (n[0] / nn, n[1] / nn, n[2] / nn)
+    w = (x[0] - c[0], x[1] - c[1], x[2] - c[2])
+    s = w[0] * u[0] + w[1] * u[1] + w[2] * u[2]
+    return [np.array(((u[0], u[1], u[2], 0.0, 0.0, 0.0),)),
+            np.array(((-u[0], -u[1], -u[2], (w[0] - s * u[0]) / nn, (w[1] - s * u[1]) / nn, (w[2] - s * u[2]) / nn),))]
 
 
 def _jac_line_line_gap(vals):
     (_, p1, d1), (_, p2, d2) = vals
-    n, A, B = _unit_cross_jac(d1, d2)
-    N = _row(n)
-    w = _row((p1[0] - p2[0], p1[1] - p2[1], p1[2] - p2[2]))
-    return [_hs(N, w @ A), _hs(-N, w @ B)]
+    c = _cross(d1, d2)
+    nc = math.sqrt(c[0] * c[0] + c[1] * c[1] + c[2] * c[2])
+    n = (c[0] / nc, c[1] / nc, c[2] / nc)
+    w = (p1[0] - p2[0], p1[1] - p2[1], p1[2] - p2[2])
+    # w ((I − n nᵀ)/|c|) [a]× = (v × a) with v = (w − (w·n) n)/|c|; A = −that for a = d2, B for a = d1
+    s = w[0] * n[0] + w[1] * n[1] + w[2] * n[2]
+    v = ((w[0] - s * n[0]) / nc, (w[1] - s * n[1]) / nc, (w[2] - s * n[2]) / nc)
+    a, b = _cross(v, d2), _cross(v, d1)
+    return [np.array(((n[0], n[1], n[2], -a[0], -a[1], -a[2]),)), np.array(((-n[0], -n[1], -n[2], b[0], b[1], b[2]),))]
 
 
 def _jac_cos_between(vals):
     (_, _, a), (_, _, b) = vals
-    ua, Ma = _nrm_jac(a)
-    ub, Mb = _nrm_jac(b)
-    return [_zp(_row(ub) @ Ma), _zp(_row(ua) @ Mb)]
+    na = math.sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2])
+    nb = math.sqrt(b[0] * b[0] + b[1] * b[1] + b[2] * b[2])
+    ua = (a[0] / na, a[1] / na, a[2] / na)
+    ub = (b[0] / nb, b[1] / nb, b[2] / nb)
+    c = ua[0] * ub[0] + ua[1] * ub[1] + ua[2] * ub[2]
+    return [np.array(((0.0, 0.0, 0.0) + tuple((ub[i] - c * ua[i]) / na for i in range(3)),)),
+            np.array(((0.0, 0.0, 0.0) + tuple((ua[i] - c * ub[i]) / nb for i in range(3)),))]
 
 
 def _jac_sine_between(vals):
     (_, _, a), (_, _, b) = vals
-    ua, Ma = _nrm_jac(a)
-    ub, Mb = _nrm_jac(b)
+    na = math.sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2])
+    nb = math.sqrt(b[0] * b[0] + b[1] * b[1] + b[2] * b[2])
+    ua = (a[0] / na, a[1] / na, a[2] / na)
+    ub = (b[0] / nb, b[1] / nb, b[2] / nb)
     c = _cross(ua, ub)
     s = math.sqrt(c[0] * c[0] + c[1] * c[1] + c[2] * c[2])
     if s <= 1e-12:
         return None                      # |a × b| is not differentiable at parallel directions
-    C = _row(c) / s
-    return [_zp(-(C @ _skew(ub)) @ Ma), _zp((C @ _skew(ua)) @ Mb)]
+    C = (c[0] / s, c[1] / s, c[2] / s)
+    # C [u]× x = x · (C × u): the rows −(C × ub) Ma and (C × ua) Mb, M = (I − u uᵀ)/|·|
+    v, w = _cross(C, ub), _cross(C, ua)
+    sv = v[0] * ua[0] + v[1] * ua[1] + v[2] * ua[2]
+    sw = w[0] * ub[0] + w[1] * ub[1] + w[2] * ub[2]
+    return [np.array(((0.0, 0.0, 0.0) + tuple(-(v[i] - sv * ua[i]) / na for i in range(3)),)),
+            np.array(((0.0, 0.0, 0.0) + tuple((w[i] - sw * ub[i]) / nb for i in range(3)),))]
 
 
 _G_JAC = {direction_gap: _jac_direction_gap, point_line_gap: _jac_point_line_gap, point_gap: _jac_point_gap,
