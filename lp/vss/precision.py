@@ -331,6 +331,12 @@ class Precision:
                         M = -M
                     S[3:] += M @ S_in[3:]
             return S
+        if rule == "R3":
+            S = np.zeros((6, self.n_z))
+            for R, (_, S_in) in zip(_r3_rows(vals, d_ref), items):
+                if S_in is not None:
+                    S += np.array(R) @ S_in
+            return S
         if rule == "R1" or rule == "R2":
             rows = _r1_rows(vals) if rule == "R1" else _r2_rows(vals)
             S = np.zeros((6, self.n_z))
@@ -696,6 +702,47 @@ def _r2_rows(inputs):
     out[il] = [[(i == j) - eN[i][j] for j in R] + list(Pl[i]) for i in R]
     out[ip] = [list(eN[i]) + list(Pp[i]) for i in R]
     return out
+
+
+def _r3_rows(inputs, d_ref):
+    """R3's kernel Jacobian (6 × 6 per input, nested lists) in plain floats: the same as
+    :func:`kernel_jacobian`'s."""
+    (_, c1, n1), (_, c2, n2) = inputs
+    m1 = math.sqrt(n1[0] * n1[0] + n1[1] * n1[1] + n1[2] * n1[2])
+    m2 = math.sqrt(n2[0] * n2[0] + n2[1] * n2[1] + n2[2] * n2[2])
+    u1 = (n1[0] / m1, n1[1] / m1, n1[2] / m1)
+    u2 = (n2[0] / m2, n2[1] / m2, n2[2] / m2)
+    u = _cross(u1, u2)
+    den = u[0] * u[0] + u[1] * u[1] + u[2] * u[2]
+    sn = math.sqrt(den)
+    d = (u[0] / sn, u[1] / sn, u[2] / sn)
+    sd = _sgn(d, d_ref)
+    v = ((c1[0] - c2[0]) * 0.5, (c1[1] - c2[1]) * 0.5, (c1[2] - c2[2]) * 0.5)
+    h1 = u1[0] * v[0] + u1[1] * v[1] + u1[2] * v[2]
+    h2 = -(u2[0] * v[0] + u2[1] * v[1] + u2[2] * v[2])
+    k = u1[0] * u2[0] + u1[1] * u2[1] + u1[2] * u2[2]
+    alpha, beta = (h1 - k * h2) / den, (h2 - k * h1) / den
+    z = (0.0, 0.0, 0.0)
+    w1, w2 = _cross(u2, u), _cross(u1, u)
+    g_h1 = (_scale3(0.5, u1), v, _scale3(-0.5, u1), z)
+    g_h2 = (_scale3(-0.5, u2), z, _scale3(0.5, u2), _scale3(-1.0, v))
+    g_k = (z, u2, z, u1)
+    g_den = (z, _scale3(2.0, w1), z, _scale3(-2.0, w2))
+    q = 1.0 / den
+    R = range(3)
+    X = []
+    for jj in range(4):
+        a1, a2, a3, a4 = g_h1[jj], g_h2[jj], g_k[jj], g_den[jj]
+        ga = [(a1[c] - k * a2[c] - h2 * a3[c] - alpha * a4[c]) * q for c in R]
+        gb = [(a2[c] - k * a1[c] - h1 * a3[c] - beta * a4[c]) * q for c in R]
+        diag = 0.5 if jj % 2 == 0 else (alpha if jj == 1 else beta)
+        X.append([[u1[r] * ga[c] + u2[r] * gb[c] + (diag if r == c else 0.0) for c in R] for r in R])
+    Dd1 = [[-x * sd for x in row] for row in _m_skew(d, sn, u2)]
+    Dd2 = [[x * sd for x in row] for row in _m_skew(d, sn, u1)]
+    P1, P2 = _times_unit_jac(X[1], u1, m1), _times_unit_jac(X[3], u2, m2)
+    D1, D2 = _times_unit_jac(Dd1, u1, m1), _times_unit_jac(Dd2, u2, m2)
+    return ([X[0][i] + list(P1[i]) for i in R] + [[0.0, 0.0, 0.0] + list(D1[i]) for i in R],
+            [X[2][i] + list(P2[i]) for i in R] + [[0.0, 0.0, 0.0] + list(D2[i]) for i in R])
 
 
 def kernel_jacobian(rule: str, kind: str, inputs: list, d_ref=None, sin_min: float = 0.0):
