@@ -288,7 +288,7 @@ class Precision:
             return (p if p is not None else _ZERO) + (d if d is not None else _ZERO)
 
         vals = [(f.kind, f.p, f.d) for f, _ in items]
-        S = self._copy_kernel(rule, kind, vals, items, d_ref)
+        S = self._copy_kernel(rule, kind, vals, items, d_ref, sin_min)
         if S is not None:
             self._C[key] = S
             return S
@@ -297,7 +297,7 @@ class Precision:
         self._C[key] = S
         return S
 
-    def _copy_kernel(self, rule, kind, vals, items, d_ref):
+    def _copy_kernel(self, rule, kind, vals, items, d_ref, sin_min=0.0):
         """The chained sensitivity of the kernels that copy a point and/or normalise a direction
         (insert, R6, R8, R7, face-edge), block by block (what ``kernel_jacobian`` and ``_chain``
         give, without the 6 × 6 products); None for the other rules."""
@@ -330,6 +330,37 @@ class Precision:
                     if _sgn(u, d_ref) < 0:
                         M = -M
                     S[3:] += M @ S_in[3:]
+            return S
+        if rule == "R9" and kind != LINE:
+            (_, p1, d1), (_, p2, d2) = vals
+            n1 = math.sqrt(d1[0] * d1[0] + d1[1] * d1[1] + d1[2] * d1[2])
+            n2 = math.sqrt(d2[0] * d2[0] + d2[1] * d2[1] + d2[2] * d2[2])
+            e1 = (d1[0] / n1, d1[1] / n1, d1[2] / n1)
+            e2 = (d2[0] / n2, d2[1] / n2, d2[2] / n2)
+            c = _cross(e1, e2)
+            sc = math.sqrt(c[0] * c[0] + c[1] * c[1] + c[2] * c[2])
+            crossed = sc > sin_min and sc > 1e-12
+            other = e2 if crossed else (p2[0] - p1[0], p2[1] - p1[1], p2[2] - p1[2])
+            c = _cross(e1, other)
+            nc = math.sqrt(c[0] * c[0] + c[1] * c[1] + c[2] * c[2])
+            u = (c[0] / nc, c[1] / nc, c[2] / nc)
+            sg = _sgn(u, d_ref)
+            A = _times_unit_jac([[-sg * x for x in row] for row in _m_skew(u, nc, other)], e1, n1)
+            B = [[sg * x for x in row] for row in _m_skew(u, nc, e1)]
+            (_, S1), (_, S2) = items
+            S = np.zeros((6, self.n_z))
+            if crossed:
+                if S1 is not None:
+                    S[:3] = S1[:3]
+                    S[3:] += np.array(A) @ S1[3:]
+                if S2 is not None:
+                    S[3:] += np.array(_times_unit_jac(B, e2, n2)) @ S2[3:]
+            else:
+                if S1 is not None:
+                    S[:3] = S1[:3]
+                    S[3:] += np.array([[-x for x in B[i]] + list(A[i]) for i in range(3)]) @ S1
+                if S2 is not None:
+                    S[3:] += np.array(B) @ S2[:3]
             return S
         if rule == "R3":
             S = np.zeros((6, self.n_z))
