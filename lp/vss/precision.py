@@ -236,13 +236,18 @@ class Precision:
         if blk is None or blk[1].shape[1] == 0:
             return None
         col, L = blk
+        k = L.shape[1]
         S = np.zeros((6, self.n_z))
-        nrm, pt = np.asarray(fact.d), np.asarray(fact.p)
-        dn, doff = L[:3], L[3]
-        S[3:, col:col + L.shape[1]] = dn
-        dp = np.outer(nrm, doff - pt @ dn)        # keeps n·p = d: δp = n (δd − δn·p)
-        if np.abs(dp).max() > 1e-9 * max(1.0, float(np.abs(pt).max())) * max(float(np.abs(dn).max()), 1e-300):
-            S[:3, col:col + L.shape[1]] = dp
+        nrm, pt = fact.d, fact.p
+        dn0, dn1, dn2, doff = L.tolist()
+        S[3:, col:col + k] = L[:3]
+        # keeps n·p = d: δp = n (δd − δn·p), in floats
+        t = [doff[j] - (pt[0] * dn0[j] + pt[1] * dn1[j] + pt[2] * dn2[j]) for j in range(k)]
+        dp = [[nrm[i] * tj for tj in t] for i in range(3)]
+        big = max(abs(x) for row in dp for x in row)
+        scale = max(max(abs(x) for x in row) for row in (dn0, dn1, dn2))
+        if big > 1e-9 * max(1.0, abs(pt[0]), abs(pt[1]), abs(pt[2])) * max(scale, 1e-300):
+            S[:3, col:col + k] = dp
         return S
 
     def sensitivity(self, fact):
