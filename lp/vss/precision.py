@@ -211,14 +211,21 @@ class Precision:
         given = [np.asarray(cov, float).reshape(4, 4) for cov in covariances if cov is not None]
         if given:
             c = np.array(given)
-            eig = iter(zip(*np.linalg.eigh(0.5 * (c + c.transpose(0, 2, 1)))))     # all planes at once
+            W, U = np.linalg.eigh(0.5 * (c + c.transpose(0, 2, 1)))     # all planes at once
+            wmax = W.max(axis=1)
+            keep = (W > 1e-12 * np.maximum(wmax, 0.0)[:, None]) & (wmax > 0)[:, None]
+            Lall = U * np.sqrt(np.where(keep, W, 0.0))[:, None, :]
+            first = (4 - keep.sum(axis=1)).tolist()
+            ordered = (keep == (np.arange(4)[None, :] >= np.array(first)[:, None])).all(axis=1).tolist()
+            keep = keep.tolist()
+        i = 0
         for cov in covariances:
             if cov is None:
                 blocks.append(None)
                 continue
-            w, U = next(eig)
-            keep = w > 1e-12 * max(float(w.max()), 0.0) if w.max() > 0 else np.zeros(4, bool)
-            L = U[:, keep] * np.sqrt(w[keep])
+            # eigh's ascending order: the kept eigenvalues are normally the last ones (a view)
+            L = Lall[i, :, first[i]:] if ordered[i] else Lall[i][:, keep[i]]
+            i += 1
             blocks.append((n, L))
             n += L.shape[1]
         self.n_z = n
