@@ -122,6 +122,79 @@ def replay(rule: str, kind: str, inputs: list, p_ref=None, d_ref=None, sin_min: 
     return p, d
 
 
+def _quad_inv3(x, a, b, c, d, e, f):
+    """xᵀ M⁻¹ x for the symmetric M = [[a, d, e], [d, b, f], [e, f, c]] (positive definite), by
+    its adjugate."""
+    A00, A11, A22 = b * c - f * f, a * c - e * e, a * b - d * d
+    A01, A02, A12 = e * f - d * c, d * f - e * b, d * e - a * f
+    det = a * A00 + d * A01 + e * A02
+    x0, x1, x2 = x
+    q = (A00 * x0 * x0 + A11 * x1 * x1 + A22 * x2 * x2
+         + 2.0 * (A01 * x0 * x1 + A02 * x0 * x2 + A12 * x1 * x2))
+    return q / det
+
+
+def _eigvec3(a, b, c, d, e, f, w):
+    """A unit eigenvector of the symmetric [[a, d, e], [d, b, f], [e, f, c]] for its simple
+    eigenvalue ``w`` (the largest cross product of two rows of M − w I), or None."""
+    r0, r1, r2 = (a - w, d, e), (d, b - w, f), (e, f, c - w)
+    best, bn = None, 0.0
+    for u, v in ((r0, r1), (r0, r2), (r1, r2)):
+        x = _cross(u, v)
+        n = x[0] * x[0] + x[1] * x[1] + x[2] * x[2]
+        if n > bn:
+            best, bn = x, n
+    if best is None or not bn > 0.0:
+        return None
+    n = math.sqrt(bn)
+    return (best[0] / n, best[1] / n, best[2] / n)
+
+
+def _guarded_mahalanobis3(delta, a, b, c, d, e, f, f2):
+    """``sqrt(δᵀ (C' + f2 I)⁻¹ δ)`` for the symmetric 3 × 3 ``C = [[a, d, e], [d, b, f], [e, f, c]]``
+    with its eigenvalues raised to at least MINOR_AXIS_RATIO² × the largest (and 0), in plain floats:
+    closed-form eigenvalues (the trigonometric solution of the characteristic cubic), the raised
+    eigenvalues' eigenvectors from cross products of rows, the quadratic form by the adjugate of
+    a matrix whose eigenvalues are at least the guard. None when the closed form does not apply
+    (a diagonal C, a zero floor, an eigenvector it cannot separate): then numpy's ``eigh``."""
+    if f2 <= 0.0:
+        return None
+    p1 = d * d + e * e + f * f
+    if p1 == 0.0:
+        return None
+    q = (a + b + c) / 3.0
+    aq, bq, cq = a - q, b - q, c - q
+    p = math.sqrt((aq * aq + bq * bq + cq * cq + 2.0 * p1) / 6.0)
+    if not p > 0.0:
+        return None
+    r = (aq * (bq * cq - f * f) - d * (d * cq - f * e) + e * (d * f - bq * e)) / (2.0 * p * p * p)
+    r = -1.0 if r < -1.0 else (1.0 if r > 1.0 else r)
+    phi = math.acos(r) / 3.0
+    w1 = q + 2.0 * p * math.cos(phi)
+    w3 = q + 2.0 * p * math.cos(phi + 2.0 * math.pi / 3.0)
+    w2 = 3.0 * q - w1 - w3
+    if w1 <= 0.0:
+        return math.sqrt(sum(x * x for x in delta) / f2)      # every eigenvalue raised to 0
+    lo = MINOR_AXIS_RATIO ** 2 * w1
+    if w3 >= lo:                                         # nothing raised: C + f² I itself
+        m2 = _quad_inv3(delta, a + f2, b + f2, c + f2, d, e, f)
+    elif w2 >= lo:                                       # the minor axis raised: C + (lo − w3) u3 u3ᵀ
+        u = _eigvec3(a, b, c, d, e, f, w3)
+        if u is None:
+            return None
+        t = lo - w3
+        m2 = _quad_inv3(delta, a + f2 + t * u[0] * u[0], b + f2 + t * u[1] * u[1], c + f2 + t * u[2] * u[2],
+                        d + t * u[0] * u[1], e + t * u[0] * u[2], f + t * u[1] * u[2])
+    else:                                                # both minor axes raised: lo I + (w1 − lo) u1 u1ᵀ
+        u = _eigvec3(a, b, c, d, e, f, w1)
+        if u is None:
+            return None
+        x = u[0] * delta[0] + u[1] * delta[1] + u[2] * delta[2]
+        nn = delta[0] * delta[0] + delta[1] * delta[1] + delta[2] * delta[2]
+        m2 = (nn - x * x) / (lo + f2) + x * x / (w1 + f2)
+    return math.sqrt(max(m2, 0.0))
+
+
 class Precision:
     """The sensitivities of the facts of one GR run and the kσ test (module docstring).
 
@@ -138,14 +211,21 @@ class Precision:
         given = [np.asarray(cov, float).reshape(4, 4) for cov in covariances if cov is not None]
         if given:
             c = np.array(given)
-            eig = iter(zip(*np.linalg.eigh(0.5 * (c + c.transpose(0, 2, 1)))))     # all planes at once
+            W, U = np.linalg.eigh(0.5 * (c + c.transpose(0, 2, 1)))     # all planes at once
+            wmax = W.max(axis=1)
+            keep = (W > 1e-12 * np.maximum(wmax, 0.0)[:, None]) & (wmax > 0)[:, None]
+            Lall = U * np.sqrt(np.where(keep, W, 0.0))[:, None, :]
+            first = (4 - keep.sum(axis=1)).tolist()
+            ordered = (keep == (np.arange(4)[None, :] >= np.array(first)[:, None])).all(axis=1).tolist()
+            keep = keep.tolist()
+        i = 0
         for cov in covariances:
             if cov is None:
                 blocks.append(None)
                 continue
-            w, U = next(eig)
-            keep = w > 1e-12 * max(float(w.max()), 0.0) if w.max() > 0 else np.zeros(4, bool)
-            L = U[:, keep] * np.sqrt(w[keep])
+            # eigh's ascending order: the kept eigenvalues are normally the last ones (a view)
+            L = Lall[i, :, first[i]:] if ordered[i] else Lall[i][:, keep[i]]
+            i += 1
             blocks.append((n, L))
             n += L.shape[1]
         self.n_z = n
@@ -163,13 +243,18 @@ class Precision:
         if blk is None or blk[1].shape[1] == 0:
             return None
         col, L = blk
+        k = L.shape[1]
         S = np.zeros((6, self.n_z))
-        nrm, pt = np.asarray(fact.d), np.asarray(fact.p)
-        dn, doff = L[:3], L[3]
-        S[3:, col:col + L.shape[1]] = dn
-        dp = np.outer(nrm, doff - pt @ dn)        # keeps n·p = d: δp = n (δd − δn·p)
-        if np.abs(dp).max() > 1e-9 * max(1.0, float(np.abs(pt).max())) * max(float(np.abs(dn).max()), 1e-300):
-            S[:3, col:col + L.shape[1]] = dp
+        nrm, pt = fact.d, fact.p
+        dn0, dn1, dn2, doff = L.tolist()
+        S[3:, col:col + k] = L[:3]
+        # keeps n·p = d: δp = n (δd − δn·p), in floats
+        t = [doff[j] - (pt[0] * dn0[j] + pt[1] * dn1[j] + pt[2] * dn2[j]) for j in range(k)]
+        dp = [[nrm[i] * tj for tj in t] for i in range(3)]
+        big = max(abs(x) for row in dp for x in row)
+        scale = max(max(abs(x) for x in row) for row in (dn0, dn1, dn2))
+        if big > 1e-9 * max(1.0, abs(pt[0]), abs(pt[1]), abs(pt[2])) * max(scale, 1e-300):
+            S[:3, col:col + k] = dp
         return S
 
     def sensitivity(self, fact):
@@ -215,10 +300,109 @@ class Precision:
             return (p if p is not None else _ZERO) + (d if d is not None else _ZERO)
 
         vals = [(f.kind, f.p, f.d) for f, _ in items]
+        S = self._copy_kernel(rule, kind, vals, items, d_ref, sin_min)
+        if S is not None:
+            self._C[key] = S
+            return S
         G = kernel_jacobian(rule, kind, vals, d_ref, sin_min)
         S = self._chain(G, items, 6) if G is not None else self._jacobian(fn, items)[0]
         self._C[key] = S
         return S
+
+    def _copy_kernel(self, rule, kind, vals, items, d_ref, sin_min=0.0):
+        """The chained sensitivity of the kernels that copy a point and/or normalise a direction
+        (insert, R6, R8, R7, face-edge), block by block (what ``kernel_jacobian`` and ``_chain``
+        give, without the 6 × 6 products); None for the other rules."""
+        if rule == "insert":
+            S_in = items[0][1]
+            S = np.zeros((6, self.n_z))
+            if S_in is not None:
+                S[:3] = S_in[:3]
+            return S
+        if rule in ("R6", "R8", "face-edge"):
+            S_in = items[0][1]
+            S = np.zeros((6, self.n_z))
+            if S_in is not None:
+                if kind == LINE or rule == "face-edge":
+                    S[:3] = S_in[:3]
+                u, M = _nrm_jac(vals[0][2])
+                if _sgn(u, d_ref) < 0:
+                    M = -M
+                S[3:] = M @ S_in[3:]
+            return S
+        if rule == "R7":
+            S = np.zeros((6, self.n_z))
+            for (k, _, d), (_, S_in) in zip(vals, items):
+                if S_in is None:
+                    continue
+                if k == POINT:
+                    S[:3] += S_in[:3]
+                else:
+                    u, M = _nrm_jac(d)
+                    if _sgn(u, d_ref) < 0:
+                        M = -M
+                    S[3:] += M @ S_in[3:]
+            return S
+        if rule == "R9" and kind != LINE:
+            (_, p1, d1), (_, p2, d2) = vals
+            n1 = math.sqrt(d1[0] * d1[0] + d1[1] * d1[1] + d1[2] * d1[2])
+            n2 = math.sqrt(d2[0] * d2[0] + d2[1] * d2[1] + d2[2] * d2[2])
+            e1 = (d1[0] / n1, d1[1] / n1, d1[2] / n1)
+            e2 = (d2[0] / n2, d2[1] / n2, d2[2] / n2)
+            c = _cross(e1, e2)
+            sc = math.sqrt(c[0] * c[0] + c[1] * c[1] + c[2] * c[2])
+            crossed = sc > sin_min and sc > 1e-12
+            other = e2 if crossed else (p2[0] - p1[0], p2[1] - p1[1], p2[2] - p1[2])
+            c = _cross(e1, other)
+            nc = math.sqrt(c[0] * c[0] + c[1] * c[1] + c[2] * c[2])
+            u = (c[0] / nc, c[1] / nc, c[2] / nc)
+            sg = _sgn(u, d_ref)
+            A = _times_unit_jac([[-sg * x for x in row] for row in _m_skew(u, nc, other)], e1, n1)
+            B = [[sg * x for x in row] for row in _m_skew(u, nc, e1)]
+            (_, S1), (_, S2) = items
+            S = np.zeros((6, self.n_z))
+            if crossed:
+                if S1 is not None:
+                    S[:3] = S1[:3]
+                    S[3:] += np.array(A) @ S1[3:]
+                if S2 is not None:
+                    S[3:] += np.array(_times_unit_jac(B, e2, n2)) @ S2[3:]
+            else:
+                if S1 is not None:
+                    S[:3] = S1[:3]
+                    S[3:] += np.array([[-x for x in B[i]] + list(A[i]) for i in range(3)]) @ S1
+                if S2 is not None:
+                    S[3:] += np.array(B) @ S2[:3]
+            return S
+        if rule == "R3":
+            S = np.zeros((6, self.n_z))
+            for R, (_, S_in) in zip(_r3_rows(vals, d_ref), items):
+                if S_in is not None:
+                    S += np.array(R) @ S_in
+            return S
+        if rule == "R1" or rule == "R2":
+            rows = _r1_rows(vals) if rule == "R1" else _r2_rows(vals)
+            S = np.zeros((6, self.n_z))
+            for R, (_, S_in) in zip(rows, items):
+                if S_in is not None:
+                    S[:3] += np.array(R) @ S_in
+            return S
+        if rule == "R4" or rule == "R5":
+            if rule == "R5":
+                ia = 0 if vals[0][0] != PLANE else 1
+                order = (ia, 1 - ia)
+            else:
+                order = (0, 1)
+            u, A, B = _unit_cross_jac(vals[order[0]][2], vals[order[1]][2])
+            if _sgn(u, d_ref) < 0:
+                A, B = -A, -B
+            S = np.zeros((6, self.n_z))
+            for i, M in zip(order, (A, B)):
+                S_in = items[i][1]
+                if S_in is not None:
+                    S[3:] += M @ S_in[3:]
+            return S
+        return None
 
     def _jacobian(self, fn, items):
         """``∂fn/∂z`` (len(fn) × n_z) of a function of the ``(kind, p, d)`` of ``items``
@@ -263,31 +447,61 @@ class Precision:
             J = Gi @ S if J is None else J + Gi @ S
         return np.zeros((rows, self.n_z)) if J is None else J
 
-    def mahalanobis(self, g, items, floor: float, limit: float | None = None):
+    def mahalanobis(self, g, items, floor: float, limit: float | None = None, delta=None):
         """``(δ, m)``: the discrepancy ``δ = g(values)`` (a tuple; ``values`` the ``(kind, p, d)``
         of ``items``, a list of ``(fact-like, S)``) and its Mahalanobis length with the
         first-order covariance ``J Jᵀ`` (minor axes at least :data:`MINOR_AXIS_RATIO` of the
         major one) plus ``floor² I``. With ``limit``, a vector δ whose m is certainly at most
         ``limit`` (every guarded eigenvalue is at least MINOR_AXIS_RATIO² × the largest diagonal
         element of ``J Jᵀ``, so ``m ≤ |δ| / sqrt(that + floor²)``) returns that bound (≤ limit)
-        instead of m, without the eigen-decomposition."""
-        delta = g([(f.kind, f.p, f.d) for f, _ in items])
+        instead of m, without the eigen-decomposition. ``delta``: δ when the caller has it."""
+        vals = [(f.kind, f.p, f.d) for f, _ in items]
+        if delta is None:
+            delta = g(vals)
         nrm = math.sqrt(sum(x * x for x in delta))
         if nrm <= self.k * floor:                       # within the floor: cannot exceed k
             return delta, nrm / floor
-        G = discrepancy_jacobian(g, [(f.kind, f.p, f.d) for f, _ in items])
-        J = self._chain(G, items, len(delta)) if G is not None else self._jacobian(g, items)[0]
-        if not math.isfinite(float(J.sum())) and not np.isfinite(J).all():
-            return delta, 0.0                            # no first-order precision: not significant
+        if g is point_gap:                               # ∂δ = [I 0] ∂a − [I 0] ∂b
+            (_, Sa), (_, Sb) = items
+            J = (Sa[:3] if Sb is None else Sa[:3] - Sb[:3]) if Sa is not None else (
+                -Sb[:3] if Sb is not None else np.zeros((3, self.n_z)))
+        elif g is direction_gap:                         # δ depends on the directions alone
+            Ja, Jb = _jac_direction_gap3(vals)
+            J = np.zeros((3, self.n_z))
+            for M, (_, S) in zip((Ja, Jb), items):
+                if S is not None:
+                    J += M @ S[3:]
+        else:
+            G = discrepancy_jacobian(g, vals)
+            J = self._chain(G, items, len(delta)) if G is not None else self._jacobian(g, items)[0]
         if len(delta) == 1:
             w = float(J[0] @ J[0])
+            if not math.isfinite(w):
+                return delta, 0.0                        # no first-order precision: not significant
             return delta, abs(delta[0]) / math.sqrt(w + floor * floor)
-        C = J @ J.T
-        if limit is not None:
-            lo = MINOR_AXIS_RATIO ** 2 * float(C.diagonal().max())
-            bound = nrm / math.sqrt(lo + floor * floor)
-            if bound <= limit:
-                return delta, bound
+        if len(delta) == 3:
+            C = (J @ J.T).tolist()
+            (a, d, e), (_, b, f), (_, _, c) = C
+            if not math.isfinite(a + b + c):
+                return delta, 0.0                        # no first-order precision: not significant
+            if limit is not None:
+                lo = MINOR_AXIS_RATIO ** 2 * max(a, b, c)
+                bound = nrm / math.sqrt(lo + floor * floor)
+                if bound <= limit:
+                    return delta, bound
+            m = _guarded_mahalanobis3(delta, a, b, c, d, e, f, floor * floor)
+            if m is not None:
+                return delta, m
+            C = np.array(C)
+        else:
+            if not math.isfinite(float(J.sum())) and not np.isfinite(J).all():
+                return delta, 0.0                        # no first-order precision: not significant
+            C = J @ J.T
+            if limit is not None:
+                lo = MINOR_AXIS_RATIO ** 2 * float(C.diagonal().max())
+                bound = nrm / math.sqrt(lo + floor * floor)
+                if bound <= limit:
+                    return delta, bound
         w, U = np.linalg.eigh(C)
         w = w.tolist()
         lo = MINOR_AXIS_RATIO ** 2 * max(max(w), 0.0)
@@ -327,7 +541,7 @@ class Precision:
             m = nrm / floor
         else:
             items = [(f, self.candidate_sensitivity(f) if not hasattr(f, "id") else self.sensitivity(f)) for f in facts]
-            delta, m = self.mahalanobis(g, items, floor, limit if limit > 0 else None)
+            delta, m = self.mahalanobis(g, items, floor, limit if limit > 0 else None, delta)
         thr = nrm * self.k / m if m > 0 else math.inf
         return m > self.k, m, nrm, thr
 
@@ -465,6 +679,113 @@ def _unit_cross_jac(a, b):
     n = math.sqrt(c[0] * c[0] + c[1] * c[1] + c[2] * c[2])
     u = (c[0] / n, c[1] / n, c[2] / n)
     return u, -np.array(_m_skew(u, n, b)), np.array(_m_skew(u, n, a))
+
+
+def _times_unit_jac(B, u, n):
+    """B ((I − u uᵀ)/n) for a 3 × 3 B (rows as sequences) and a unit u: (B − (B u) uᵀ)/n."""
+    r = 1.0 / n
+    out = []
+    for row in B:
+        s = row[0] * u[0] + row[1] * u[1] + row[2] * u[2]
+        out.append(((row[0] - s * u[0]) * r, (row[1] - s * u[1]) * r, (row[2] - s * u[2]) * r))
+    return out
+
+
+def _r1_rows(inputs):
+    """The p rows (3 × 6 per input, nested lists) of R1's kernel Jacobian, in plain floats (the
+    same as :func:`kernel_jacobian`'s; its d rows are zero)."""
+    (_, p1, d1), (_, p2, d2) = inputs
+    n1 = math.sqrt(d1[0] * d1[0] + d1[1] * d1[1] + d1[2] * d1[2])
+    n2 = math.sqrt(d2[0] * d2[0] + d2[1] * d2[1] + d2[2] * d2[2])
+    e1 = (d1[0] / n1, d1[1] / n1, d1[2] / n1)
+    e2 = (d2[0] / n2, d2[1] / n2, d2[2] / n2)
+    b = e1[0] * e2[0] + e1[1] * e2[1] + e1[2] * e2[2]
+    den = 1.0 - b * b
+    w = (p1[0] - p2[0], p1[1] - p2[1], p1[2] - p2[2])
+    s1 = e1[0] * w[0] + e1[1] * w[1] + e1[2] * w[2]
+    s2 = e2[0] * w[0] + e2[1] * w[1] + e2[2] * w[2]
+    lam, mu = (b * s2 - s1) / den, (s2 - b * s1) / den
+    ra, rb = s2 + 2.0 * b * lam, s1 - 2.0 * b * mu
+    q = 1.0 / den
+    R = range(3)
+    gl_p = [(b * e2[i] - e1[i]) * q for i in R]
+    gm_p = [(e2[i] - b * e1[i]) * q for i in R]
+    gl_1 = [(ra * e2[i] - w[i]) * q for i in R]
+    gm_1 = [(-rb * e2[i] - b * w[i]) * q for i in R]
+    gl_2 = [(ra * e1[i] + b * w[i]) * q for i in R]
+    gm_2 = [(w[i] - rb * e1[i]) * q for i in R]
+    X = [[e1[i] * gl_p[j] + e2[i] * gm_p[j] for j in R] for i in R]
+    B1 = [[0.5 * ((lam if i == j else 0.0) + e1[i] * gl_1[j] + e2[i] * gm_1[j]) for j in R] for i in R]
+    B3 = [[0.5 * ((mu if i == j else 0.0) + e1[i] * gl_2[j] + e2[i] * gm_2[j]) for j in R] for i in R]
+    P1, P2 = _times_unit_jac(B1, e1, n1), _times_unit_jac(B3, e2, n2)
+    return ([[0.5 * ((i == j) + X[i][j]) for j in R] + list(P1[i]) for i in R],
+            [[0.5 * ((i == j) - X[i][j]) for j in R] + list(P2[i]) for i in R])
+
+
+def _r2_rows(inputs):
+    """The p rows (3 × 6 per input, nested lists, in the inputs' order) of R2's kernel Jacobian
+    in plain floats (the same as :func:`kernel_jacobian`'s; its d rows are zero)."""
+    il = 0 if inputs[0][0] != PLANE else 1
+    ip = 1 - il
+    (_, pl, dl), (_, c, nn) = inputs[il], inputs[ip]
+    ne = math.sqrt(dl[0] * dl[0] + dl[1] * dl[1] + dl[2] * dl[2])
+    nm = math.sqrt(nn[0] * nn[0] + nn[1] * nn[1] + nn[2] * nn[2])
+    e = (dl[0] / ne, dl[1] / ne, dl[2] / ne)
+    n = (nn[0] / nm, nn[1] / nm, nn[2] / nm)
+    t = n[0] * e[0] + n[1] * e[1] + n[2] * e[2]
+    v = (c[0] - pl[0], c[1] - pl[1], c[2] - pl[2])
+    h = n[0] * v[0] + n[1] * v[1] + n[2] * v[2]
+    R = range(3)
+    eN = [[e[i] * n[j] / t for j in R] for i in R]
+    ht, htt = h / t, h / (t * t)
+    Bl = [[(ht if i == j else 0.0) - htt * e[i] * n[j] for j in R] for i in R]
+    Bp = [[e[i] * v[j] / t - htt * e[i] * e[j] for j in R] for i in R]
+    Pl, Pp = _times_unit_jac(Bl, e, ne), _times_unit_jac(Bp, n, nm)
+    out = [None, None]
+    out[il] = [[(i == j) - eN[i][j] for j in R] + list(Pl[i]) for i in R]
+    out[ip] = [list(eN[i]) + list(Pp[i]) for i in R]
+    return out
+
+
+def _r3_rows(inputs, d_ref):
+    """R3's kernel Jacobian (6 × 6 per input, nested lists) in plain floats: the same as
+    :func:`kernel_jacobian`'s."""
+    (_, c1, n1), (_, c2, n2) = inputs
+    m1 = math.sqrt(n1[0] * n1[0] + n1[1] * n1[1] + n1[2] * n1[2])
+    m2 = math.sqrt(n2[0] * n2[0] + n2[1] * n2[1] + n2[2] * n2[2])
+    u1 = (n1[0] / m1, n1[1] / m1, n1[2] / m1)
+    u2 = (n2[0] / m2, n2[1] / m2, n2[2] / m2)
+    u = _cross(u1, u2)
+    den = u[0] * u[0] + u[1] * u[1] + u[2] * u[2]
+    sn = math.sqrt(den)
+    d = (u[0] / sn, u[1] / sn, u[2] / sn)
+    sd = _sgn(d, d_ref)
+    v = ((c1[0] - c2[0]) * 0.5, (c1[1] - c2[1]) * 0.5, (c1[2] - c2[2]) * 0.5)
+    h1 = u1[0] * v[0] + u1[1] * v[1] + u1[2] * v[2]
+    h2 = -(u2[0] * v[0] + u2[1] * v[1] + u2[2] * v[2])
+    k = u1[0] * u2[0] + u1[1] * u2[1] + u1[2] * u2[2]
+    alpha, beta = (h1 - k * h2) / den, (h2 - k * h1) / den
+    z = (0.0, 0.0, 0.0)
+    w1, w2 = _cross(u2, u), _cross(u1, u)
+    g_h1 = (_scale3(0.5, u1), v, _scale3(-0.5, u1), z)
+    g_h2 = (_scale3(-0.5, u2), z, _scale3(0.5, u2), _scale3(-1.0, v))
+    g_k = (z, u2, z, u1)
+    g_den = (z, _scale3(2.0, w1), z, _scale3(-2.0, w2))
+    q = 1.0 / den
+    R = range(3)
+    X = []
+    for jj in range(4):
+        a1, a2, a3, a4 = g_h1[jj], g_h2[jj], g_k[jj], g_den[jj]
+        ga = [(a1[c] - k * a2[c] - h2 * a3[c] - alpha * a4[c]) * q for c in R]
+        gb = [(a2[c] - k * a1[c] - h1 * a3[c] - beta * a4[c]) * q for c in R]
+        diag = 0.5 if jj % 2 == 0 else (alpha if jj == 1 else beta)
+        X.append([[u1[r] * ga[c] + u2[r] * gb[c] + (diag if r == c else 0.0) for c in R] for r in R])
+    Dd1 = [[-x * sd for x in row] for row in _m_skew(d, sn, u2)]
+    Dd2 = [[x * sd for x in row] for row in _m_skew(d, sn, u1)]
+    P1, P2 = _times_unit_jac(X[1], u1, m1), _times_unit_jac(X[3], u2, m2)
+    D1, D2 = _times_unit_jac(Dd1, u1, m1), _times_unit_jac(Dd2, u2, m2)
+    return ([X[0][i] + list(P1[i]) for i in R] + [[0.0, 0.0, 0.0] + list(D1[i]) for i in R],
+            [X[2][i] + list(P2[i]) for i in R] + [[0.0, 0.0, 0.0] + list(D2[i]) for i in R])
 
 
 def kernel_jacobian(rule: str, kind: str, inputs: list, d_ref=None, sin_min: float = 0.0):
@@ -631,6 +952,23 @@ def _jac_direction_gap(vals):
     return [np.array(Ja), np.array(Jb)]
 
 
+def _jac_direction_gap3(vals):
+    """The 3 × 3 direction blocks of :func:`_jac_direction_gap` (its p columns are zero)."""
+    (_, _, a), (_, _, b) = vals
+    na = math.sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2])
+    nb = math.sqrt(b[0] * b[0] + b[1] * b[1] + b[2] * b[2])
+    ua = (a[0] / na, a[1] / na, a[2] / na)
+    ub = (b[0] / nb, b[1] / nb, b[2] / nb)
+    c = ua[0] * ub[0] + ua[1] * ub[1] + ua[2] * ub[2]
+    sa = -1.0 if c < 0 else 1.0
+    A = (sa * ua[0], sa * ua[1], sa * ua[2])
+    cp = sa * c
+    ra, rb = sa / na, -1.0 / nb
+    Ja = [[((i == j) - ub[i] * ub[j] - ua[i] * ua[j] + c * ub[i] * ua[j]) * ra for j in range(3)] for i in range(3)]
+    Jb = [[(ub[i] * A[j] + cp * (i == j) - 2.0 * cp * ub[i] * ub[j]) * rb for j in range(3)] for i in range(3)]
+    return np.array(Ja), np.array(Jb)
+
+
 def _jac_point_line_gap(vals):
     (_, x, _), (_, p, d) = vals
     u, M = _nrm_jac(d)
@@ -645,36 +983,55 @@ def _jac_point_gap(vals):
 
 def _jac_point_plane_gap(vals):
     (_, x, _), (_, c, n) = vals
-    u, M = _nrm_jac(n)
-    w = _row((x[0] - c[0], x[1] - c[1], x[2] - c[2]))
-    return [np.array(((u[0], u[1], u[2], 0.0, 0.0, 0.0),)), _hs(-_row(u), w @ M)]
+    nn = math.sqrt(n[0] * n[0] + n[1] * n[1] + n[2] * n[2])
+    u = (n[0] / nn, n[1] / nn, n[2] / nn)
+    w = (x[0] - c[0], x[1] - c[1], x[2] - c[2])
+    s = w[0] * u[0] + w[1] * u[1] + w[2] * u[2]
+    return [np.array(((u[0], u[1], u[2], 0.0, 0.0, 0.0),)),
+            np.array(((-u[0], -u[1], -u[2], (w[0] - s * u[0]) / nn, (w[1] - s * u[1]) / nn, (w[2] - s * u[2]) / nn),))]
 
 
 def _jac_line_line_gap(vals):
     (_, p1, d1), (_, p2, d2) = vals
-    n, A, B = _unit_cross_jac(d1, d2)
-    N = _row(n)
-    w = _row((p1[0] - p2[0], p1[1] - p2[1], p1[2] - p2[2]))
-    return [_hs(N, w @ A), _hs(-N, w @ B)]
+    c = _cross(d1, d2)
+    nc = math.sqrt(c[0] * c[0] + c[1] * c[1] + c[2] * c[2])
+    n = (c[0] / nc, c[1] / nc, c[2] / nc)
+    w = (p1[0] - p2[0], p1[1] - p2[1], p1[2] - p2[2])
+    # w ((I − n nᵀ)/|c|) [a]× = (v × a) with v = (w − (w·n) n)/|c|; A = −that for a = d2, B for a = d1
+    s = w[0] * n[0] + w[1] * n[1] + w[2] * n[2]
+    v = ((w[0] - s * n[0]) / nc, (w[1] - s * n[1]) / nc, (w[2] - s * n[2]) / nc)
+    a, b = _cross(v, d2), _cross(v, d1)
+    return [np.array(((n[0], n[1], n[2], -a[0], -a[1], -a[2]),)), np.array(((-n[0], -n[1], -n[2], b[0], b[1], b[2]),))]
 
 
 def _jac_cos_between(vals):
     (_, _, a), (_, _, b) = vals
-    ua, Ma = _nrm_jac(a)
-    ub, Mb = _nrm_jac(b)
-    return [_zp(_row(ub) @ Ma), _zp(_row(ua) @ Mb)]
+    na = math.sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2])
+    nb = math.sqrt(b[0] * b[0] + b[1] * b[1] + b[2] * b[2])
+    ua = (a[0] / na, a[1] / na, a[2] / na)
+    ub = (b[0] / nb, b[1] / nb, b[2] / nb)
+    c = ua[0] * ub[0] + ua[1] * ub[1] + ua[2] * ub[2]
+    return [np.array(((0.0, 0.0, 0.0) + tuple((ub[i] - c * ua[i]) / na for i in range(3)),)),
+            np.array(((0.0, 0.0, 0.0) + tuple((ua[i] - c * ub[i]) / nb for i in range(3)),))]
 
 
 def _jac_sine_between(vals):
     (_, _, a), (_, _, b) = vals
-    ua, Ma = _nrm_jac(a)
-    ub, Mb = _nrm_jac(b)
+    na = math.sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2])
+    nb = math.sqrt(b[0] * b[0] + b[1] * b[1] + b[2] * b[2])
+    ua = (a[0] / na, a[1] / na, a[2] / na)
+    ub = (b[0] / nb, b[1] / nb, b[2] / nb)
     c = _cross(ua, ub)
     s = math.sqrt(c[0] * c[0] + c[1] * c[1] + c[2] * c[2])
     if s <= 1e-12:
         return None                      # |a × b| is not differentiable at parallel directions
-    C = _row(c) / s
-    return [_zp(-(C @ _skew(ub)) @ Ma), _zp((C @ _skew(ua)) @ Mb)]
+    C = (c[0] / s, c[1] / s, c[2] / s)
+    # C [u]× x = x · (C × u): the rows −(C × ub) Ma and (C × ua) Mb, M = (I − u uᵀ)/|·|
+    v, w = _cross(C, ub), _cross(C, ua)
+    sv = v[0] * ua[0] + v[1] * ua[1] + v[2] * ua[2]
+    sw = w[0] * ub[0] + w[1] * ub[1] + w[2] * ub[2]
+    return [np.array(((0.0, 0.0, 0.0) + tuple(-(v[i] - sv * ua[i]) / na for i in range(3)),)),
+            np.array(((0.0, 0.0, 0.0) + tuple((w[i] - sw * ub[i]) / nb for i in range(3)),))]
 
 
 _G_JAC = {direction_gap: _jac_direction_gap, point_line_gap: _jac_point_line_gap, point_gap: _jac_point_gap,
