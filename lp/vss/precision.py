@@ -692,8 +692,8 @@ def _times_unit_jac(B, u, n):
 
 
 def _r1_rows(inputs):
-    """The p rows (3 × 6 per input, nested lists) of R1's kernel Jacobian, in plain floats (the
-    same as :func:`kernel_jacobian`'s; its d rows are zero)."""
+    """The p rows (3 × 6 per input, nested lists) of R1's kernel Jacobian in plain floats (its d
+    rows are zero; :func:`kernel_jacobian` returns them as arrays)."""
     (_, p1, d1), (_, p2, d2) = inputs
     n1 = math.sqrt(d1[0] * d1[0] + d1[1] * d1[1] + d1[2] * d1[2])
     n2 = math.sqrt(d2[0] * d2[0] + d2[1] * d2[1] + d2[2] * d2[2])
@@ -724,7 +724,7 @@ def _r1_rows(inputs):
 
 def _r2_rows(inputs):
     """The p rows (3 × 6 per input, nested lists, in the inputs' order) of R2's kernel Jacobian
-    in plain floats (the same as :func:`kernel_jacobian`'s; its d rows are zero)."""
+    in plain floats (its d rows are zero; :func:`kernel_jacobian` returns them as arrays)."""
     il = 0 if inputs[0][0] != PLANE else 1
     ip = 1 - il
     (_, pl, dl), (_, c, nn) = inputs[il], inputs[ip]
@@ -748,8 +748,8 @@ def _r2_rows(inputs):
 
 
 def _r3_rows(inputs, d_ref):
-    """R3's kernel Jacobian (6 × 6 per input, nested lists) in plain floats: the same as
-    :func:`kernel_jacobian`'s."""
+    """R3's kernel Jacobian (6 × 6 per input, nested lists) in plain floats (:func:`kernel_jacobian`
+    returns it as arrays)."""
     (_, c1, n1), (_, c2, n2) = inputs
     m1 = math.sqrt(n1[0] * n1[0] + n1[1] * n1[1] + n1[2] * n1[2])
     m2 = math.sqrt(n2[0] * n2[0] + n2[1] * n2[1] + n2[2] * n2[2])
@@ -820,78 +820,12 @@ def kernel_jacobian(rule: str, kind: str, inputs: list, d_ref=None, sin_min: flo
         out = [None, None]
         out[ia], out[ip] = _blk(dd=s * A), _blk(dd=s * B)
         return out
-    if rule == "R1":
-        (_, p1, d1), (_, p2, d2) = inputs
-        e1, M1 = _nrm_jac(d1)
-        e2, M2 = _nrm_jac(d2)
-        b = e1[0] * e2[0] + e1[1] * e2[1] + e1[2] * e2[2]
-        den = 1.0 - b * b
-        w = (p1[0] - p2[0], p1[1] - p2[1], p1[2] - p2[2])
-        s1 = e1[0] * w[0] + e1[1] * w[1] + e1[2] * w[2]
-        s2 = e2[0] * w[0] + e2[1] * w[1] + e2[2] * w[2]
-        lam, mu = (b * s2 - s1) / den, (s2 - b * s1) / den
-        # gradients of λ and μ w.r.t. p1 (p2: the negatives), e1 and e2 (from db = e2·de1 + e1·de2,
-        # ds_i = w·de_i + e_i·dw, d(den) = −2 b db)
-        ra, rb = s2 + 2.0 * b * lam, s1 - 2.0 * b * mu
-        q = 1.0 / den
-        gl_p = tuple((b * e2[i] - e1[i]) * q for i in range(3))
-        gm_p = tuple((e2[i] - b * e1[i]) * q for i in range(3))
-        gl_1 = tuple((ra * e2[i] - w[i]) * q for i in range(3))
-        gm_1 = tuple((-rb * e2[i] - b * w[i]) * q for i in range(3))
-        gl_2 = tuple((ra * e1[i] + b * w[i]) * q for i in range(3))
-        gm_2 = tuple((w[i] - rb * e1[i]) * q for i in range(3))
-        X = _outer(e1, gl_p) + _outer(e2, gm_p)      # mid = (p1 + p2 + λ e1 + μ e2)/2
-        blocks = (0.5 * (_I3 + X), 0.5 * (lam * _I3 + _outer(e1, gl_1) + _outer(e2, gm_1)),
-                  0.5 * (_I3 - X), 0.5 * (mu * _I3 + _outer(e1, gl_2) + _outer(e2, gm_2)))
-        return [_blk(pp=blocks[0], pd=blocks[1] @ M1), _blk(pp=blocks[2], pd=blocks[3] @ M2)]
-    if rule == "R2":
-        il = [i for i, x in enumerate(inputs) if x[0] != PLANE][0]
-        ip = [i for i, x in enumerate(inputs) if x[0] == PLANE][0]
-        (_, pl, dl), (_, c, nn) = inputs[il], inputs[ip]
-        e, Me = _nrm_jac(dl)
-        n, Mn = _nrm_jac(nn)
-        E, N = np.array(e), np.array(n)
-        t = n[0] * e[0] + n[1] * e[1] + n[2] * e[2]
-        v = (c[0] - pl[0], c[1] - pl[1], c[2] - pl[2])
-        h = n[0] * v[0] + n[1] * v[1] + n[2] * v[2]
-        eN = _outer(E, N) / t
-        out = [None, None]
-        out[il] = _blk(pp=_I3 - eN, pd=((h / t) * _I3 - (h / (t * t)) * _outer(E, N)) @ Me)
-        out[ip] = _blk(pp=eN, pd=(_outer(E, np.array(v)) / t - (h / (t * t)) * _outer(E, E)) @ Mn)
-        return out
+    if rule == "R1" or rule == "R2":
+        # the p rows in plain floats (the engine's path); the d rows are zero
+        rows = _r1_rows(inputs) if rule == "R1" else _r2_rows(inputs)
+        return [np.vstack([np.array(R, float), np.zeros((3, 6))]) for R in rows]
     if rule == "R3":
-        (_, c1, n1), (_, c2, n2) = inputs
-        u1, M1 = _nrm_jac(n1)
-        u2, M2 = _nrm_jac(n2)
-        u = _cross(u1, u2)
-        den = u[0] * u[0] + u[1] * u[1] + u[2] * u[2]
-        sn = math.sqrt(den)
-        d = (u[0] / sn, u[1] / sn, u[2] / sn)
-        sd = _sgn(d, d_ref)
-        v = ((c1[0] - c2[0]) * 0.5, (c1[1] - c2[1]) * 0.5, (c1[2] - c2[2]) * 0.5)
-        h1 = u1[0] * v[0] + u1[1] * v[1] + u1[2] * v[2]
-        h2 = -(u2[0] * v[0] + u2[1] * v[1] + u2[2] * v[2])
-        k = u1[0] * u2[0] + u1[1] * u2[1] + u1[2] * u2[2]
-        alpha, beta = (h1 - k * h2) / den, (h2 - k * h1) / den
-        # gradients of h1, h2, k, den w.r.t. c1, u1, c2, u2 (x = (c1 + c2)/2 + α u1 + β u2)
-        z = (0.0, 0.0, 0.0)
-        w1, w2 = _cross(u2, u), _cross(u1, u)
-        g_h1 = (_scale3(0.5, u1), v, _scale3(-0.5, u1), z)
-        g_h2 = (_scale3(-0.5, u2), z, _scale3(0.5, u2), _scale3(-1.0, v))
-        g_k = (z, u2, z, u1)
-        g_den = (z, _scale3(2.0, w1), z, _scale3(-2.0, w2))
-        q = 1.0 / den
-        X = []
-        for jj in range(4):
-            a1, a2, a3, a4 = g_h1[jj], g_h2[jj], g_k[jj], g_den[jj]
-            ga = tuple((a1[c] - k * a2[c] - h2 * a3[c] - alpha * a4[c]) * q for c in range(3))
-            gb = tuple((a2[c] - k * a1[c] - h1 * a3[c] - beta * a4[c]) * q for c in range(3))
-            diag = 0.5 if jj % 2 == 0 else (alpha if jj == 1 else beta)
-            X.append(np.array(tuple(tuple(u1[r] * ga[c] + u2[r] * gb[c] + (diag if r == c else 0.0) for c in range(3))
-                                    for r in range(3))))
-        Dd1 = -np.array(_m_skew(d, sn, u2)) * sd
-        Dd2 = np.array(_m_skew(d, sn, u1)) * sd
-        return [_blk(pp=X[0], pd=X[1] @ M1, dd=Dd1 @ M1), _blk(pp=X[2], pd=X[3] @ M2, dd=Dd2 @ M2)]
+        return [np.array(R, float) for R in _r3_rows(inputs, d_ref)]
     if rule == "R9":
         (_, p1, d1), (_, p2, d2) = inputs
         e1, M1 = _nrm_jac(d1)
@@ -931,34 +865,26 @@ def _zp(B):
 _PT = np.hstack((_I3, _Z3))
 
 
-def _jac_direction_gap(vals):
-    # δ = A − (A·u_b) u_b, A = ± u_a: ∂δ/∂a = ±(I − u_b u_bᵀ)(I − u_a u_aᵀ)/|a|
-    # = ±(I − u_b u_bᵀ − u_a u_aᵀ + c u_b u_aᵀ)/|a| (c = u_a·u_b), and ∂δ/∂b
-    # = −(u_b Aᵀ + c' I)(I − u_b u_bᵀ)/|b| = −(u_b Aᵀ + c' I − 2 c' u_b u_bᵀ)/|b| (c' = A·u_b)
+def _two_units(vals):
+    """(|a|, |b|, a/|a|, b/|b|) of the d parts of two inputs (floats and 3-tuples)."""
     (_, _, a), (_, _, b) = vals
     na = math.sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2])
     nb = math.sqrt(b[0] * b[0] + b[1] * b[1] + b[2] * b[2])
-    ua = (a[0] / na, a[1] / na, a[2] / na)
-    ub = (b[0] / nb, b[1] / nb, b[2] / nb)
-    c = ua[0] * ub[0] + ua[1] * ub[1] + ua[2] * ub[2]
-    sa = -1.0 if c < 0 else 1.0
-    A = (sa * ua[0], sa * ua[1], sa * ua[2])
-    cp = sa * c
-    ra, rb = sa / na, -1.0 / nb
-    Ja = tuple((0.0, 0.0, 0.0) + tuple(((i == j) - ub[i] * ub[j] - ua[i] * ua[j] + c * ub[i] * ua[j]) * ra
-                                       for j in range(3)) for i in range(3))
-    Jb = tuple((0.0, 0.0, 0.0) + tuple((ub[i] * A[j] + cp * (i == j) - 2.0 * cp * ub[i] * ub[j]) * rb
-                                       for j in range(3)) for i in range(3))
-    return [np.array(Ja), np.array(Jb)]
+    return na, nb, (a[0] / na, a[1] / na, a[2] / na), (b[0] / nb, b[1] / nb, b[2] / nb)
+
+
+def _jac_direction_gap(vals):
+    """∂δ/∂(p, d) of :func:`direction_gap` for both inputs (3 × 6 each; the p columns are zero)."""
+    Ja, Jb = _jac_direction_gap3(vals)
+    return [np.hstack((_Z3, Ja)), np.hstack((_Z3, Jb))]
 
 
 def _jac_direction_gap3(vals):
-    """The 3 × 3 direction blocks of :func:`_jac_direction_gap` (its p columns are zero)."""
-    (_, _, a), (_, _, b) = vals
-    na = math.sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2])
-    nb = math.sqrt(b[0] * b[0] + b[1] * b[1] + b[2] * b[2])
-    ua = (a[0] / na, a[1] / na, a[2] / na)
-    ub = (b[0] / nb, b[1] / nb, b[2] / nb)
+    """The 3 × 3 direction blocks of :func:`_jac_direction_gap`."""
+    # δ = A − (A·u_b) u_b, A = ± u_a: ∂δ/∂a = ±(I − u_b u_bᵀ)(I − u_a u_aᵀ)/|a|
+    # = ±(I − u_b u_bᵀ − u_a u_aᵀ + c u_b u_aᵀ)/|a| (c = u_a·u_b), and ∂δ/∂b
+    # = −(u_b Aᵀ + c' I)(I − u_b u_bᵀ)/|b| = −(u_b Aᵀ + c' I − 2 c' u_b u_bᵀ)/|b| (c' = A·u_b)
+    na, nb, ua, ub = _two_units(vals)
     c = ua[0] * ub[0] + ua[1] * ub[1] + ua[2] * ub[2]
     sa = -1.0 if c < 0 else 1.0
     A = (sa * ua[0], sa * ua[1], sa * ua[2])
@@ -1005,22 +931,14 @@ def _jac_line_line_gap(vals):
 
 
 def _jac_cos_between(vals):
-    (_, _, a), (_, _, b) = vals
-    na = math.sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2])
-    nb = math.sqrt(b[0] * b[0] + b[1] * b[1] + b[2] * b[2])
-    ua = (a[0] / na, a[1] / na, a[2] / na)
-    ub = (b[0] / nb, b[1] / nb, b[2] / nb)
+    na, nb, ua, ub = _two_units(vals)
     c = ua[0] * ub[0] + ua[1] * ub[1] + ua[2] * ub[2]
     return [np.array(((0.0, 0.0, 0.0) + tuple((ub[i] - c * ua[i]) / na for i in range(3)),)),
             np.array(((0.0, 0.0, 0.0) + tuple((ua[i] - c * ub[i]) / nb for i in range(3)),))]
 
 
 def _jac_sine_between(vals):
-    (_, _, a), (_, _, b) = vals
-    na = math.sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2])
-    nb = math.sqrt(b[0] * b[0] + b[1] * b[1] + b[2] * b[2])
-    ua = (a[0] / na, a[1] / na, a[2] / na)
-    ub = (b[0] / nb, b[1] / nb, b[2] / nb)
+    na, nb, ua, ub = _two_units(vals)
     c = _cross(ua, ub)
     s = math.sqrt(c[0] * c[0] + c[1] * c[1] + c[2] * c[2])
     if s <= 1e-12:
