@@ -30,6 +30,7 @@ import argparse
 import platform
 import sys
 import time
+import timeit
 from pathlib import Path
 
 import numpy as np
@@ -101,14 +102,9 @@ def labels_of(res, n):
 
 
 def median_us(fn, repeats):
-    for _ in range(min(20, repeats)):
-        fn()
-    ts = []
-    for _ in range(repeats):
-        t = time.perf_counter()
-        fn()
-        ts.append(time.perf_counter() - t)
-    return 1e6 * float(np.median(ts))
+    """Median wall time (µs) of ``repeats`` calls after a warm-up (timeit, one call per sample)."""
+    timeit.repeat(fn, number=1, repeat=min(20, repeats))
+    return 1e6 * float(np.median(timeit.repeat(fn, number=1, repeat=repeats)))
 
 
 def timed(fn, repeats=3):

@@ -25,7 +25,7 @@ import argparse
 import dataclasses
 import platform
 import sys
-import time
+import timeit
 from pathlib import Path
 
 import numpy as np
@@ -44,13 +44,9 @@ C2 = np.array([5000.0, -2000.0, 4000.0])
 
 
 def _median_us(fn, repeats):
-    for _ in range(min(50, repeats)):
-        fn()
-    ts = []
-    for _ in range(repeats):
-        t = time.perf_counter()
-        fn()
-        ts.append(time.perf_counter() - t)
+    """(median, 90th percentile) wall time (µs) of ``repeats`` calls after a warm-up (timeit)."""
+    timeit.repeat(fn, number=1, repeat=min(50, repeats))
+    ts = timeit.repeat(fn, number=1, repeat=repeats)
     return 1e6 * float(np.median(ts)), 1e6 * float(np.percentile(ts, 90))
 
 

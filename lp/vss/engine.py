@@ -267,6 +267,26 @@ def _image_facts(planes, n_edges):
 
 # --- the engine -----------------------------------------------------------------------------------
 
+def _known_point(b, e, p, tol) -> bool:
+    """True when edge ``e`` already has a point within ``tol`` (mm) of ``p`` (an identity decision)."""
+    tol2 = tol * tol
+    for pt in b.points[e]:
+        q = pt.p
+        if (p[0] - q[0]) ** 2 + (p[1] - q[1]) ** 2 + (p[2] - q[2]) ** 2 <= tol2:
+            return True
+    return False
+
+
+def _known_plane(b, e, c, opt) -> bool:
+    """True when edge ``e`` already lies in a plane equal to the candidate ``c``'s (normals within
+    ``angle_tol_deg``, ``c``'s point within ``meet_distance``: an identity decision)."""
+    for q in b.planes[e]:
+        if abs(q.d[0] * c.d[0] + q.d[1] * c.d[1] + q.d[2] * c.d[2]) >= opt.cos_tol and \
+                distance_point_plane(c.p, q.d, q.p) <= opt.meet_distance:
+            return True
+    return False
+
+
 class _Engine:
     def __init__(self, model, opt, covariances=None):
         self.opt = opt
@@ -322,16 +342,11 @@ class _Engine:
                     raise Contradiction(c.rule, c.inputs + (kl.id,),
                                         f"distance of a point of edge {e} from its known line (mm)",
                                         gap, opt.meet_distance, relation=c.relation)
-            tol2 = opt.vertex_tol * opt.vertex_tol
-            for pt in b.points[e]:
-                q = pt.p
-                if (c.p[0] - q[0]) ** 2 + (c.p[1] - q[1]) ** 2 + (c.p[2] - q[2]) ** 2 <= tol2:
-                    return None
+            if _known_point(b, e, c.p, opt.vertex_tol):
+                return None
         elif c.kind == PLANE:
-            for q in b.planes[e]:
-                if abs(q.d[0] * c.d[0] + q.d[1] * c.d[1] + q.d[2] * c.d[2]) >= opt.cos_tol and \
-                        distance_point_plane(c.p, q.d, q.p) <= opt.meet_distance:
-                    return None
+            if _known_plane(b, e, c, opt):
+                return None
         elif c.kind == VERTEX:
             kv = b.vertex[e]
             if kv is not None:
@@ -413,16 +428,11 @@ class _Engine:
                                         f"distance of a point of edge {e} from its known line (mm)",
                                         distance_point_line(c.p, kl.p, kl.d), thr, relation=c.relation,
                                         detail=sig.lstrip("; "))
-            tol2 = opt.vertex_tol * opt.vertex_tol
-            for pt in b.points[e]:
-                q = pt.p
-                if (c.p[0] - q[0]) ** 2 + (c.p[1] - q[1]) ** 2 + (c.p[2] - q[2]) ** 2 <= tol2:
-                    return None
+            if _known_point(b, e, c.p, opt.vertex_tol):
+                return None
         elif c.kind == PLANE:
-            for q in b.planes[e]:
-                if abs(q.d[0] * c.d[0] + q.d[1] * c.d[1] + q.d[2] * c.d[2]) >= opt.cos_tol and \
-                        distance_point_plane(c.p, q.d, q.p) <= opt.meet_distance:
-                    return None
+            if _known_plane(b, e, c, opt):
+                return None
         elif c.kind == VERTEX:
             kv = b.vertex[e]
             if kv is not None:
