@@ -1,0 +1,33 @@
+"""BLAS and OpenMP threads for lp's own small dense algebra.
+
+OpenBLAS's default of one thread per core makes the small matrices of an adjustment or a
+calibration (tens to a few hundred unknowns) slower and erratic on a shared machine. lp runs such
+algebra inside :func:`blas_threads`, a context manager scoped to lp's call: the caller's own thread
+settings are restored on exit, and no environment variable is changed.
+"""
+from __future__ import annotations
+
+import contextlib
+from collections.abc import Iterator
+
+__all__ = ["blas_threads"]
+
+
+@contextlib.contextmanager
+def blas_threads(n: int | None = 1) -> Iterator[None]:
+    """Limit the BLAS and OpenMP thread pools to ``n`` threads inside the ``with`` block.
+
+    ``n=None`` leaves them as they are (a no-op, for callers that measured a gain from threads).
+    Without threadpoolctl installed this is a no-op as well. Nesting is allowed: the inner limit
+    applies inside, the outer one again after it. Raises nothing of its own.
+    """
+    if n is None:
+        yield
+        return
+    try:
+        from threadpoolctl import threadpool_limits
+    except ImportError:  # pragma: no cover - threadpoolctl is a dependency of lp
+        yield
+        return
+    with threadpool_limits(limits=int(n)):
+        yield
