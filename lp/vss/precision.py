@@ -216,6 +216,25 @@ class Precision:
                  k_parallel: float = 3.0):
         self.base, self.k, self.floor_mm, self.floor_rad, self.sin_min = base, float(k), floor_mm, floor_rad, sin_min
         self.k_parallel = float(k_parallel)
+        self._covariances = covariances
+        self._S: dict = {}
+        self._C: dict = {}
+        self._T: dict = {}           # the tests done: facts and candidates do not change, nor do their tests
+        self._nz: dict = {}
+        self._pz: set = set()        # ids of the facts whose S has zero p rows (planes through their point)
+        self._keep: list = []
+
+    def __getattr__(self, name):
+        # the planes' noise blocks are computed when a sensitivity first needs them: a run whose tests
+        # the floor screens decide (noise-free data) never does
+        if name in ("n_z", "_blocks"):
+            self._setup()
+            return self.__dict__[name]
+        raise AttributeError(name)
+
+    def _setup(self):
+        """``n_z`` and ``_blocks`` (per plane: its first column and its noise block L, or None)."""
+        covariances = self._covariances
         blocks, n = [], 0
         given = [np.asarray(cov, float).reshape(4, 4) for cov in covariances if cov is not None]
         if given:
@@ -239,12 +258,6 @@ class Precision:
             n += L.shape[1]
         self.n_z = n
         self._blocks = blocks
-        self._S: dict = {}
-        self._C: dict = {}
-        self._T: dict = {}           # the tests done: facts and candidates do not change, nor do their tests
-        self._nz: dict = {}
-        self._pz: set = set()        # ids of the facts whose S has zero p rows (planes through their point)
-        self._keep: list = []
 
     # --- sensitivities ----------------------------------------------------------------------------
 
@@ -364,7 +377,7 @@ class Precision:
                 u, M = _nrm_jac(vals[0][2])
                 if _sgn(u, d_ref) < 0:
                     M = -M
-                S[3:] = M @ S_in[3:]
+                S[3:] = M.dot(S_in[3:])
             return S
         if rule == "R7":
             S = np.zeros((6, self.n_z))
@@ -377,7 +390,7 @@ class Precision:
                     u, M = _nrm_jac(d)
                     if _sgn(u, d_ref) < 0:
                         M = -M
-                    S[3:] += M @ S_in[3:]
+                    S[3:] += M.dot(S_in[3:])
             return S
         if rule == "R9" and kind != LINE:
             (_, p1, d1), (_, p2, d2) = vals
@@ -400,11 +413,11 @@ class Precision:
             if S1 is not None:
                 S[:3] = S1[:3]
             if crossed:
-                a = np.array(A) @ S1[3:] if S1 is not None else None
-                b = np.array(_times_unit_jac(B, e2, n2)) @ S2[3:] if S2 is not None else None
+                a = np.array(A).dot(S1[3:]) if S1 is not None else None
+                b = np.array(_times_unit_jac(B, e2, n2)).dot(S2[3:]) if S2 is not None else None
             else:
-                a = np.array([[-x for x in B[i]] + list(A[i]) for i in range(3)]) @ S1 if S1 is not None else None
-                b = np.array(B) @ S2[:3] if S2 is not None else None
+                a = np.array([[-x for x in B[i]] + list(A[i]) for i in range(3)]).dot(S1) if S1 is not None else None
+                b = np.array(B).dot(S2[:3]) if S2 is not None else None
             if a is not None:
                 S[3:] = a if b is None else a + b
             elif b is not None:
@@ -417,26 +430,26 @@ class Precision:
                 # planes through their points (image planes): the p columns meet zero rows
                 R1, R2 = _r3_rows(vals, d_ref, False)
                 if S1 is None:
-                    return np.array(R2) @ S2[3:]
+                    return np.array(R2).dot(S2[3:])
                 if S2 is None:
-                    return np.array(R1) @ S1[3:]
-                return np.array(R1) @ S1[3:] + np.array(R2) @ S2[3:]
+                    return np.array(R1).dot(S1[3:])
+                return np.array(R1).dot(S1[3:]) + np.array(R2).dot(S2[3:])
             R1, R2 = _r3_rows(vals, d_ref)
             if S1 is None:
-                return np.array(R2) @ S2
+                return np.array(R2).dot(S2)
             if S2 is None:
-                return np.array(R1) @ S1
-            return np.array(R1) @ S1 + np.array(R2) @ S2
+                return np.array(R1).dot(S1)
+            return np.array(R1).dot(S1) + np.array(R2).dot(S2)
         if rule == "R1" or rule == "R2":
             (_, S1), (_, S2) = items
             R1, R2 = _r1_rows(vals) if rule == "R1" else _r2_rows(vals)
             S = np.zeros((6, self.n_z))
             if S1 is None:
-                S[:3] = np.array(R2) @ S2
+                S[:3] = np.array(R2).dot(S2)
             elif S2 is None:
-                S[:3] = np.array(R1) @ S1
+                S[:3] = np.array(R1).dot(S1)
             else:
-                S[:3] = np.array(R1) @ S1 + np.array(R2) @ S2
+                S[:3] = np.array(R1).dot(S1) + np.array(R2).dot(S2)
             return S
         if rule == "R4" or rule == "R5":
             if rule == "R5":
@@ -454,11 +467,11 @@ class Precision:
             Sa, Sb = items[order[0]][1], items[order[1]][1]
             S = np.zeros((6, self.n_z))
             if Sa is None:
-                S[3:] = B @ Sb[3:]
+                S[3:] = B.dot(Sb[3:])
             elif Sb is None:
-                S[3:] = A @ Sa[3:]
+                S[3:] = A.dot(Sa[3:])
             else:
-                S[3:] = A @ Sa[3:] + B @ Sb[3:]
+                S[3:] = A.dot(Sa[3:]) + B.dot(Sb[3:])
             return S
         return None
 
@@ -502,7 +515,7 @@ class Precision:
         for Gi, (_, S) in zip(G, items):
             if S is None or Gi is None:
                 continue
-            J = Gi @ S if J is None else J + Gi @ S
+            J = Gi.dot(S) if J is None else J + Gi.dot(S)
         return np.zeros((rows, self.n_z)) if J is None else J
 
     def mahalanobis(self, g, items, floor: float, limit: float | None = None, delta=None, vals=None):
@@ -529,19 +542,19 @@ class Precision:
             (_, Sa), (_, Sb) = items
             Ja, Jb = _jac_direction_gap3(vals, (Sa is not None, Sb is not None))
             if Sa is not None:
-                J = Ja @ Sa[3:] if Sb is None else Ja @ Sa[3:] + Jb @ Sb[3:]
+                J = Ja.dot(Sa[3:]) if Sb is None else Ja.dot(Sa[3:]) + Jb.dot(Sb[3:])
             else:
-                J = Jb @ Sb[3:] if Sb is not None else np.zeros((3, self.n_z))
+                J = Jb.dot(Sb[3:]) if Sb is not None else np.zeros((3, self.n_z))
         else:
             G = discrepancy_jacobian(g, vals)
             J = self._chain(G, items, len(delta)) if G is not None else self._jacobian(g, items)[0]
         if len(delta) == 1:
-            w = float(J[0] @ J[0])
+            w = float(J[0].dot(J[0]))
             if not math.isfinite(w):
                 return delta, 0.0                        # no first-order precision: not significant
             return delta, abs(delta[0]) / math.sqrt(w + floor * floor)
         if len(delta) == 3:
-            C = (J @ J.T).tolist()
+            C = (J.dot(J.T)).tolist()
             (a, d, e), (_, b, f), (_, _, c) = C
             if not math.isfinite(a + b + c):
                 return delta, 0.0                        # no first-order precision: not significant
@@ -557,7 +570,7 @@ class Precision:
         else:
             if not math.isfinite(float(J.sum())) and not np.isfinite(J).all():
                 return delta, 0.0                        # no first-order precision: not significant
-            C = J @ J.T
+            C = J.dot(J.T)
             if limit is not None:
                 lo = MINOR_AXIS_RATIO ** 2 * float(C.diagonal().max())
                 bound = nrm / math.sqrt(lo + floor * floor)
@@ -1053,7 +1066,7 @@ def _jac_point_line_gap(vals):
          (0.0 - u2 * u0, 0.0 - u2 * u1, 1.0 - u2 * u2))
     tz = t * 0.0
     Q = (np.array(((-(u0 * v0 + t), -(u0 * v1 + tz), -(u0 * v2 + tz)), (-(u1 * v0 + tz), -(u1 * v1 + t), -(u1 * v2 + tz)),
-                   (-(u2 * v0 + tz), -(u2 * v1 + tz), -(u2 * v2 + t)))) @ M).tolist()
+                   (-(u2 * v0 + tz), -(u2 * v1 + tz), -(u2 * v2 + t)))).dot(M)).tolist()
     return [np.array([P[i] + (0.0, 0.0, 0.0) for i in range(3)]),
             np.array([(-P[i][0], -P[i][1], -P[i][2]) + tuple(Q[i]) for i in range(3)])]
 
