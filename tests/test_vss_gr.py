@@ -667,3 +667,24 @@ def test_model_preparation_is_kept_per_model_and_not_for_a_malformed_one():
     for _ in range(2):
         with pytest.raises(InputError, match="edge-vertex-relation"):
             reconstruct(bad, planes)
+
+
+def test_noise_blocks_are_computed_only_when_a_sensitivity_needs_them(monkeypatch):
+    """lp.vss.precision.Precision computes the planes' noise blocks (an eigen-decomposition per plane)
+    on the first sensitivity: GR on the noise-free cube (every kσ test decided by the floor screen)
+    never does (and gives the vertices of the fixed tolerances bit for bit), GR on a noisy one does, once."""
+    from lp.experiments import breuers as B
+    from lp.primitives.polyhedra import noisy_segments
+    from lp.vss import precision
+
+    calls = []
+    setup = precision.Precision._setup
+    monkeypatch.setattr(precision.Precision, "_setup", lambda self: (calls.append(1), setup(self))[1])
+    sc = B.make_scene("cube")
+    e, q = noisy_segments(sc.segments, 0.0, None)
+    clean = B.gr_reconstruct(sc, e, q, 1.0)
+    assert clean.ok and sorted(clean.gr.vertices) == list(range(1, 9)) and calls == []
+    fixed = B.gr_reconstruct(sc, e, q, 1.0, GROptions(k_sigma=None))
+    assert all(np.array_equal(fixed.gr.vertices[v], clean.gr.vertices[v]) for v in range(1, 9))
+    _, _, e, q = _noisy_cube(1.0)
+    assert B.gr_reconstruct(sc, e, q, 1.0).ok and calls == [1]
