@@ -468,55 +468,6 @@ def test_k_sigma_honest_input_passes_and_a_20_sigma_defect_is_caught():
         assert c.value > c.threshold > 0
 
 
-def test_deferred_merge_tests_stop_where_tests_in_place_would(monkeypatch):
-    """The merge's kσ tests are deferred to one pass at the end (lp.vss.engine, settle): on the cube
-    at σ = 1 px with each segment moved sideways by 20 σ, GR stops with the same contradiction
-    (rule, facts, value, threshold, message) and the same facts and trace as when each test is run
-    where it is met and raises there (the design before the deferral, rebuilt here). In most of
-    these cases GR derives on past the failing test before the pass at the end finds it (checked):
-    the roll-back is exercised."""
-    from lp.vss import engine as E
-    from lp.vss.models_toml import load_knowledge_base
-    from lp.vss.planes import planes_from_segments
-
-    B, sc, e, q = _noisy_cube()
-    cases = []
-    for j in range(len(e) // 2):
-        moved = q.copy()
-        t = q[2 * j + 1] - q[2 * j]
-        moved[2 * j:2 * j + 2] += 20.0 * np.array([-t[1], t[0]]) / np.linalg.norm(t)
-        cases.append(moved)
-    planes = [planes_from_segments(sc.camera, B.gr_segments(e, m), 1.0) for m in cases]
-    model = load_knowledge_base(B.KNOWLEDGE_BASE)["cube"]
-    rolled = 0
-    real_truncate = E.FactBase.truncate
-
-    def counting_truncate(self, n):
-        nonlocal rolled
-        rolled += len(self.facts) > n
-        real_truncate(self, n)
-
-    monkeypatch.setattr(E.FactBase, "truncate", counting_truncate)
-    deferred = [reconstruct(model, pl) for pl in planes]
-    monkeypatch.undo()
-
-    def in_place(self, c, g, facts, floor, known_id, quantity, value, degrees, relation):
-        bad, _, _, thr = self.judge.exceeds(g, facts, floor)
-        if bad:
-            raise Contradiction(c.rule, c.inputs + (known_id,), quantity, value, math.degrees(thr) if degrees else thr,
-                                relation=relation, detail=self._sig)
-
-    monkeypatch.setattr(E._Engine, "_defer", in_place)
-    direct = [reconstruct(model, pl) for pl in planes]
-    for a, b in zip(deferred, direct):
-        assert a.contradiction is not None and b.contradiction is not None
-        ca, cb = a.contradiction, b.contradiction
-        assert (ca.rule, ca.facts, ca.value, ca.threshold, str(ca)) == (cb.rule, cb.facts, cb.value, cb.threshold, str(cb))
-        assert a.facts == b.facts and a.trace == b.trace
-        assert (a.eop.edge_flags == b.eop.edge_flags).all() and a.vertices.keys() == b.vertices.keys()
-    assert rolled >= 5
-
-
 def test_first_order_sensitivities_match_the_rule_chain():
     """The sensitivity of every derived vertex (lp.vss.precision) against re-running GR on planes
     moved along one noise component: agreement to 1e-3 of the largest entry."""

@@ -335,12 +335,16 @@ class _Engine:
         self.base = FactBase(model.n_edges, model.n_vertices, model.n_faces)
         self.trace = []
         self.judge = None
-        self._deferred = []
         if covariances is not None:
             self.judge = Precision(self.base, covariances, opt.k_sigma, opt.floor_mm, opt.floor_rad, opt.sin_min,
                                    opt.k_parallel)
             self._sig = f"beyond {self.judge.k:g} sigma of the propagated precision"
             self._near = 0.5 * self.judge.k * opt.floor_mm
+
+    def _kfail(self, c, rule_fact, g, known, floor):
+        """(contradiction?, threshold) of the kσ test of discrepancy g between candidate c and a known fact."""
+        bad, _, _, thr = self.judge.exceeds(g, (c, known) if rule_fact else (known, c), floor)
+        return bad, thr
 
     def merge(self, c: Candidate, source: Source | None = None):
         """The new fact for candidate c, or None when it is known; raises Contradiction."""
@@ -418,49 +422,54 @@ class _Engine:
         """merge() with the kσ tests of the propagated precision (GROptions.k_sigma): the same
         decisions as the fixed tolerances, a contradiction when the discrepancy exceeds k σ
         instead of the fixed tolerance; a fact derived again within it is dropped (the first
-        derivation is kept: the facts derived from it stand). The tests are not run here but
-        deferred (:meth:`_defer`, :meth:`settle`): a test that passes changes nothing of what is
-        merged, one that fails stops GR."""
+        derivation is kept: the facts derived from it stand)."""
         b, opt, e, J = self.base, self.opt, c.element, self.judge
         # a discrepancy below half of k × the floor cannot exceed k σ (m ≤ |δ| / floor): no test
         # (half: the distances below and the discrepancy functions round differently)
         near = self._near
-        defer = self._defer
         if c.kind == DIRECTION or c.kind == LINE:
             known = b.direction[e]
             if known is not None:
                 ang = line_angle_deg(c.d, known.d)
                 if ang > opt.floor_deg * J.k:
-                    defer(c, J.direction_gap, (c, known), opt.floor_rad, known.id,
-                          f"angle between the derived and the known direction of edge {e} (deg)", ang, True,
-                          c.relation)
+                    bad, thr = self._kfail(c, True, J.direction_gap, known, opt.floor_rad)
+                    if bad:
+                        raise Contradiction(c.rule, c.inputs + (known.id,),
+                                            f"angle between the derived and the known direction of edge {e} (deg)",
+                                            ang, math.degrees(thr), relation=c.relation, detail=self._sig)
             if c.kind == DIRECTION:
                 if known is not None:
                     return None
             else:
                 kl = b.line[e]
                 if kl is not None:
-                    gap = distance_point_line(c.p, kl.p, kl.d)
-                    if gap < near:
+                    if distance_point_line(c.p, kl.p, kl.d) < near:
                         return None
-                    defer(c, J.point_line_gap, (c, kl), opt.floor_mm, kl.id,
-                          f"distance of the derived line of edge {e} from its known line (mm)", gap, False,
-                          c.relation)
+                    bad, thr = self._kfail(c, True, J.point_line_gap, kl, opt.floor_mm)
+                    if bad:
+                        raise Contradiction(c.rule, c.inputs + (kl.id,),
+                                            f"distance of the derived line of edge {e} from its known line (mm)",
+                                            distance_point_line(c.p, kl.p, kl.d), thr, relation=c.relation,
+                                            detail=self._sig)
                     return None
                 for pt in b.points[e]:
-                    gap = distance_point_line(pt.p, c.p, c.d)
-                    if gap < near:
+                    if distance_point_line(pt.p, c.p, c.d) < near:
                         continue
-                    defer(c, J.point_line_gap, (pt, c), opt.floor_mm, pt.id,
-                          f"distance of a known point of edge {e} from its derived line (mm)", gap, False,
-                          c.relation)
+                    bad, thr = J.exceeds(J.point_line_gap, (pt, c), opt.floor_mm)[0::3]
+                    if bad:
+                        raise Contradiction(c.rule, c.inputs + (pt.id,),
+                                            f"distance of a known point of edge {e} from its derived line (mm)",
+                                            distance_point_line(pt.p, c.p, c.d), thr, relation=c.relation,
+                                            detail=self._sig)
         elif c.kind == POINT:
             kl = b.line[e]
-            if kl is not None:
-                gap = distance_point_line(c.p, kl.p, kl.d)
-                if gap >= near:
-                    defer(c, J.point_line_gap, (c, kl), opt.floor_mm, kl.id,
-                          f"distance of a point of edge {e} from its known line (mm)", gap, False, c.relation)
+            if kl is not None and distance_point_line(c.p, kl.p, kl.d) >= near:
+                bad, thr = self._kfail(c, True, J.point_line_gap, kl, opt.floor_mm)
+                if bad:
+                    raise Contradiction(c.rule, c.inputs + (kl.id,),
+                                        f"distance of a point of edge {e} from its known line (mm)",
+                                        distance_point_line(c.p, kl.p, kl.d), thr, relation=c.relation,
+                                        detail=self._sig)
             if _known_point(b, e, c.p, opt.vertex_tol):
                 return None
         elif c.kind == PLANE:
@@ -473,69 +482,29 @@ class _Engine:
                 gap = math.sqrt((c.p[0] - q[0]) ** 2 + (c.p[1] - q[1]) ** 2 + (c.p[2] - q[2]) ** 2)
                 if gap < near:
                     return None
-                defer(c, J.point_gap, (c, kv), opt.floor_mm, kv.id,
-                      f"distance of the derived vertex {e} from its known position (mm)", gap, False, c.relation)
+                bad, thr = self._kfail(c, True, J.point_gap, kv, opt.floor_mm)
+                if bad:
+                    raise Contradiction(c.rule, c.inputs + (kv.id,),
+                                        f"distance of the derived vertex {e} from its known position (mm)",
+                                        gap, thr, relation=c.relation, detail=self._sig)
                 return None
         elif c.kind == FACE:
             kf = b.face[e]
             if kf is not None:
-                ang = line_angle_deg(c.d, kf.d)
-                if not ang < 0.5 * J.k * opt.floor_deg:
-                    defer(c, J.direction_gap, (c, kf), opt.floor_rad, kf.id,
-                          f"angle between the derived and the known plane of face {e} (deg)", ang, True, None)
-                gap = distance_point_plane(c.p, kf.d, kf.p)
-                if not gap < near:
-                    defer(c, J.point_plane_gap, (c, kf), opt.floor_mm, kf.id,
-                          f"distance of the derived plane of face {e} from its known plane (mm)", gap, False, None)
+                bad, thr = (False, 0.0) if line_angle_deg(c.d, kf.d) < 0.5 * J.k * opt.floor_deg else \
+                    self._kfail(c, True, J.direction_gap, kf, opt.floor_rad)
+                if bad:
+                    raise Contradiction(c.rule, c.inputs + (kf.id,),
+                                        f"angle between the derived and the known plane of face {e} (deg)",
+                                        line_angle_deg(c.d, kf.d), math.degrees(thr), detail=self._sig)
+                bad, thr = (False, 0.0) if distance_point_plane(c.p, kf.d, kf.p) < near else \
+                    self._kfail(c, True, J.point_plane_gap, kf, opt.floor_mm)
+                if bad:
+                    raise Contradiction(c.rule, c.inputs + (kf.id,),
+                                        f"distance of the derived plane of face {e} from its known plane (mm)",
+                                        distance_point_plane(c.p, kf.d, kf.p), thr, detail=self._sig)
                 return None
         return b.add(c.kind, e, c.p, c.d, Source("rule", None, c.rule, c.inputs))
-
-    def _defer(self, c, g, facts, floor, known_id, quantity, value, degrees, relation):
-        """Record the kσ test of discrepancy ``g`` over ``facts`` (the candidate ``c`` and a known
-        fact, in the test's order) for :meth:`settle`, with what its contradiction would say and
-        the number of facts known when it was met (GR's state had it stopped there)."""
-        self._deferred.append((g, facts, floor, c.rule, c.inputs + (known_id,), quantity, value, degrees, relation,
-                               len(self.base.facts)))
-
-    def settle(self):
-        """The first deferred test, in the order met, that is a contradiction (:class:`Contradiction`,
-        exactly as the test run in place would have raised it), after rolling the fact base and the
-        trace back to the state GR had when it met that test; None when every deferred test passes.
-        The tests are screened together (:meth:`lp.vss.precision.Precision.screen`); a test the
-        screen does not clear is run alone (:meth:`lp.vss.precision.Precision.exceeds`), which
-        decides it."""
-        tests, J = self._deferred, self.judge
-        if not tests:
-            return None
-        clear = J.screen([(g, facts, floor) for g, facts, floor, *_ in tests])
-        for i, (g, facts, floor, rule, ids, quantity, value, degrees, relation, n) in enumerate(tests):
-            if clear[i]:
-                continue
-            bad, _, _, thr = J.exceeds(g, facts, floor)
-            if bad:
-                self.base.truncate(n)
-                del self.trace[n:]
-                return Contradiction(rule, ids, quantity, value, math.degrees(thr) if degrees else thr,
-                                     relation=relation, detail=self._sig)
-        return None
-
-    def run_settled(self, initial):
-        """:meth:`run`, then :meth:`settle`: the contradiction that stops GR (the first in the order of
-        derivation, deferred or not), or None."""
-        try:
-            self.run(initial)
-        except Contradiction as exc:
-            if self.judge is None:
-                return exc
-            return self.settle() or exc
-        except Exception:
-            # a failure past a deferred contradiction belongs to data GR would not have reached
-            if self.judge is not None:
-                first = self.settle()
-                if first is not None:
-                    return first
-            raise
-        return self.settle() if self.judge is not None else None
 
     def run(self, initial):
         data = deque()
@@ -613,7 +582,11 @@ def reconstruct(model, planes=(), options: GROptions | None = None, facts=()) ->
     covs = [getattr(pl, "cov", None) for pl in planes]
     use_k = opt.k_sigma is not None and planes and all(c is not None for c in covs)
     eng = _Engine(model, opt, covs if use_k else None, prepared)
-    contradiction = eng.run_settled(initial)
+    contradiction = None
+    try:
+        eng.run(initial)
+    except Contradiction as exc:
+        contradiction = exc
     return _result(eng, model, contradiction)
 
 

@@ -143,28 +143,6 @@ class FactBase:
             raise ValueError(f"unknown fact kind {kind!r}")
         return fact
 
-    def truncate(self, n: int) -> None:
-        """Forget the facts with id ``n`` and above (the newest first), so that the indexes are
-        those the base had when it held ``n`` facts (the engine's roll-back to a contradiction found
-        after the fact; :meth:`add` sets each index once, which this undoes)."""
-        facts = self.facts
-        while len(facts) > n:
-            fact = facts.pop()
-            kind, e = fact.kind, fact.element
-            if kind == DIRECTION or kind == LINE:
-                if self.direction[e] is fact:
-                    self.direction[e] = None
-                if kind == LINE and self.line[e] is fact:
-                    self.line[e] = None
-            elif kind == POINT:
-                self.points[e].pop()
-            elif kind == PLANE:
-                self.planes[e].pop()
-            elif kind == VERTEX:
-                self.vertex[e] = None
-            else:
-                self.face[e] = None
-
 
 @dataclass(frozen=True)
 class EOPTables:

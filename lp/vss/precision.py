@@ -35,7 +35,7 @@ import numpy as np
 from lp.vss.facts import LINE, PLANE, POINT, VERTEX
 from lp.vss.rules import Candidate, intersect_line_plane, intersect_lines, intersect_planes, plane_of_lines
 
-__all__ = ["Precision", "SCREEN_MARGIN", "replay", "kernel_jacobian", "discrepancy_jacobian", "false_alarm_probability", "direction_gap", "point_line_gap", "point_gap",
+__all__ = ["Precision", "replay", "kernel_jacobian", "discrepancy_jacobian", "false_alarm_probability", "direction_gap", "point_line_gap", "point_gap",
            "point_plane_gap", "line_line_gap", "cos_between", "sine_between", "distance_between"]
 
 
@@ -43,13 +43,6 @@ __all__ = ["Precision", "SCREEN_MARGIN", "replay", "kernel_jacobian", "discrepan
 #: the second-order terms of a large error along the major axis leak into the minor ones (a
 #: direction's departure of θ along one axis moves it by θ²/2 along another), so the first-order
 #: covariance is not trusted to be thinner than this
-#: :meth:`Precision.screen` clears a test whose stacked Mahalanobis length is below k × (1 − this)
-#: (relative round-off between the stacked and the single computation is some 1e-15; the rest goes
-#: to :meth:`Precision.exceeds`, which decides: the decisions are exceeds()'s)
-SCREEN_MARGIN = 1e-6
-
-_EYE3 = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0))
-
 MINOR_AXIS_RATIO = 0.2
 
 
@@ -541,11 +534,6 @@ class Precision:
         nrm = _length(delta)
         if nrm <= self.k * floor:                       # within the floor: cannot exceed k
             return delta, nrm / floor
-        J = self._discrepancy_sensitivity(g, items, vals, delta)
-        return delta, self._guarded(delta, nrm, J, floor, limit)
-
-    def _discrepancy_sensitivity(self, g, items, vals, delta):
-        """``J = ∂δ/∂z`` (len(δ) × n_z) of discrepancy ``g`` over ``items`` [(fact-like, S)] with values ``vals``."""
         if g is point_gap:                               # ∂δ = [I 0] ∂a − [I 0] ∂b
             (_, Sa), (_, Sb) = items
             J = (Sa[:3] if Sb is None else Sa[:3] - Sb[:3]) if Sa is not None else (
@@ -560,39 +548,34 @@ class Precision:
         else:
             G = discrepancy_jacobian(g, vals)
             J = self._chain(G, items, len(delta)) if G is not None else self._jacobian(g, items)[0]
-        return J
-
-    def _guarded(self, delta, nrm, J, floor, limit):
-        """The guarded Mahalanobis length of ``delta`` (length ``nrm``) with sensitivity ``J``
-        (:meth:`mahalanobis`, whose screen with ``limit`` it applies)."""
         if len(delta) == 1:
             w = float(J[0].dot(J[0]))
             if not math.isfinite(w):
-                return 0.0                        # no first-order precision: not significant
-            return abs(delta[0]) / math.sqrt(w + floor * floor)
+                return delta, 0.0                        # no first-order precision: not significant
+            return delta, abs(delta[0]) / math.sqrt(w + floor * floor)
         if len(delta) == 3:
             C = (J.dot(J.T)).tolist()
             (a, d, e), (_, b, f), (_, _, c) = C
             if not math.isfinite(a + b + c):
-                return 0.0                        # no first-order precision: not significant
+                return delta, 0.0                        # no first-order precision: not significant
             if limit is not None:
                 lo = MINOR_AXIS_RATIO ** 2 * max(a, b, c)
                 bound = nrm / math.sqrt(lo + floor * floor)
                 if bound <= limit:
-                    return bound
+                    return delta, bound
             m = _guarded_mahalanobis3(delta, a, b, c, d, e, f, floor * floor)
             if m is not None:
-                return m
+                return delta, m
             C = np.array(C)
         else:
             if not math.isfinite(float(J.sum())) and not np.isfinite(J).all():
-                return 0.0                        # no first-order precision: not significant
+                return delta, 0.0                        # no first-order precision: not significant
             C = J.dot(J.T)
             if limit is not None:
                 lo = MINOR_AXIS_RATIO ** 2 * float(C.diagonal().max())
                 bound = nrm / math.sqrt(lo + floor * floor)
                 if bound <= limit:
-                    return bound
+                    return delta, bound
         w, U = np.linalg.eigh(C)
         w = w.tolist()
         lo = MINOR_AXIS_RATIO ** 2 * max(max(w), 0.0)
@@ -600,7 +583,7 @@ class Precision:
         m2 = 0.0
         for x, wi in zip((np.array(delta) @ U).tolist(), w):
             m2 += x * x / (max(wi, 0.0, lo) + f2)
-        return math.sqrt(max(m2, 0.0))
+        return delta, math.sqrt(max(m2, 0.0))
 
     def significant(self, g, facts, floor: float, strict: bool = True) -> bool:
         """Whether the quantity ``g`` over ``facts`` (e.g. the sine of the angle of two
@@ -630,151 +613,6 @@ class Precision:
             out = self._T[key] = self._exceeds(g, facts, floor, limit)
         return out
 
-    def screen(self, tests):
-        """For each test ``(g, facts, floor)`` (as :meth:`exceeds` takes them, with the default
-        limit k): True when it certainly passes (m ≤ k), False when :meth:`exceeds` must decide."""
-        k = self.k
-        out = [False] * len(tests)
-        groups = {}                      # len(δ) -> [(index, δ, J, floor)]
-        dirs = []                        # the direction gaps: (index, δ, floor, Ja, Sa, Jb, Sb)
-        pre = []                         # the tests beyond the floor: (index, g, values, δ, floor, items)
-        batch = {}                       # the candidates whose sensitivities are computed together, by rule
-        for i, (g, facts, floor) in enumerate(tests):
-            vals = [(f.kind, f.p, f.d) for f in facts]
-            delta = g(vals)
-            if _length(delta) <= k * floor:              # exceeds()'s own screen: m = |δ| / floor ≤ k
-                out[i] = True
-                continue
-            items = [(f, self._screen_sensitivity(f, batch) if f.__class__ is Candidate else self.sensitivity(f))
-                     for f in facts]
-            pre.append((i, g, vals, delta, floor, items))
-        if batch:
-            done = self._batched_sensitivities(batch)
-            for _, _, _, _, _, items in pre:
-                for j, (f, S) in enumerate(items):
-                    if S is _PENDING:
-                        items[j] = (f, done[(f.rule, f.kind, f.inputs, f.p, f.d)])
-        for i, g, vals, delta, floor, items in pre:
-            if g is direction_gap:        # J = Ja ∂d_a + Jb ∂d_b: the products stacked below
-                (_, Sa), (_, Sb) = items
-                Ja, Jb = _jac_direction_gap3(vals, (Sa is not None, Sb is not None))
-                dirs.append((i, delta, floor, Ja, Sa, Jb, Sb))
-                continue
-            groups.setdefault(len(delta), []).append((i, delta, self._discrepancy_sensitivity(g, items, vals, delta),
-                                                      floor))
-        if dirs:
-            z = np.zeros((3, self.n_z))
-            eye = _EYE3
-            A = np.array([Ja if Sa is not None else eye for _, _, _, Ja, Sa, _, _ in dirs])
-            SA = np.array([Sa[3:] if Sa is not None else z for _, _, _, _, Sa, _, _ in dirs])
-            B = np.array([Jb if Sb is not None else eye for _, _, _, _, _, Jb, Sb in dirs])
-            SB = np.array([Sb[3:] if Sb is not None else z for _, _, _, _, _, _, Sb in dirs])
-            Js = A @ SA + B @ SB
-            groups.setdefault(3, []).extend((i, delta, Js[j], floor) for j, (i, delta, floor, *_) in enumerate(dirs))
-        # all Mahalanobis lengths of one size in one stacked computation; a test is cleared when its
-        # m is below k by a margin far beyond the round-off in which this and exceeds() differ
-        clear_below = k * (1.0 - SCREEN_MARGIN)
-        for r, grp in groups.items():
-            Js = np.array([J for _, _, J, _ in grp])                       # (n, r, n_z)
-            ds = np.array([d for _, d, _, _ in grp], dtype=float)          # (n, r)
-            f2 = np.array([fl * fl for _, _, _, fl in grp])
-            C = Js @ Js.transpose(0, 2, 1)
-            if r == 1:
-                m = np.abs(ds[:, 0]) / np.sqrt(C[:, 0, 0] + f2)
-            else:
-                w, U = np.linalg.eigh(C)
-                lo = MINOR_AXIS_RATIO ** 2 * np.maximum(w.max(axis=1), 0.0)
-                x = np.einsum("ni,nij->nj", ds, U)
-                m = np.sqrt(np.maximum((x * x / (np.maximum(np.maximum(w, 0.0), lo[:, None]) + f2[:, None])).sum(axis=1),
-                                       0.0))
-            ok = (m < clear_below) & np.isfinite(m)
-            for (i, _, _, _), o in zip(grp, ok.tolist()):
-                out[i] = o
-        return out
-
-    def _screen_sensitivity(self, c, batch):
-        """A candidate's sensitivity for :meth:`screen`: the exact one when known, else, for the rules
-        :meth:`_batched_sensitivities` computes together (R4, R5, R9 through two crossed edges), a
-        placeholder filled in by them (their inputs' exact sensitivities first); else the exact one."""
-        key = (c.rule, c.kind, c.inputs, c.p, c.d)
-        S = self._C.get(key, _MISSING)
-        if S is not _MISSING:
-            return S
-        if c.rule in _BATCHED and c.kind != LINE and len(c.inputs) == 2:
-            facts = self.base.facts
-            fa, fb = facts[c.inputs[0]], facts[c.inputs[1]]
-            Sa, Sb = self.sensitivity(fa), self.sensitivity(fb)
-            if Sa is None and Sb is None:
-                return None
-            lst = batch.setdefault(c.rule, {})
-            if key not in lst:
-                lst[key] = (c, fa, Sa, fb, Sb)
-            return _PENDING
-        return self.candidate_sensitivity(c)
-
-    def _batched_sensitivities(self, batch):
-        """{key: S} of the screen's pending candidates (:meth:`_screen_sensitivity`), the kernel
-        Jacobians and their products computed over all candidates of one rule at once (the formulas
-        of :meth:`_copy_kernel`, vectorised; the bits may differ from it by round-off, which is why
-        only :meth:`screen` uses them). R9 candidates whose edges are parallel within their
-        precision (the parallel branch) take :meth:`candidate_sensitivity`."""
-        out = {}
-        nz = self.n_z
-        zero = np.zeros((3, nz))
-        for rule, ents in batch.items():
-            rows = []
-            for key, (c, fa, Sa, fb, Sb) in ents.items():
-                if rule == "R5":
-                    if fa.kind == PLANE:           # the direction first, the plane's normal second
-                        fa, Sa, fb, Sb = fb, Sb, fa, Sa
-                    rows.append((key, fa.d, fb.d, None, None, Sa, Sb, c.d))
-                elif rule == "R4":
-                    rows.append((key, fa.d, fb.d, None, None, Sa, Sb, c.d))
-                else:                              # R9: which line's point, and the branch (as _derived)
-                    p_ref, d_ref = c.p, c.d
-                    if p_ref is not None and fb.p == tuple(p_ref) and fa.p != tuple(p_ref):
-                        fa, Sa, fb, Sb = fb, Sb, fa, Sa
-                    u = _cross(_unit(fa.d), _unit(fb.d))
-                    un = math.sqrt(u[0] * u[0] + u[1] * u[1] + u[2] * u[2])
-                    crossed = d_ref is not None and un > 1e-12 and \
-                        abs(u[0] * d_ref[0] + u[1] * d_ref[1] + u[2] * d_ref[2]) / un > 1 - 1e-9
-                    if not crossed:
-                        out[key] = self.candidate_sensitivity(c)
-                        continue
-                    rows.append((key, fa.d, fb.d, fa.p, fb.p, Sa, Sb, d_ref))
-            if not rows:
-                continue
-            a = np.array([r[1] for r in rows], float)
-            b = np.array([r[2] for r in rows], float)
-            dref = np.array([r[7] for r in rows], float)
-            SA = np.array([zero if r[5] is None else r[5][3:] for r in rows])
-            SB = np.array([zero if r[6] is None else r[6][3:] for r in rows])
-            if rule == "R9":
-                n1 = np.sqrt((a * a).sum(axis=1))
-                n2 = np.sqrt((b * b).sum(axis=1))
-                e1, e2 = a / n1[:, None], b / n2[:, None]
-                cr = np.cross(e1, e2)
-                nc = np.sqrt((cr * cr).sum(axis=1))
-                u = cr / nc[:, None]
-                sg = np.where((u * dref).sum(axis=1) < 0, -1.0, 1.0)
-                A = _v_times_unit_jac(-sg[:, None, None] * _v_m_skew(u, nc, e2), e1, n1)
-                B = _v_times_unit_jac(sg[:, None, None] * _v_m_skew(u, nc, e1), e2, n2)
-            else:
-                cr = np.cross(a, b)
-                nc = np.sqrt((cr * cr).sum(axis=1))
-                u = cr / nc[:, None]
-                sg = np.where((u * dref).sum(axis=1) < 0, -1.0, 1.0)
-                A = -sg[:, None, None] * _v_m_skew(u, nc, b)
-                B = sg[:, None, None] * _v_m_skew(u, nc, a)
-            Sd = np.matmul(A, SA) + np.matmul(B, SB)
-            for j, r in enumerate(rows):
-                S = np.zeros((6, nz))
-                if rule == "R9" and r[5] is not None:
-                    S[:3] = r[5][:3]
-                S[3:] = Sd[j]
-                out[r[0]] = S
-        return out
-
     def _exceeds(self, g, facts, floor, limit):
         vals = [(f.kind, f.p, f.d) for f in facts]
         delta = g(vals)
@@ -787,26 +625,6 @@ class Precision:
             delta, m = self.mahalanobis(g, items, floor, limit if limit > 0 else None, delta, vals)
         thr = nrm * self.k / m if m > 0 else math.inf
         return m > self.k, m, nrm, thr
-
-
-#: the rules whose candidates :meth:`Precision.screen` gives sensitivities computed together
-_BATCHED = frozenset(("R4", "R5", "R9"))
-_PENDING = object()
-
-
-def _v_m_skew(u, n, a):
-    """:func:`_m_skew` over rows: ((I − u uᵀ)/n) [a]× for (m, 3) arrays u, a and (m,) n, (m, 3, 3)."""
-    w = np.cross(u, a)
-    S = np.zeros((len(a), 3, 3))
-    S[:, 0, 1], S[:, 0, 2], S[:, 1, 2] = -a[:, 2], a[:, 1], -a[:, 0]
-    S[:, 1, 0], S[:, 2, 0], S[:, 2, 1] = a[:, 2], -a[:, 1], a[:, 0]
-    return (S - u[:, :, None] * w[:, None, :]) / n[:, None, None]
-
-
-def _v_times_unit_jac(B, u, n):
-    """:func:`_times_unit_jac` over rows: (B − (B u) uᵀ)/n, (m, 3, 3)."""
-    Bu = np.einsum("mij,mj->mi", B, u)
-    return (B - Bu[:, :, None] * u[:, None, :]) / n[:, None, None]
 
 
 def _length(delta):
