@@ -10,8 +10,8 @@ same data (issue 18, item 7: goals cube < 1 ms, t-stiffener < 2 ms per image).
 /tmp/main``, then ``--compare /tmp/main/lp/vss``) runs the GR rows (``--gr-only``) in subprocesses,
 alternately with DIR's ``lp.vss`` (the package's ``__path__`` pointed at DIR: the rest of lp is this
 tree's) and with this tree's, ``--rounds`` times each, and prints both and the ratios (this / DIR,
-from the best round of each: the machine may be shared, a ratio in one session is the figure to
-trust).
+from the lowest median and the fastest run over the rounds: the machine may be shared, a ratio in
+one session is the figure to trust).
 
 Setup: the Table 3/4 scenes of ``lp reproduce breuers`` (lp.experiments.breuers.make_scene: Table 4's
 camera, f = 700 px, 512 × 512 px), the noise-free visible segments of the true object, the model of
@@ -194,7 +194,7 @@ def _compare(a, argv_rest):
             res = subprocess.run(cmd, capture_output=True, text=True, check=True)
             runs[which].append(json.loads(res.stdout.strip().splitlines()[-1]))
     print(f"# GR rows: this tree against {a.compare} ({a.rounds} alternating rounds each, subprocesses; "
-          f"best round's median, fastest-of in brackets, ms; ratio = this / base)")
+          f"the lowest median of the rounds, the fastest run of the rounds in brackets, ms; ratio = this / base)")
     with threadpool_limits(1):
         print(f"# {_threads_line()}")
     print(f"# noisy rows: over {a.noise_draws} draws of seed 2024 (σ = 1 px), {a.noisy_repeats} runs each: "
@@ -202,12 +202,12 @@ def _compare(a, argv_rest):
     for obj in OBJECTS:
         print(f"## {obj}")
         for key, label in GR_ROWS:
-            b = min((r[obj][key] for r in runs["base"]), key=lambda x: x[0])
-            t = min((r[obj][key] for r in runs["this"]), key=lambda x: x[0])
+            b = [min(r[obj][key][j] for r in runs["base"]) for j in (0, 1)]
+            t = [min(r[obj][key][j] for r in runs["this"]) for j in (0, 1)]
             print(f"  {label:38s} base {b[0]:7.3f} ({b[1]:.3f})   this {t[0]:7.3f} ({t[1]:.3f})   "
                   f"ratio {t[0] / b[0]:.2f} ({t[1] / b[1]:.2f})")
-        t = min((r[obj]["planes_gr_noisy"] for r in runs["this"]), key=lambda x: x[0])
-        print(f"  this tree, noisy planes + GR: {_goal(t[0], GOALS_MS[obj])}\n")
+        t = min(r[obj]["planes_gr_noisy"][0] for r in runs["this"])
+        print(f"  this tree, noisy planes + GR: {_goal(t, GOALS_MS[obj])}\n")
     print(json.dumps(runs))
 
 
