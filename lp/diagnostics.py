@@ -23,8 +23,8 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
-from scipy import stats
 
+from lp.distributions import chi2_isf, norm_isf
 from lp.errors import ProblemError
 from lp.kernels import present_function
 from lp.observations import CurvePoints
@@ -107,7 +107,7 @@ def chi2_high(solution: "Solution", alpha: float = CHI2_WARNING_ALPHA) -> list[D
     dof = solution.dof
     if dof <= 0 or not math.isfinite(solution.cost) or solution.chi2_p_value() >= alpha:
         return []
-    upper = float(stats.chi2.isf(alpha, dof))
+    upper = chi2_isf(alpha, dof)
     return [Diagnostic(CHI2_HIGH, (
         f"vᵀPv {solution.cost:.4g} is far above its χ² distribution (bound {upper:.4g} for dof {dof} at "
         f"upper-tail probability {alpha:g}; σ0 {solution.sigma0:.3g}): a false minimum (points on the "
@@ -126,7 +126,7 @@ def points_off_curve(solution: "Solution") -> list[Diagnostic]:
     lat_re, moved = an.reassociate(x, lat)
     if not moved:
         return []
-    k2 = float(stats.norm.isf(BAARDA_ALPHA0 / 2)) ** 2
+    k2 = norm_isf(BAARDA_ALPHA0 / 2) ** 2
     cams = an.cameras(x)
     n, off_px, near_px, drop = 0, 0.0, 0.0, 0.0
     for part, _, _ in an.parts:

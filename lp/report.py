@@ -33,7 +33,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from scipy import stats
+
+from lp.distributions import chi2_ppf, chi2_sf, norm_pdf, norm_ppf, t_ppf
 
 __all__ = [
     "ParameterRow",
@@ -471,8 +472,8 @@ class Report:
         if self.sigma0_scaled:
             if self.dof <= 0:
                 return float("nan")
-            return float(stats.t.ppf(0.975, self.dof))
-        return float(stats.norm.ppf(0.975))
+            return t_ppf(0.975, self.dof)
+        return norm_ppf(0.975)
 
     def _param(self, p: int | str | ParameterRow) -> ParameterRow:
         if isinstance(p, ParameterRow):
@@ -527,13 +528,13 @@ class Report:
             nan = float("nan")
             return {"statistic": cost, "dof": self.dof, "alpha": a, "p_value": nan,
                     "lower": nan, "upper": nan, "passed": False}
-        lower = float(stats.chi2.ppf(a / 2.0, self.dof))
-        upper = float(stats.chi2.ppf(1.0 - a / 2.0, self.dof))
+        lower = chi2_ppf(a / 2.0, self.dof)
+        upper = chi2_ppf(1.0 - a / 2.0, self.dof)
         return {
             "statistic": cost,
             "dof": self.dof,
             "alpha": a,
-            "p_value": float(stats.chi2.sf(cost, self.dof)),
+            "p_value": chi2_sf(cost, self.dof),
             "lower": lower,
             "upper": upper,
             "passed": bool(lower <= cost <= upper),
@@ -571,7 +572,7 @@ class Report:
     @property
     def w_critical(self) -> float:
         """Baarda's critical value of |w| for :data:`BAARDA_ALPHA0` (≈ 3.29)."""
-        return float(stats.norm.ppf(1.0 - BAARDA_ALPHA0 / 2.0))
+        return norm_ppf(1.0 - BAARDA_ALPHA0 / 2.0)
 
     def largest_residuals(self, k: int = 10) -> list[dict]:
         """The ``k`` observations with the largest standardized residual (:meth:`w_max`), largest first.
@@ -1020,7 +1021,7 @@ class Report:
         ax.hist(w, bins=bins, range=(-lim, lim), density=True, color="#7aa6c2", edgecolor="white",
                 label=what)
         x = np.linspace(-lim, lim, 400)
-        ax.plot(x, stats.norm.pdf(x), "k-", lw=1.5, label="N(0, 1)")
+        ax.plot(x, norm_pdf(x), "k-", lw=1.5, label="N(0, 1)")
         c = self.w_critical
         for xc in (-c, c):
             ax.axvline(xc, color="red", ls="--", lw=0.8)

@@ -16,8 +16,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import stats
 
+from lp.distributions import norm_ppf
 from lp.problem import SolveOptions
 
 __all__ = [
@@ -67,7 +67,7 @@ class Rejection:
 
 def baarda_critical(alpha0: float = 0.001) -> float:
     """Two-sided critical value of the w-test at level alpha0 (3.29 for 0.1 %)."""
-    return float(stats.norm.ppf(1 - alpha0 / 2))
+    return norm_ppf(1 - alpha0 / 2)
 
 
 def row_statistics(sol):

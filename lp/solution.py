@@ -2,8 +2,8 @@
 from __future__ import annotations
 
 import numpy as np
-from scipy import stats
 
+from lp.distributions import chi2_sf
 from lp.kernels import present_function
 from lp.observations import CurvePoints, TiePoints
 from lp.report import REDUNDANCY_FLOOR
@@ -350,4 +350,4 @@ class Solution:
 
     def chi2_p_value(self) -> float:
         """Upper-tail probability of vᵀPv under χ²(dof) (global test of the model)."""
-        return float(stats.chi2.sf(self.cost, self.dof))
+        return float(chi2_sf(self.cost, self.dof))

@@ -9,8 +9,11 @@ the same contract:
 - ``add_arguments(parser)``: its options on its argparse sub-parser;
 - ``run(args) -> int``: the command for the parsed ``args``, returning its exit code.
 
-Building the parser imports the command modules; they import the heavy modules (solver, CAD,
-images) inside ``run``, so ``lp --help`` stays fast. :func:`main` dispatches and turns every
+:func:`main` builds the parser of the chosen command alone (:func:`build_parser` with ``only``): only
+that command's module is imported; ``lp --help`` (no command) imports every command module for its
+``HELP`` line. The command modules import the heavy modules (solver, CAD, images) inside ``run``
+(and what only their options need inside ``add_arguments``), so ``lp --help`` and
+``lp COMMAND --help`` stay fast. :func:`main` dispatches and turns every
 :class:`lp.errors.LpError` into one line ``lp: error: <message>`` on stderr with exit code 2.
 
 Exit codes (:data:`lp.errors.EXIT_OK`, :data:`lp.errors.EXIT_NOT_CONVERGED`,
@@ -28,7 +31,7 @@ import sys
 
 from lp.errors import EXIT_ERROR, InputError, LpError, one_line
 
-__all__ = ["main", "build_parser", "error_message", "printable", "COMMANDS", "PROG"]
+__all__ = ["main", "build_parser", "chosen_command", "error_message", "printable", "COMMANDS", "PROG"]
 
 PROG = "lp"
 
@@ -69,6 +72,17 @@ def printable(text: str) -> str:
     return "".join(c if c == " " or c.isprintable() else c.encode("unicode_escape").decode("ascii") for c in text)
 
 
+class _VersionAction(argparse.Action):
+    """``--version``: the distribution's version, looked up (importlib.metadata) only when asked for."""
+
+    def __init__(self, option_strings, dest=argparse.SUPPRESS, default=argparse.SUPPRESS, help=None):
+        super().__init__(option_strings=option_strings, dest=dest, default=default, nargs=0, help=help)
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        print(f"{parser.prog} {_version()}")
+        parser.exit()
+
+
 def _version() -> str:
     try:
         from importlib.metadata import version
@@ -78,18 +92,35 @@ def _version() -> str:
         return "unknown"
 
 
-def build_parser() -> argparse.ArgumentParser:
+def chosen_command(argv) -> str | None:
+    """The command named by the arguments ``argv`` (without the program name): the first argument
+    when it is one of :data:`COMMANDS` (the top-level parser has no option taking a value, so a
+    command comes first or after ``-h``/``--version``), else None."""
+    for arg in argv:
+        if not arg.startswith("-"):
+            return arg if arg in COMMANDS else None
+    return None
+
+
+def build_parser(only: str | None = None, options: bool = True) -> argparse.ArgumentParser:
     """The argument parser of ``lp`` with a sub-parser for every command of :data:`COMMANDS`, whose
-    ``func`` default is that command's ``run``."""
+    ``func`` default is that command's ``run``; with ``only`` (a name of :data:`COMMANDS`) the
+    sub-parser of that command alone, so that only its module is imported. ``options=False`` leaves
+    out the commands' own options (their ``add_arguments``): enough for ``lp --help``, ``lp
+    --version`` and a command name that is not one. Raises ValueError for an ``only`` that is not a
+    command."""
+    if only is not None and only not in COMMANDS:
+        raise ValueError(f"no command {only!r}; the commands are {', '.join(COMMANDS)}")
     parser = argparse.ArgumentParser(prog=PROG, description=DESCRIPTION, epilog=EPILOG,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
+    parser.add_argument("--version", action=_VersionAction, help="show program's version number and exit")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", title="commands")
-    for name in COMMANDS:
+    for name in COMMANDS if only is None else (only,):
         mod = importlib.import_module(f"{__name__}.{name}")
         p = sub.add_parser(name, help=mod.HELP, description=mod.DESCRIPTION, epilog=mod.EPILOG,
                            formatter_class=getattr(mod, "FORMATTER", argparse.RawDescriptionHelpFormatter))
-        mod.add_arguments(p)
+        if options:
+            mod.add_arguments(p)
         p.set_defaults(func=mod.run)
     return parser
 
@@ -102,7 +133,9 @@ def main(argv=None) -> int:
     unreadable scene file print ``lp: error: <message>`` (one line) and give 2; no command prints
     the help on stderr and gives 2; an interrupt (Ctrl-C) prints ``lp: interrupted`` and gives 130.
     """
-    parser = build_parser()
+    argv = sys.argv[1:] if argv is None else list(argv)
+    command = chosen_command(argv)
+    parser = build_parser(command, options=command is not None)
     args = parser.parse_args(argv)
     if not getattr(args, "func", None):
         parser.print_help(sys.stderr)

@@ -20,8 +20,6 @@ import sys
 import tomllib
 from pathlib import Path
 
-import numpy as np
-
 from lp.errors import EXIT_NOT_CONVERGED, EXIT_OK, InputError
 
 METHOD_CHOICES = ("lines", "dlt", "tsai", "zhang", "yakimovsky", "compare")
@@ -220,6 +218,8 @@ def load_data(args) -> tuple[CalibrationData, dict]:
 
 
 def _jsonable(x):
+    import numpy as np
+
     if isinstance(x, dict):
         return {str(k): _jsonable(v) for k, v in x.items()}
     if isinstance(x, (list, tuple)):
@@ -237,6 +237,8 @@ def _jsonable(x):
 
 def result_text(res) -> str:
     """The summary printed by ``lp calibrate METHOD``."""
+    import numpy as np
+
     i = res.intrinsics
     s = res.sigma or {}
     out = [f"[[Calibration: {res.method}]]"]

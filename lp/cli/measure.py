@@ -9,11 +9,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import numpy as np
-
 from lp.cli.inputs import cameras_and_images
 from lp.errors import EXIT_NOT_CONVERGED, EXIT_NOT_TRUSTWORTHY, EXIT_OK, one_line
-from lp.variables import Values
 
 HELP = "measure a CAD part in images: association of edges, robust adjustment, overlays, STEP"
 
@@ -126,7 +123,10 @@ def run(args) -> int:
     """
     import sys
 
+    import numpy as np
+
     from lp.errors import InputError
+    from lp.variables import Values
     from lp.image.association import AssociationOptions
     from lp.image.holds import with_rotation_of
     from lp.image.measure import MeasureOptions, measure

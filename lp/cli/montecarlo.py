@@ -9,7 +9,6 @@ from __future__ import annotations
 import sys
 
 from lp.errors import EXIT_OK, InputError
-from lp.scene.observations import MAX_SIGMA_PX, MIN_SIGMA_PX
 from lp.outputs import claim_stdout, write_output
 
 HELP = "Monte-Carlo study of a simulated scene: predicted σ vs scatter"
@@ -47,6 +46,7 @@ def run(args) -> int:
     on stderr). Returns :data:`lp.errors.EXIT_OK`; raises :class:`lp.errors.InputError` for fewer
     than 3 or more than :data:`MAX_TRIALS` trials, a σ outside the physical range of
     :data:`lp.scene.observations.MAX_SIGMA_PX` or a negative seed."""
+    from lp.scene.observations import MAX_SIGMA_PX, MIN_SIGMA_PX
     from lp.sim.montecarlo import run_montecarlo
 
     if args.trials < 3:

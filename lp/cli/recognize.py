@@ -11,8 +11,6 @@ import sys
 from dataclasses import replace
 from pathlib import Path
 
-import numpy as np
-
 from lp.cli.inputs import cameras_and_images
 from lp.errors import EXIT_NOT_TRUSTWORTHY, EXIT_OK, InputError
 from lp.outputs import claim_stdout, safe_stem, write_output
@@ -111,6 +109,8 @@ def _html(rec, overlays: dict) -> str:
 def run(args) -> int:
     """``lp recognize``: read models, cameras and images, recognise, print and write the results;
     the exit code (0 found, 3 none found or ambiguous)."""
+    import numpy as np
+
     import cv2
 
     from lp.recognition.matching import MatchOptions

@@ -11,9 +11,6 @@ import sys
 from pathlib import Path
 
 from lp.errors import EXIT_OK, InputError
-from lp.scene.observations import MAX_SIGMA_PX, MIN_SPACING_PX
-from lp.scene.reading import MAX_IMAGE_SIZE_PX
-from lp.sim.part import DEFAULT_OUTLIER_PX, IMAGE_MODES
 
 HELP = "simulate observations and images of CAD parts seen by cameras"
 
@@ -46,6 +43,8 @@ errors are printed as one line 'lp: error: FILE: KEY: PROBLEM' and exit with cod
 
 def add_arguments(p) -> None:
     """Add the options of ``lp simulate`` to the argparse parser ``p``."""
+    from lp.sim.part import DEFAULT_OUTLIER_PX, IMAGE_MODES
+
     p.add_argument("part", metavar="PART", help="file with [parts.NAME] tables (.toml, .yaml, .yml)")
     p.add_argument("cameras", metavar="CAMERAS", help="file with [cameras.NAME] tables (may be PART itself)")
     p.add_argument("--out", metavar="DIR", required=True, help="output directory")
@@ -78,6 +77,9 @@ def check_numbers(args) -> None:
     the parsed ``lp simulate`` ``args`` (spacing, sigma, outliers, outlier-px, blur, noise, clutter,
     seed; the physical ranges of docs/scene-format.md "Ranges" and :data:`MAX_BLUR_PX`,
     :data:`MAX_NOISE_GRAY`, :data:`MAX_CLUTTER`); return None when all are in range."""
+    from lp.scene.observations import MAX_SIGMA_PX, MIN_SPACING_PX
+    from lp.scene.reading import MAX_IMAGE_SIZE_PX
+
     def bad(opt, msg):
         raise InputError(None, opt, msg)
 

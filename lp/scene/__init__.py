@@ -4,13 +4,33 @@ options, and writing one (docs/scene-format.md).
 The public face: :func:`load_scene` (a file -> :class:`Scene`) and :func:`scene_from_dict`;
 :func:`load_cameras` and :func:`load_part`, the ``[cameras]`` or one ``[parts.NAME]`` of a file
 alone. The sections are read by the modules of this package, one per job (docs/scene-format.md,
-"Modules").
+"Modules"). The names are loaded on first use (PEP 562), so that importing one module of this
+package (``lp.scene.reading``, ``lp.scene.observations``) does not import all of them.
 """
 from __future__ import annotations
 
-from lp.scene.cameras import CameraSection, load_cameras
-from lp.scene.model import Scene
-from lp.scene.parts import LoadedPart, load_part
-from lp.scene.sections import load_scene, scene_from_dict
+import importlib
+
+#: public name -> the module of this package that defines it
+_API = {
+    "CameraSection": "lp.scene.cameras", "load_cameras": "lp.scene.cameras",
+    "Scene": "lp.scene.model",
+    "LoadedPart": "lp.scene.parts", "load_part": "lp.scene.parts",
+    "load_scene": "lp.scene.sections", "scene_from_dict": "lp.scene.sections",
+}
 
 __all__ = ["Scene", "load_scene", "scene_from_dict", "load_cameras", "CameraSection", "load_part", "LoadedPart"]
+
+
+def __getattr__(name: str):
+    """Load a public name from its module on first use (and keep it in this package's namespace)."""
+    module = _API.get(name)
+    if module is None:
+        raise AttributeError(f"module 'lp.scene' has no attribute {name!r}")
+    value = getattr(importlib.import_module(module), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__():
+    return sorted(set(globals()) | set(__all__))

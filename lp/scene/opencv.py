@@ -13,7 +13,6 @@ from __future__ import annotations
 import re
 from pathlib import Path
 
-import cv2
 import numpy as np
 
 from lp.camera import Camera, Intrinsics, Pose, check_camera_matrix, dist5_from_opencv
@@ -64,6 +63,8 @@ def _check_matrix_sizes(path: Path) -> None:
 
 def _open_for_reading(path: Path) -> cv2.FileStorage:
     """Open ``path`` as a FileStorage, raising InputError if it is missing or does not parse."""
+    import cv2
+
     regular_file(path, None, "camera file", MAX_CAMERA_BYTES)
     _check_matrix_sizes(path)
     try:
@@ -84,6 +85,8 @@ def _short(err: BaseException) -> str:
 
 def _node_array(path: Path, node, key: str) -> np.ndarray:
     """Numbers of a matrix or sequence node as a float array (matrix shape kept, a sequence is 1-D)."""
+    import cv2
+
     if node.isMap():
         try:
             a = node.mat()
@@ -221,6 +224,8 @@ def write_camera_yaml(path, camera_or_intrinsics: Camera | Intrinsics, tvec_dete
         intr, pose = camera_or_intrinsics, None
     else:
         raise TypeError(f"expected Camera or Intrinsics, got {type(camera_or_intrinsics).__name__}")
+    import cv2
+
     fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_WRITE | cv2.FILE_STORAGE_FORMAT_YAML)
     if not fs.isOpened():
         raise OSError(f"cannot open {path} for writing")
