@@ -9,6 +9,8 @@ Frames, pixels and the distortion model are those of docs/conventions.md.
 """
 from __future__ import annotations
 
+import functools
+import threading
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -16,11 +18,12 @@ import scipy.linalg
 
 from lp.camera import INTRINSIC_NAMES, Camera, Intrinsics, Pose
 from lp.errors import ProblemError
+from lp.threads import blas_threads
 
 __all__ = [
     "CalibrationError", "CalibrationResult", "hartley_normalization", "homogeneous", "nearest_rotation",
     "decompose_projection", "median_intrinsics", "with_size", "check_points", "planarity", "COPLANAR_TOL",
-    "projective_null_vector", "point_rms", "reprojection_rms", "TVEC_UNDETERMINED_NOTE",
+    "projective_null_vector", "point_rms", "reprojection_rms", "TVEC_UNDETERMINED_NOTE", "single_threaded",
 ]
 
 #: the note that goes with a view whose translation the data do not determine (``"tvec": null``).
@@ -30,6 +33,27 @@ TVEC_UNDETERMINED_NOTE = ("the translation is not determined: lines alone give t
 
 #: the JSON ``camera`` keys, in the order of the issue (fx, fy, cx, cy, skew, k1, k2, k3, p1, p2).
 CAMERA_KEYS = INTRINSIC_NAMES
+
+
+_single = threading.local()
+
+
+def single_threaded(fn):
+    """Decorate a calibration entry point: ``fn`` runs inside :func:`lp.threads.blas_threads` ``(1)``
+    (its matrices are small: BLAS threads only cost time), the caller's thread settings restored on
+    return. An entry point called from another (Zhang's refinement, ``compare``) runs inside the
+    outer limit without setting its own (threadpoolctl's limit costs about a millisecond each time)."""
+    @functools.wraps(fn)
+    def wrapper(*args, **kwargs):
+        if getattr(_single, "depth", 0):
+            return fn(*args, **kwargs)
+        _single.depth = 1
+        try:
+            with blas_threads(1):
+                return fn(*args, **kwargs)
+        finally:
+            _single.depth = 0
+    return wrapper
 
 
 class CalibrationError(ProblemError):
@@ -271,7 +295,7 @@ def projective_null_vector(src: np.ndarray, dst: np.ndarray, what: str) -> np.nd
     A[0::2, 2 * k:] = -dst[:, :1] * src
     A[1::2, k:2 * k] = src
     A[1::2, 2 * k:] = -dst[:, 1:2] * src
-    _, s, vt = np.linalg.svd(A)
+    _, s, vt = np.linalg.svd(A, full_matrices=False)  # vt alone: no 2N x 2N U
     if s[-2] <= 1e-12 * s[0]:
         raise CalibrationError(what)
     return vt[-1]

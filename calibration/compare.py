@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from lp.calibration.common import CalibrationError, CalibrationResult, point_rms
+from lp.calibration.common import single_threaded, CalibrationError, CalibrationResult, point_rms
 from lp.calibration.data import CalibrationData
 
 __all__ = [
@@ -36,6 +36,7 @@ COLUMNS = (
 )
 
 
+@single_threaded
 def run_method(method: str, data: CalibrationData, model=None, equal_f: bool = False, line_terms=None,
                use_lines: bool = True, scale_by_sigma0: bool = True, ml: bool = False,
                fix_principal_point: bool = False) -> CalibrationResult:
@@ -209,6 +210,7 @@ class Comparison:
         return page
 
 
+@single_threaded
 def compare(data: CalibrationData, methods=METHODS, model=None, line_terms=None, equal_f: bool = False) -> Comparison:
     """Run every method of ``methods`` on ``data`` (refined with ``model`` when given) and tabulate them.
 

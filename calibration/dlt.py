@@ -18,7 +18,7 @@ import numpy as np
 
 from lp.camera import Camera
 
-from lp.calibration.common import (point_rms, projective_null_vector, COPLANAR_TOL, CalibrationError, CalibrationResult, check_points, decompose_projection,
+from lp.calibration.common import (single_threaded, point_rms, projective_null_vector, COPLANAR_TOL, CalibrationError, CalibrationResult, check_points, decompose_projection,
                      hartley_normalization, homogeneous, median_intrinsics, planarity, with_size)
 from lp.calibration.data import CalibrationData
 
@@ -50,6 +50,7 @@ def dlt_matrix(X, q) -> np.ndarray:
     return P
 
 
+@single_threaded
 def calibrate_dlt(data: CalibrationData, views=None) -> CalibrationResult:
     """DLT on every view of ``data`` with control points: per view ``P`` -> ``K, R, t``; the result's
     intrinsics are the median over views (each view's own in ``view_intrinsics``)."""

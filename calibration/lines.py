@@ -45,7 +45,7 @@ import scipy.optimize
 
 from lp.camera import Intrinsics, Pose, undistort_normalized
 
-from lp.calibration.common import (TVEC_UNDETERMINED_NOTE, CalibrationError, CalibrationResult, median_intrinsics,
+from lp.calibration.common import (single_threaded, TVEC_UNDETERMINED_NOTE, CalibrationError, CalibrationResult, median_intrinsics,
                                    nearest_rotation, point_rms)
 from lp.calibration.data import AXES, CalibrationData, Segment
 
@@ -596,6 +596,7 @@ def translation_from_points(intr: Intrinsics, R, vp) -> Pose:
     return _pose_from_anchor(intr.K(), np.asarray(R, float), intr, anchor)
 
 
+@single_threaded
 def calibrate_view_lines(indexed_segments, points=None, size=None, terms=SEED_TERMS, iterations: int = 10,
                          threshold_px: float = 2.0, anchor=None, view: str = "view") -> tuple:
     """The line method for one view: ``(Intrinsics, Pose, details)``.
@@ -750,6 +751,7 @@ def calibrate_view_lines(indexed_segments, points=None, size=None, terms=SEED_TE
     return intr, pose, details, notes
 
 
+@single_threaded
 def calibrate_lines(data: CalibrationData, terms=SEED_TERMS, iterations: int = 10, threshold_px: float = 2.0,
                     views=None) -> CalibrationResult:
     """The line method (seed 002 §4.1) on every view of ``data`` that has segments.

@@ -14,7 +14,8 @@ The :class:`RefineResult` gives the σ of the intrinsics, σ0, per-view RMS, the
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
+from functools import partial
 
 import numpy as np
 
@@ -24,7 +25,7 @@ from lp.observations import ControlPoints, CurvePoints, View
 from lp.problem import Problem, SolveOptions
 from lp.variables import IntrinsicsVar, LineVar, PoseVar, Values
 
-from lp.calibration.common import CalibrationError, point_rms
+from lp.calibration.common import single_threaded, CalibrationError, point_rms
 
 __all__ = [
     "refine", "refine_result", "RefineResult", "parse_model", "known_correlation", "line_points_of",
@@ -88,7 +89,10 @@ class RefineResult:
     """The refined calibration and its precision (see the module docstring)."""
 
     solution: object
-    report: object
+    #: the core's report (:class:`lp.report.Report`), None, or a function of no arguments returning it,
+    #: called on the first use of :attr:`report` (its warnings, lp.diagnostics, cost a linearization per
+    #: free parameter: a calibration that never shows them does not pay for them)
+    report_source: object
     intrinsics: Intrinsics
     poses: list
     view_names: list
@@ -99,6 +103,16 @@ class RefineResult:
     correlations: list = field(default_factory=list)
     largest: list = field(default_factory=list)
     converged: bool = True
+    #: (M, 2) pixel residuals (predicted − observed) of every observation, the report's ``residual_px``;
+    #: None when the report was not built
+    residual_px: np.ndarray | None = None
+
+    @property
+    def report(self):
+        """The core's report of the refinement (None when it was not built); built on first use."""
+        if callable(self.report_source):
+            self.report_source = self.report_source()
+        return self.report_source
 
     def to_text(self, n_residuals: int = 10) -> str:
         """The core's report text followed by the flagged correlations of the intrinsics."""
@@ -117,6 +131,7 @@ class RefineResult:
                 "correlations": list(self.correlations), "largest_residuals": list(self.largest)}
 
 
+@single_threaded
 def refine(intrinsics: Intrinsics, poses, view_names, points: dict, model=("k1", "k2"), line_points=None,
            sigma_px: float = 1.0, equal_f: bool = False, truth=None, scale_by_sigma0: bool = True,
            options: SolveOptions | None = None, threshold: float = 0.9, with_report: bool = True) -> RefineResult:
@@ -167,7 +182,8 @@ def refine(intrinsics: Intrinsics, poses, view_names, points: dict, model=("k1",
         tvals[iv] = IntrinsicsVar.value_from(truth[0])
         for v, p in zip(views, truth[1]):
             tvals[v.pose] = PoseVar.value_from_pose(p)
-    rep = sol.report(truth=tvals, scale_by_sigma0=scale_by_sigma0) if with_report else None
+    # the tables now, the warnings (lp.diagnostics.diagnose) when the report is first used
+    rep = sol.report(truth=tvals, scale_by_sigma0=scale_by_sigma0, diagnose=False) if with_report else None
     intr = Intrinsics.from_vector(sol.values[iv], width=intrinsics.width, height=intrinsics.height)
     new_poses = [Pose(*PoseVar.split(sol.values[v.pose])) for v in views]
     s = sol.sigma(iv, scale_by_sigma0)
@@ -184,8 +200,16 @@ def refine(intrinsics: Intrinsics, poses, view_names, points: dict, model=("k1",
         # OpenCV's RMS per view (the core's image table gives the RMS over both coordinates, √2 less)
         view_rms = {im.name: point_rms(np.asarray(rep.residual_px)[vn == im.name]) for im in rep.images}
         largest = rep.largest_residuals(10)
-    return RefineResult(sol, rep, intr, new_poses, list(view_names), model, sigma, float(sol.sigma0), view_rms,
-                        corr, largest, bool(sol.converged))
+    return RefineResult(sol, None if rep is None else partial(_with_warnings, rep, sol), intr, new_poses, list(view_names), model, sigma, float(sol.sigma0), view_rms,
+                        corr, largest, bool(sol.converged), None if rep is None else rep.residual_px)
+
+
+def _with_warnings(report, solution):
+    """``report`` with the warnings of :func:`lp.diagnostics.diagnose` of ``solution`` (what
+    ``solution.report()`` gives)."""
+    from lp.diagnostics import diagnose
+
+    return replace(report, warnings=diagnose(solution))
 
 
 def line_points_of(data, view_names) -> dict:
@@ -201,6 +225,7 @@ def line_points_of(data, view_names) -> dict:
     return out
 
 
+@single_threaded
 def refine_result(result, data, model=("k1", "k2"), equal_f: bool = False, use_lines: bool = True,
                   scale_by_sigma0: bool = True, truth=None, options=None):
     """Refine a :class:`lp.calibration.common.CalibrationResult` on all of ``data`` (control points of its
@@ -212,6 +237,6 @@ def refine_result(result, data, model=("k1", "k2"), equal_f: bool = False, use_l
     lp_ = line_points_of(data, result.view_names) if use_lines else None
     rr = refine(result.intrinsics, result.poses, result.view_names, data.points, model, lp_, data.sigma_px,
                 equal_f, truth, scale_by_sigma0, options)
-    r = rr.solution.observation_statistics()["r_px"]
+    r = rr.residual_px if rr.residual_px is not None else rr.solution.observation_statistics()["r_px"]
     return CalibrationResult(result.method, rr.intrinsics, rr.poses, result.view_names, point_rms(r), None,
                              dict(result.details), list(result.notes), rr)

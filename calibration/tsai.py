@@ -39,7 +39,7 @@ import scipy.optimize
 from lp.camera import Camera, Intrinsics, Pose
 from lp.rotations import exp_so3, log_so3
 
-from lp.calibration.common import (point_rms, COPLANAR_TOL, CalibrationError, CalibrationResult, check_points, median_intrinsics,
+from lp.calibration.common import (single_threaded, point_rms, COPLANAR_TOL, CalibrationError, CalibrationResult, check_points, median_intrinsics,
                      nearest_rotation, planarity)
 from lp.calibration.data import CalibrationData
 
@@ -257,6 +257,7 @@ def tsai_to_camera(params: dict, width=None, height=None, rho_max=None) -> tuple
     return Camera(intr, Pose(R, -R.T @ np.asarray(params["T"], float))), err * max(fx, fy)
 
 
+@single_threaded
 def calibrate_tsai(data: CalibrationData, views=None, pixel_size=None, center=None, refine: bool = True) -> CalibrationResult:
     """Tsai's calibration of every view with control points (coplanar or not, detected per view).
 

@@ -27,7 +27,7 @@ import numpy as np
 
 from lp.camera import Camera, Intrinsics, Pose
 
-from lp.calibration.common import (point_rms, COPLANAR_TOL, CalibrationError, CalibrationResult, check_points, median_intrinsics,
+from lp.calibration.common import (single_threaded, point_rms, COPLANAR_TOL, CalibrationError, CalibrationResult, check_points, median_intrinsics,
                      nearest_rotation, planarity, with_size)
 from lp.calibration.data import CalibrationData
 
@@ -94,6 +94,7 @@ def camera_to_cahv(camera: Camera) -> dict:
     return {"C": C.copy(), "A": M[2].copy(), "H": M[0].copy(), "V": M[1].copy()}
 
 
+@single_threaded
 def calibrate_yakimovsky(data: CalibrationData, views=None) -> CalibrationResult:
     """Linear CAHV calibration of every view with control points, converted to the core's camera."""
     names = [v for v in (views or list(data.points))]

@@ -27,7 +27,7 @@ import scipy.optimize
 
 from lp.camera import Camera, Intrinsics, Pose
 
-from lp.calibration.common import (point_rms, projective_null_vector, COPLANAR_TOL, CalibrationError, CalibrationResult, hartley_normalization, homogeneous,
+from lp.calibration.common import (single_threaded, point_rms, projective_null_vector, COPLANAR_TOL, CalibrationError, CalibrationResult, hartley_normalization, homogeneous,
                      nearest_rotation, planarity)
 from lp.calibration.data import CalibrationData, ViewPoints
 
@@ -56,7 +56,20 @@ def homography(xy, q, refine: bool = True) -> np.ndarray:
             p = X @ np.r_[h, 1.0].reshape(3, 3).T
             return (p[:, :2] / p[:, 2:3] - q).ravel()
 
-        sol = scipy.optimize.least_squares(fun, H.ravel()[:8], method="lm", xtol=1e-15, ftol=1e-15, gtol=1e-15)
+        def jac(h):
+            # u = (h0 x + h1 y + h2) / w, v = (h3 x + h4 y + h5) / w, w = h6 x + h7 y + 1
+            p = X @ np.r_[h, 1.0].reshape(3, 3).T
+            w = p[:, 2:3]
+            uv = p[:, :2] / w
+            Xw = X / w
+            J = np.zeros((len(X), 2, 8))
+            J[:, 0, 0:3] = Xw
+            J[:, 1, 3:6] = Xw
+            J[:, :, 6:8] = -uv[:, :, None] * Xw[:, None, :2]
+            return J.reshape(-1, 8)
+
+        sol = scipy.optimize.least_squares(fun, H.ravel()[:8], jac=jac, method="lm", xtol=1e-15, ftol=1e-15,
+                                           gtol=1e-15)
         H = np.r_[sol.x, 1.0].reshape(3, 3)
     return H
 
@@ -213,6 +226,7 @@ def zhang_closed_form(data: CalibrationData, views=None, zero_skew=None) -> tupl
                                              "K_closed_form": K.tolist(), "k_linear": k.tolist()}
 
 
+@single_threaded
 def calibrate_zhang(data: CalibrationData, terms=("k1", "k2"), refine: bool = True, views=None,
                     zero_skew=None, equal_f: bool = False, options=None, line_points=None) -> CalibrationResult:
     """Zhang's method on the views of ``data`` with control points: closed form, then (``refine``) the
@@ -237,7 +251,7 @@ def calibrate_zhang(data: CalibrationData, terms=("k1", "k2"), refine: bool = Tr
     if "k2" not in t:
         start.k2 = 0.0
     rr = core_refine(start, poses, names, data.points, t, line_points, data.sigma_px, equal_f, None, True, options)
-    r = rr.solution.observation_statistics()["r_px"]
+    r = rr.residual_px if rr.residual_px is not None else rr.solution.observation_statistics()["r_px"]
     det["closed_form_rms_px"] = rms
     return CalibrationResult("zhang", rr.intrinsics, rr.poses, names, point_rms(r),
                              None, det, notes, rr)

@@ -274,12 +274,15 @@ class Solution:
         return rows
 
     # -- report -------------------------------------------------------------------------------
-    def report(self, truth: Values | None = None, scale_by_sigma0: bool = True, alpha: float = 0.05):
+    def report(self, truth: Values | None = None, scale_by_sigma0: bool = True, alpha: float = 0.05,
+               diagnose: bool = True):
         """The precision report (lp.report.Report) of this solution.
 
         ``truth``: known values (simulation) to show errors and error/σ. ``scale_by_sigma0``: σ's are
         a posteriori (× σ0) when True, a priori when False; the report says which. Its ``warnings``
-        are :func:`lp.diagnostics.diagnose` of this solution.
+        are :func:`lp.diagnostics.diagnose` of this solution; ``diagnose=False`` leaves them empty
+        (the diagnosis re-linearizes the problem for every free parameter: a caller that needs the
+        report's tables now and its warnings only perhaps adds ``diagnose(solution)`` later).
         """
         from lp.report import ImageRow, IterationRow, ParameterRow, Report
 
@@ -333,9 +336,12 @@ class Solution:
             images.append(ImageRow(name=v.name, n=int(sel.sum()), rms_px=rms, width=v.width, height=v.height))
         log = [IterationRow(l.iteration, l.cost, l.step_norm, l.damping, l.accepted, l.reassociated) for l in self.log]
         und = []
-        from lp.diagnostics import diagnose
+        if diagnose:
+            from lp.diagnostics import diagnose as diagnosis
 
-        warnings = diagnose(self)
+            warnings = diagnosis(self)
+        else:
+            warnings = []
         return Report(
             converged=self.converged, iterations=self.iterations, message=self.message,
             sigma0=self.sigma0, dof=self.dof, cost=self.cost, sigma0_scaled=bool(scale_by_sigma0),
