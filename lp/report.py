@@ -907,7 +907,9 @@ class Report:
     @staticmethod
     def _png(fig) -> str:
         buf = io.BytesIO()
-        fig.savefig(buf, format="png", dpi=90, bbox_inches="tight")
+        # zlib level 1: the figures are flat colours and text, a few per cent larger than at the default
+        # level 6 and encoded several times faster
+        fig.savefig(buf, format="png", dpi=90, bbox_inches="tight", pil_kwargs={"compress_level": 1})
         fig.clf()
         return base64.b64encode(buf.getvalue()).decode("ascii")
 
@@ -1018,8 +1020,9 @@ class Report:
         one = int(self.one_component.sum())
         what = (f"w, {w.size} values: one per curve point ({one}), two per other point"
                 if one else f"w, {w.size} components")
-        ax.hist(w, bins=bins, range=(-lim, lim), density=True, color="#7aa6c2", edgecolor="white",
-                label=what)
+        # one filled outline instead of a rectangle per bin (the same bins and densities as ax.hist)
+        density, edges = np.histogram(w, bins=bins, range=(-lim, lim), density=True)
+        ax.stairs(density, edges, fill=True, color="#7aa6c2", label=what)
         x = np.linspace(-lim, lim, 400)
         ax.plot(x, norm_pdf(x), "k-", lw=1.5, label="N(0, 1)")
         c = self.w_critical
@@ -1048,10 +1051,14 @@ class Report:
         if n <= 40:
             labels = self.free_labels
             fs = 8 if n <= 20 else 6
-            ax.set_xticks(range(n))
-            ax.set_xticklabels(labels, rotation=90, fontsize=fs)
-            ax.set_yticks(range(n))
-            ax.set_yticklabels(labels, fontsize=fs)
+            # the parameters' names as plain texts beside the rows and columns: a tick per label costs
+            # five artists (two marks, a grid line, two labels) for nothing shown
+            ax.set_xticks([])
+            ax.set_yticks([])
+            below, left = ax.get_xaxis_transform(), ax.get_yaxis_transform()
+            for i, label in enumerate(labels):
+                ax.text(i, -0.01, label, transform=below, rotation=90, ha="center", va="top", fontsize=fs)
+                ax.text(-0.01, i, label, transform=left, ha="right", va="center", fontsize=fs)
         else:
             ax.set_xlabel("free parameter index")
             ax.set_ylabel("free parameter index")
