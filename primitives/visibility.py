@@ -27,7 +27,7 @@ import numpy as np
 from lp.camera import Camera
 
 __all__ = [
-    "VISIBILITY_TOL_PX", "ALIGN_DEG", "DENSE_SAMPLES", "PLACEMENTS", "CHUNK_PAIRS",
+    "VISIBILITY_TOL_PX", "ALIGN_DEG", "DENSE_SAMPLES", "PLACEMENTS", "CHUNK_PAIRS", "SEGMENT_BLOCK",
     "edge_label", "in_image", "dist_to_polylines", "spaced_index", "placed_t", "nearest_phase", "curve_points",
     "CurveTests", "sample_curve",
     "FeatureSamples", "OutlineSamples", "Visibility", "visible_samples", "outline_samples", "match_outline",
@@ -61,6 +61,10 @@ PLACEMENTS = ("fit", "exact", "stratified")
 #: this many spacings (a curve that crosses the camera's plane projects to millions of pixels) is a
 #: ValueError, not hours and gigabytes of samples that all fall outside the image.
 MAX_CURVE_SAMPLES = 20_000_000
+
+#: segments per bounding box of :func:`dist_to_polylines`: the points farther from a block's box than
+#: from the segments seen so far skip the block
+SEGMENT_BLOCK = 32
 
 #: at most this many (point, segment) pairs per block of :func:`dist_to_polylines`: its temporaries
 #: are about 15 float64 per pair, so a block takes ≤ 32 MiB whatever the numbers of points and segments.
@@ -98,7 +102,9 @@ def dist_to_polylines(p: np.ndarray, polylines: list, tangents: np.ndarray | Non
     ``tangents`` (N, d), optional: then only the segments of non-zero length whose direction is within
     ``align_deg`` degrees of the point's tangent (either sense) count for that point. The points and
     segments are taken in blocks of at most ``chunk_pairs`` (point, segment) pairs, so memory stays
-    bounded (:data:`CHUNK_PAIRS`: ≤ 32 MiB); the result does not depend on the block size.
+    bounded (:data:`CHUNK_PAIRS`: ≤ 32 MiB), and of at most :data:`SEGMENT_BLOCK` segments, which a
+    point skips when it is farther from their bounding box than from the segments seen before; the
+    result does not depend on the block sizes.
     """
     p = np.asarray(p, float)
     best = np.full(len(p), np.inf)
@@ -121,18 +127,25 @@ def dist_to_polylines(p: np.ndarray, polylines: list, tangents: np.ndarray | Non
             u = ab / np.sqrt(L2)[:, None]
         else:
             L2 = np.where(L2 > 0, L2, 1.0)
-        kc = max(1, min(len(a), chunk_pairs))
+        kc = max(1, min(len(a), chunk_pairs, SEGMENT_BLOCK))
         nc = max(1, chunk_pairs // kc)
         for k0 in range(0, len(a), kc):
             ak, abk, L2k = a[k0:k0 + kc], ab[k0:k0 + kc], L2[k0:k0 + kc]
-            for n0 in range(0, len(p), nc):
-                w = p[n0:n0 + nc, None, :] - ak[None, :, :]
+            # the points that can come nearer than their best so far: the distance to the block's
+            # bounding box is a lower bound of the distance to its segments (kept with a margin of
+            # 1e-9 relative, so that round-off never drops a pair that counts)
+            ends = np.concatenate([ak, ak + abk])
+            gap = np.maximum(np.maximum(ends.min(axis=0) - p, p - ends.max(axis=0)), 0.0)
+            near = np.flatnonzero(np.sqrt(np.einsum("ij,ij->i", gap, gap)) * (1.0 - 1e-9) < best)
+            for n0 in range(0, len(near), nc):
+                rows = near[n0:n0 + nc]
+                w = p[rows, None, :] - ak[None, :, :]
                 s = np.clip(np.einsum("nkj,kj->nk", w, abk) / L2k, 0.0, 1.0)
                 d = np.linalg.norm(w - s[..., None] * abk[None], axis=-1)
                 if tangents is not None:
-                    cosang = np.abs(T[n0:n0 + nc] @ u[k0:k0 + kc].T)
+                    cosang = np.abs(T[rows] @ u[k0:k0 + kc].T)
                     d = np.where(cosang >= cmin, d, np.inf)
-                best[n0:n0 + nc] = np.minimum(best[n0:n0 + nc], d.min(axis=1))
+                best[rows] = np.minimum(best[rows], d.min(axis=1))
     return best
 
 
