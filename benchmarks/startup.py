@@ -2,6 +2,14 @@
 
     .venv/bin/python benchmarks/startup.py                 # 5 repeats of everything
     .venv/bin/python benchmarks/startup.py --repeats 9 --no-step
+    .venv/bin/python benchmarks/startup.py --baseline /tmp/lp-main   # the same, against another copy of lp
+
+``--baseline DIR``: a copy of the repository (``git archive main | tar -x -C DIR``, then
+``ln -s ../primitives DIR/lp/primitives`` and ``ln -s ../calibration DIR/lp/calibration``, as the
+package's ``package-dir`` maps them) run by the same interpreter with ``PYTHONPATH=DIR``, each
+measurement alternating with this tree's, so that the ratio ``baseline / this`` comes from one run.
+Every process runs in a temporary directory (absolute paths), so that the current directory does not
+decide which ``lp`` is imported.
 
 Each figure is the median (and the fastest) of ``--repeats`` fresh processes, wall seconds:
 
@@ -80,12 +88,21 @@ print(json.dumps(marks))
 '''
 
 
-def timed(cmd, repeats: int, env=None) -> list[float]:
-    out = []
+def environ(pythonpath: str | None) -> dict:
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
+    if pythonpath:
+        env["PYTHONPATH"] = pythonpath
+    return env
+
+
+def timed(cmd, repeats: int, envs: dict, cwd) -> dict[str, list[float]]:
+    """Wall seconds of ``repeats`` runs of ``cmd`` under each environment of ``envs``, alternating."""
+    out = {k: [] for k in envs}
     for _ in range(repeats):
-        t = time.perf_counter()
-        subprocess.run(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, check=False, env=env, cwd=ROOT)
-        out.append(time.perf_counter() - t)
+        for k, env in envs.items():
+            t = time.perf_counter()
+            subprocess.run(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, check=False, env=env, cwd=cwd)
+            out[k].append(time.perf_counter() - t)
     return out
 
 
@@ -107,55 +124,67 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--no-step", action="store_true", help="the README job without --step")
+    ap.add_argument("--baseline", metavar="DIR", help="another copy of the repository to compare with (see above)")
     args = ap.parse_args()
     header()
     py = sys.executable
     lp_bin = str(Path(py).with_name("lp"))
     lp_cmd = [lp_bin] if Path(lp_bin).exists() else [py, "-m", "lp.cli"]
+    envs = {"this": environ(None)}
+    if args.baseline:
+        envs["baseline"] = environ(str(Path(args.baseline).resolve()))
     rows, figures = [], {}
 
-    def row(label, ts):
-        rows.append((label, statistics.median(ts), min(ts)))
-        figures[label] = round(statistics.median(ts), 3)
+    def row(label, ts: dict):
+        rows.append((label, {k: (statistics.median(v), min(v)) for k, v in ts.items()}))
+        figures[label] = {k: round(statistics.median(v), 3) for k, v in ts.items()}
 
-    row("python -c pass", timed([py, "-c", "pass"], args.repeats))
-    for mod in ("lp", "lp.solution", "lp.cli"):
-        row(f"import {mod}", timed([py, "-c", f"import {mod}"], args.repeats))
-    row("lp --help", timed(lp_cmd + ["--help"], args.repeats))
-    for c in COMMANDS:
-        row(f"lp {c} --help", timed(lp_cmd + [c, "--help"], args.repeats))
-
+    scene = str(ROOT / "fixtures" / "table11.toml")
     with tempfile.TemporaryDirectory() as tmp:
+        row("python -c pass", timed([py, "-c", "pass"], args.repeats, envs, tmp))
+        for mod in ("lp", "lp.solution", "lp.cli"):
+            row(f"import {mod}", timed([py, "-c", f"import {mod}"], args.repeats, envs, tmp))
+        row("lp --help", timed(lp_cmd + ["--help"], args.repeats, envs, tmp))
+        for c in COMMANDS:
+            row(f"lp {c} --help", timed(lp_cmd + [c, "--help"], args.repeats, envs, tmp))
+
         out = {k: str(Path(tmp) / f"table11.{k}") for k in ("json", "html", "step")}
-        job = lp_cmd + ["adjust", "fixtures/table11.toml", "--quiet", "--json", out["json"], "--html", out["html"]]
+        job = lp_cmd + ["adjust", scene, "--quiet", "--json", out["json"], "--html", out["html"]]
         if not args.no_step:
             job += ["--step", out["step"]]
-        subprocess.run(job, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, cwd=ROOT)  # fills the kernel cache
-        row("README job (warm)", timed(job, args.repeats))
-        stages: dict[str, list[float]] = {}
-        staged = [py, "-c", STAGED, "fixtures/table11.toml", out["json"], out["html"]]
-        if not args.no_step:
-            staged.append(out["step"])
+        for env in envs.values():  # fills the kernel cache
+            subprocess.run(job, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, cwd=tmp, env=env)
+        row("README job (warm)", timed(job, args.repeats, envs, tmp))
+        staged = [py, "-c", STAGED, scene, out["json"], out["html"]] + ([] if args.no_step else [out["step"]])
+        stages: dict[str, dict[str, list[float]]] = {}
         for _ in range(args.repeats):
-            res = subprocess.run(staged, capture_output=True, text=True, cwd=ROOT)
-            if res.returncode != 0:
-                print(res.stderr[-2000:], file=sys.stderr)
-                return 1
-            for k, v in json.loads(res.stdout.strip().splitlines()[-1]).items():
-                stages.setdefault(k, []).append(v)
-        for k, ts in stages.items():
-            row(f"  stage: {k}", ts)
-        row("  stages, sum", [sum(v[i] for v in stages.values()) for i in range(args.repeats)])
+            for k, env in envs.items():
+                res = subprocess.run(staged, capture_output=True, text=True, cwd=tmp, env=env)
+                if res.returncode != 0:
+                    print(res.stderr[-2000:], file=sys.stderr)
+                    return 1
+                marks = json.loads(res.stdout.strip().splitlines()[-1])
+                marks["stages, sum"] = sum(marks.values())
+                for stage, v in marks.items():
+                    stages.setdefault(stage, {e: [] for e in envs}).setdefault(k, []).append(v)
+        for stage, ts in stages.items():
+            row(f"  stage: {stage}", ts)
 
-    print(f"\n{'what':<36} {'median s':>9} {'fastest s':>10}")
-    for label, med, best in rows:
-        print(f"{label:<36} {med:>9.3f} {best:>10.3f}")
-    helps = [v for k, v in figures.items() if k.endswith("--help")]
-    print(f"\nslowest --help {max(helps):.3f} s (goal < 0.5 s); README job warm {figures['README job (warm)']:.3f} s "
-          f"(goal <= 3 s); HTML {figures.get('  stage: report HTML', float('nan')):.3f} s (goal <= 0.5 s)")
+    names = list(envs)
+    head = f"{'what':<36}" + "".join(f" {n + ' median s':>18} {n + ' fastest':>15}" for n in names)
+    print("\n" + head + (f" {'baseline/this':>14}" if len(names) > 1 else ""))
+    for label, per in rows:
+        line = f"{label:<36}" + "".join(f" {per[n][0]:>18.3f} {per[n][1]:>15.3f}" for n in names if n in per)
+        if len(names) > 1 and all(n in per for n in names):
+            line += f" {per['baseline'][0] / per['this'][0]:>14.2f}"
+        print(line)
+    this = {k: v["this"] for k, v in figures.items() if "this" in v}
+    helps = [v for k, v in this.items() if k.endswith("--help")]
+    print(f"\nthis tree: slowest --help {max(helps):.3f} s (goal < 0.5 s); README job warm "
+          f"{this['README job (warm)']:.3f} s (goal <= 3 s); HTML {this.get('  stage: report HTML', float('nan')):.3f} s "
+          f"(goal <= 0.5 s)")
     print(json.dumps(figures))
     return 0
-
 
 if __name__ == "__main__":
     raise SystemExit(main())

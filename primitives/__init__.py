@@ -1,12 +1,25 @@
 """Parametric geometry of CAD-defined parts: surfaces, solids (as adjustment variables), the curves
-of their edges and intersections, and their outlines (docs/primitives.md)."""
-from lp.primitives.surfaces import KINDS, REF_DIRECTION, Surface, gradient, implicit
-from lp.primitives.solids import (BoxVar, CylinderVar, EllipsoidVar, FrustumVar, PlaneVar, SphereVar, SpheroidVar,
-                     angles_from_rotation, rotation_from_angles)
-from lp.primitives.curves import (CylinderCylinderCurve, CylinderCylinderVar, EllipseCurve, EllipseVar, PlaneConeCurve,
-                     PlaneCylinderCurve, PlaneCylinderVar, PlanePlaneLine, PlaneSphereCircle, SphereSphereCircle,
-                     SurfaceCurve)
-from lp.primitives.outlines import ConeOutline, CylinderOutline, EllipsoidOutline, SphereOutline
+of their edges and intersections, and their outlines (docs/primitives.md).
+
+The names of :data:`__all__` are loaded from their modules on first use (PEP 562), so that importing
+one module of this package (``lp.primitives.visibility``, ``lp.primitives.csg``) does not import the
+others and casadi with them.
+"""
+from __future__ import annotations
+
+import importlib
+
+_MODULES = {
+    "lp.primitives.surfaces": ("KINDS", "REF_DIRECTION", "Surface", "gradient", "implicit"),
+    "lp.primitives.solids": ("BoxVar", "CylinderVar", "EllipsoidVar", "FrustumVar", "PlaneVar", "SphereVar",
+                             "SpheroidVar", "angles_from_rotation", "rotation_from_angles"),
+    "lp.primitives.curves": ("CylinderCylinderCurve", "CylinderCylinderVar", "EllipseCurve", "EllipseVar",
+                             "PlaneConeCurve", "PlaneCylinderCurve", "PlaneCylinderVar", "PlanePlaneLine",
+                             "PlaneSphereCircle", "SphereSphereCircle", "SurfaceCurve"),
+    "lp.primitives.outlines": ("ConeOutline", "CylinderOutline", "EllipsoidOutline", "SphereOutline"),
+}
+#: public name -> the module of this package that defines it
+_API = {name: module for module, names in _MODULES.items() for name in names}
 
 __all__ = [
     "KINDS", "REF_DIRECTION", "Surface", "gradient", "implicit",
@@ -17,3 +30,17 @@ __all__ = [
     "EllipseVar", "PlaneCylinderVar", "CylinderCylinderVar",
     "SphereOutline", "EllipsoidOutline", "CylinderOutline", "ConeOutline",
 ]
+
+
+def __getattr__(name: str):
+    """Load a public name from its module on first use (and keep it in this package's namespace)."""
+    module = _API.get(name)
+    if module is None:
+        raise AttributeError(f"module 'lp.primitives' has no attribute {name!r}")
+    value = getattr(importlib.import_module(module), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__():
+    return sorted(set(globals()) | set(__all__))
