@@ -2,6 +2,12 @@
 
     .venv/bin/python benchmarks/calibration_speed.py                  # 15 repeats, BLAS pinned to 1 thread
     .venv/bin/python benchmarks/calibration_speed.py --repeats 31 --blas-threads 2
+    .venv/bin/python benchmarks/calibration_speed.py --baseline /tmp/lp-main   # also another copy of lp
+
+``--baseline DIR``: after this tree's cases, the same cases on a copy of the repository (prepared as
+benchmarks/README.md says for startup.py) in a child process with ``PYTHONPATH=DIR`` started from a
+temporary directory, and the ratios baseline / this (one invocation, the cases in turn, not
+interleaved).
 
 Cases (synthetic, fixed seeds, so every run times the same arithmetic):
 
@@ -26,6 +32,7 @@ import argparse
 import json
 import statistics
 import time
+from pathlib import Path
 
 import numpy as np
 from threadpoolctl import threadpool_info, threadpool_limits
@@ -77,18 +84,9 @@ def time_it(fn, repeats: int) -> list[float]:
 
 def old_null_vector(src, dst, what):
     """:func:`lp.calibration.common.projective_null_vector` as it was: the full-matrix SVD."""
-    from lp.calibration.common import CalibrationError
+    from lp.calibration.common import CalibrationError, projective_system
 
-    dst = np.asarray(dst, float)
-    if dst.shape[1] == 3:
-        dst = dst[:, :2] / dst[:, 2:3]
-    n, k = src.shape
-    A = np.zeros((2 * n, 3 * k))
-    A[0::2, 0:k] = src
-    A[0::2, 2 * k:] = -dst[:, :1] * src
-    A[1::2, k:2 * k] = src
-    A[1::2, 2 * k:] = -dst[:, 1:2] * src
-    _, s, vt = np.linalg.svd(A)
+    _, s, vt = np.linalg.svd(projective_system(src, dst))
     if s[-2] <= 1e-12 * s[0]:
         raise CalibrationError(what)
     return vt[-1]
@@ -98,6 +96,8 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--repeats", type=int, default=15)
     ap.add_argument("--blas-threads", type=int, default=1, help="threadpoolctl limit around the whole run")
+    ap.add_argument("--baseline", metavar="DIR", help="also time the cases on this copy of lp (see above)")
+    ap.add_argument("--cases-only", action="store_true", help=argparse.SUPPRESS)  # the baseline's child
     args = ap.parse_args()
 
     from lp.calibration import dlt as dlt_module
@@ -130,6 +130,9 @@ def main() -> int:
             results[key] = fn()
             rows.append((label, statistics.median(ts), min(ts)))
             figures[key] = round(1e3 * statistics.median(ts), 2)
+        if args.cases_only:
+            print(json.dumps(figures))
+            return 0
         # the old DLT path, same run
         new = dlt_module.projective_null_vector
         dlt_module.projective_null_vector = old_null_vector
@@ -154,6 +157,25 @@ def main() -> int:
     print(f"\nDLT old/new: {figures['dlt_full_matrices'] / figures['dlt']:.1f}x; largest |P_old - P_new| = {dP:.3g}")
     print("over 50 ms: " + (", ".join(k for k, v in figures.items() if v >= 50 and k != "dlt_full_matrices") or "none"))
     print("rms px: " + ", ".join(f"{k} {r.rms_px:.4f}" for k, r in results.items()))
+    if args.baseline:
+        import os
+        import subprocess
+        import sys
+        import tempfile
+
+        env = dict(os.environ, PYTHONPATH=str(Path(args.baseline).resolve()))
+        with tempfile.TemporaryDirectory() as tmp:
+            res = subprocess.run([sys.executable, str(Path(__file__).resolve()), "--cases-only", "--repeats",
+                                  str(args.repeats), "--blas-threads", str(args.blas_threads)],
+                                 capture_output=True, text=True, env=env, cwd=tmp)
+        if res.returncode != 0:
+            print(res.stderr[-2000:])
+            return 1
+        base = json.loads(res.stdout.strip().splitlines()[-1])
+        print(f"\nbaseline {args.baseline}: {'case':<12} {'baseline ms':>12} {'this ms':>9} {'baseline/this':>14}")
+        for k, v in base.items():
+            print(f"  {k:<12} {v:>12.2f} {figures[k]:>9.2f} {v / figures[k]:>14.2f}")
+        figures = {"this": figures, "baseline": base}
     print(json.dumps(figures))
     return 0
 

@@ -23,7 +23,7 @@ from lp.threads import blas_threads
 __all__ = [
     "CalibrationError", "CalibrationResult", "hartley_normalization", "homogeneous", "nearest_rotation",
     "decompose_projection", "median_intrinsics", "with_size", "check_points", "planarity", "COPLANAR_TOL",
-    "projective_null_vector", "point_rms", "reprojection_rms", "TVEC_UNDETERMINED_NOTE", "single_threaded",
+    "projective_system", "projective_null_vector", "point_rms", "reprojection_rms", "TVEC_UNDETERMINED_NOTE", "single_threaded",
 ]
 
 #: the note that goes with a view whose translation the data do not determine (``"tvec": null``).
@@ -281,11 +281,10 @@ def planarity(X) -> float:
 COPLANAR_TOL = 1e-6
 
 
-def projective_null_vector(src: np.ndarray, dst: np.ndarray, what: str) -> np.ndarray:
-    """The normalised-DLT solution of ``dst ~ M src`` (rows of ``M`` flattened), from homogeneous source
-    rows ``src`` (N, k) and 2D destination points ``dst`` (N, 2 or homogeneous 3): the right singular
-    vector of the stacked ``[src, 0, −x src; 0, src, −y src]`` system. Raises CalibrationError naming
-    ``what`` when the null space is not one-dimensional."""
+def projective_system(src: np.ndarray, dst: np.ndarray) -> np.ndarray:
+    """The (2N, 3k) system ``[src, 0, −x src; 0, src, −y src]`` of ``dst ~ M src`` (rows of ``M``
+    flattened) from homogeneous source rows ``src`` (N, k) and 2D destination points ``dst`` (N, 2 or
+    homogeneous 3): two rows per point, ``A m = 0`` for the exact ``M``."""
     dst = np.asarray(dst, float)
     if dst.shape[1] == 3:
         dst = dst[:, :2] / dst[:, 2:3]
@@ -295,6 +294,15 @@ def projective_null_vector(src: np.ndarray, dst: np.ndarray, what: str) -> np.nd
     A[0::2, 2 * k:] = -dst[:, :1] * src
     A[1::2, k:2 * k] = src
     A[1::2, 2 * k:] = -dst[:, 1:2] * src
+    return A
+
+
+def projective_null_vector(src: np.ndarray, dst: np.ndarray, what: str) -> np.ndarray:
+    """The normalised-DLT solution of ``dst ~ M src`` (rows of ``M`` flattened), from homogeneous source
+    rows ``src`` (N, k) and 2D destination points ``dst`` (N, 2 or homogeneous 3): the right singular
+    vector of the stacked ``[src, 0, −x src; 0, src, −y src]`` system. Raises CalibrationError naming
+    ``what`` when the null space is not one-dimensional."""
+    A = projective_system(src, dst)
     _, s, vt = np.linalg.svd(A, full_matrices=False)  # vt alone: no 2N x 2N U
     if s[-2] <= 1e-12 * s[0]:
         raise CalibrationError(what)

@@ -21,7 +21,7 @@ documentation is the contract.
 """
 from __future__ import annotations
 
-import importlib
+from lp.lazy import lazy_names
 
 #: public name -> the module that defines it
 _API = {
@@ -45,15 +45,4 @@ _API = {
 __all__ = sorted(_API)
 
 
-def __getattr__(name: str):
-    """Load a public name from its module on first use (and keep it in this module's namespace)."""
-    module = _API.get(name)
-    if module is None:
-        raise AttributeError(f"module 'lp' has no attribute {name!r}")
-    value = getattr(importlib.import_module(module), name)
-    globals()[name] = value
-    return value
-
-
-def __dir__():
-    return sorted(set(globals()) | set(__all__))
+__getattr__, __dir__ = lazy_names(__name__, _API, __all__)

@@ -7,7 +7,7 @@ others and casadi with them.
 """
 from __future__ import annotations
 
-import importlib
+from lp.lazy import lazy_names
 
 _MODULES = {
     "lp.primitives.surfaces": ("KINDS", "REF_DIRECTION", "Surface", "gradient", "implicit"),
@@ -32,15 +32,4 @@ __all__ = [
 ]
 
 
-def __getattr__(name: str):
-    """Load a public name from its module on first use (and keep it in this package's namespace)."""
-    module = _API.get(name)
-    if module is None:
-        raise AttributeError(f"module 'lp.primitives' has no attribute {name!r}")
-    value = getattr(importlib.import_module(module), name)
-    globals()[name] = value
-    return value
-
-
-def __dir__():
-    return sorted(set(globals()) | set(__all__))
+__getattr__, __dir__ = lazy_names(__name__, _API, __all__)

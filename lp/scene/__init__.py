@@ -9,7 +9,7 @@ package (``lp.scene.reading``, ``lp.scene.observations``) does not import all of
 """
 from __future__ import annotations
 
-import importlib
+from lp.lazy import lazy_names
 
 #: public name -> the module of this package that defines it
 _API = {
@@ -22,15 +22,4 @@ _API = {
 __all__ = ["Scene", "load_scene", "scene_from_dict", "load_cameras", "CameraSection", "load_part", "LoadedPart"]
 
 
-def __getattr__(name: str):
-    """Load a public name from its module on first use (and keep it in this package's namespace)."""
-    module = _API.get(name)
-    if module is None:
-        raise AttributeError(f"module 'lp.scene' has no attribute {name!r}")
-    value = getattr(importlib.import_module(module), name)
-    globals()[name] = value
-    return value
-
-
-def __dir__():
-    return sorted(set(globals()) | set(__all__))
+__getattr__, __dir__ = lazy_names(__name__, _API, __all__)
