@@ -33,7 +33,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from scipy import stats
+
+from lp.distributions import chi2_ppf, chi2_sf, norm_pdf, norm_ppf, t_ppf
 
 __all__ = [
     "ParameterRow",
@@ -471,8 +472,8 @@ class Report:
         if self.sigma0_scaled:
             if self.dof <= 0:
                 return float("nan")
-            return float(stats.t.ppf(0.975, self.dof))
-        return float(stats.norm.ppf(0.975))
+            return t_ppf(0.975, self.dof)
+        return norm_ppf(0.975)
 
     def _param(self, p: int | str | ParameterRow) -> ParameterRow:
         if isinstance(p, ParameterRow):
@@ -527,13 +528,13 @@ class Report:
             nan = float("nan")
             return {"statistic": cost, "dof": self.dof, "alpha": a, "p_value": nan,
                     "lower": nan, "upper": nan, "passed": False}
-        lower = float(stats.chi2.ppf(a / 2.0, self.dof))
-        upper = float(stats.chi2.ppf(1.0 - a / 2.0, self.dof))
+        lower = chi2_ppf(a / 2.0, self.dof)
+        upper = chi2_ppf(1.0 - a / 2.0, self.dof)
         return {
             "statistic": cost,
             "dof": self.dof,
             "alpha": a,
-            "p_value": float(stats.chi2.sf(cost, self.dof)),
+            "p_value": chi2_sf(cost, self.dof),
             "lower": lower,
             "upper": upper,
             "passed": bool(lower <= cost <= upper),
@@ -571,7 +572,7 @@ class Report:
     @property
     def w_critical(self) -> float:
         """Baarda's critical value of |w| for :data:`BAARDA_ALPHA0` (≈ 3.29)."""
-        return float(stats.norm.ppf(1.0 - BAARDA_ALPHA0 / 2.0))
+        return norm_ppf(1.0 - BAARDA_ALPHA0 / 2.0)
 
     def largest_residuals(self, k: int = 10) -> list[dict]:
         """The ``k`` observations with the largest standardized residual (:meth:`w_max`), largest first.
@@ -906,7 +907,9 @@ class Report:
     @staticmethod
     def _png(fig) -> str:
         buf = io.BytesIO()
-        fig.savefig(buf, format="png", dpi=90, bbox_inches="tight")
+        # zlib level 1: the figures are flat colours and text, a few per cent larger than at the default
+        # level 6 and encoded several times faster
+        fig.savefig(buf, format="png", dpi=90, bbox_inches="tight", pil_kwargs={"compress_level": 1})
         fig.clf()
         return base64.b64encode(buf.getvalue()).decode("ascii")
 
@@ -1017,10 +1020,11 @@ class Report:
         one = int(self.one_component.sum())
         what = (f"w, {w.size} values: one per curve point ({one}), two per other point"
                 if one else f"w, {w.size} components")
-        ax.hist(w, bins=bins, range=(-lim, lim), density=True, color="#7aa6c2", edgecolor="white",
-                label=what)
+        # one filled outline instead of a rectangle per bin (the same bins and densities as ax.hist)
+        density, edges = np.histogram(w, bins=bins, range=(-lim, lim), density=True)
+        ax.stairs(density, edges, fill=True, color="#7aa6c2", label=what)
         x = np.linspace(-lim, lim, 400)
-        ax.plot(x, stats.norm.pdf(x), "k-", lw=1.5, label="N(0, 1)")
+        ax.plot(x, norm_pdf(x), "k-", lw=1.5, label="N(0, 1)")
         c = self.w_critical
         for xc in (-c, c):
             ax.axvline(xc, color="red", ls="--", lw=0.8)
@@ -1047,10 +1051,14 @@ class Report:
         if n <= 40:
             labels = self.free_labels
             fs = 8 if n <= 20 else 6
-            ax.set_xticks(range(n))
-            ax.set_xticklabels(labels, rotation=90, fontsize=fs)
-            ax.set_yticks(range(n))
-            ax.set_yticklabels(labels, fontsize=fs)
+            # the parameters' names as plain texts beside the rows and columns: a tick per label costs
+            # five artists (two marks, a grid line, two labels) for nothing shown
+            ax.set_xticks([])
+            ax.set_yticks([])
+            below, left = ax.get_xaxis_transform(), ax.get_yaxis_transform()
+            for i, label in enumerate(labels):
+                ax.text(i, -0.01, label, transform=below, rotation=90, ha="center", va="top", fontsize=fs)
+                ax.text(-0.01, i, label, transform=left, ha="right", va="center", fontsize=fs)
         else:
             ax.set_xlabel("free parameter index")
             ax.set_ylabel("free parameter index")
