@@ -28,6 +28,8 @@ PACKAGES = {
     "matplotlib": ("matplotlib",),
     "threadpoolctl": ("threadpoolctl",),
     "tqdm": ("tqdm",),
+    "dask": ("dask",),
+    "distributed": ("distributed",),
 }
 
 

@@ -41,7 +41,7 @@ CLI_ENTRY_POINTS = ("lp.__main__",)
 #: layer of its longest matching prefix. lp.sim.curves (synthetic cameras and points on curves, on the
 #: core alone) is the core's data generator, which the scene files' [simulate] section uses.
 LAYERS = (
-    ("base", ("lp", "lp.errors", "lp.environment", "lp.rotations", "lp.progress", "lp.outputs", "lp.threads")),
+    ("base", ("lp", "lp.errors", "lp.environment", "lp.rotations", "lp.progress", "lp.outputs", "lp.threads", "lp.jobs")),
     ("core", ("lp.variables", "lp.camera", "lp.curves", "lp.kernels", "lp.observations", "lp.problem",
               "lp.solution", "lp.report", "lp.robust", "lp.diagnostics", "lp.sim.curves")),
     ("geometry", ("lp.primitives",)),
