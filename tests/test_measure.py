@@ -491,7 +491,7 @@ def test_points_next_to_a_leaf_the_image_shows_nowhere_near_its_model_are_reject
     assert_z_within(z_scores(res, truth), 4e-6, "seed 24")
     # the contrast without the "near a lost leaf" test (frustum Z0 at −3.9 σ in this seed, held with
     # it) is one seed's draw, inside the Šidák threshold (5.23 for its 23 parameters): it is in the
-    # benchmarks, .venv/bin/python benchmarks/measure_seed_sweep.py complex 24 25 --show frustum.Z0
+    # benchmarks, .venv/bin/lp sweep complex 24 25 --show frustum.Z0
     #   --set near_lost_px=None --set shared_edges=False
 
 
@@ -528,7 +528,7 @@ def test_an_edge_of_two_leaves_is_not_used():
     assert_z_within(z_scores(res, truth), 4e-6, "seed 54")
     # the contrast with the shared edges in use (frustum Z0 at −3.7 σ in this seed) is one seed's
     # draw, not a systematic bias to assert: it is in the benchmarks,
-    #   .venv/bin/python benchmarks/measure_seed_sweep.py complex 54 55 --set shared_edges=False --show frustum.Z0
+    #   .venv/bin/lp sweep complex 54 55 --set shared_edges=False --show frustum.Z0
 
 
 def test_complex_object_with_seed_17():

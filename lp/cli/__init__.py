@@ -33,7 +33,7 @@ __all__ = ["main", "build_parser", "error_message", "printable", "COMMANDS", "PR
 PROG = "lp"
 
 #: the commands, in ``lp --help`` order: ``lp NAME`` is the module ``lp.cli.NAME``
-COMMANDS = ("adjust", "batch", "montecarlo", "calibrate", "reproduce", "simulate", "measure", "recognize", "vss")
+COMMANDS = ("adjust", "batch", "montecarlo", "calibrate", "reproduce", "simulate", "measure", "sweep", "recognize", "vss")
 
 DESCRIPTION = """\
 Photogrammetric least-squares adjustment of parts made of lines, circles and points seen in
