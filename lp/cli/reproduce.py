@@ -14,6 +14,7 @@ import sys
 from dataclasses import dataclass
 from typing import Callable
 
+from lp.cli.parallel import add_parallel_arguments, parallel_options
 from lp.errors import EXIT_OK, InputError
 from lp.outputs import claim_stdout, write_output
 
@@ -46,6 +47,7 @@ def breuers_arguments(p) -> None:
                    help="read the tables' noise numbers as variances in px² (sigma = sqrt, default) or as "
                         "standard deviations in px; the Markdown page shows both")
     p.add_argument("--quiet", "-q", action="store_true", help="no table, no progress bar, no names of the files written")
+    add_parallel_arguments(p)
 
 
 def run_breuers(args) -> int:
@@ -61,7 +63,8 @@ def run_breuers(args) -> int:
     if args.trials < 1:
         raise InputError(None, "--trials", f"needs at least 1 trial, not {args.trials}")
     noise = getattr(args, "noise", "variance")
-    rows = run_experiment(trials=args.trials, seed=args.seed, progress=not args.quiet, noise=noise)
+    par = parallel_options(args)
+    rows = run_experiment(trials=args.trials, seed=args.seed, progress=not args.quiet, noise=noise, **par)
     if not args.quiet:
         out = sys.stderr if to_stdout else sys.stdout
         out.write(f"noise: {noise} reading (sigma = {'sqrt(number)' if noise == 'variance' else 'number'} px)\n")
@@ -69,7 +72,7 @@ def run_breuers(args) -> int:
         out.flush()
     if args.markdown:
         other = "std" if noise == "variance" else "variance"
-        alt = run_experiment(trials=args.trials, seed=args.seed, progress=not args.quiet, noise=other)
+        alt = run_experiment(trials=args.trials, seed=args.seed, progress=not args.quiet, noise=other, **par)
         from lp.experiments.breuers_basin import gr_comparison_table, perturbed_start, run_basin, run_gr_basin
 
         n_basin = min(BASIN_PAGE_TRIALS, args.trials)
@@ -93,6 +96,7 @@ def zhou_arguments(p) -> None:
     p.add_argument("--seed", type=int, default=2024, help="seed of the sampling and of the noise (default 2024)")
     p.add_argument("--tables", metavar="LIST", help="only these tables, e.g. 4,8,11 (default all: 4-11)")
     p.add_argument("--quiet", "-q", action="store_true", help="no table, no progress bar, no names of the files written")
+    add_parallel_arguments(p)
 
 
 def run_zhou(args) -> int:
@@ -115,7 +119,7 @@ def run_zhou(args) -> int:
         if bad or not tables:
             raise InputError(None, "--tables",
                              f"tables must be among {', '.join(map(str, TABLES))}, not {args.tables!r}")
-    results = run_experiment(tables, seed=args.seed, progress=not args.quiet)
+    results = run_experiment(tables, seed=args.seed, progress=not args.quiet, **parallel_options(args))
     if not args.quiet:
         (sys.stderr if to_stdout else sys.stdout).write(text_summary(results))
     if args.markdown:

@@ -571,26 +571,46 @@ GR_GM_SAME_MM = 0.1
 
 
 def run_experiment(trials: int = TRIALS, seed: int = 2024, variances=VARIANCES, objects=None,
-                   progress: bool = True, f_px: float = F_PX, noise: str = "variance", gr: bool = True) -> list:
+                   progress: bool = True, f_px: float = F_PX, noise: str = "variance", gr: bool = True, *,
+                   workers: int | None = 1, scheduler: str | None = None, job_timeout: float | None = None) -> list:
     """Every object at every noise level, ``trials`` trials each; returns the :class:`Row` list in
     table order, each with its Cramér-Rao prediction (:func:`crb_prediction`). ``noise`` says how the
     tables' numbers are read (:func:`sigma_px`). With ``progress`` a bar counts the trials on stderr,
     if stderr is a terminal (:func:`lp.progress.progress`). With ``gr`` (default) every trial also runs
     GR on the same noisy segments and the adjustment from GR's start (:func:`gr_trial`): the rows'
-    ``ours_gr_*`` and ``gr_*`` fields; the GM figures do not depend on it (same draws)."""
+    ``ours_gr_*`` and ``gr_*`` fields; the GM figures do not depend on it (same draws).
+
+    Every trial is one job of :func:`lp.jobs.run_jobs` (``workers``, ``scheduler``, ``job_timeout``
+    as there; default in this process): its noise comes from :func:`trial_rng` (seed, object,
+    variance, trial) alone, so the tables do not depend on the number of workers. A job that failed
+    or timed out counts as a trial that did not converge, with its error as the message."""
+    from lp.jobs import run_jobs
+
     objects = list(objects or sorted(OBJECTS, key=lambda o: OBJECTS[o].table))
     scenes = {o: make_scene(o, f_px) for o in objects}
-    jobs = [(o, v, k) for o in objects for v in variances for k in range(trials)]
-    from lp.progress import progress as progress_bar
-
-    it = progress_bar(jobs, desc=f"reproduce breuers ({noise})", unit="trial", enabled=progress)
+    jobs = [(o, v, k, seed, f_px, noise, gr) for o in objects for v in variances for k in range(trials)]
+    out = run_jobs(trial_job, jobs, workers=workers, scheduler=scheduler, job_timeout=job_timeout,
+                   progress=progress, desc=f"reproduce breuers ({noise})")
     results: dict = {}
-    for o, v, k in it:
-        results.setdefault((o, v), []).append(run_trial(scenes[o], v, trial_rng(seed, o, v, k), noise=noise, gr=gr))
+    for (o, v, *_), r in zip(jobs, out):
+        failed = f"{r.status}: {r.error}"
+        results.setdefault((o, v), []).append(
+            r.value if r.ok else TrialResult(False, failed, gr=GRTrial(False, failed) if gr else None))
     jac = {o: vertex_jacobian(scenes[o].poly, scenes[o].truth) for o in objects}
     crb = {(o, v): crb_prediction(truth_covariance(scenes[o], sigma_px(v, noise)), jac[o], trials=trials)
            for o in objects for v in variances}
     return [summarize(o, v, results[(o, v)], noise, crb[(o, v)], f_px) for o in objects for v in variances]
+
+
+def trial_job(index: int, job: tuple) -> TrialResult:
+    """The job of one trial for :func:`lp.jobs.run_jobs`: ``job = (object, variance, trial, seed,
+    f_px, noise, gr)`` -> :func:`run_trial` with :func:`trial_rng`; the object's scene is built once
+    per process (:func:`lp.jobs.once`)."""
+    from lp.jobs import once
+
+    o, v, k, seed, f_px, noise, gr = job
+    scene = once(("breuers-scene", o, float(f_px)), lambda: make_scene(o, f_px))
+    return run_trial(scene, v, trial_rng(seed, o, v, k), noise=noise, gr=gr)
 
 
 # ---------------------------------------------------------------------------------------------

@@ -821,13 +821,27 @@ def run_table(table: int, seed: int = 2024) -> TableResult:
     return TableResult(table, scene, runs, make_rows(scene, runs))
 
 
-def run_experiment(tables=TABLES, seed: int = 2024, progress: bool = True) -> list:
-    """Every table (in order); returns the :class:`TableResult` list. With ``progress`` a bar counts
-    the tables on stderr, if stderr is a terminal (:func:`lp.progress.progress`)."""
-    from lp.progress import progress as progress_bar
+def run_experiment(tables=TABLES, seed: int = 2024, progress: bool = True, *, workers: int | None = 1,
+                   scheduler: str | None = None, job_timeout: float | None = None) -> list:
+    """Every table (in order); returns the :class:`TableResult` list. Each table is one job of
+    :func:`lp.jobs.run_jobs` (``workers``, ``scheduler``, ``job_timeout`` as there; default in this
+    process); a table's numbers depend only on it and ``seed``, not on the worker. With ``progress``
+    a bar counts the tables on stderr, if stderr is a terminal (:func:`lp.progress.progress`).
+    Raises :class:`lp.errors.LpError` naming the table when a table's job failed or timed out."""
+    from lp.jobs import run_jobs
 
     tables = list(tables)
-    return [run_table(t, seed) for t in progress_bar(tables, desc="reproduce zhou", unit="table", enabled=progress)]
+    results = run_jobs(table_job, [(t, seed) for t in tables], workers=workers, scheduler=scheduler,
+                       job_timeout=job_timeout, progress=progress, desc="reproduce zhou")
+    for t, r in zip(tables, results):
+        if not r.ok:
+            raise LpError(f"reproduce zhou: Table {t}: {r.status}: {r.error}")
+    return [r.value for r in results]
+
+
+def table_job(index: int, job: tuple):
+    """The job of one table for :func:`lp.jobs.run_jobs`: ``job = (table, seed)`` -> :func:`run_table`."""
+    return run_table(*job)
 
 
 def all_rows(results) -> list:
