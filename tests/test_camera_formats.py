@@ -232,3 +232,31 @@ def test_ros_camera_info(tmp_path):
     (tmp_path / "r.yaml").write_text(rational.replace("0, 0, 0, 0]", "0, 0.2, 0, 0]"))
     with pytest.raises(InputError, match="non-zero k4"):
         read_ros_camera_info(tmp_path / "r.yaml")
+
+
+def test_scene_file_names_the_formats(tmp_path):
+    from lp.scene import load_cameras
+
+    left, right, top = _cams()
+    write_colmap(tmp_path / "sparse", [left, right])
+    write_mrcal(tmp_path / "top.cameramodel", top)
+    write_ros_camera_info(tmp_path / "ros.yaml", right)
+    (tmp_path / "cams.toml").write_text(textwrap.dedent("""\
+        [cameras.left]
+        file = "sparse"
+        [cameras.right]
+        file = "sparse/images.txt"
+        [cameras.top]
+        file = "top.cameramodel"
+        [cameras.info]
+        file = "ros.yaml"
+        rvec = [0.1, -0.2, 0.05]
+        tvec = [10.0, 20.0, 1500.0]
+        """))
+    got = load_cameras(tmp_path / "cams.toml").cameras()
+    for cam in (left, right, top):
+        np.testing.assert_allclose(got[cam.name].project(X), cam.project(X), atol=1e-9)
+    np.testing.assert_array_equal(got["info"].intrinsics.vector(), right.intrinsics.vector())
+    (tmp_path / "cams.toml").write_text('[cameras.nobody]\nfile = "sparse"\n')
+    with pytest.raises(InputError, match="has no image named 'nobody'"):
+        load_cameras(tmp_path / "cams.toml")

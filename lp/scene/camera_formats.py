@@ -29,7 +29,8 @@ from lp.errors import InputError
 
 __all__ = [
     "read_colmap", "write_colmap", "read_mrcal", "write_mrcal", "read_ros_camera_info",
-    "write_ros_camera_info", "COLMAP_MODELS", "MRCAL_MODELS", "ROS_MODELS", "COLMAP_PIXEL_OFFSET",
+    "write_ros_camera_info", "read_camera_file", "camera_file_format", "COLMAP_MODELS", "MRCAL_MODELS",
+    "ROS_MODELS", "COLMAP_PIXEL_OFFSET", "QUATERNION_NORM_TOL",
 ]
 
 #: lp's cx, cy = COLMAP's cx, cy − this (COLMAP's origin is the top-left pixel's corner)
@@ -404,3 +405,51 @@ def write_ros_camera_info(path, camera, name: str | None = None) -> Path:
     path = Path(path)
     path.write_text(yaml.safe_dump(doc, sort_keys=False, default_flow_style=None))
     return path
+
+
+# ---------------------------------------------------------------------------------------------- any
+
+
+def camera_file_format(path) -> str:
+    """The format of a camera file by its name and first bytes: ``"colmap"`` (a folder with
+    cameras.txt and images.txt, or one of those two files), ``"mrcal"`` (``.cameramodel``),
+    ``"ros"`` (YAML with ``image_width`` and ``camera_matrix`` but no OpenCV ``%YAML:1.0`` header)
+    or ``"opencv"`` (OpenCV FileStorage YAML/XML/JSON, lp's own calibration output)."""
+    path = Path(path)
+    if path.is_dir() or path.name in ("cameras.txt", "images.txt"):
+        return "colmap"
+    if path.suffix.lower() == ".cameramodel":
+        return "mrcal"
+    if path.suffix.lower() in (".yaml", ".yml"):
+        try:
+            head = path.read_text(errors="replace")[:4096]
+        except OSError:
+            return "opencv"
+        if not head.lstrip().startswith("%YAML") and "!!opencv-matrix" not in head \
+                and "image_width" in head and "camera_matrix" in head:
+            return "ros"
+    return "opencv"
+
+
+def read_camera_file(path, name: str | None = None):
+    """One camera from a file of any format of :func:`camera_file_format`: a posed
+    :class:`lp.camera.Camera` or :class:`lp.camera.Intrinsics` (OpenCV YAML without a pose, ROS
+    camera_info, mrcal without extrinsics). From a COLMAP model, the image whose file name without
+    suffix is ``name``. Raises :class:`lp.errors.InputError` as the format's reader does, and for a
+    COLMAP model without that image (naming those it has)."""
+    fmt = camera_file_format(path)
+    if fmt == "colmap":
+        folder = Path(path) if Path(path).is_dir() else Path(path).parent
+        cams = read_colmap(folder)
+        for cam in cams:
+            if cam.name == name:
+                return cam
+        raise InputError(folder, None, f"the COLMAP model has no image named {name!r} (without suffix); "
+                                       f"images: {', '.join(c.name for c in cams[:20])}")
+    if fmt == "mrcal":
+        return read_mrcal(path)
+    if fmt == "ros":
+        return read_ros_camera_info(path)
+    from lp.scene.opencv import read_camera_yaml
+
+    return read_camera_yaml(path)

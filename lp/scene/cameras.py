@@ -12,7 +12,7 @@ import numpy as np
 from lp.camera import INTRINSIC_NAMES, Camera, Intrinsics, Pose
 from lp.observations import View
 from lp.scene.model import CameraEntry
-from lp.scene.opencv import read_camera_yaml
+from lp.scene.camera_formats import camera_file_format, read_camera_file
 from lp.scene.reading import (ALIASES, MAX_F_PX, MAX_IMAGE_SIZE_PX, MIN_F_PX, ParseContext, Section, expand_names,
                               join_key, read_document)
 from lp.variables import IntrinsicsVar, PoseVar, Values
@@ -177,11 +177,11 @@ def parse_cameras(ctx: ParseContext, data: dict) -> CameraSection:
             if "file" in tab:
                 fkey = join_key(key, "file")
                 fpath = ctx.resolve(ctx.string(tab["file"], fkey), fkey)
-                if not fpath.is_file():
+                if not (fpath.is_file() or camera_file_format(fpath) == "colmap" and fpath.exists()):
                     raise ctx.error(fkey, f"camera file not found: {fpath}")
                 for k in intr_keys:
                     raise ctx.error(join_key(key, k), "give the intrinsics either in the camera file or inline, not both")
-                got = read_camera_yaml(fpath)
+                got = read_camera_file(fpath, name)
                 if isinstance(got, Camera):
                     intr, file_pose = got.intrinsics, got.pose
                 else:
