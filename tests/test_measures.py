@@ -87,3 +87,56 @@ def test_conditions_and_kinds():
         Measure("x", "diameter", (S["top"],))
     with pytest.raises(ValueError, match="takes 2 surface"):
         Measure("x", "distance", (S["top"],))
+
+
+def _cube_with(tmp_path, measures: str):
+    text = open("fixtures/cube.toml").read() + "\n" + measures
+    path = tmp_path / "cube.toml"
+    path.write_text(text)
+    return path
+
+
+def test_scene_measures(tmp_path):
+    from lp.scene import load_scene as load
+
+    path = _cube_with(tmp_path, """
+[measures.length]
+kind = "distance"
+between = ["cube:+x", "cube:-x"]
+nominal = 1000.0
+tol = 0.5
+
+[measures.square]
+kind = "angle"
+between = ["cube:+x", "cube:top"]
+nominal = 90.0
+tol = [-0.01, 0.01]
+""")
+    sc = load(path)
+    assert [m.name for m in sc.measures] == ["length", "square"]
+    sol = sc.solve()
+    length, square = sc.measure_results(sol)
+    _, ref = _solved("cube")
+    val, sd = _presented(ref, _solved("cube")[0].parts["block"].variables["cube"])
+    assert length.value == pytest.approx(val["length"], rel=1e-9) and length.passed is True
+    assert length.limits == (999.5, 1000.5) and square.limits == pytest.approx((89.99, 90.01))
+
+
+@pytest.mark.parametrize("block, message", [
+    ('[measures.a]\nkind = "volume"\nbetween = ["cube:+x", "cube:-x"]\n', "measures.a.kind: unknown kind 'volume'"),
+    ('[measures.a]\nkind = "distance"\nbetween = ["cube:+x"]\n', "measures.a.between: needs two surfaces, not 1"),
+    ('[measures.a]\nkind = "distance"\nbetween = ["cube:+x", "box:-x"]\n', "unknown primitive 'box'"),
+    ('[measures.a]\nkind = "distance"\nbetween = ["cube:+x", "cube:left"]\n', "'cube' has no surface 'left'"),
+    ('[measures.a]\nkind = "diameter"\nof = "cube:top"\n', "diameter is not defined for plane"),
+    ('[measures.a]\nkind = "distance"\nbetween = ["cube:+x", "cube:-x"]\ntol = 1\n', "needs a nominal value"),
+    ('[measures.a]\nkind = "distance"\nbetween = ["cube:+x", "cube:-x"]\nof = "cube:top"\n', "measures.a.of: not used by a distance"),
+    ('[measures.a]\nkind = "distance"\nbetween = ["cube:+x", "cube:-x"]\nnominal = 1\ntol = [1, -1]\n', "lower deviation 1 is above"),
+    ('[measures.a]\nkind = "position"\nof = "cube:top"\n', "measures.a.datum: missing"),
+])
+def test_scene_measures_bad(tmp_path, block, message):
+    from lp.errors import InputError
+    from lp.scene import load_scene as load
+
+    with pytest.raises(InputError, match=message.replace("(", r"\(")) as e:
+        load(_cube_with(tmp_path, block))
+    assert "cube.toml" in str(e.value) and "\n" not in str(e.value)

@@ -106,6 +106,8 @@ class Scene:
     primitives: dict = field(default_factory=dict)
     #: things worth telling the user that are not errors (e.g. a primitive no view sees)
     warnings: list = field(default_factory=list)
+    #: ``[measures.NAME]``: derived dimensions (lp.primitives.measures.Measure), in file order
+    measures: list = field(default_factory=list)
 
     @property
     def views(self) -> dict:
@@ -155,6 +157,23 @@ class Scene:
         for path, fmt in ((step, "step"), (stl, "stl")):
             if path is not None:
                 out += export_parts(self.parts, sources, path, fmt)
+        return out
+
+    def measure_results(self, solution, scale_by_sigma0: bool | None = None) -> list:
+        """The :class:`lp.primitives.measures.MeasureResult` of each ``[measures.NAME]`` at ``solution``
+        (σ a posteriori unless the scene's ``[report]`` or ``scale_by_sigma0`` says otherwise). A
+        measure whose condition the adjusted surfaces break (planes no longer parallel) raises
+        :class:`lp.errors.ProblemError` naming it."""
+        from lp.errors import ProblemError
+        from lp.primitives.measures import evaluate
+
+        scale = self.report_options.scale_by_sigma0 if scale_by_sigma0 is None else bool(scale_by_sigma0)
+        out = []
+        for m in self.measures:
+            try:
+                out.append(evaluate(m, solution, scale))
+            except ValueError as exc:
+                raise ProblemError(f"{self.path or 'scene'}: measures.{m.name}: {str(exc).split(': ', 1)[-1]}") from None
         return out
 
     def report(self, solution, scale_by_sigma0: bool | None = None):

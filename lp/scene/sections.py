@@ -27,6 +27,7 @@ from lp.scene.model import Scene
 from lp.scene.observations import parse_observations, parse_simulate
 from lp.scene.options import parse_report, parse_solver
 from lp.scene.parts import parse_parts
+from lp.scene.measures import parse_measures
 from lp.scene.reading import ParseContext, Section, join_key, read_document
 from lp.variables import Values
 
@@ -34,7 +35,7 @@ __all__ = ["TOP_KEYS", "scene_from_dict", "load_scene"]
 
 #: top-level keys of a scene document.
 TOP_KEYS = ("title", "description", "units", "cameras", "curves", "points", "parts", "observations", "simulate",
-            "priors", "fixed", "equal", "solver", "report")
+            "priors", "fixed", "equal", "solver", "report", "measures")
 
 
 def scene_from_dict(data: dict, path=None) -> Scene:
@@ -87,6 +88,7 @@ def scene_from_dict(data: dict, path=None) -> Scene:
     merge(parse_fixed_equal(ctx, data, cameras, curves, points, primitives))
     solver = parse_solver(ctx, data.get("solver", {}))
     report = parse_report(ctx, data.get("report", {}))
+    measures = parse_measures(ctx, data, primitives) if "measures" in data else []
     variables = {}
     for n, c in cameras.items():
         variables[f"cameras.{n}.intrinsics"] = c.intrinsics
@@ -107,7 +109,7 @@ def scene_from_dict(data: dict, path=None) -> Scene:
         path=ctx.path, title=title, cameras=cameras, curves=curves, points=points, variables=variables,
         initial=initial, true=true if any_truth else None, observations=observations, priors=priors,
         fixed=problem_fixed(fixed_sets), equal=equal, solver=solver, report_options=report,
-        simulate=sim, units=units, parts=parts, primitives=primitives,
+        simulate=sim, units=units, parts=parts, primitives=primitives, measures=measures,
     )
     if parts:
         used = set(scene.used_variables())
