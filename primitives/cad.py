@@ -50,7 +50,7 @@ from lp.primitives.surfaces import Surface, ops, frame_around, vadd, vcomb, vcro
 __all__ = [
     "EdgeFeature", "EdgeReport", "UnsupportedEdge", "UnsupportedFace", "PlaneCylinderAxialCurve",
     "PlaneEllipsoidCurve", "RayCaster", "pixels_from_normalized",
-    "build_solid", "identify_edges", "hlr", "HLRResult", "export_step", "export_stl",
+    "build_solid", "identify_edges", "hlr", "HLRResult", "export_step", "export_stl", "write_step", "parameter_lines",
     "from_cadquery", "CadModel",
     "ON_SURFACE_REL_TOL", "AGREEMENT_TOL",
     "make_trsf", "resolve_leaves", "occ_shape", "Topology", "curve_points_at", "is_periodic",
@@ -980,11 +980,70 @@ def curved_surface_of(polylines, owners, size: float) -> list:
 # ================================================================================================
 
 
-def export_step(part: csg.Node, values, path) -> cq.Shape:
-    """Write the (adjusted) part as STEP (``cadquery.exporters``); returns the shape written."""
+def export_step(part: csg.Node, values, path, name: str | None = None, description=()) -> cq.Shape:
+    """Write the (adjusted) part as STEP (AP214, OpenCascade's STEP writer); returns the shape written.
+
+    ``name`` (default: the part's CSG expression) is the STEP PRODUCT's name and id and the header's
+    FILE_NAME; ``description`` (lines of text, e.g. the parameter values ``"plate.length = 120.0 mm"``,
+    default: every primitive's values of :func:`parameter_lines`) goes into the header's
+    FILE_DESCRIPTION, which every STEP reader keeps. Raises OSError when the file cannot be written."""
     shape = build_solid(part, values)
-    cq.exporters.export(shape, str(path), exportType=cq.exporters.ExportTypes.STEP)
+    write_step(shape, path, name or str(part), list(description) or parameter_lines(part, values))
     return shape
+
+
+def parameter_lines(part: csg.Node, values) -> list:
+    """``"LEAF.PARAM = VALUE UNIT"`` for every presented parameter of every primitive of ``part`` at
+    ``values`` (the lines :func:`export_step` writes into the STEP header)."""
+    from lp.kernels import present_function
+
+    lines = []
+    leaves = [pl.name for pl in part.leaves()]
+    by_name = {var.name: (var, value) for var, value in values.items() if var.name in leaves}
+    for leaf in leaves:
+        if leaf not in by_name:
+            continue
+        var, value = by_name[leaf]
+        chart = var.chart(value)
+        names, units = var.present_names_for(chart)
+        p, _ = present_function(var, chart)(value)
+        for n, u, x in zip(names, units, np.asarray(p).reshape(-1)):
+            lines.append(f"{var.name}.{n} = {float(x)!r}{' ' + u if u else ''}")
+    return lines
+
+
+def write_step(shape, path, name: str, description=()) -> None:
+    """Write a cadquery shape as STEP with ``name`` as its PRODUCT's name and id and as the header's
+    FILE_NAME, and ``description`` (lines) as the header's FILE_DESCRIPTION. Raises OSError when the
+    writer fails."""
+    from OCP.APIHeaderSection import APIHeaderSection_MakeHeader
+    from OCP.IFSelect import IFSelect_RetDone
+    from OCP.Interface import Interface_HArray1OfHAsciiString
+    from OCP.STEPControl import STEPControl_AsIs, STEPControl_Writer
+    from OCP.StepBasic import StepBasic_Product
+    from OCP.TCollection import TCollection_HAsciiString
+
+    from lp.environment import environment
+
+    writer = STEPControl_Writer()
+    writer.Transfer(shape.wrapped if hasattr(shape, "wrapped") else shape, STEPControl_AsIs)
+    model = writer.Model()
+    for i in range(1, model.NbEntities() + 1):
+        ent = model.Value(i)
+        if isinstance(ent, StepBasic_Product):
+            ent.SetName(TCollection_HAsciiString(name))
+            ent.SetId(TCollection_HAsciiString(name))
+    header = APIHeaderSection_MakeHeader(model)
+    header.SetName(TCollection_HAsciiString(name))
+    header.SetOriginatingSystem(TCollection_HAsciiString(f"lp {environment()['packages'].get('lp') or ''}".strip()))
+    lines = [str(x) for x in description] or [name]
+    arr = Interface_HArray1OfHAsciiString(1, len(lines))
+    for i, line in enumerate(lines, 1):
+        arr.SetValue(i, TCollection_HAsciiString(line.replace("'", "")))
+    header.SetDescription(arr)
+    header.Apply(model)
+    if writer.Write(str(path)) != IFSelect_RetDone:
+        raise OSError(f"the STEP writer failed on {path}")
 
 
 def export_stl(part: csg.Node, values, path, tolerance: float = 0.05, angular_tolerance: float = 0.1) -> cq.Shape:

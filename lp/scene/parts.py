@@ -543,7 +543,7 @@ def export_parts(parts: dict, values_sources, path, fmt: str) -> list:
         vals = part_values(entry, *values_sources)
         try:
             if fmt == "step":
-                cad.export_step(entry.node, vals, target)
+                cad.export_step(entry.node, vals, target, name=name)
             else:
                 cad.export_stl(entry.node, vals, target)
         except ValueError as exc:
