@@ -199,33 +199,42 @@ def _run_here(fn, items, job_timeout, bar) -> list:
     return results
 
 
-def _run_dask(fn, items, client, job_timeout, bar) -> list:
+def _call_batch(fn, start, items) -> list:
+    """Run jobs ``start``, ``start + 1``, ... of one task on a worker: a list of :func:`_call` tuples."""
+    return [_call(fn, start + k, item) for k, item in enumerate(items)]
+
+
+def _run_dask(fn, items, client, job_timeout, bar, batch_size: int) -> list:
     token = uuid.uuid4().hex[:12]
-    futures = [client.submit(_call, fn, i, item, key=f"lp-job-{token}-{i}", pure=False)
-               for i, item in enumerate(items)]
-    index = {f.key: i for i, f in enumerate(futures)}
+    starts = list(range(0, len(items), batch_size))
+    futures = [client.submit(_call_batch, fn, a, items[a:a + batch_size], key=f"lp-job-{token}-{a}", pure=False)
+               for a in starts]
+    index = {f.key: t for t, f in enumerate(futures)}
+    spans = [(a, min(a + batch_size, len(items))) for a in starts]
     results: list = [None] * len(items)
     started: dict = {}
     pending = dict(enumerate(futures))
     next_check = time.monotonic()
     while pending:
-        done = [i for i, f in pending.items() if f.done()]
-        for i in done:
-            f = pending.pop(i)
+        done = [t for t, f in pending.items() if f.done()]
+        for t in done:
+            f = pending.pop(t)
+            a, b = spans[t]
             if f.status == "finished":
-                status, value, error, seconds, worker = f.result()
-                results[i] = JobResult(i, status, value, error, seconds, worker)
+                for k, (status, value, error, seconds, worker) in enumerate(f.result()):
+                    results[a + k] = JobResult(a + k, status, value, error, seconds, worker)
             else:
                 try:
                     f.result()
                     error = "the job ended without a result"
                 except Exception as exc:  # its workers kept dying (KilledWorker), or it was cancelled
                     error = _one_line(exc)
-                results[i] = JobResult(i, "error", None, error)
-            bar.update(1)
+                for i in range(a, b):
+                    results[i] = JobResult(i, "error", None, error)
+            bar.update(b - a)
         if not done and pending:
             if job_timeout is not None and time.monotonic() >= next_check:
-                _check_timeouts(client, index, started, job_timeout, results, pending, bar)
+                _check_timeouts(client, index, spans, started, job_timeout, results, pending, bar)
                 next_check = time.monotonic() + 0.25
             time.sleep(0.02)
     return results
@@ -236,10 +245,10 @@ def _executing(dask_worker) -> list:
     return [ts.key for ts in dask_worker.state.executing]
 
 
-def _check_timeouts(client, index, started, job_timeout, results, pending, bar) -> None:
-    """Record as timed out the jobs that have been processing longer than ``job_timeout``, cancel
-    them and restart their workers (the only way to stop a running task). A job's clock starts
-    when a worker is seen executing it (every worker is asked about four times a second)."""
+def _check_timeouts(client, index, spans, started, job_timeout, results, pending, bar) -> None:
+    """Record as timed out the tasks that have been executing longer than ``job_timeout`` per job,
+    cancel them and restart their workers (the only way to stop a running task). A task's clock
+    starts when a worker is seen executing it (every worker is asked about four times a second)."""
     now = time.monotonic()
     try:
         executing = client.run(_executing, on_error="return")
@@ -252,11 +261,13 @@ def _check_timeouts(client, index, started, job_timeout, results, pending, bar) 
     restart = set()
     for k, addr in running.items():
         t0 = started.setdefault(k, now)
-        i = index[k]
-        if now - t0 > job_timeout and i in pending:
-            f = pending.pop(i)
-            results[i] = JobResult(i, "timeout", None, f"longer than {job_timeout:g} s", now - t0, addr)
-            bar.update(1)
+        t = index[k]
+        a, b = spans[t]
+        if now - t0 > job_timeout * (b - a) and t in pending:
+            f = pending.pop(t)
+            for i in range(a, b):
+                results[i] = JobResult(i, "timeout", None, f"longer than {job_timeout:g} s", now - t0, addr)
+            bar.update(b - a)
             f.cancel()
             restart.add(addr)
             del started[k]
@@ -266,7 +277,7 @@ def _check_timeouts(client, index, started, job_timeout, results, pending, bar) 
 
 def run_jobs(fn: Callable[[int, Any], Any], items: Sequence, *, workers: int | None = None,
              scheduler: str | None = None, job_timeout: float | None = None, retries: int = 2,
-             progress: bool = True, desc: str = "jobs") -> list:
+             progress: bool = True, desc: str = "jobs", batch_size: int = 1) -> list:
     """Run ``fn(index, items[index])`` for every item and return the :class:`JobResult` list in
     item order.
 
@@ -275,7 +286,9 @@ def run_jobs(fn: Callable[[int, Any], Any], items: Sequence, *, workers: int | N
     (or ``$DASK_SCHEDULER_ADDRESS``) connects to an existing cluster instead. ``job_timeout``: seconds
     after which a job is recorded as timed out (None: no limit). ``retries``: how many times Dask
     re-runs a job whose worker died before recording it as an error. ``progress`` shows one bar over
-    all jobs on a terminal (:func:`lp.progress.progress`).
+    all jobs on a terminal (:func:`lp.progress.progress`). ``batch_size``: jobs per Dask task (many short
+    jobs pay the scheduler's per-task cost once per batch; a timed-out or lost task takes its whole
+    batch with it, and its time limit is ``job_timeout`` times the batch's size).
 
     Raises :class:`lp.errors.InputError` for a bad ``workers``, ``job_timeout`` or scheduler address,
     and when the scheduler cannot be reached (one line naming it); a job's own exception never
@@ -297,7 +310,7 @@ def run_jobs(fn: Callable[[int, Any], Any], items: Sequence, *, workers: int | N
         if n == 0:
             return []
         with _client(address, workers, retries) as client:
-            return _run_dask(fn, items, client, job_timeout, bar)
+            return _run_dask(fn, items, client, job_timeout, bar, max(1, int(batch_size)))
 
 
 class _client:

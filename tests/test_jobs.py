@@ -144,3 +144,11 @@ def test_existing_cluster_by_address():
                 p.wait(timeout=20)
             except subprocess.TimeoutExpired:
                 p.kill()
+
+
+def test_batches_give_the_same_results():
+    one = run_jobs(h.noisy_solve, [11] * 9, workers=1, progress=False)
+    batched = run_jobs(h.noisy_solve, [11] * 9, workers=2, batch_size=4, progress=False)
+    assert [r.value for r in one] == [r.value for r in batched] and [r.index for r in batched] == list(range(9))
+    failing = run_jobs(h.fail_some, [{4}] * 6, workers=2, batch_size=3, progress=False)
+    assert [r.status for r in failing] == ["ok", "ok", "ok", "ok", "error", "ok"]
