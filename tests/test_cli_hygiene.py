@@ -118,7 +118,7 @@ def test_reproduce_writes_no_page_unless_asked(tmp_path, monkeypatch, capsys):
 def test_reproduce_help_says_the_page_is_optional(capsys):
     with pytest.raises(SystemExit):
         cli.main(["reproduce", "zhou", "--help"])
-    out = capsys.readouterr().out
+    out = " ".join(capsys.readouterr().out.split())  # argparse wraps at the terminal's width
     assert "default: no page" in out
 
 
