@@ -36,7 +36,7 @@ __all__ = ["main", "build_parser", "chosen_command", "error_message", "printable
 PROG = "lp"
 
 #: the commands, in ``lp --help`` order: ``lp NAME`` is the module ``lp.cli.NAME``
-COMMANDS = ("adjust", "montecarlo", "calibrate", "reproduce", "simulate", "measure", "recognize", "vss")
+COMMANDS = ("adjust", "batch", "montecarlo", "calibrate", "reproduce", "simulate", "measure", "sweep", "recognize", "vss")
 
 DESCRIPTION = """\
 Photogrammetric least-squares adjustment of parts made of lines, circles and points seen in
