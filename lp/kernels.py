@@ -7,7 +7,7 @@ For an observation type the kernel of one row takes
 and whitens the residual ``r = L · (q_pred − q_obs)``. The Jacobians are taken with respect to the
 *tangent* increments of the globals and of the latent, at zero increment (lp.variables).
 
-Two kernels per observation type, both mapped over fixed-size chunks of rows:
+Two kernels per observation type, each a function of one row (:class:`RowFunction`):
 
 - **fused** (latent dim 0 or 1): sums, inside compiled code, each row's contribution to the
   reduced (Schur-complemented) normal matrix and gradient, and returns per row only what the
@@ -15,14 +15,21 @@ Two kernels per observation type, both mapped over fixed-size chunks of rows:
 - **blocks**: returns each row's whitened residual and Jacobian blocks, for tie points (whose
   latent spans several rows) and for the final statistics (redundancy numbers).
 
-A padding row has ``pad = 1`` and zero ``sqrt_info``; it contributes nothing.
+A compiled kernel is casadi's generated C for one row plus a loop over a run-time number of rows
+(its ``_rows`` entry point, called through ctypes on numpy memory): a batch evaluates exactly its
+rows, whatever their number, and one compiled file serves every batch of the same symbolic form.
+A weight-0 row has ``pad = 1`` and zero ``sqrt_info``; it contributes nothing.
 
-Compiled kernels are cached on disk by the hash of their C source (``LP_CACHE_DIR``, default
-``~/.cache/lp``). Set ``LP_COMPILE=0``, or lack a C compiler, to run casadi's interpreter instead
-(same numbers, a few times slower).
+Compilation runs in the background, on a pool of one gcc process per CPU, while the caller goes on
+building the next kernels; a kernel waits for its file only when it is first evaluated. Compiled
+kernels are cached on disk by the hash of their C source and flags (``LP_CACHE_DIR``, default
+``~/.cache/lp``); a file is written under a name of its own and renamed onto the cache entry, so
+processes compiling the same kernel at once never load a partial file. Set ``LP_COMPILE=0``, or lack
+a C compiler, to run casadi's interpreter instead (same numbers, a few times slower).
 """
 from __future__ import annotations
 
+import ctypes
 import hashlib
 import os
 import shutil
@@ -31,20 +38,36 @@ import sys
 import tempfile
 import threading
 import warnings
+from concurrent.futures import Future, ThreadPoolExecutor
 from pathlib import Path
 
 import casadi as ca
 import numpy as np
 
 __all__ = [
-    "RowKernels", "kernels_for", "run_buffers", "PointsKernel", "BatchRunner", "prior_function",
-    "present_function",
+    "RowKernels", "RowFunction", "kernels_for", "run_buffers", "PointsKernel", "BatchRunner",
+    "prior_function", "present_function", "maybe_compile", "cache_dir", "compile_enabled", "cflags",
+    "n_threads", "BLOCK_ROWS", "compile_stats",
 ]
 
-CHUNK = 512
+#: rows per evaluation call; the fused kernel's sums are formed per block of this many rows and the
+#: blocks' sums added in order, so the result does not depend on how many threads ran the blocks
+BLOCK_ROWS = 4096
+#: fewest rows of one linearisation for which the blocks are spread over threads (below, the threads'
+#: start-up costs more than they save; benchmarks/cylinder_rims.py measures it)
+THREAD_MIN_ROWS = 16384
 
 _LOCK = threading.Lock()
 _MEMO: dict = {}
+_POOL = None  # evaluation threads
+_CC_POOL = None  # gcc processes
+#: compiles started by this process, and their total gcc seconds (benchmarks/first_run.py prints them)
+_STATS = {"compiles": 0, "seconds": 0.0}
+
+
+def compile_stats() -> dict:
+    """``{"compiles": n, "seconds": s}``: the gcc runs this process started and their summed wall time."""
+    return dict(_STATS)
 
 
 def cache_dir() -> Path:
@@ -57,63 +80,241 @@ def compile_enabled() -> bool:
     return os.environ.get("LP_COMPILE", "1") != "0" and shutil.which(os.environ.get("CC", "gcc")) is not None
 
 
-def _compile(f: ca.Function) -> ca.Function:
-    """Generate C for ``f``, compile it once (cached by source hash) and load it with casadi.external."""
+def cflags() -> list:
+    """Optimisation flags for the kernels (LP_CFLAGS, default ``-O1``: benchmarks/first_run.py and
+    docs/solver.md compare the levels: -O2/-O3 compile 1.4-2× longer for kernels at most a few % faster)."""
+    return os.environ.get("LP_CFLAGS", "-O1").split()
+
+
+def _cc_pool() -> ThreadPoolExecutor:
+    global _CC_POOL
+    with _LOCK:
+        if _CC_POOL is None:
+            _CC_POOL = ThreadPoolExecutor(max(1, os.cpu_count() or 1), thread_name_prefix="lp-gcc")
+    return _CC_POOL
+
+
+def _generate(f: ca.Function, extra: str = "") -> str:
+    """casadi's C for ``f`` (in memory: no files), then ``extra``."""
+    cg = ca.CodeGenerator(f"{f.name()}.c", {"with_header": False})
+    cg.add(f)
+    return cg.dump() + extra
+
+
+def _build(src: str, out: Path, name: str) -> Path:
+    """Compile ``src`` into ``out`` (atomically: a private name renamed onto it)."""
+    import time
+
+    t0 = time.perf_counter()
+    out.parent.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory() as tmp:
-        cg = ca.CodeGenerator(f"{f.name()}.c", {"with_header": False})
-        cg.add(f)
-        cg.generate(tmp + os.sep)
-        src = Path(tmp, f"{f.name()}.c").read_text()
-    digest = hashlib.sha1((src + ca.__version__ + " ".join(_cflags())).encode()).hexdigest()[:16]
+        c_file = Path(tmp, "k.c")
+        c_file.write_text(src)
+        # a name of this process's own next to the cache entry, renamed onto it in one step: processes
+        # that compile the same kernel at once (pytest-xdist workers on an empty cache) each install
+        # a whole file, and none reads a half-written one
+        fd, so_tmp = tempfile.mkstemp(prefix=f".{out.stem}.", suffix=".so.tmp", dir=out.parent)
+        os.close(fd)
+        try:
+            cmd = [os.environ.get("CC", "gcc"), *cflags(), "-fPIC", "-shared", "-o", so_tmp, str(c_file), "-lm"]
+            res = subprocess.run(cmd, capture_output=True, text=True)
+            if res.returncode != 0:
+                raise RuntimeError(f"compiling kernel {name} failed: {res.stderr[:500]}")
+            os.replace(so_tmp, out)
+        finally:
+            if os.path.exists(so_tmp):
+                os.unlink(so_tmp)
+    with _LOCK:
+        _STATS["compiles"] += 1
+        _STATS["seconds"] += time.perf_counter() - t0
+    return out
+
+
+def _submit(f: ca.Function, extra: str = "") -> Future:
+    """Start compiling ``f`` (C source plus ``extra``): a Future of the shared library's path, done at
+    once when the cache holds it. Raises whatever code generation raises."""
+    src = _generate(f, extra)
+    digest = hashlib.sha1((src + ca.__version__ + " ".join(cflags())).encode()).hexdigest()[:16]
     out = cache_dir() / f"{f.name()}_{digest}.so"
-    if not out.exists():
-        out.parent.mkdir(parents=True, exist_ok=True)
-        with tempfile.TemporaryDirectory() as tmp:
-            c_file = Path(tmp, "k.c")
-            c_file.write_text(src)
-            # a name of this process's own next to the cache entry, renamed onto it in one step: processes
-            # that compile the same kernel at once (pytest-xdist workers on an empty cache) each install
-            # a whole file, and none reads a half-written one
-            fd, so_tmp = tempfile.mkstemp(prefix=f".{out.stem}.", suffix=".so.tmp", dir=out.parent)
-            os.close(fd)
-            try:
-                cmd = [os.environ.get("CC", "gcc"), *_cflags(), "-fPIC", "-shared", "-o", so_tmp, str(c_file), "-lm"]
-                res = subprocess.run(cmd, capture_output=True, text=True)
-                if res.returncode != 0:
-                    raise RuntimeError(f"compiling kernel {f.name()} failed: {res.stderr[:500]}")
-                os.replace(so_tmp, out)
-            finally:
-                if os.path.exists(so_tmp):
-                    os.unlink(so_tmp)
-    return ca.external(f.name(), str(out))
-
-
-def _cflags() -> list:
-    """Optimisation flags for the kernels (LP_CFLAGS, default -O3)."""
-    return os.environ.get("LP_CFLAGS", "-O3").split()
+    if out.exists():
+        fut = Future()
+        fut.set_result(out)
+        return fut
+    return _cc_pool().submit(_build, src, out, f.name())
 
 
 def maybe_compile(f: ca.Function) -> ca.Function:
-    """Compiled version of ``f`` when compilation is enabled and works, else ``f`` itself."""
+    """Compiled version of ``f`` (casadi.external) when compilation is enabled and works, else ``f``."""
     if not compile_enabled():
         return f
     try:
-        return _compile(f)
+        return ca.external(f.name(), str(_submit(f).result()))
     except Exception as exc:  # no compiler, read-only cache...
         warnings.warn(f"lp: running kernel {f.name()} interpreted ({exc})", RuntimeWarning, stacklevel=2)
         return f
 
 
+def _driver(f: ca.Function, shared, reduce) -> str:
+    """C of ``<name>_rows(n, in, out)``: the row function of ``f`` over n rows; inputs in ``shared``
+    are one vector for all rows, the others and the outputs not in ``reduce`` advance by their size per
+    row; outputs in ``reduce`` are added up over the rows (onto what the caller put there)."""
+    name = f.name()
+    n_in, n_out = f.n_in(), f.n_out()
+    lines = [
+        "", "/* lp: the row function over a run-time number of rows */",
+        f"CASADI_SYMBOL_EXPORT int {name}_rows(long long n, const casadi_real** in, casadi_real** out) {{",
+        f"  const casadi_real* arg[{max(f.sz_arg(), n_in, 1)}];",
+        f"  casadi_real* res[{max(f.sz_res(), n_out, 1)}];",
+        f"  casadi_int iw[{max(f.sz_iw(), 1)}];",
+        f"  casadi_real* w = (casadi_real*) malloc(sizeof(casadi_real) * {max(f.sz_w(), 1)});",
+        "  long long i, k;",
+        "  if (!w) return 1;",
+    ]
+    for j in reduce:
+        lines.append(f"  casadi_real t{j}[{max(f.numel_out(j), 1)}];")
+    for j in range(n_in):
+        if j in shared:
+            lines.append(f"  arg[{j}] = in[{j}];")
+    for j in reduce:
+        lines.append(f"  res[{j}] = t{j};")
+    lines.append("  for (i = 0; i < n; ++i) {")
+    for j in range(n_in):
+        if j not in shared:
+            lines.append(f"    arg[{j}] = in[{j}] + i * {f.numel_in(j)};")
+    for j in range(n_out):
+        if j not in reduce:
+            lines.append(f"    res[{j}] = out[{j}] + i * {f.numel_out(j)};")
+    lines.append("    if (casadi_f0(arg, res, iw, w, 0)) { free(w); return 1; }")
+    for j in reduce:
+        lines.append(f"    for (k = 0; k < {f.numel_out(j)}; ++k) out[{j}][k] += t{j}[k];")
+    lines += ["  }", "  free(w);", "  return 0;", "}", ""]
+    return "#include <stdlib.h>\n" + "\n".join(lines)
+
+
+class RowFunction:
+    """A casadi Function of one row evaluated over any number of rows of numpy memory.
+
+    ``shared``: indices of the inputs common to every row (one vector each); the other inputs are
+    (n, size) arrays. ``reduce``: indices of the outputs summed over the rows (one vector each, added
+    onto); the other outputs are (n, size) arrays. Every input and output is dense, casadi's
+    column-major order within a row. Compiled (in the background) when compilation is enabled, else
+    run by casadi's interpreter.
+    """
+
+    def __init__(self, f: ca.Function, shared=(), reduce=()):
+        self.f = f
+        self.shared = frozenset(shared)
+        self.reduce = frozenset(reduce)
+        self.in_sizes = [f.numel_in(i) for i in range(f.n_in())]
+        self.out_sizes = [f.numel_out(i) for i in range(f.n_out())]
+        self._fn = None
+        self._maps = {}
+        self._lock = threading.Lock()
+        self._future = None
+        if compile_enabled():
+            try:
+                self._future = _submit(f, _driver(f, self.shared, self.reduce))
+            except Exception as exc:  # pragma: no cover - code generation failed
+                self._warn(exc)
+
+    def _warn(self, exc):
+        warnings.warn(f"lp: running kernel {self.f.name()} interpreted ({exc})", RuntimeWarning, stacklevel=3)
+
+    def _compiled(self):
+        """The ctypes entry point, None when interpreted (waits for the compiler the first time)."""
+        if self._future is None:
+            return None
+        if self._fn is None:
+            with self._lock:
+                if self._fn is None and self._future is not None:
+                    try:
+                        lib = ctypes.CDLL(str(self._future.result()))
+                        fn = getattr(lib, f"{self.f.name()}_rows")
+                        fn.argtypes = [ctypes.c_longlong, ctypes.c_void_p, ctypes.c_void_p]
+                        fn.restype = ctypes.c_int
+                        self._lib, self._fn = lib, fn
+                    except Exception as exc:  # no compiler, read-only cache...
+                        self._warn(exc)
+                        self._future = None
+        return self._fn
+
+    @property
+    def compiled(self) -> bool:
+        """True when the rows run compiled code (waits for the compiler)."""
+        return self._compiled() is not None
+
+    def bind(self, n: int, ins: list, outs: list) -> "Bound":
+        """A :class:`Bound` evaluation of ``n`` rows on these arrays (C-contiguous float64, kept alive)."""
+        return Bound(self, n, ins, outs)
+
+    def __call__(self, n: int, ins: list, outs: list) -> None:
+        """Evaluate ``n`` rows at once (see :meth:`bind`)."""
+        self.bind(n, ins, outs).run()
+
+    def interpreted(self, n, ins, outs):
+        """Evaluate with casadi's interpreter (the fallback; same numbers)."""
+        if n == 0:
+            return
+        fmap = self._maps.get(n)
+        if fmap is None:
+            fmap = self.f.map(n, "serial", sorted(self.shared), sorted(self.reduce))
+            self._maps[n] = fmap
+        args = [ca.DM(a.reshape(-1)) if j in self.shared else ca.DM(a.reshape(n, -1).T)
+                for j, a in enumerate(ins)]
+        res = fmap(*args)
+        res = [res] if not isinstance(res, (list, tuple)) else res
+        for j, (r, o) in enumerate(zip(res, outs)):
+            v = np.asarray(ca.DM(r)).ravel(order="F")
+            if j in self.reduce:
+                o.reshape(-1)[:] += v
+            else:
+                o.reshape(-1)[:] = v
+
+
+class Bound:
+    """One evaluation of a :class:`RowFunction` bound to numpy memory: :meth:`run` triggers it
+    (releasing the GIL while compiled code runs). ``n`` is its number of rows."""
+
+    def __init__(self, fun: RowFunction, n: int, ins: list, outs: list):
+        self.fun, self.n = fun, int(n)
+        for j, a in enumerate(ins):
+            want = fun.in_sizes[j] * (1 if j in fun.shared else self.n)
+            if not (a.dtype == np.float64 and a.flags.c_contiguous and a.size == want):
+                raise ValueError(f"input {j} of {fun.f.name()}: need {want} contiguous float64 values")
+        for j, a in enumerate(outs):
+            want = fun.out_sizes[j] * (1 if j in fun.reduce else self.n)
+            if not (a.dtype == np.float64 and a.flags.c_contiguous and a.size == want):
+                raise ValueError(f"output {j} of {fun.f.name()}: need {want} contiguous float64 values")
+        self.ins, self.outs = ins, outs
+        self._args = None
+
+    def run(self) -> None:
+        """Evaluate the rows; reduced outputs are added onto. Raises RuntimeError when the kernel fails."""
+        fn = self.fun._compiled()
+        if fn is None:
+            self.fun.interpreted(self.n, self.ins, self.outs)
+            return
+        if self.n == 0:
+            return
+        if self._args is None:
+            pin = (ctypes.c_void_p * max(len(self.ins), 1))(*[a.ctypes.data for a in self.ins])
+            pout = (ctypes.c_void_p * max(len(self.outs), 1))(*[a.ctypes.data for a in self.outs])
+            self._args = (self.n, ctypes.addressof(pin), ctypes.addressof(pout), pin, pout)
+        n, a_in, a_out = self._args[:3]
+        if fn(n, a_in, a_out) != 0:  # pragma: no cover
+            raise RuntimeError(f"kernel {self.fun.f.name()} failed")
+
+
 class RowKernels:
     """The fused and blocks kernels of one observation type (one symbolic signature)."""
 
-    def __init__(self, obs, active=None, chunk: int = CHUNK):
+    def __init__(self, obs, active=None):
         gvars = obs.global_vars()
         # variables held entirely fixed by the problem enter as constants: no Jacobian columns
         self.active = tuple(active) if active is not None else (True,) * len(gvars)
         m = obs.latent_dim
         k = obs.data().shape[1]
-        self.m, self.k, self.chunk = m, k, chunk
+        self.m, self.k = m, k
         self.gdims = [v.ambient_dim for v in gvars]
         self.G = sum(v.tangent_dim for v, a in zip(gvars, self.active) if a)
 
@@ -141,14 +342,10 @@ class RowKernels:
 
         ins = gv + [lat, data, Lf, pad]
         n_g = len(gv)
-        shared = list(range(n_g))  # globals are the same for every row of a batch
-        name = "k_" + hashlib.sha1(repr((obs.signature, self.active)).encode()).hexdigest()[:10]
+        shared = range(n_g)  # globals are the same for every row of a batch
+        name = "k_" + hashlib.sha1(repr((obs.signature, k, self.active)).encode()).hexdigest()[:10]
 
-        # dense outputs: BatchRunner binds them as dense arrays, and a structural zero (a curve that does
-        # not depend on some component of its variable) would otherwise make casadi return compressed data
-        blocks = ca.Function(name + "_blocks", ins, [ca.densify(r0), ca.densify(Jg0), ca.densify(Jl0)])
-        self.blocks = maybe_compile(blocks.map(name + "_blocks_map", "serial", chunk, shared, []))
-
+        # fused first: the solver needs it first, so its compiler starts first
         if m <= 1:
             Ngg = Jg0.T @ Jg0
             bg = Jg0.T @ r0
@@ -164,138 +361,128 @@ class RowKernels:
                 # |J_t|: the effect of a unit step of t on the whitened residuals (convergence test)
                 c = ca.sqrt(ca.dot(Jl0, Jl0))
                 outs = [S, s, cost, a, b, c]
-                reduce_out = [0, 1, 2]
             else:
                 outs = [Ngg, bg, cost]
-                reduce_out = [0, 1, 2]
             # S is symmetric: compute and sum only its upper triangle (column by column)
             outs[0] = ca.vertcat(*[outs[0][i, j] for j in range(self.G_out) for i in range(j + 1)])
             fused = ca.Function(name + "_fused", ins, [ca.densify(o) for o in outs])
-            self.fused = maybe_compile(fused.map(name + "_fused_map", "serial", chunk, shared, reduce_out))
+            self.fused = RowFunction(fused, shared, (0, 1, 2))
         else:
             self.fused = None
+        # dense outputs: BatchRunner binds them as dense arrays, and a structural zero (a curve that does
+        # not depend on some component of its variable) would otherwise make casadi return compressed data
+        blocks = ca.Function(name + "_blocks", ins, [ca.densify(r0), ca.densify(Jg0), ca.densify(Jl0)])
+        self.blocks = RowFunction(blocks, shared, ())
 
 
 def kernels_for(obs, active=None) -> RowKernels:
     """The (memoised) kernels of an observation's signature; ``active[i]`` False drops the Jacobian
     of global variable i (held fixed by the problem)."""
     active = tuple(active) if active is not None else (True,) * len(obs.global_vars())
-    key = (obs.signature, obs.data().shape[1], CHUNK, active)
+    key = (obs.signature, obs.data().shape[1], active)
     with _LOCK:
         kern = _MEMO.get(key)
-        if kern is None:
-            kern = RowKernels(obs, active)
-            _MEMO[key] = kern
+    if kern is None:
+        kern = RowKernels(obs, active)  # (outside the lock: building it may take a while)
+        with _LOCK:
+            kern = _MEMO.setdefault(key, kern)
     return kern
 
 
-def _mv(a: np.ndarray):
-    return memoryview(a.reshape(-1))
-
-
 def n_threads() -> int:
-    """Threads that evaluate kernel chunks (LP_THREADS, default the number of CPUs)."""
+    """Threads that evaluate kernel blocks (LP_THREADS, default the number of CPUs)."""
     return max(1, int(os.environ.get("LP_THREADS", os.cpu_count() or 1)))
 
 
-MIN_CHUNKS_PER_THREAD = 4
-_POOL = None
+def _run_group(bounds):
+    for b in bounds:
+        b.run()
 
 
-def _run_group(bufs):
-    for buf, trig, _ in bufs:
-        trig()
-        if buf.ret() != 0:  # pragma: no cover
-            raise RuntimeError("kernel evaluation failed")
-
-
-def run_buffers(bufs: list):
-    """Trigger bound kernel buffers, split over threads: casadi releases the GIL while a compiled
-    kernel runs, and every chunk reads and writes only its own memory."""
+def run_buffers(bounds: list):
+    """Run bound kernel evaluations (:class:`Bound`), spread over threads when together they have at
+    least :data:`THREAD_MIN_ROWS` rows: compiled code runs without the GIL, and every evaluation reads
+    and writes only its own memory (so the results do not depend on the number of threads)."""
     global _POOL
-    nt = min(n_threads(), len(bufs) // MIN_CHUNKS_PER_THREAD)
+    total = sum(b.n for b in bounds)
+    nt = min(n_threads(), len(bounds)) if total >= THREAD_MIN_ROWS else 1
     if nt <= 1:
-        _run_group(bufs)
+        _run_group(bounds)
         return
     with _LOCK:
         if _POOL is None or _POOL._max_workers < nt - 1:
-            from concurrent.futures import ThreadPoolExecutor
-
             _POOL = ThreadPoolExecutor(nt - 1, thread_name_prefix="lp-kernel")
-    k = -(-len(bufs) // nt)
-    futs = [_POOL.submit(_run_group, bufs[i * k:(i + 1) * k]) for i in range(1, nt)]
-    _run_group(bufs[:k])
+    # contiguous groups of about equal rows
+    groups, cur, acc, per = [], [], 0, total / nt
+    for b in bounds:
+        cur.append(b)
+        acc += b.n
+        if acc >= per * (len(groups) + 1) and len(groups) < nt - 1:
+            groups.append(cur)
+            cur = []
+    groups.append(cur)
+    futs = [_POOL.submit(_run_group, g) for g in groups[1:]]
+    _run_group(groups[0])
     for f in futs:
         f.result()
 
 
 class PointsKernel:
-    """A per-row function (globals..., t) -> 3-vector mapped over chunks, compiled, called on numpy memory."""
+    """A per-row function (globals..., t) -> 3-vector, compiled, evaluated on numpy memory."""
 
-    def __init__(self, f: ca.Function, key, chunk: int = CHUNK):
-        self.chunk = chunk
+    def __init__(self, f: ca.Function, key):
         self.n_g = f.n_in() - 1
         name = "p_" + hashlib.sha1(repr(key).encode()).hexdigest()[:10]
-        self.f = maybe_compile(f.map(name + "_map", "serial", chunk, list(range(self.n_g)), []))
+        ins = f.sx_in()
+        f = ca.Function(name, ins, [f.call(ins)[0]])
+        self.f = RowFunction(f, range(self.n_g), ())
 
     def __call__(self, values, t):
-        n, ch = t.size, self.chunk
-        n_chunks = max(1, -(-n // ch))
-        tp = np.zeros(n_chunks * ch)
-        tp[:n] = t
-        out = np.zeros((n_chunks * ch, 3))
-        g = [np.ascontiguousarray(v, dtype=float) for v in values]
-        keep = [_mv(a) for a in g]
-        buf, trig = self.f.buffer()
-        for i, mv in enumerate(keep):
-            buf.set_arg(i, mv)
-        for c in range(n_chunks):
-            sl = slice(c * ch, (c + 1) * ch)
-            mt, mo = _mv(tp[sl]), _mv(out[sl])
-            buf.set_arg(self.n_g, mt)
-            buf.set_res(0, mo)
-            trig()
-        return out[:n]
+        t = np.ascontiguousarray(t, dtype=float).reshape(-1)
+        out = np.zeros((t.size, 3))
+        g = [np.ascontiguousarray(v, dtype=float).reshape(-1) for v in values]
+        self.f(t.size, g + [t], [out])
+        return out
+
+
+def _blocks_of(n: int) -> list:
+    """Row slices of at most BLOCK_ROWS rows covering n rows (one, empty, when n is 0)."""
+    return [slice(i, min(i + BLOCK_ROWS, n)) for i in range(0, max(n, 1), BLOCK_ROWS)]
 
 
 class BatchRunner:
-    """Evaluates one observation batch chunk by chunk on numpy memory bound to casadi buffers.
+    """Evaluates one observation batch, block by block, on numpy memory bound to its kernels.
 
-    Arrays are laid out row-major with the row index first, which is exactly casadi's column-major
-    layout of the mapped (horizontally stacked) inputs and outputs.
+    Arrays are laid out row-major with the row index first, which is the kernels' layout (each row's
+    values contiguous in casadi's column-major order).
     """
 
     def __init__(self, obs, kern: RowKernels):
         self.obs, self.kern = obs, kern
-        n, ch = obs.n, kern.chunk
+        n = obs.n
         self.n = n
-        self.n_chunks = max(1, -(-n // ch))
-        npad = self.n_chunks * ch
+        self.slices = _blocks_of(n)
         m1 = max(kern.m, 1)
         G = kern.G_out
         self.g = [np.zeros(d) for d in kern.gdims]
-        self.lat = np.zeros((npad, m1))
-        self.data = np.zeros((npad, kern.k))
-        self.L = np.zeros((npad, 4))
-        self.pad = np.ones((npad, 1))
-        d = obs.data()
-        self.data[:n] = d
-        self.data[n:] = d[0] if n else 0.0
-        self.L[:n] = obs.sqrt_info.reshape(n, 4)
-        self.pad[:n] = 0.0
+        self.lat = np.zeros((n, m1))
+        self.data = np.ascontiguousarray(obs.data(), dtype=float).reshape(n, kern.k).copy()
+        self.L = np.ascontiguousarray(obs.sqrt_info.reshape(n, 4), dtype=float).copy()
+        self.pad = np.zeros((n, 1))
         self.weights = np.ones(n)  # IRLS weights multiply the sqrt information
         self._fused_bufs = None
         self._blocks_bufs = None
         if kern.fused is not None:
-            self.S = np.zeros((self.n_chunks, G * (G + 1) // 2))
+            nb = len(self.slices)
+            self.S = np.zeros((nb, G * (G + 1) // 2))
             iu = [(i, j) for j in range(G) for i in range(j + 1)]  # the kernel's order
             self._iu = (np.array([i for i, _ in iu], int), np.array([j for _, j in iu], int))
-            self.s = np.zeros((self.n_chunks, G))
-            self.cost = np.zeros((self.n_chunks, 1))
+            self.s = np.zeros((nb, G))
+            self.cost = np.zeros((nb, 1))
             if kern.m == 1:
-                self.a = np.zeros((npad, G))
-                self.b = np.zeros((npad, 1))
-                self.c = np.zeros((npad, 1))
+                self.a = np.zeros((n, G))
+                self.b = np.zeros((n, 1))
+                self.c = np.zeros((n, 1))
 
     def set_weights(self, w: np.ndarray):
         """Scale each row's sqrt information by sqrt(w) (robust reweighting); w = 1 restores it.
@@ -306,34 +493,19 @@ class BatchRunner:
         if np.any(~np.isfinite(w)) or np.any(w < 0):
             raise ValueError("weights must be finite and non-negative")
         self.weights = w
-        self.L[: self.n] = self.obs.sqrt_info.reshape(self.n, 4) * np.sqrt(w)[:, None]
-        self.pad[: self.n, 0] = (w == 0).astype(float)
+        self.L[:] = self.obs.sqrt_info.reshape(self.n, 4) * np.sqrt(w)[:, None]
+        self.pad[:, 0] = (w == 0).astype(float)
 
     def set_state(self, gvals: list, latent: np.ndarray | None):
         """Copy the current global values and latents into the bound buffers."""
         for dst, src in zip(self.g, gvals):
             dst[:] = src
         if latent is not None and self.kern.m:
-            self.lat[: self.n] = latent
-            self.lat[self.n :] = latent[0] if self.n else 0.0
+            self.lat[:] = latent
 
-    def _bind(self, f, outs):
-        bufs = []
-        ch = self.kern.chunk
-        for c in range(self.n_chunks):
-            sl = slice(c * ch, (c + 1) * ch)
-            buf, trig = f.buffer()
-            keep = []
-            for i, arr in enumerate(self.g + [self.lat[sl], self.data[sl], self.L[sl], self.pad[sl]]):
-                mv = _mv(arr)
-                buf.set_arg(i, mv)
-                keep.append(mv)
-            for i, arr in enumerate(outs(c, sl)):
-                mv = _mv(arr)
-                buf.set_res(i, mv)
-                keep.append(mv)
-            bufs.append((buf, trig, keep))
-        return bufs
+    def _bind(self, f: RowFunction, outs):
+        return [f.bind(sl.stop - sl.start, self.g + [self.lat[sl], self.data[sl], self.L[sl], self.pad[sl]],
+                       outs(c, sl)) for c, sl in enumerate(self.slices)]
 
     def fused(self):
         """Evaluate the fused kernel: returns (S (G,G), s (G,), cost); per-row a, b stay in self."""
@@ -341,17 +513,21 @@ class BatchRunner:
         return self.fused_result()
 
     def fused_buffers(self) -> list:
-        """The fused kernel's buffers bound to this batch's memory, one per chunk (see :func:`run_buffers`)."""
+        """The fused kernel's evaluations bound to this batch's memory, one per block of rows (see
+        :func:`run_buffers`); they add onto the sums, which are cleared here."""
         if self._fused_bufs is None:
             if self.kern.m == 1:
                 outs = lambda c, sl: [self.S[c], self.s[c], self.cost[c], self.a[sl], self.b[sl], self.c[sl]]
             else:
                 outs = lambda c, sl: [self.S[c], self.s[c], self.cost[c]]
             self._fused_bufs = self._bind(self.kern.fused, outs)
+        self.S[:] = 0.0
+        self.s[:] = 0.0
+        self.cost[:] = 0.0
         return self._fused_bufs
 
     def fused_result(self):
-        """(S (G,G), s (G,), cost) summed over the chunks, once the buffers have run."""
+        """(S (G,G), s (G,), cost) summed over the blocks, once the evaluations have run."""
         G, Go = self.kern.G, self.kern.G_out
         S = np.zeros((Go, Go))
         S[self._iu] = self.S.sum(0)
@@ -360,21 +536,18 @@ class BatchRunner:
 
     def blocks(self):
         """Evaluate the blocks kernel: whitened r (n,2), Jg (n,2,G), Jl (n,2,m)."""
-        ch, G, m1 = self.kern.chunk, self.kern.G_out, max(self.kern.m, 1)
-        npad = self.n_chunks * ch
+        G, m1, n = self.kern.G_out, max(self.kern.m, 1), self.n
         if self._blocks_bufs is None:
-            self.r_out = np.zeros((npad, 2))
-            self.Jg_out = np.zeros((npad, G, 2))
-            self.Jl_out = np.zeros((npad, m1, 2))
+            self.r_out = np.zeros((n, 2))
+            self.Jg_out = np.zeros((n, G, 2))
+            self.Jl_out = np.zeros((n, m1, 2))
             outs = lambda c, sl: [self.r_out[sl], self.Jg_out[sl], self.Jl_out[sl]]
             self._blocks_bufs = self._bind(self.kern.blocks, outs)
-        for buf, trig, _ in self._blocks_bufs:
-            trig()
-        n = self.n
+        _run_group(self._blocks_bufs)
         return (
-            self.r_out[:n].copy(),
-            np.swapaxes(self.Jg_out[:n, : self.kern.G], 1, 2).copy(),
-            np.swapaxes(self.Jl_out[:n, : self.kern.m], 1, 2).copy(),
+            self.r_out.copy(),
+            np.swapaxes(self.Jg_out[:, : self.kern.G], 1, 2).copy(),
+            np.swapaxes(self.Jl_out[:, : self.kern.m], 1, 2).copy(),
         )
 
 
