@@ -18,6 +18,7 @@ import scipy.linalg
 from lp.errors import DivergedError, ProblemError, UndeterminedError
 from lp.kernels import BatchRunner, kernels_for, prior_function, run_buffers
 from lp.observations import CurvePoints, ImageObservations, TiePoints
+from lp.threads import blas_threads
 from lp.variables import Values, Var
 
 __all__ = [
@@ -212,6 +213,26 @@ class AnalyzedProblem:
             self._tie_active[obs] = active
         for run, rows in self.runners_of(obs):
             run.set_weights(w[rows])
+
+    def set_pixels(self, obs, q) -> None:
+        """Replace the observed pixels of an observation set of the problem (same rows, same σ and
+        weights) in place, as a Monte-Carlo trial does: ``obs.q`` and the kernels' copies change, and
+        what earlier solves learnt from the old pixels (the re-association's sampling) is forgotten,
+        so a solve afterwards equals one of a freshly analysed problem with these pixels.
+        Raises ValueError for another shape or non-finite pixels."""
+        q = np.asarray(q, float)
+        if q.shape != obs.q.shape or not np.all(np.isfinite(q)):
+            raise ValueError(f"{obs.label}: pixels must be finite with shape {obs.q.shape}")
+        obs.q[...] = q
+        if isinstance(obs, TiePoints):
+            for part, run, _ in self.tie_parts[obs]:
+                part.q[...] = q[part.rows]
+                run.data[:, :2] = part.q
+        else:
+            for part, run, _ in self.parts:
+                if part is obs:
+                    run.data[:, :2] = q
+        self._grid_sizes = {}
 
     def effective_dof(self) -> int:
         """Redundancy counting only rows of positive weight (and the latents they determine)."""
@@ -571,11 +592,16 @@ class AnalyzedProblem:
         # (a non-finite sum, inf - inf at values far off, is left to the finiteness checks of the callers,
         # without numpy's warning before their message)
         with np.errstate(invalid="ignore", over="ignore"):
-            for part, run, gidx in self.parts:
-                S_l, s_l, c = run.fused_result()
-                S[np.ix_(gidx, gidx)] += S_l
-                s[gidx] += s_l
-                cost += c
+            if self.parts:
+                # every batch's sums scattered into S and s at once, added in batch order (as one by one)
+                gather_S, target_S, gather_s, target_s = self._assembly()
+                vals_S = np.concatenate([run.S.sum(0) for _, run, _ in self.parts])
+                vals_s = np.concatenate([run.s.sum(0) for _, run, _ in self.parts])
+                n2 = self.n_full * self.n_full
+                S += np.bincount(target_S, weights=vals_S[gather_S], minlength=n2).reshape(S.shape)
+                s += np.bincount(target_s, weights=vals_s[gather_s], minlength=self.n_full)
+                for _, run, _ in self.parts:
+                    cost += float(run.cost.sum())
         self._tie_state = {}
         for tie in self.ties:
             cost += self._tie_schur(tie, values, latents[tie], S, s)
@@ -587,6 +613,33 @@ class AnalyzedProblem:
             s[gidx] += J[0] * r
             cost += r * r
         return S, s, cost
+
+    def _assembly(self):
+        """Index arrays that scatter the batches' summed kernel outputs (upper triangles of S, s, in
+        batch order) into the full S and s: ``(gather_S, target_S, gather_s, target_s)``."""
+        if getattr(self, "_assembly_idx", None) is None:
+            gS, tS, gs, ts = [], [], [], []
+            oS = os_ = 0
+            n = self.n_full
+            for _, run, gidx in self.parts:
+                iu, ju = run._iu
+                G = gidx.size
+                for k, (i, j) in enumerate(zip(iu, ju)):
+                    if j < G:
+                        gS.append(oS + k)
+                        tS.append(gidx[i] * n + gidx[j])
+                        if i != j:
+                            gS.append(oS + k)
+                            tS.append(gidx[j] * n + gidx[i])
+                gs += [os_ + k for k in range(G)]
+                ts += [int(g) for g in gidx]
+                oS += run.S.shape[1]
+                os_ += run.s.shape[1]
+            # stable sort by target keeps each element's additions in batch order
+            oSrt, osrt = np.argsort(tS, kind="stable"), np.argsort(ts, kind="stable")
+            self._assembly_idx = (np.array(gS, int)[oSrt], np.array(tS, int)[oSrt],
+                                  np.array(gs, int)[osrt], np.array(ts, int)[osrt])
+        return self._assembly_idx
 
     def _tie_schur(self, tie: TiePoints, values, X, S, s):
         P = tie.n_points
@@ -693,7 +746,15 @@ class AnalyzedProblem:
         return sentences
 
     def solve(self, values: Values, options: SolveOptions | None = None, latents: dict | None = None) -> "Solution":
-        """Adjust: returns a :class:`Solution` (values, latents, covariance, log)."""
+        """Adjust: returns a :class:`Solution` (values, latents, covariance, log).
+
+        The small dense algebra runs on one BLAS thread (:func:`lp.threads.blas_threads`, restored on
+        return): with more, the reduced systems of tens of unknowns were slower and erratic
+        (docs/solver.md); the kernels' own threads (:func:`lp.kernels.run_buffers`) are not affected."""
+        with blas_threads(1):
+            return self._solve(values, options, latents)
+
+    def _solve(self, values: Values, options: SolveOptions | None, latents: dict | None) -> "Solution":
         opt = options or SolveOptions()
         self.check_redundancy()
         x = self.check_values(values)

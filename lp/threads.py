@@ -8,6 +8,7 @@ settings are restored on exit, and no environment variable is changed.
 from __future__ import annotations
 
 import contextlib
+import sys
 from collections.abc import Iterator
 
 __all__ = ["blas_threads"]
@@ -24,10 +25,25 @@ def blas_threads(n: int | None = 1) -> Iterator[None]:
     if n is None:
         yield
         return
-    try:
-        from threadpoolctl import threadpool_limits
-    except ImportError:  # pragma: no cover - threadpoolctl is a dependency of lp
+    controller = _controller()
+    if controller is None:  # pragma: no cover - threadpoolctl is a dependency of lp
         yield
         return
-    with threadpool_limits(limits=int(n)):
+    with controller.limit(limits=int(n)):
         yield
+
+
+_CONTROLLER = [None, -1]
+
+
+def _controller():
+    """threadpoolctl's view of the loaded thread pools, rebuilt only when modules were imported since
+    (finding the pools takes 1-20 ms, limiting known ones 0.02 ms); None without threadpoolctl."""
+    n_modules = len(sys.modules)
+    if _CONTROLLER[1] != n_modules:
+        try:
+            from threadpoolctl import ThreadpoolController
+        except ImportError:  # pragma: no cover
+            return None
+        _CONTROLLER[:] = [ThreadpoolController(), len(sys.modules)]
+    return _CONTROLLER[0]

@@ -24,7 +24,7 @@ from lp.problem import Problem
 from lp.solution import held_components
 
 __all__ = [
-    "run_montecarlo", "MonteCarloResult", "MonteCarloRow", "MonteCarloFailure", "ratio_band", "renoised",
+    "run_montecarlo", "MonteCarloStudy", "scene_sigma_px", "MonteCarloResult", "MonteCarloRow", "MonteCarloFailure", "ratio_band", "renoised",
 ]
 
 
@@ -171,75 +171,142 @@ def ratio_band(n_trials: int, level: float = 0.95) -> tuple:
     return (float(np.sqrt(stats.chi2.ppf(a, dof) / dof)), float(np.sqrt(stats.chi2.ppf(1 - a, dof) / dof)))
 
 
+class MonteCarloStudy:
+    """The trial-independent part of a Monte-Carlo study, done once: the scene simulated without noise,
+    the problem analysed (kernels built, parameters indexed), the presented quantities laid out.
+
+    :meth:`trial` then does only what changes per trial: draw the noise, put it on the pixels
+    (:meth:`lp.problem.AnalyzedProblem.set_pixels`), solve and take the estimates. A trial depends on
+    its seed alone (not on the trials before it), so a runner may call trials in any order or in other
+    processes, e.g. with seeds spawned by :class:`numpy.random.SeedSequence`; :func:`run_montecarlo`
+    runs seeds ``seed + k`` in turn and :meth:`summarize` turns the outcomes into a
+    :class:`MonteCarloResult`.
+
+    Raises :class:`lp.errors.LpError` (its subclass InputError for the scene file) when the scene has
+    no ``[simulate]`` block, no truth, or a σ that is not positive.
+    """
+
+    def __init__(self, scene_path, sigma_px: float | None = None):
+        from lp.scene import load_scene
+
+        self.scene_path = scene_path
+        base = load_scene(scene_path, {"sigma_px": 0.0})
+        self.sigma = float(sigma_px) if sigma_px is not None else scene_sigma_px(scene_path)
+        if not self.sigma > 0:
+            raise LpError(f"{scene_path}: simulate.sigma_px must be positive for a Monte-Carlo study")
+        self.truth = base.truth()
+        if self.truth is None:
+            raise LpError(f"{scene_path}: the scene has no true values to compare with")
+        problem0 = base.problem()
+        # one set of observations, weighted with the study's σ, whose pixels each trial replaces
+        self.observations = [renoised(o, None, self.sigma) for o in problem0.observations]
+        self.clean = [o.q.copy() for o in self.observations]
+        self.problem = Problem(self.observations, problem0.priors, fixed=problem0.fixed, equal=problem0.equal)
+        self.analyzed = None
+        self.initial = base.initial_values()
+        self.solver = base.solver
+        self.layout = None
+        self._present = {}
+
+    def trial(self, seed):
+        """One trial with noise from ``numpy.random.default_rng(seed)`` (an int or a SeedSequence):
+        ``(estimates, predicted σ, σ0)`` of the presented quantities (:attr:`layout` order), or a
+        :class:`MonteCarloFailure` when the adjustment failed or did not converge."""
+        rng = np.random.default_rng(seed)
+        if self.analyzed is None:
+            self.analyzed = self.problem.analyze()
+        for obs, q0 in zip(self.observations, self.clean):
+            self.analyzed.set_pixels(obs, q0 + rng.normal(0.0, self.sigma, size=q0.shape))
+        try:
+            sol = self.analyzed.solve(self.initial, self.solver)
+        except LpError as exc:
+            return MonteCarloFailure(seed, str(exc))
+        if not sol.converged:
+            return MonteCarloFailure(seed, sol.message)
+        if self.layout is None:
+            self.layout = _layout(sol, self.truth, self._present)
+        e, p = _estimates(sol, self.layout, self._present)
+        return e, p, sol.sigma0
+
+    def summarize(self, outcomes, seeds, trials: int | None = None) -> MonteCarloResult:
+        """The :class:`MonteCarloResult` of trial outcomes (:meth:`trial`'s return values) and their
+        seeds, in trial order. Raises LpError when none converged."""
+        est, pred, failures, ok_seeds, sigma0 = [], [], [], [], []
+        for out, sd in zip(outcomes, seeds):
+            if isinstance(out, MonteCarloFailure):
+                failures.append(out)
+                continue
+            est.append(out[0])
+            pred.append(out[1])
+            sigma0.append(out[2])
+            ok_seeds.append(sd)
+        if not est:
+            raise LpError(f"{self.scene_path}: no Monte-Carlo trial converged")
+        est, pred = np.array(est), np.array(pred)
+        n = len(est)
+        band = ratio_band(n)
+        rows = []
+        for j, (var, k, name, unit, chart, tv, held) in enumerate(self.layout):
+            err = est[:, j] - tv
+            ps = float(np.sqrt(np.mean(pred[:, j] ** 2)))
+            sd = float(est[:, j].std(ddof=1))
+            rows.append(MonteCarloRow(name=name, group=var.label, unit=unit, true_value=float(tv), predicted_sigma=ps,
+                                      empirical_std=sd, rmse=float(np.sqrt(np.mean(err ** 2))),
+                                      bias=float(err.mean()), ratio=sd / ps if ps > 0 else float("nan"), band=band,
+                                      held=held))
+        return MonteCarloResult(scene=str(self.scene_path), trials=len(seeds) if trials is None else trials,
+                                converged=n, sigma_px=self.sigma, rows=rows, estimates=est, failures=failures,
+                                seeds=ok_seeds, sigma0=np.array(sigma0))
+
+
+def scene_sigma_px(scene_path) -> float:
+    """The ``simulate.sigma_px`` a scene file states (its default when absent), read without simulating.
+    Raises InputError for a value that is not a number of pixels in the accepted range."""
+    from lp.errors import InputError
+    from lp.scene.model import SimulateOptions
+    from lp.scene.observations import MAX_SIGMA_PX, MIN_SIGMA_PX
+    from lp.scene.reading import read_document
+
+    sim = read_document(Path(scene_path)).get("simulate")
+    if not isinstance(sim, dict):
+        raise InputError(scene_path, "simulate", "the scene has no [simulate] block to re-simulate")
+    value = sim.get("sigma_px", SimulateOptions.sigma_px)
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not np.isfinite(value):
+        raise InputError(scene_path, "simulate.sigma_px", f"must be a number of pixels, not {value!r}")
+    if value != 0 and not MIN_SIGMA_PX <= value <= MAX_SIGMA_PX:
+        raise InputError(scene_path, "simulate.sigma_px", f"is out of range ({value:g}); 0 or {MIN_SIGMA_PX:g} to "
+                                                          f"{MAX_SIGMA_PX:g} px is accepted")
+    return float(value)
+
+
 def run_montecarlo(scene_path, trials: int, sigma_px: float | None = None, seed: int = 1000,
                    progress: bool = True) -> MonteCarloResult:
     """Monte-Carlo study of ``scene_path`` (it must have a ``[simulate]`` block).
 
     The scene is simulated once without noise (same sample positions, so hidden-line removal and
-    edge identification run once); every trial adds fresh Gaussian noise of σ = ``sigma_px`` (default:
-    the scene's) to those points with seed ``seed + k``, adjusts from the scene's initial values, and
-    the scatter of every free presented parameter is compared with its predicted (a priori) σ.
+    edge identification run once) and analysed once (:class:`MonteCarloStudy`); every trial adds fresh
+    Gaussian noise of σ = ``sigma_px`` (default: the scene's) to those points with seed ``seed + k``,
+    adjusts from the scene's initial values, and the scatter of every free presented parameter is
+    compared with its predicted (a priori) σ.
     With ``progress`` a bar counts the trials on stderr, if stderr is a terminal (:func:`lp.progress.progress`).
     """
-    from lp.scene import load_scene
-
     if trials < 3:
         raise LpError("a Monte-Carlo study needs at least 3 trials")
-    base = load_scene(scene_path, {"sigma_px": 0.0})
-    sigma = float(sigma_px) if sigma_px is not None else float(load_scene(scene_path).simulate.sigma_px)
-    if not sigma > 0:
-        raise LpError(f"{scene_path}: simulate.sigma_px must be positive for a Monte-Carlo study")
-    truth = base.truth()
-    if truth is None:
-        raise LpError(f"{scene_path}: the scene has no true values to compare with")
-    problem0 = base.problem()
+    study = MonteCarloStudy(scene_path, sigma_px)
     from lp.progress import progress as progress_bar
 
     iterator = progress_bar(range(trials), desc="Monte-Carlo", unit="trial", enabled=progress)
-    layout, est, pred, failures, seeds, sigma0 = None, [], [], [], [], []
-    for k in iterator:
-        rng = np.random.default_rng(seed + k)
-        obs = [renoised(o, rng, sigma) for o in problem0.observations]
-        problem = Problem(obs, problem0.priors, fixed=problem0.fixed, equal=problem0.equal)
-        try:
-            sol = problem.analyze().solve(base.initial_values(), base.solver)
-        except LpError as exc:
-            failures.append(MonteCarloFailure(seed + k, str(exc)))
-            continue
-        if not sol.converged:
-            failures.append(MonteCarloFailure(seed + k, sol.message))
-            continue
-        if layout is None:
-            layout = _layout(sol, truth)
-        e, p = _estimates(sol, layout)
-        est.append(e)
-        pred.append(p)
-        seeds.append(seed + k)
-        sigma0.append(sol.sigma0)
-    if not est:
-        raise LpError(f"{scene_path}: no Monte-Carlo trial converged")
-    est, pred = np.array(est), np.array(pred)
-    n = len(est)
-    band = ratio_band(n)
-    rows = []
-    for j, (var, k, name, unit, chart, tv, held) in enumerate(layout):
-        err = est[:, j] - tv
-        ps = float(np.sqrt(np.mean(pred[:, j] ** 2)))
-        sd = float(est[:, j].std(ddof=1))
-        rows.append(MonteCarloRow(name=name, group=var.label, unit=unit, true_value=float(tv), predicted_sigma=ps,
-                                  empirical_std=sd, rmse=float(np.sqrt(np.mean(err ** 2))),
-                                  bias=float(err.mean()), ratio=sd / ps if ps > 0 else float("nan"), band=band,
-                                  held=held))
-    return MonteCarloResult(scene=str(scene_path), trials=trials, converged=n, sigma_px=sigma,
-                            rows=rows, estimates=est, failures=failures, seeds=seeds,
-                            sigma0=np.array(sigma0))
+    seeds = [seed + k for k in range(trials)]
+    outcomes = [study.trial(seeds[k]) for k in iterator]
+    return study.summarize(outcomes, seeds, trials)
 
 
 def renoised(obs, rng, sigma):
     """A copy of an image observation batch (curve, imaged, control or tie points) with Gaussian noise
-    of σ ``sigma`` px drawn from ``rng`` added to its (noise-free) pixels, weighted with that σ.
+    of σ ``sigma`` px drawn from ``rng`` added to its (noise-free) pixels, weighted with that σ
+    (``rng`` None: the pixels unchanged).
     Raises LpError for another observation type."""
-    q = obs.q + rng.normal(0.0, sigma, size=obs.q.shape)
+    q = obs.q + (rng.normal(0.0, sigma, size=obs.q.shape) if rng is not None else 0.0)
     if isinstance(obs, CurvePoints):
         return CurvePoints(obs.view, obs.curve, q, sigma, label=obs.label)
     if isinstance(obs, ImagedPoints):
@@ -251,7 +318,16 @@ def renoised(obs, rng, sigma):
     raise LpError(f"cannot re-simulate observations of type {type(obs).__name__}")
 
 
-def _layout(sol, truth):
+def _present(cache, var, chart):
+    """present_function(var, chart), built once per variable and chart of a study."""
+    key = (var, repr(chart))
+    f = cache.get(key)
+    if f is None:
+        f = cache[key] = present_function(var, chart)
+    return f
+
+
+def _layout(sol, truth, cache):
     """(var, index, name, unit, chart, true value, held components) of every free presented quantity with
     a truth."""
     out = []
@@ -265,7 +341,7 @@ def _layout(sol, truth):
             continue
         chart = var.chart(truth[var])
         names, units = var.present_names_for(chart)
-        tv, J = present_function(var, chart)(truth[var])
+        tv, J = _present(cache, var, chart)(truth[var])
         tv, J = np.asarray(tv).reshape(-1), np.asarray(J)
         for k, name in enumerate(names):
             if np.any((np.abs(J[k]) > 1e-15) & free):
@@ -273,19 +349,19 @@ def _layout(sol, truth):
     return out
 
 
-def _estimates(sol, layout):
+def _estimates(sol, layout, functions):
     C = sol.covariance(scale_by_sigma0=False)
-    by_label = {v.label: v for v in sol.analyzed.vars}  # every trial loads its own variable keys
+    by_label = {v.label: v for v in sol.analyzed.vars}  # (a problem of its own may have other variable keys)
     e, p = [], []
-    cache = {}
+    done = {}
     for var0, k, name, unit, chart, tv, _ in layout:
         var = by_label[var0.label]
-        if var not in cache:
-            val, J = present_function(var, chart)(sol.values[var])
+        if var not in done:
+            val, J = _present(functions, var, chart)(sol.values[var])
             idx = sol.analyzed.full_index(var)
             J = np.asarray(J)
-            cache[var] = (np.asarray(val).reshape(-1), J @ C[np.ix_(idx, idx)] @ J.T)
-        val, cov = cache[var]
+            done[var] = (np.asarray(val).reshape(-1), J @ C[np.ix_(idx, idx)] @ J.T)
+        val, cov = done[var]
         e.append(val[k])
         p.append(np.sqrt(max(cov[k, k], 0.0)))
     return np.array(e), np.array(p)
