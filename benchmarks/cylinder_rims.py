@@ -7,7 +7,11 @@ same residuals (7 cylinder parameters + one latent t per image point) from the s
 It also shows lp's extension mechanism: a new global variable type (:class:`CylinderVar`) and a new
 curve on it (:class:`CylinderRim`), defined here, outside the package.
 
-    .venv/bin/python benchmarks/cylinder_rims.py --n 100,1000,10000,100000 --repeats 3
+    .venv/bin/python benchmarks/cylinder_rims.py --n 1000,10000,100000,1000000 --repeats 3
+
+Both solvers are timed single-threaded (BLAS pinned to one thread with threadpoolctl, lp's kernel
+threads LP_THREADS=1), and again with the default threads (labelled as such). Per N it prints lp's
+time per iteration; over the sweep, the fit per-iteration time = fixed + per point × N.
 
 The last line printed is JSON (see benchmarks/README.md).
 """
@@ -16,6 +20,8 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import os
+import platform
 import time
 from dataclasses import dataclass
 
@@ -23,6 +29,7 @@ import casadi as ca
 import numpy as np
 import scipy.optimize
 import scipy.sparse
+from threadpoolctl import threadpool_limits
 
 from lp.curves import Curve, circle_init_t
 from lp.observations import CurvePoints, View
@@ -327,7 +334,18 @@ def errors(cyl, truth):
     return {"dR": R - Rt, "dH": H - Ht, "dc": float(np.linalg.norm(b - bt)), "dax_deg": ang}
 
 
-def run_one(n, repeats, seed, lp_options):
+def _timed(fn, repeats):
+    times, out = [], None
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        out = fn()
+        times.append(time.perf_counter() - t0)
+    return times, out
+
+
+def run_one(n, repeats, seed, lp_options, scipy_max_n, default_threads):
+    """One N: lp and scipy single-threaded (BLAS pinned to 1 thread by threadpoolctl, LP_THREADS=1),
+    then, with ``default_threads``, both with the default threads (lp's kernel threads and the BLAS's)."""
     rng = np.random.default_rng(seed)
     cams, truth, blocks = make_scene(n, rng)
     start = perturbed_start(truth, rng)
@@ -337,90 +355,134 @@ def run_one(n, repeats, seed, lp_options):
     t_analyze = time.perf_counter() - t0
     init = known.copy()
     init[cyl] = start
-    lp_times, sols = [], []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        sol = an.solve(init, lp_options)
-        lp_times.append(time.perf_counter() - t0)
-        sols.append(sol)
-    sol = sols[-1]
-    # the same solves without the global re-association of t (issue 16): its cost, in the same run
     local = dataclasses.replace(lp_options, max_reassociations=0)
-    local_times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        an.solve(init, local)
-        local_times.append(time.perf_counter() - t0)
-    sp = ScipyCylinder(start, blocks)
-    sp_times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        res, sp_cyl = sp.solve()
-        sp_times.append(time.perf_counter() - t0)
+    sp = ScipyCylinder(start, blocks) if n <= scipy_max_n else None
+    out = {"n": n, "analyze_s": t_analyze}
+    os.environ["LP_THREADS"] = "1"
+    with threadpool_limits(1):
+        an.solve(init, lp_options)  # the first solve waits for the compiler: not timed
+        lp_times, sol = _timed(lambda: an.solve(init, lp_options), repeats)
+        local_times, _ = _timed(lambda: an.solve(init, local), repeats)
+        if sp is not None:
+            sp_times, (res, sp_cyl) = _timed(sp.solve, repeats)
+    del os.environ["LP_THREADS"]
+    if default_threads:
+        lp_def, _ = _timed(lambda: an.solve(init, lp_options), repeats)
+        if sp is not None:
+            sp_def, _ = _timed(sp.solve, repeats)
+        out.update(lp_default_s=float(np.median(lp_def)),
+                   scipy_default_s=float(np.median(sp_def)) if sp is not None else float("nan"))
     lp_cyl = sol.values[cyl]
-    e_lp, e_sp = errors(lp_cyl, truth), errors(sp_cyl, truth)
-    cost_sp = 2.0 * res.cost  # scipy's cost is half the sum of squares
-    agree = abs(lp_cyl[12] - sp_cyl[12]) / lp_cyl[12]
-    return {
-        "n": n, "analyze_s": t_analyze,
-        "lp_s": float(np.median(lp_times)), "scipy_s": float(np.median(sp_times)),
-        "lp_local_s": float(np.median(local_times)),
-        "lp_times": lp_times, "scipy_times": sp_times,
-        "lp_it": sol.iterations, "lp_converged": sol.converged, "lp_msg": sol.message,
-        "sp_it": int(res.njev), "sp_nfev": int(res.nfev), "sp_status": int(res.status),
-        "e_lp": e_lp, "e_sp": e_sp, "cost_lp": sol.cost, "cost_sp": cost_sp,
-        "R_rel_diff": agree,
-        "H_rel_diff": abs(lp_cyl[13] - sp_cyl[13]) / lp_cyl[13],
-        "sigma_R": float(sol.sigma(cyl)[5]),
-    }
+    e_lp = errors(lp_cyl, truth)
+    out.update({
+        "lp_s": float(np.median(lp_times)), "lp_local_s": float(np.median(local_times)), "lp_times": lp_times,
+        "lp_it": sol.iterations, "lp_eval": sol.n_evaluations, "lp_converged": sol.converged, "lp_msg": sol.message,
+        "e_lp": e_lp, "cost_lp": sol.cost, "sigma_R": float(sol.sigma(cyl)[5]),
+    })
+    out["lp_ms_per_it"] = 1e3 * out["lp_s"] / max(sol.iterations, 1)
+    if sp is not None:
+        out.update({
+            "scipy_s": float(np.median(sp_times)), "scipy_times": sp_times, "sp_it": int(res.njev),
+            "sp_nfev": int(res.nfev), "sp_status": int(res.status), "e_sp": errors(sp_cyl, truth),
+            "cost_sp": 2.0 * res.cost,  # scipy's cost is half the sum of squares
+            "R_rel_diff": abs(lp_cyl[12] - sp_cyl[12]) / lp_cyl[12],
+            "H_rel_diff": abs(lp_cyl[13] - sp_cyl[13]) / lp_cyl[13],
+        })
+    return out
+
+
+def environment_lines(threads_note):
+    import casadi
+    import scipy
+    from threadpoolctl import threadpool_info
+
+    import lp.kernels
+
+    cpu = platform.processor() or platform.machine()
+    try:
+        for line in open("/proc/cpuinfo"):
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:  # pragma: no cover
+        pass
+    blas = ", ".join(sorted({f"{i['internal_api']} {i.get('version')} ({i['num_threads']} threads by default)"
+                             for i in threadpool_info() if i["user_api"] == "blas"}))
+    return [f"python {platform.python_version()}, numpy {np.__version__}, scipy {scipy.__version__}, "
+            f"casadi {casadi.__version__}; {os.cpu_count()} CPUs: {cpu}",
+            f"BLAS: {blas}; lp kernels: {' '.join(lp.kernels.cflags())}, cache {lp.kernels.cache_dir()}",
+            threads_note,
+            "the machine may be shared with other work: medians of the repeats, ratios from the same run"]
 
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--n", default="100,1000,10000,100000", help="comma-separated numbers of image points")
+    ap.add_argument("--n", default="1000,10000,100000,1000000", help="comma-separated numbers of image points")
     ap.add_argument("--repeats", type=int, default=3, help="timed solves per N (median reported)")
     ap.add_argument("--seed", type=int, default=7)
     ap.add_argument("--lp-xtol", type=float, default=None,
                     help="lp's SolveOptions.xtol (step in σ units of the parameters); default: lp's default")
+    ap.add_argument("--scipy-max-n", type=float, default=1e6, help="run scipy only up to this N")
+    ap.add_argument("--no-default-threads", action="store_true",
+                    help="skip the second timing with the default BLAS and kernel threads")
     args = ap.parse_args(argv)
     lp_options = SolveOptions() if args.lp_xtol is None else SolveOptions(xtol=args.lp_xtol)
     ns = [int(float(s)) for s in args.n.split(",")]
-    rows = []
-    for n in ns:
-        rows.append(run_one(n, args.repeats, args.seed + n, lp_options))
-    hdr = (f"{'N':>7} {'lp s':>8} {'scipy s':>8} {'ratio':>6} {'it lp':>5} {'it sp':>5} "
-           f"{'dR lp':>9} {'dR sp':>9} {'dH lp':>9} {'dH sp':>9} {'dc lp':>8} {'dc sp':>8} "
-           f"{'ax° lp':>8} {'ax° sp':>8} {'|ΔR|/R':>8} {'re-assoc':>8}")
+    for line in environment_lines("single-threaded: BLAS pinned to 1 thread (threadpoolctl) for lp and scipy, "
+                                  "lp's kernels LP_THREADS=1; 'default threads': neither pinned"):
+        print(line)
+    rows = [run_one(n, args.repeats, args.seed + n, lp_options, args.scipy_max_n, not args.no_default_threads)
+            for n in ns]
+    hdr = (f"{'N':>8} {'lp s':>8} {'ms/it':>7} {'scipy s':>8} {'ratio':>6} {'it lp':>5} {'it sp':>5} "
+           f"{'dR lp':>9} {'dR sp':>9} {'dH lp':>9} {'dH sp':>9} {'|ΔR|/R':>8} {'re-assoc':>8} "
+           f"{'lp s dflt':>9} {'sp s dflt':>9} {'ratio dflt':>10}")
+    print("\nsingle-threaded (both BLAS pinned to 1 thread, LP_THREADS=1); the last three columns: default threads")
     print(hdr)
     print("-" * len(hdr))
+    nan = float("nan")
     for r in rows:
-        a, b = r["e_lp"], r["e_sp"]
-        print(f"{r['n']:>7d} {r['lp_s']:8.4f} {r['scipy_s']:8.4f} {r['scipy_s'] / r['lp_s']:6.1f} "
-              f"{r['lp_it']:>5d} {r['sp_it']:>5d} {a['dR']:9.5f} {b['dR']:9.5f} {a['dH']:9.5f} {b['dH']:9.5f} "
-              f"{a['dc']:8.5f} {b['dc']:8.5f} {a['dax_deg']:8.5f} {b['dax_deg']:8.5f} {r['R_rel_diff']:8.1e} "
-              f"{r['lp_s'] / r['lp_local_s']:8.2f}")
-    print("errors against the truth: dR, dH mm (signed), dc = |base centre error| mm, ax° = axis angle error;")
+        a, b = r["e_lp"], r.get("e_sp", {"dR": nan, "dH": nan})
+        sp_s = r.get("scipy_s", nan)
+        print(f"{r['n']:>8d} {r['lp_s']:8.4f} {r['lp_ms_per_it']:7.2f} {sp_s:8.4f} {sp_s / r['lp_s']:6.1f} "
+              f"{r['lp_it']:>5d} {r.get('sp_it', 0):>5d} {a['dR']:9.5f} {b['dR']:9.5f} {a['dH']:9.5f} {b['dH']:9.5f} "
+              f"{r.get('R_rel_diff', nan):8.1e} {r['lp_s'] / r['lp_local_s']:8.2f} "
+              f"{r.get('lp_default_s', nan):9.4f} {r.get('scipy_default_s', nan):9.4f} "
+              f"{r.get('scipy_default_s', nan) / r.get('lp_default_s', nan):10.1f}")
+    print("ms/it = lp's median solve time / its iterations; ratio = scipy s / lp s (single-threaded);")
     print("it sp = scipy Jacobian evaluations (its iterations), |ΔR|/R = relative lp - scipy difference of R;")
-    print("re-assoc = lp's time / lp's time without the global re-association of t (max_reassociations = 0)")
+    print("re-assoc = lp's time / lp's time without the global re-association of t (max_reassociations = 0);")
+    print("dflt = default threads (lp's kernel threads = CPUs, BLAS unpinned): labelled, not the claim")
     for r in rows:
-        extra = f"  analyze {r['analyze_s']:.2f} s, lp times {['%.4f' % t for t in r['lp_times']]}, " \
-                f"scipy times {['%.3f' % t for t in r['scipy_times']]}, cost lp {r['cost_lp']:.6g} scipy {r['cost_sp']:.6g}, " \
-                f"sigma_R {r['sigma_R']:.2e} mm, scipy nfev {r['sp_nfev']} status {r['sp_status']}, lp: {r['lp_msg']}"
-        print(f"N={r['n']}:{extra}")
+        print(f"N={r['n']}: analyze {r['analyze_s']:.2f} s, lp times {['%.4f' % t for t in r['lp_times']]}, "
+              f"{r['lp_eval']} evaluations, cost lp {r['cost_lp']:.6g}, sigma_R {r['sigma_R']:.2e} mm, lp: {r['lp_msg']}"
+              + (f"; scipy times {['%.3f' % t for t in r['scipy_times']]}, cost {r['cost_sp']:.6g}, nfev {r['sp_nfev']} "
+                 f"status {r['sp_status']}" if "scipy_s" in r else "; scipy not run"))
         if not r["lp_converged"]:
             print(f"WARNING: lp did not converge at N={r['n']}: {r['lp_msg']}")
-        if r["R_rel_diff"] > 1e-6 or r["H_rel_diff"] > 1e-6:
+        if r.get("R_rel_diff", 0) > 1e-6 or r.get("H_rel_diff", 0) > 1e-6:
             print(f"WARNING: lp and scipy disagree at N={r['n']}: R rel {r['R_rel_diff']:.2e}, H rel {r['H_rel_diff']:.2e}")
-    big = [r for r in rows if r["n"] in sorted(ns)[-3:]]
-    if len(big) >= 2:
-        slope = float(np.polyfit(np.log([r["n"] for r in big]), np.log([r["lp_s"] for r in big]), 1)[0])
-    else:
-        slope = float("nan")
+    # per-iteration time = fixed + per point * N, fitted with relative weights (every N counts alike)
+    fit = None
+    if len(rows) >= 2:
+        N = np.array([r["n"] for r in rows], float)
+        t = np.array([r["lp_s"] / max(r["lp_it"], 1) for r in rows])
+        A = np.column_stack([np.ones_like(N), N]) / t[:, None]
+        (fixed, per_point), *_ = np.linalg.lstsq(A, np.ones_like(N), rcond=None)
+        worst = float(np.max(np.abs((fixed + per_point * N) / t - 1)))
+        fit = (fixed, per_point, worst)
+        print(f"per-iteration time = {fixed * 1e3:.3f} ms + {per_point * 1e9:.1f} ns x N "
+              f"(worst relative misfit over the sweep {worst:.1%})")
     last = max(rows, key=lambda r: r["n"])
-    print(json.dumps({"n": last["n"], "lp_s": round(last["lp_s"], 5), "scipy_s": round(last["scipy_s"], 5),
-                      "ratio": round(last["scipy_s"] / last["lp_s"], 2), "lp_iterations": last["lp_it"],
+    ref = min(rows, key=lambda r: abs(r["n"] - 100000))
+    print(json.dumps({"n": last["n"], "lp_s": round(last["lp_s"], 5), "scipy_s": round(last.get("scipy_s", nan), 5),
+                      "ratio": round(last.get("scipy_s", nan) / last["lp_s"], 2), "lp_iterations": last["lp_it"],
+                      "ms_per_iteration_1e5": round(ref["lp_ms_per_it"], 3) if ref["n"] == 100000 else None,
+                      "ratio_1e5": round(ref.get("scipy_s", nan) / ref["lp_s"], 2) if ref["n"] == 100000 else None,
+                      "ratio_default_threads_1e5": round(ref.get("scipy_default_s", nan) / ref.get("lp_default_s", nan), 2)
+                      if ref["n"] == 100000 else None,
                       "reassociation_ratio": round(last["lp_s"] / last["lp_local_s"], 3),
-                      "linear_fit_exponent": round(slope, 3) if np.isfinite(slope) else None}))
+                      "fixed_ms_per_iteration": round(fit[0] * 1e3, 4) if fit else None,
+                      "ns_per_point_per_iteration": round(fit[1] * 1e9, 2) if fit else None}))
 
 
 if __name__ == "__main__":

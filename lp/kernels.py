@@ -257,7 +257,7 @@ class RowFunction:
             return
         fmap = self._maps.get(n)
         if fmap is None:
-            fmap = self.f.map(n, "serial", sorted(self.shared), sorted(self.reduce))
+            fmap = self.f.map(f"{self.f.name()}_map{n}", "serial", n, sorted(self.shared), sorted(self.reduce), {})
             self._maps[n] = fmap
         args = [ca.DM(a.reshape(-1)) if j in self.shared else ca.DM(a.reshape(n, -1).T)
                 for j, a in enumerate(ins)]

@@ -118,3 +118,50 @@ def test_a_held_parameter_is_marked_in_the_rows():
     assert held == {("box 'cut'", "kappa"): ("rot_z",)}
     assert "(held by fixed rot_z)" in res.to_text()
     assert [r["held"] for r in json.loads(res.to_json())["rows"] if r["name"] == "kappa"] == [["rot_z"]]
+
+
+def test_a_trial_depends_on_its_seed_alone_and_equals_a_freshly_analysed_problem():
+    """MonteCarloStudy analyses once and replaces the pixels per trial: a trial gives bit for bit what a
+    new problem with the same noise gives, whatever trials ran before it (so a runner may run trials in
+    any order, or in other processes, by seed)."""
+    from lp.problem import Problem
+    from lp.sim.montecarlo import MonteCarloStudy, _estimates, renoised
+
+    study = MonteCarloStudy(ROOT / "fixtures" / "default.toml")
+    first = study.trial(1003)
+    study.trial(1001)
+    again = study.trial(1003)
+    other = MonteCarloStudy(ROOT / "fixtures" / "default.toml").trial(np.random.SeedSequence(1003))
+    for a, b in zip(first, again):
+        assert np.array_equal(a, b)
+    for a, b in zip(first, other):  # default_rng(SeedSequence(k)) draws what default_rng(k) draws
+        assert np.array_equal(a, b)
+    # the same noise on a new problem (new observations, analysed afresh)
+    rng = np.random.default_rng(1003)
+    fresh = [renoised(o, None, study.sigma) for o in study.observations]
+    for o, q0 in zip(fresh, study.clean):
+        o.q[...] = q0 + rng.normal(0.0, study.sigma, size=q0.shape)
+    prob = Problem(fresh, study.problem.priors, fixed=study.problem.fixed, equal=study.problem.equal)
+    sol = prob.analyze().solve(study.initial, study.solver)
+    e, p = _estimates(sol, study.layout, {})
+    assert np.array_equal(e, first[0]) and np.array_equal(p, first[1]) and sol.sigma0 == first[2]
+
+
+def test_the_scene_sigma_is_read_without_simulating():
+    from lp.scene import load_scene
+    from lp.sim.montecarlo import scene_sigma_px
+
+    for name in ("default.toml", "table11.toml"):
+        assert scene_sigma_px(ROOT / "fixtures" / name) == load_scene(ROOT / "fixtures" / name).simulate.sigma_px
+
+
+def test_set_pixels_rejects_another_shape():
+    from lp.sim.montecarlo import MonteCarloStudy
+
+    study = MonteCarloStudy(ROOT / "fixtures" / "default.toml")
+    study.trial(1000)
+    obs = study.observations[0]
+    with pytest.raises(ValueError, match="shape"):
+        study.analyzed.set_pixels(obs, obs.q[:-1])
+    with pytest.raises(ValueError, match="finite"):
+        study.analyzed.set_pixels(obs, np.full_like(obs.q, np.nan))
