@@ -3,7 +3,8 @@
 Cold: an empty temporary kernel cache (LP_CACHE_DIR), so every kernel is compiled; warm: the same
 cache again. Each run is a fresh subprocess (the user's experience); wall and CPU seconds (user + sys
 of the child) are measured, and the child reports its gcc compiles and their summed seconds
-(``lp.kernels.compile_stats``) and its kernel-building seconds (``Problem.analyze``).
+and kernels and their summed seconds (``lp.kernels.compile_stats``) and its kernel-building seconds
+(``Problem.analyze``). CPU seconds include the gcc processes.
 
     .venv/bin/python benchmarks/first_run.py --repeats 3
     .venv/bin/python benchmarks/first_run.py --cflags "-O1,-O2,-O3"   # compile levels side by side
@@ -109,13 +110,14 @@ def main(argv=None):
                 warm.append(run_child(job, env))
             print(f"\nLP_CFLAGS={lev}: lp {' '.join(job[:2])} --json (runs: " + ", ".join(
                 f"cold {c['wall_s']:.2f}/{w['wall_s']:.2f} warm" for c, w in zip(cold, warm)) + " s)")
-            print(f"{'':6} {'wall s':>8} {'CPU s':>8} {'compiles':>9} {'gcc s (sum)':>12} {'analyze s':>10}")
+            print(f"{'':6} {'wall s':>8} {'CPU s':>8} {'gcc runs':>9} {'kernels':>8} {'gcc s (sum)':>12} {'analyze s':>10}")
             for name, runs in (("cold", cold), ("warm", warm)):
                 print(f"{name:6} {median([r['wall_s'] for r in runs]):8.2f} {median([r['cpu_s'] for r in runs]):8.2f} "
-                      f"{median([r.get('compiles', 0) for r in runs]):9.0f} {median([r.get('seconds', 0.0) for r in runs]):12.2f} "
+                      f"{median([r.get('compiles', 0) for r in runs]):9.0f} {median([r.get('kernels', 0) for r in runs]):8.0f} "
+                      f"{median([r.get('seconds', 0.0) for r in runs]):12.2f} "
                       f"{median([r.get('analyze_s', 0.0) for r in runs]):10.2f}")
             out[lev] = {name: {key: round(median([r.get(key, 0.0) for r in runs]), 3)
-                               for key in ("wall_s", "cpu_s", "compiles", "seconds", "analyze_s")}
+                               for key in ("wall_s", "cpu_s", "compiles", "kernels", "seconds", "analyze_s")}
                         for name, runs in (("cold", cold), ("warm", warm))}
     print("(medians of the runs; gcc s is the summed wall time of the compiles, which run in parallel)")
     print(json.dumps(out))

@@ -47,7 +47,7 @@ import numpy as np
 __all__ = [
     "RowKernels", "RowFunction", "kernels_for", "run_buffers", "PointsKernel", "BatchRunner",
     "prior_function", "present_function", "maybe_compile", "cache_dir", "compile_enabled", "cflags",
-    "n_threads", "BLOCK_ROWS", "compile_stats",
+    "n_threads", "BLOCK_ROWS", "compile_stats", "flush",
 ]
 
 #: rows per evaluation call; the fused kernel's sums are formed per block of this many rows and the
@@ -62,11 +62,12 @@ _MEMO: dict = {}
 _POOL = None  # evaluation threads
 _CC_POOL = None  # gcc processes
 #: compiles started by this process, and their total gcc seconds (benchmarks/first_run.py prints them)
-_STATS = {"compiles": 0, "seconds": 0.0}
+_STATS = {"compiles": 0, "kernels": 0, "seconds": 0.0}
 
 
 def compile_stats() -> dict:
-    """``{"compiles": n, "seconds": s}``: the gcc runs this process started and their summed wall time."""
+    """``{"compiles": n, "kernels": k, "seconds": s}``: the gcc runs this process started, the kernels they
+    compiled and their summed wall time."""
     return dict(_STATS)
 
 
@@ -101,38 +102,98 @@ def _generate(f: ca.Function, extra: str = "") -> str:
     return cg.dump() + extra
 
 
-def _build(src: str, out: Path, name: str) -> Path:
-    """Compile ``src`` into ``out`` (atomically: a private name renamed onto it)."""
+def _build(jobs: list) -> None:
+    """Compile the kernels ``jobs`` (``(src, out, name, future)``) into one shared library, in one gcc
+    run (gcc's own start-up, about 40 ms, is paid once), and install it under each kernel's cache name:
+    hard links to a file of this process's own, each renamed onto its entry in one step, so processes
+    that compile the same kernel at once (pytest-xdist workers on an empty cache) each install a whole
+    file, and none reads a half-written one. Sets each job's future (the path, or the exception)."""
+    import re
     import time
 
     t0 = time.perf_counter()
-    out.parent.mkdir(parents=True, exist_ok=True)
-    with tempfile.TemporaryDirectory() as tmp:
-        c_file = Path(tmp, "k.c")
-        c_file.write_text(src)
-        # a name of this process's own next to the cache entry, renamed onto it in one step: processes
-        # that compile the same kernel at once (pytest-xdist workers on an empty cache) each install
-        # a whole file, and none reads a half-written one
-        fd, so_tmp = tempfile.mkstemp(prefix=f".{out.stem}.", suffix=".so.tmp", dir=out.parent)
-        os.close(fd)
-        try:
-            cmd = [os.environ.get("CC", "gcc"), *cflags(), "-fPIC", "-shared", "-o", so_tmp, str(c_file), "-lm"]
-            res = subprocess.run(cmd, capture_output=True, text=True)
-            if res.returncode != 0:
-                raise RuntimeError(f"compiling kernel {name} failed: {res.stderr[:500]}")
-            os.replace(so_tmp, out)
-        finally:
-            if os.path.exists(so_tmp):
-                os.unlink(so_tmp)
+    try:
+        out_dir = jobs[0][1].parent
+        out_dir.mkdir(parents=True, exist_ok=True)
+        parts = []
+        for src, _, _, _ in jobs:
+            # one translation unit: every kernel's macros (its prefixed names) are undone after it
+            names = dict.fromkeys(re.findall(r"^\s*#define\s+([A-Za-z_]\w*)", src, flags=re.M))
+            parts.append(src + "\n" + "".join(f"#undef {m}\n" for m in names))
+        with tempfile.TemporaryDirectory() as tmp:
+            c_file = Path(tmp, "k.c")
+            c_file.write_text("\n".join(parts))
+            fd, so_tmp = tempfile.mkstemp(prefix=f".{jobs[0][1].stem}.", suffix=".so.tmp", dir=out_dir)
+            os.close(fd)
+            try:
+                cmd = [os.environ.get("CC", "gcc"), *cflags(), "-fPIC", "-shared", "-o", so_tmp, str(c_file), "-lm"]
+                res = subprocess.run(cmd, capture_output=True, text=True)
+                if res.returncode != 0:
+                    raise RuntimeError(f"compiling kernel {jobs[0][2]} failed: {res.stderr[:500]}")
+                for _, out, _, _ in jobs:
+                    fd, link_tmp = tempfile.mkstemp(prefix=f".{out.stem}.", suffix=".so.tmp", dir=out_dir)
+                    os.close(fd)
+                    os.unlink(link_tmp)
+                    try:
+                        os.link(so_tmp, link_tmp)
+                    except OSError:  # no hard links here: a copy
+                        shutil.copyfile(so_tmp, link_tmp)
+                    os.replace(link_tmp, out)
+            finally:
+                if os.path.exists(so_tmp):
+                    os.unlink(so_tmp)
+    except Exception as exc:
+        for *_, fut in jobs:
+            fut.set_exception(exc)
+        return
     with _LOCK:
         _STATS["compiles"] += 1
+        _STATS["kernels"] += len(jobs)
         _STATS["seconds"] += time.perf_counter() - t0
-    return out
+    for _, out, _, fut in jobs:
+        fut.set_result(out)
 
 
-def _submit(f: ca.Function, extra: str = "") -> Future:
-    """Start compiling ``f`` (C source plus ``extra``): a Future of the shared library's path, done at
-    once when the cache holds it. Raises whatever code generation raises."""
+_PENDING: list = []  # (priority, src, out, name, future) not yet given to the compiler
+
+
+class _Pending(Future):
+    """A compile not started yet: asking for its result starts every pending compile (:func:`flush`)."""
+
+    def result(self, timeout=None):
+        if not self.done():
+            flush()
+        return super().result(timeout)
+
+
+def flush() -> None:
+    """Start compiling every pending kernel: the kernels of each priority (lower first) in one group per
+    CPU, balanced by the size of their C source, on the pool of gcc processes."""
+    with _LOCK:
+        jobs = list(_PENDING)
+        _PENDING.clear()
+    if not jobs:
+        return
+    n = max(1, os.cpu_count() or 1)
+    pool = _cc_pool()
+    for prio in sorted({j[0] for j in jobs}):
+        these = sorted((j for j in jobs if j[0] == prio), key=lambda j: -len(j[1]))
+        groups = [[] for _ in range(min(n, len(these)))]
+        sizes = [0] * len(groups)
+        for j in these:  # largest first onto the lightest group
+            k = sizes.index(min(sizes))
+            groups[k].append(j[1:])
+            sizes[k] += len(j[1])
+        for g in groups:
+            for *_, fut in g:
+                fut.set_running_or_notify_cancel()
+            pool.submit(_build, g)
+
+
+def _submit(f: ca.Function, extra: str = "", priority: int = 0) -> Future:
+    """Ask for ``f`` compiled (its C source plus ``extra``): a Future of the shared library's path, done
+    at once when the cache holds it; otherwise the compile waits, with the others asked for, until some
+    result is needed (:func:`flush`). Raises whatever code generation raises."""
     src = _generate(f, extra)
     digest = hashlib.sha1((src + ca.__version__ + " ".join(cflags())).encode()).hexdigest()[:16]
     out = cache_dir() / f"{f.name()}_{digest}.so"
@@ -140,7 +201,13 @@ def _submit(f: ca.Function, extra: str = "") -> Future:
         fut = Future()
         fut.set_result(out)
         return fut
-    return _cc_pool().submit(_build, src, out, f.name())
+    with _LOCK:
+        for job in _PENDING:
+            if job[2] == out:
+                return job[4]
+        fut = _Pending()
+        _PENDING.append((priority, src, out, f.name(), fut))
+    return fut
 
 
 def maybe_compile(f: ca.Function) -> ca.Function:
@@ -201,7 +268,7 @@ class RowFunction:
     run by casadi's interpreter.
     """
 
-    def __init__(self, f: ca.Function, shared=(), reduce=()):
+    def __init__(self, f: ca.Function, shared=(), reduce=(), priority: int = 0):
         self.f = f
         self.shared = frozenset(shared)
         self.reduce = frozenset(reduce)
@@ -213,7 +280,7 @@ class RowFunction:
         self._future = None
         if compile_enabled():
             try:
-                self._future = _submit(f, _driver(f, self.shared, self.reduce))
+                self._future = _submit(f, _driver(f, self.shared, self.reduce), priority)
             except Exception as exc:  # pragma: no cover - code generation failed
                 self._warn(exc)
 
@@ -372,7 +439,8 @@ class RowKernels:
         # dense outputs: BatchRunner binds them as dense arrays, and a structural zero (a curve that does
         # not depend on some component of its variable) would otherwise make casadi return compressed data
         blocks = ca.Function(name + "_blocks", ins, [ca.densify(r0), ca.densify(Jg0), ca.densify(Jl0)])
-        self.blocks = RowFunction(blocks, shared, ())
+        # (compiled after the fused kernels and the curves' points: the solver needs those first)
+        self.blocks = RowFunction(blocks, shared, (), priority=1)
 
 
 def kernels_for(obs, active=None) -> RowKernels:
