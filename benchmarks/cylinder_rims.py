@@ -380,6 +380,7 @@ def run_one(n, repeats, seed, lp_options, scipy_max_n, default_threads):
         "e_lp": e_lp, "cost_lp": sol.cost, "sigma_R": float(sol.sigma(cyl)[5]),
     })
     out["lp_ms_per_it"] = 1e3 * out["lp_s"] / max(sol.iterations, 1)
+    out["lp_fastest_ms_per_it"] = 1e3 * min(lp_times) / max(sol.iterations, 1)
     if sp is not None:
         out.update({
             "scipy_s": float(np.median(sp_times)), "scipy_times": sp_times, "sp_it": int(res.njev),
@@ -433,7 +434,7 @@ def main(argv=None):
         print(line)
     rows = [run_one(n, args.repeats, args.seed + n, lp_options, args.scipy_max_n, not args.no_default_threads)
             for n in ns]
-    hdr = (f"{'N':>8} {'lp s':>8} {'ms/it':>7} {'scipy s':>8} {'ratio':>6} {'it lp':>5} {'it sp':>5} "
+    hdr = (f"{'N':>8} {'lp s':>8} {'ms/it':>7} {'fastest':>7} {'scipy s':>8} {'ratio':>6} {'it lp':>5} {'it sp':>5} "
            f"{'dR lp':>9} {'dR sp':>9} {'dH lp':>9} {'dH sp':>9} {'|ΔR|/R':>8} {'re-assoc':>8} "
            f"{'lp s dflt':>9} {'sp s dflt':>9} {'ratio dflt':>10}")
     print("\nsingle-threaded (both BLAS pinned to 1 thread, LP_THREADS=1); the last three columns: default threads")
@@ -443,12 +444,13 @@ def main(argv=None):
     for r in rows:
         a, b = r["e_lp"], r.get("e_sp", {"dR": nan, "dH": nan})
         sp_s = r.get("scipy_s", nan)
-        print(f"{r['n']:>8d} {r['lp_s']:8.4f} {r['lp_ms_per_it']:7.2f} {sp_s:8.4f} {sp_s / r['lp_s']:6.1f} "
+        print(f"{r['n']:>8d} {r['lp_s']:8.4f} {r['lp_ms_per_it']:7.2f} {r['lp_fastest_ms_per_it']:7.2f} {sp_s:8.4f} {sp_s / r['lp_s']:6.1f} "
               f"{r['lp_it']:>5d} {r.get('sp_it', 0):>5d} {a['dR']:9.5f} {b['dR']:9.5f} {a['dH']:9.5f} {b['dH']:9.5f} "
               f"{r.get('R_rel_diff', nan):8.1e} {r['lp_s'] / r['lp_local_s']:8.2f} "
               f"{r.get('lp_default_s', nan):9.4f} {r.get('scipy_default_s', nan):9.4f} "
               f"{r.get('scipy_default_s', nan) / r.get('lp_default_s', nan):10.1f}")
-    print("ms/it = lp's median solve time / its iterations; ratio = scipy s / lp s (single-threaded);")
+    print("ms/it = lp's median solve time / its iterations (fastest: the fastest solve's); ratio = scipy s / lp s "
+          "(medians, single-threaded);")
     print("it sp = scipy Jacobian evaluations (its iterations), |ΔR|/R = relative lp - scipy difference of R;")
     print("re-assoc = lp's time / lp's time without the global re-association of t (max_reassociations = 0);")
     print("dflt = default threads (lp's kernel threads = CPUs, BLAS unpinned): labelled, not the claim")
@@ -461,16 +463,17 @@ def main(argv=None):
             print(f"WARNING: lp did not converge at N={r['n']}: {r['lp_msg']}")
         if r.get("R_rel_diff", 0) > 1e-6 or r.get("H_rel_diff", 0) > 1e-6:
             print(f"WARNING: lp and scipy disagree at N={r['n']}: R rel {r['R_rel_diff']:.2e}, H rel {r['H_rel_diff']:.2e}")
-    # per-iteration time = fixed + per point * N, fitted with relative weights (every N counts alike)
+    # per-iteration time = fixed + per point * N, fitted with relative weights (every N counts alike), on
+    # the fastest solves (the least disturbed by other work on the machine)
     fit = None
     if len(rows) >= 2:
         N = np.array([r["n"] for r in rows], float)
-        t = np.array([r["lp_s"] / max(r["lp_it"], 1) for r in rows])
+        t = np.array([min(r["lp_times"]) / max(r["lp_it"], 1) for r in rows])
         A = np.column_stack([np.ones_like(N), N]) / t[:, None]
         (fixed, per_point), *_ = np.linalg.lstsq(A, np.ones_like(N), rcond=None)
         worst = float(np.max(np.abs((fixed + per_point * N) / t - 1)))
         fit = (fixed, per_point, worst)
-        print(f"per-iteration time = {fixed * 1e3:.3f} ms + {per_point * 1e9:.1f} ns x N "
+        print(f"per-iteration time (fastest solves) = {fixed * 1e3:.3f} ms + {per_point * 1e9:.1f} ns x N "
               f"(worst relative misfit over the sweep {worst:.1%})")
     last = max(rows, key=lambda r: r["n"])
     ref = min(rows, key=lambda r: abs(r["n"] - 100000))

@@ -68,7 +68,7 @@ def main(argv=None):
                 present_function(var, chart)(sol.values[var])
             old.append(time.perf_counter() - t0)
             if not isinstance(out, M.MonteCarloFailure) and sol.converged:  # the same estimates
-                e_old, _ = M._estimates(sol, study.layout, {})
+                e_old, _ = study.estimates(sol)
                 diff = max(diff, float(np.max(np.abs(e_old - out[0]))))
     med_new, med_old = float(np.median(new)), float(np.median(old))
     print(f"scene {args.scene}: fixed {t_setup:.2f} s (study: simulation, analysis) + first trial {t_first:.3f} s")

@@ -193,14 +193,17 @@ def flush() -> None:
 def _submit(f: ca.Function, extra: str = "", priority: int = 0) -> Future:
     """Ask for ``f`` compiled (its C source plus ``extra``): a Future of the shared library's path, done
     at once when the cache holds it; otherwise the compile waits, with the others asked for, until some
-    result is needed (:func:`flush`). Raises whatever code generation raises."""
-    src = _generate(f, extra)
-    digest = hashlib.sha1((src + ca.__version__ + " ".join(cflags())).encode()).hexdigest()[:16]
+    result is needed (:func:`flush`). The cache name hashes casadi's serialisation of ``f`` (a complete
+    description, 3× cheaper than generating its C), ``extra``, casadi's version and the flags; the C is
+    generated only to compile. Raises whatever serialisation or code generation raises."""
+    key = f.serialize() + "\0" + extra + "\0" + ca.__version__ + "\0" + " ".join(cflags())
+    digest = hashlib.sha1(key.encode()).hexdigest()[:16]
     out = cache_dir() / f"{f.name()}_{digest}.so"
     if out.exists():
         fut = Future()
         fut.set_result(out)
         return fut
+    src = _generate(f, extra)
     with _LOCK:
         for job in _PENDING:
             if job[2] == out:

@@ -125,7 +125,7 @@ def test_a_trial_depends_on_its_seed_alone_and_equals_a_freshly_analysed_problem
     new problem with the same noise gives, whatever trials ran before it (so a runner may run trials in
     any order, or in other processes, by seed)."""
     from lp.problem import Problem
-    from lp.sim.montecarlo import MonteCarloStudy, _estimates, renoised
+    from lp.sim.montecarlo import MonteCarloStudy, renoised
 
     study = MonteCarloStudy(ROOT / "fixtures" / "default.toml")
     first = study.trial(1003)
@@ -143,7 +143,7 @@ def test_a_trial_depends_on_its_seed_alone_and_equals_a_freshly_analysed_problem
         o.q[...] = q0 + rng.normal(0.0, study.sigma, size=q0.shape)
     prob = Problem(fresh, study.problem.priors, fixed=study.problem.fixed, equal=study.problem.equal)
     sol = prob.analyze().solve(study.initial, study.solver)
-    e, p = _estimates(sol, study.layout, {})
+    e, p = study.estimates(sol)
     assert np.array_equal(e, first[0]) and np.array_equal(p, first[1]) and sol.sigma0 == first[2]
 
 

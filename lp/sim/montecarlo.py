@@ -223,10 +223,15 @@ class MonteCarloStudy:
             return MonteCarloFailure(seed, str(exc))
         if not sol.converged:
             return MonteCarloFailure(seed, sol.message)
+        e, p = self.estimates(sol)
+        return e, p, sol.sigma0
+
+    def estimates(self, sol):
+        """``(estimates, predicted σ)`` of the presented quantities (:attr:`layout` order, laid out at the
+        first call) of a converged solution of this study's problem (or of one with the same variables)."""
         if self.layout is None:
             self.layout = _layout(sol, self.truth, self._present)
-        e, p = _estimates(sol, self.layout, self._present)
-        return e, p, sol.sigma0
+        return _estimates(sol, self.layout, self._present)
 
     def summarize(self, outcomes, seeds, trials: int | None = None) -> MonteCarloResult:
         """The :class:`MonteCarloResult` of trial outcomes (:meth:`trial`'s return values) and their
