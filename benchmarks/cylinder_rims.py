@@ -411,7 +411,8 @@ def environment_lines(threads_note):
                              for i in threadpool_info() if i["user_api"] == "blas"}))
     return [f"python {platform.python_version()}, numpy {np.__version__}, scipy {scipy.__version__}, "
             f"casadi {casadi.__version__}; {os.cpu_count()} CPUs: {cpu}",
-            f"BLAS: {blas}; lp kernels: {' '.join(lp.kernels.cflags())}, cache {lp.kernels.cache_dir()}",
+            f"BLAS: {blas}; lp kernels: {' '.join(lp.kernels.cflags())}, {' '.join(lp.kernels.cflags(hot=True))} for batches "
+            f"of >= {lp.kernels.HOT_ROWS} rows; cache {lp.kernels.cache_dir()}",
             threads_note,
             "the machine may be shared with other work: medians of the repeats, ratios from the same run"]
 

@@ -96,7 +96,7 @@ def main(argv=None):
     except Exception:  # pragma: no cover
         pass
     print("the machine may be shared with other work: wall times swing, CPU seconds less so")
-    levels = args.cflags.split(",") if args.cflags else [" ".join(lp.kernels.cflags())]
+    levels = args.cflags.split(",") if args.cflags else [None]  # None: lp's own choice
     out = {}
     with tempfile.TemporaryDirectory() as tmp:
         json_out = str(Path(tmp, "report.json"))
@@ -104,11 +104,14 @@ def main(argv=None):
         for lev in levels:
             cold, warm = [], []
             for k in range(args.repeats):
-                cache = Path(tmp, f"cache_{lev.strip('-').replace(' ', '_')}_{k}")
-                env = {**os.environ, "LP_CACHE_DIR": str(cache), "LP_CFLAGS": lev}
+                cache = Path(tmp, f"cache_{(lev or 'default').strip('-').replace(' ', '_')}_{k}")
+                env = {**os.environ, "LP_CACHE_DIR": str(cache)}
+                env.pop("LP_CFLAGS", None)
+                if lev is not None:
+                    env["LP_CFLAGS"] = lev
                 cold.append(run_child(job, env))
                 warm.append(run_child(job, env))
-            print(f"\nLP_CFLAGS={lev}: lp {' '.join(job[:2])} --json (runs: " + ", ".join(
+            print(f"\nLP_CFLAGS={lev or '(unset: lp default ' + ' '.join(lp.kernels.cflags()) + ')'}: lp {' '.join(job[:2])} --json (runs: " + ", ".join(
                 f"cold {c['wall_s']:.2f}/{w['wall_s']:.2f} warm" for c, w in zip(cold, warm)) + " s)")
             print(f"{'':6} {'wall s':>8} {'CPU s':>8} {'gcc runs':>9} {'kernels':>8} {'gcc s (sum)':>12} {'analyze s':>10}")
             for name, runs in (("cold", cold), ("warm", warm)):
@@ -116,7 +119,7 @@ def main(argv=None):
                       f"{median([r.get('compiles', 0) for r in runs]):9.0f} {median([r.get('kernels', 0) for r in runs]):8.0f} "
                       f"{median([r.get('seconds', 0.0) for r in runs]):12.2f} "
                       f"{median([r.get('analyze_s', 0.0) for r in runs]):10.2f}")
-            out[lev] = {name: {key: round(median([r.get(key, 0.0) for r in runs]), 3)
+            out[lev or "default"] = {name: {key: round(median([r.get(key, 0.0) for r in runs]), 3)
                                for key in ("wall_s", "cpu_s", "compiles", "kernels", "seconds", "analyze_s")}
                         for name, runs in (("cold", cold), ("warm", warm))}
     print("(medians of the runs; gcc s is the summed wall time of the compiles, which run in parallel)")

@@ -47,7 +47,7 @@ import numpy as np
 __all__ = [
     "RowKernels", "RowFunction", "kernels_for", "run_buffers", "PointsKernel", "BatchRunner",
     "prior_function", "present_function", "maybe_compile", "cache_dir", "compile_enabled", "cflags",
-    "n_threads", "BLOCK_ROWS", "compile_stats", "flush",
+    "n_threads", "BLOCK_ROWS", "HOT_ROWS", "compile_stats", "flush",
 ]
 
 #: rows per evaluation call; the fused kernel's sums are formed per block of this many rows and the
@@ -81,10 +81,19 @@ def compile_enabled() -> bool:
     return os.environ.get("LP_COMPILE", "1") != "0" and shutil.which(os.environ.get("CC", "gcc")) is not None
 
 
-def cflags() -> list:
-    """Optimisation flags for the kernels (LP_CFLAGS, default ``-O1``: benchmarks/first_run.py and
-    docs/solver.md compare the levels: -O2/-O3 compile 1.4-2× longer for kernels at most a few % faster)."""
-    return os.environ.get("LP_CFLAGS", "-O1").split()
+#: a batch of at least this many rows gets its kernels compiled at -O3 (unless LP_CFLAGS says otherwise):
+#: there the kernels' speed pays for the longer compile
+HOT_ROWS = 10_000
+
+
+def cflags(hot: bool = False) -> list:
+    """Optimisation flags for the kernels: LP_CFLAGS when set, else ``-O1``, or ``-O3`` for ``hot``
+    kernels (those of a batch of at least :data:`HOT_ROWS` rows). docs/solver.md compares the levels:
+    -O2/-O3 compile in about twice the time of -O1 for kernels 4-12 % faster."""
+    env = os.environ.get("LP_CFLAGS")
+    if env is not None:
+        return env.split()
+    return ["-O3"] if hot else ["-O1"]
 
 
 def _cc_pool() -> ThreadPoolExecutor:
@@ -102,8 +111,8 @@ def _generate(f: ca.Function, extra: str = "") -> str:
     return cg.dump() + extra
 
 
-def _build(jobs: list) -> None:
-    """Compile the kernels ``jobs`` (``(src, out, name, future)``) into one shared library, in one gcc
+def _build(jobs: list, flags: list) -> None:
+    """Compile the kernels ``jobs`` (``(src, out, name, future)``) with ``flags`` into one shared library, in one gcc
     run (gcc's own start-up, about 40 ms, is paid once), and install it under each kernel's cache name:
     hard links to a file of this process's own, each renamed onto its entry in one step, so processes
     that compile the same kernel at once (pytest-xdist workers on an empty cache) each install a whole
@@ -126,7 +135,7 @@ def _build(jobs: list) -> None:
             fd, so_tmp = tempfile.mkstemp(prefix=f".{jobs[0][1].stem}.", suffix=".so.tmp", dir=out_dir)
             os.close(fd)
             try:
-                cmd = [os.environ.get("CC", "gcc"), *cflags(), "-fPIC", "-shared", "-o", so_tmp, str(c_file), "-lm"]
+                cmd = [os.environ.get("CC", "gcc"), *flags, "-fPIC", "-shared", "-o", so_tmp, str(c_file), "-lm"]
                 res = subprocess.run(cmd, capture_output=True, text=True)
                 if res.returncode != 0:
                     raise RuntimeError(f"compiling kernel {jobs[0][2]} failed: {res.stderr[:500]}")
@@ -154,7 +163,7 @@ def _build(jobs: list) -> None:
         fut.set_result(out)
 
 
-_PENDING: list = []  # (priority, src, out, name, future) not yet given to the compiler
+_PENDING: list = []  # (priority, flags, src, out, name, future) not yet given to the compiler
 
 
 class _Pending(Future):
@@ -176,27 +185,28 @@ def flush() -> None:
         return
     n = max(1, os.cpu_count() or 1)
     pool = _cc_pool()
-    for prio in sorted({j[0] for j in jobs}):
-        these = sorted((j for j in jobs if j[0] == prio), key=lambda j: -len(j[1]))
+    for prio, flags in sorted({(j[0], tuple(j[1])) for j in jobs}):
+        these = sorted((j for j in jobs if j[0] == prio and tuple(j[1]) == flags), key=lambda j: -len(j[2]))
         groups = [[] for _ in range(min(n, len(these)))]
         sizes = [0] * len(groups)
         for j in these:  # largest first onto the lightest group
             k = sizes.index(min(sizes))
-            groups[k].append(j[1:])
-            sizes[k] += len(j[1])
+            groups[k].append(j[2:])
+            sizes[k] += len(j[2])
         for g in groups:
             for *_, fut in g:
                 fut.set_running_or_notify_cancel()
-            pool.submit(_build, g)
+            pool.submit(_build, g, list(flags))
 
 
-def _submit(f: ca.Function, extra: str = "", priority: int = 0) -> Future:
+def _submit(f: ca.Function, extra: str = "", priority: int = 0, hot: bool = False) -> Future:
     """Ask for ``f`` compiled (its C source plus ``extra``): a Future of the shared library's path, done
     at once when the cache holds it; otherwise the compile waits, with the others asked for, until some
     result is needed (:func:`flush`). The cache name hashes casadi's serialisation of ``f`` (a complete
     description, 3× cheaper than generating its C), ``extra``, casadi's version and the flags; the C is
     generated only to compile. Raises whatever serialisation or code generation raises."""
-    key = f.serialize() + "\0" + extra + "\0" + ca.__version__ + "\0" + " ".join(cflags())
+    flags = cflags(hot)
+    key = f.serialize() + "\0" + extra + "\0" + ca.__version__ + "\0" + " ".join(flags)
     digest = hashlib.sha1(key.encode()).hexdigest()[:16]
     out = cache_dir() / f"{f.name()}_{digest}.so"
     if out.exists():
@@ -206,10 +216,10 @@ def _submit(f: ca.Function, extra: str = "", priority: int = 0) -> Future:
     src = _generate(f, extra)
     with _LOCK:
         for job in _PENDING:
-            if job[2] == out:
-                return job[4]
+            if job[3] == out:
+                return job[5]
         fut = _Pending()
-        _PENDING.append((priority, src, out, f.name(), fut))
+        _PENDING.append((priority, flags, src, out, f.name(), fut))
     return fut
 
 
@@ -267,11 +277,12 @@ class RowFunction:
     ``shared``: indices of the inputs common to every row (one vector each); the other inputs are
     (n, size) arrays. ``reduce``: indices of the outputs summed over the rows (one vector each, added
     onto); the other outputs are (n, size) arrays. Every input and output is dense, casadi's
-    column-major order within a row. Compiled (in the background) when compilation is enabled, else
-    run by casadi's interpreter.
+    column-major order within a row. Compiled (in the background; ``priority`` orders the compiles,
+    ``hot`` asks for :func:`cflags` of a hot kernel) when compilation is enabled, else run by casadi's
+    interpreter.
     """
 
-    def __init__(self, f: ca.Function, shared=(), reduce=(), priority: int = 0):
+    def __init__(self, f: ca.Function, shared=(), reduce=(), priority: int = 0, hot: bool = False):
         self.f = f
         self.shared = frozenset(shared)
         self.reduce = frozenset(reduce)
@@ -283,7 +294,7 @@ class RowFunction:
         self._future = None
         if compile_enabled():
             try:
-                self._future = _submit(f, _driver(f, self.shared, self.reduce), priority)
+                self._future = _submit(f, _driver(f, self.shared, self.reduce), priority, hot)
             except Exception as exc:  # pragma: no cover - code generation failed
                 self._warn(exc)
 
@@ -378,7 +389,7 @@ class Bound:
 class RowKernels:
     """The fused and blocks kernels of one observation type (one symbolic signature)."""
 
-    def __init__(self, obs, active=None):
+    def __init__(self, obs, active=None, hot: bool = False):
         gvars = obs.global_vars()
         # variables held entirely fixed by the problem enter as constants: no Jacobian columns
         self.active = tuple(active) if active is not None else (True,) * len(gvars)
@@ -436,25 +447,27 @@ class RowKernels:
             # S is symmetric: compute and sum only its upper triangle (column by column)
             outs[0] = ca.vertcat(*[outs[0][i, j] for j in range(self.G_out) for i in range(j + 1)])
             fused = ca.Function(name + "_fused", ins, [ca.densify(o) for o in outs])
-            self.fused = RowFunction(fused, shared, (0, 1, 2))
+            self.fused = RowFunction(fused, shared, (0, 1, 2), hot=hot)
         else:
             self.fused = None
         # dense outputs: BatchRunner binds them as dense arrays, and a structural zero (a curve that does
         # not depend on some component of its variable) would otherwise make casadi return compressed data
         blocks = ca.Function(name + "_blocks", ins, [ca.densify(r0), ca.densify(Jg0), ca.densify(Jl0)])
         # (compiled after the fused kernels and the curves' points: the solver needs those first)
-        self.blocks = RowFunction(blocks, shared, (), priority=1)
+        self.blocks = RowFunction(blocks, shared, (), priority=1, hot=hot)
 
 
 def kernels_for(obs, active=None) -> RowKernels:
     """The (memoised) kernels of an observation's signature; ``active[i]`` False drops the Jacobian
-    of global variable i (held fixed by the problem)."""
+    of global variable i (held fixed by the problem). A batch of :data:`HOT_ROWS` rows or more gets (and
+    shares) kernels compiled for speed (:func:`cflags`)."""
     active = tuple(active) if active is not None else (True,) * len(obs.global_vars())
-    key = (obs.signature, obs.data().shape[1], active)
+    hot = obs.n >= HOT_ROWS and "LP_CFLAGS" not in os.environ
+    key = (obs.signature, obs.data().shape[1], active, hot)
     with _LOCK:
         kern = _MEMO.get(key)
     if kern is None:
-        kern = RowKernels(obs, active)  # (outside the lock: building it may take a while)
+        kern = RowKernels(obs, active, hot)  # (outside the lock: building it may take a while)
         with _LOCK:
             kern = _MEMO.setdefault(key, kern)
     return kern
