@@ -20,12 +20,14 @@ A compiled kernel is casadi's generated C for one row plus a loop over a run-tim
 rows, whatever their number, and one compiled file serves every batch of the same symbolic form.
 A weight-0 row has ``pad = 1`` and zero ``sqrt_info``; it contributes nothing.
 
-Compilation runs in the background, on a pool of one gcc process per CPU, while the caller goes on
-building the next kernels; a kernel waits for its file only when it is first evaluated. Compiled
-kernels are cached on disk by the hash of their C source and flags (``LP_CACHE_DIR``, default
-``~/.cache/lp``); a file is written under a name of its own and renamed onto the cache entry, so
-processes compiling the same kernel at once never load a partial file. Set ``LP_COMPILE=0``, or lack
-a C compiler, to run casadi's interpreter instead (same numbers, a few times slower).
+Compilation runs in the background: the kernels asked for are collected until one is first evaluated,
+then compiled together, one gcc run (one translation unit) per CPU, fused and point kernels before
+the blocks kernels, at -O1, or -O3 for the kernels of a batch of :data:`HOT_ROWS` rows or more
+(``LP_CFLAGS`` overrides). Compiled kernels are cached on disk by the hash of their casadi
+serialisation and flags (``LP_CACHE_DIR``, default ``~/.cache/lp``); a library is written under a
+name of its own and linked and renamed onto each kernel's entry, so processes compiling the same
+kernel at once never load a partial file. Set ``LP_COMPILE=0``, or lack a C compiler, to run casadi's
+interpreter instead (same numbers, a few times slower).
 """
 from __future__ import annotations
 
@@ -45,9 +47,9 @@ import casadi as ca
 import numpy as np
 
 __all__ = [
-    "RowKernels", "RowFunction", "kernels_for", "run_buffers", "PointsKernel", "BatchRunner",
+    "RowKernels", "RowFunction", "Bound", "kernels_for", "run_buffers", "PointsKernel", "BatchRunner",
     "prior_function", "present_function", "maybe_compile", "cache_dir", "compile_enabled", "cflags",
-    "n_threads", "BLOCK_ROWS", "HOT_ROWS", "compile_stats", "flush",
+    "n_threads", "BLOCK_ROWS", "HOT_ROWS", "THREAD_MIN_ROWS", "compile_stats", "flush",
 ]
 
 #: rows per evaluation call; the fused kernel's sums are formed per block of this many rows and the
