@@ -40,7 +40,8 @@ def test_predicted_sigma_matches_scatter_on_the_default_fixture(tmp_path):
     assert doc["converged"] == res.converged and "numpy" in doc["environment"]["packages"]
     assert {"name", "group", "predicted_sigma", "empirical_std", "rmse", "bias", "ratio", "band"} <= set(rows[0])
     # the bookkeeping: every trial converged, one σ0 per trial (all different: each has its own noise)
-    assert doc["trials"] == 50 and doc["failed"] == [] and doc["seeds"] == list(range(1000, 1050))
+    assert doc["trials"] == 50 and doc["failed"] == [] and doc["converged_trials"] == list(range(50))
+    assert doc["seed"] == 1000 and doc["timing"]["workers"] == 1 and doc["timing"]["trial_s_median"] > 0
     assert len(set(doc["sigma0"])) == 50 and all(0 < s < 2 for s in doc["sigma0"])
     assert doc["sigma0_mean"] == pytest.approx(np.mean(doc["sigma0"]), rel=1e-15)
     res.to_html(tmp_path / "mc.html")
@@ -59,8 +60,9 @@ def test_predicted_sigma_matches_scatter_for_parts(fixture, trials):
     """The cylinder (rims + outlines), the sphere (outline only) and the Table 11 complex object.
 
     The sphere has 4 strongly correlated parameters, so a short run moves all its ratios together: its
-    first 50 trials (seeds 1000-1049) give X0's ratio 1.33, 400 trials from seeds 1000 / 5000 / 9000
-    give 1.07 / 0.93 / 1.01. It takes 300 trials (about 2 s), which narrows the band instead."""
+    first 50 trials (seeds 1000-1049, before the trials were seeded by SeedSequence spawning) gave X0's
+    ratio 1.33, 400 trials from seeds 1000 / 5000 / 9000 gave 1.07 / 0.93 / 1.01. It takes 300 trials
+    (about 2 s), which narrows the band instead."""
     res = run_montecarlo(ROOT / "fixtures" / fixture, trials=trials, progress=False)
     assert res.converged == trials, res.failures
     # rows outside their 95 % band: false-failure probability 1e-5 (Binomial(rows, 0.05), rows taken
@@ -95,10 +97,10 @@ def test_failed_trials_are_kept_with_their_seeds_and_messages(monkeypatch, tmp_p
     res = run_montecarlo(ROOT / "fixtures" / "default.toml", trials=5, seed=7, progress=False)
     assert (res.trials, res.converged, len(res.estimates)) == (5, 3, 3)
     doc = json.loads(res.to_json(tmp_path / "mc.json"))
-    assert doc["failed"] == [{"seed": 8, "message": "made to fail"}, {"seed": 9, "message": "made not to converge"}]
-    assert doc["seeds"] == [7, 10, 11] and doc["sigma0"] == sigma0
+    assert doc["failed"] == [{"trial": 1, "message": "made to fail"}, {"trial": 2, "message": "made not to converge"}]
+    assert doc["converged_trials"] == [0, 3, 4] and doc["sigma0"] == sigma0
     assert doc["sigma0_mean"] == pytest.approx(np.mean(sigma0), rel=1e-15)
-    assert "trial failed: seed 8: made to fail" in res.to_text()
+    assert "trial failed: trial 1: made to fail" in res.to_text()
 
 
 def test_montecarlo_cli_json_to_stdout():
@@ -106,7 +108,7 @@ def test_montecarlo_cli_json_to_stdout():
                           "--trials", "3", "--json", "-", "-q"], capture_output=True, text=True)
     assert out.returncode == 0, out.stderr
     doc = json.loads(out.stdout)
-    assert (doc["trials"], doc["converged"], doc["failed"], doc["seeds"]) == (3, 3, [], [1000, 1001, 1002])
+    assert (doc["trials"], doc["converged"], doc["failed"], doc["converged_trials"]) == (3, 3, [], [0, 1, 2])
     assert len(doc["sigma0"]) == 3 and doc["rows"] and "environment" in doc
 
 
@@ -165,3 +167,22 @@ def test_set_pixels_rejects_another_shape():
         study.analyzed.set_pixels(obs, obs.q[:-1])
     with pytest.raises(ValueError, match="finite"):
         study.analyzed.set_pixels(obs, np.full_like(obs.q, np.nan))
+
+
+def test_the_same_study_in_process_and_on_two_workers(tmp_path):
+    """Trial k draws from SeedSequence(seed) child k (lp.jobs.job_rng), whoever runs it: the estimates are
+    bit-identical in this process, on a local cluster of 2 workers, and in batches of 2 trials."""
+    pytest.importorskip("distributed")
+    from lp.jobs import job_rng
+
+    one = run_montecarlo(ROOT / "fixtures" / "default.toml", trials=6, seed=31, progress=False, workers=1)
+    two = run_montecarlo(ROOT / "fixtures" / "default.toml", trials=6, seed=31, progress=False, workers=2,
+                         batch_size=2)
+    assert one.estimates.tobytes() == two.estimates.tobytes() and list(one.sigma0) == list(two.sigma0)
+    assert two.workers == 2 and two.timing()["workers"] == 2
+    # trial 4's noise is job_rng(31, 4)'s: a study of one trial seeded so gives the same estimate
+    from lp.sim.montecarlo import MonteCarloStudy
+
+    study = MonteCarloStudy(ROOT / "fixtures" / "default.toml")
+    e, _, s0 = study.trial(job_rng(31, 4).bit_generator.seed_seq)
+    assert e.tobytes() == one.estimates[4].tobytes() and s0 == one.sigma0[4]

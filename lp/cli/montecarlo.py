@@ -8,13 +8,16 @@ from __future__ import annotations
 
 import sys
 
+from lp.cli.parallel import add_parallel_arguments, parallel_options
 from lp.errors import EXIT_OK, InputError
 from lp.outputs import claim_stdout, write_output
 
 HELP = "Monte-Carlo study of a simulated scene: predicted σ vs scatter"
 
 DESCRIPTION = """\
-Re-simulate the noise of SCENE (it needs a [simulate] block) TRIALS times with consecutive seeds,
+Re-simulate the noise of SCENE (it needs a [simulate] block) TRIALS times (trial k's noise from
+numpy's SeedSequence(SEED) child k, so the figures do not depend on the number of workers; the
+trials run as jobs on a local Dask cluster, an existing one, or in this process: docs/scale.md),
 adjust each trial from the scene's initial values, and compare, per free parameter, the empirical
 bias, RMSE and standard deviation with the predicted σ (the a priori σ of the adjustment, i.e. the
 Cramér-Rao bound of this Gaussian model). The ratio empirical std / predicted σ is given with its
@@ -32,12 +35,14 @@ def add_arguments(p) -> None:
     p.add_argument("scene", metavar="SCENE", help="scene file with a [simulate] block")
     p.add_argument("--trials", type=int, default=50, help="number of trials (default 50)")
     p.add_argument("--sigma", type=float, metavar="PX", help="image noise σ in px (default: the scene's)")
-    p.add_argument("--seed", type=int, default=1000, help="seed of the first trial (default 1000)")
+    p.add_argument("--seed", type=int, default=1000,
+                   help="root seed: trial k draws from SeedSequence(SEED) child k (default 1000)")
     p.add_argument("--json", metavar="PATH", help="write the rows as JSON to PATH ('-': stdout, the table then "
                                                   "goes to stderr)")
     p.add_argument("--html", metavar="PATH", help="write an HTML page with histograms to PATH ('-': stdout)")
     p.add_argument("--quiet", "-q", action="store_true",
                    help="no table, no progress bar, no names of the files written")
+    add_parallel_arguments(p)
 
 
 def run(args) -> int:
@@ -61,7 +66,8 @@ def run(args) -> int:
     if args.seed < 0:
         raise InputError(None, "--seed", f"must be a non-negative integer, not {args.seed}")
     to_stdout = claim_stdout(**{"--json": args.json, "--html": args.html})
-    res = run_montecarlo(args.scene, args.trials, args.sigma, args.seed, progress=not args.quiet)
+    res = run_montecarlo(args.scene, args.trials, args.sigma, args.seed, progress=not args.quiet,
+                         **parallel_options(args))
     if not args.quiet:
         (sys.stderr if to_stdout else sys.stdout).write(res.to_text())
     if args.json:

@@ -11,7 +11,7 @@ import base64
 import html
 import io
 import json
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -24,7 +24,7 @@ from lp.problem import Problem
 from lp.solution import held_components
 
 __all__ = [
-    "run_montecarlo", "MonteCarloStudy", "scene_sigma_px", "MonteCarloResult", "MonteCarloRow", "MonteCarloFailure", "ratio_band", "renoised",
+    "run_montecarlo", "MonteCarloStudy", "scene_sigma_px", "summarize", "trial_job", "MonteCarloResult", "MonteCarloRow", "MonteCarloFailure", "ratio_band", "renoised",
 ]
 
 
@@ -54,22 +54,25 @@ class MonteCarloRow:
 
 @dataclass
 class MonteCarloFailure:
-    """A trial that gave no estimate: its noise seed and why (the error, or the solver's message when it
-    did not converge)."""
+    """A trial that gave no estimate: its index (its noise is that of :func:`lp.jobs.job_rng` with the
+    study's root seed and this index) and why (the error, the solver's message when it did not
+    converge, or the runner's record of a job that raised or timed out)."""
 
-    seed: int
+    trial: int
     message: str
 
     def __str__(self) -> str:
-        return f"seed {self.seed}: {self.message}"
+        return f"trial {self.trial}: {self.message}"
 
 
 @dataclass
 class MonteCarloResult:
     """All rows, the per-trial estimates (converged trials × parameters) and the trial bookkeeping:
-    ``trials`` run, ``converged`` of them (their noise seeds ``seeds`` and a posteriori σ0's
-    ``sigma0``, in trial order, one per row of ``estimates``) and ``failures`` (one
-    :class:`MonteCarloFailure` per other trial)."""
+    ``trials`` run with the root ``seed``, ``converged`` of them (their indices ``converged_trials``
+    and a posteriori σ0's ``sigma0``, in trial order, one per row of ``estimates``), ``failures`` (one
+    :class:`MonteCarloFailure` per other trial), and the cost: ``trial_seconds`` (each trial's own run
+    time, in trial order; a worker's first includes its set-up), ``wall_seconds`` of the whole study
+    and the number of ``workers``."""
 
     scene: str
     trials: int
@@ -78,8 +81,14 @@ class MonteCarloResult:
     rows: list
     estimates: np.ndarray
     failures: list
-    seeds: list
+    converged_trials: list
     sigma0: np.ndarray
+    seed: int | None = None
+    trial_seconds: list = field(default_factory=list)
+    wall_seconds: float | None = None
+    workers: int = 1
+    #: the slowest of the workers' first trials (s): a trial plus the worker's set-up
+    first_trial_seconds: float | None = None
 
     @property
     def sigma0_mean(self) -> float:
@@ -88,24 +97,34 @@ class MonteCarloResult:
 
     def to_json(self, path=None) -> str:
         """The JSON text of one object (docs/report-json.md#other-json-outputs): ``scene``, ``trials``,
-        ``converged``, ``failed`` (one {seed, message} per failed trial), ``sigma_px``, ``seeds`` and
-        ``sigma0`` (per converged trial, in trial order), ``sigma0_mean``, ``rows`` (one {name, group,
-        unit, true_value, predicted_sigma, empirical_std, rmse, bias, ratio, band, held} per parameter) and
-        ``environment`` (:func:`lp.environment.environment`); written to ``path`` when given."""
+        ``seed`` (the root seed), ``converged``, ``failed`` (one {trial, message} per failed trial),
+        ``sigma_px``, ``converged_trials`` and ``sigma0`` (per converged trial, in trial order),
+        ``sigma0_mean``, ``rows`` (one {name, group, unit, true_value, predicted_sigma, empirical_std,
+        rmse, bias, ratio, band, held} per parameter), ``timing`` ({workers, wall_s, trial_s_median,
+        trial_s_first}: the study's wall time, the median trial and the slowest first trial of a worker,
+        which carries its set-up) and ``environment`` (:func:`lp.environment.environment`); written to
+        ``path`` when given."""
         from lp.environment import environment
 
         rows = [{"name": r.name, "group": r.group, "unit": r.unit, "true_value": r.true_value,
                  "predicted_sigma": r.predicted_sigma, "empirical_std": r.empirical_std, "rmse": r.rmse,
                  "bias": r.bias, "ratio": r.ratio, "band": list(r.band), "held": list(r.held)} for r in self.rows]
         data = {"scene": str(self.scene), "trials": self.trials, "converged": self.converged,
-                "failed": [{"seed": int(f.seed), "message": str(f.message)} for f in self.failures],
-                "sigma_px": self.sigma_px, "seeds": [int(k) for k in self.seeds],
+                "seed": self.seed,
+                "failed": [{"trial": int(f.trial), "message": str(f.message)} for f in self.failures],
+                "sigma_px": self.sigma_px, "converged_trials": [int(k) for k in self.converged_trials],
                 "sigma0": [float(x) for x in self.sigma0], "sigma0_mean": self.sigma0_mean,
-                "rows": rows, "environment": environment()}
+                "rows": rows, "timing": self.timing(), "environment": environment()}
         text = json.dumps(data, indent=2)
         if path is not None:
             Path(path).write_text(text + "\n")
         return text
+
+    def timing(self) -> dict:
+        """``{"workers", "wall_s", "trial_s_median", "trial_s_first"}`` (None where not measured)."""
+        t = [x for x in self.trial_seconds if x is not None and np.isfinite(x)]
+        return {"workers": self.workers, "wall_s": self.wall_seconds,
+                "trial_s_median": float(np.median(t)) if t else None, "trial_s_first": self.first_trial_seconds}
 
     def to_text(self) -> str:
         """A terminal table of the rows."""
@@ -179,7 +198,7 @@ class MonteCarloStudy:
     (:meth:`lp.problem.AnalyzedProblem.set_pixels`), solve and take the estimates. A trial depends on
     its seed alone (not on the trials before it), so a runner may call trials in any order or in other
     processes, e.g. with seeds spawned by :class:`numpy.random.SeedSequence`; :func:`run_montecarlo`
-    runs seeds ``seed + k`` in turn and :meth:`summarize` turns the outcomes into a
+    runs trial ``k`` with :func:`lp.jobs.job_seed` (seed, k) as a job and :meth:`summarize` turns the outcomes into a
     :class:`MonteCarloResult`.
 
     Raises :class:`lp.errors.LpError` (its subclass InputError for the scene file) when the scene has
@@ -208,10 +227,11 @@ class MonteCarloStudy:
         self.layout = None
         self._present = {}
 
-    def trial(self, seed):
+    def trial(self, seed, index: int = 0):
         """One trial with noise from ``numpy.random.default_rng(seed)`` (an int or a SeedSequence):
         ``(estimates, predicted σ, σ0)`` of the presented quantities (:attr:`layout` order), or a
-        :class:`MonteCarloFailure` when the adjustment failed or did not converge."""
+        :class:`MonteCarloFailure` (with ``index`` as its trial) when the adjustment failed or did
+        not converge."""
         rng = np.random.default_rng(seed)
         if self.analyzed is None:
             self.analyzed = self.problem.analyze()
@@ -220,9 +240,9 @@ class MonteCarloStudy:
         try:
             sol = self.analyzed.solve(self.initial, self.solver)
         except LpError as exc:
-            return MonteCarloFailure(seed, str(exc))
+            return MonteCarloFailure(index, str(exc))
         if not sol.converged:
-            return MonteCarloFailure(seed, sol.message)
+            return MonteCarloFailure(index, sol.message)
         e, p = self.estimates(sol)
         return e, p, sol.sigma0
 
@@ -233,35 +253,59 @@ class MonteCarloStudy:
             self.layout = _layout(sol, self.truth, self._present)
         return _estimates(sol, self.layout, self._present)
 
-    def summarize(self, outcomes, seeds, trials: int | None = None) -> MonteCarloResult:
-        """The :class:`MonteCarloResult` of trial outcomes (:meth:`trial`'s return values) and their
-        seeds, in trial order. Raises LpError when none converged."""
-        est, pred, failures, ok_seeds, sigma0 = [], [], [], [], []
-        for out, sd in zip(outcomes, seeds):
-            if isinstance(out, MonteCarloFailure):
-                failures.append(out)
-                continue
-            est.append(out[0])
-            pred.append(out[1])
-            sigma0.append(out[2])
-            ok_seeds.append(sd)
-        if not est:
-            raise LpError(f"{self.scene_path}: no Monte-Carlo trial converged")
-        est, pred = np.array(est), np.array(pred)
-        n = len(est)
-        band = ratio_band(n)
-        rows = []
-        for j, (var, k, name, unit, chart, tv, held) in enumerate(self.layout):
-            err = est[:, j] - tv
-            ps = float(np.sqrt(np.mean(pred[:, j] ** 2)))
-            sd = float(est[:, j].std(ddof=1))
-            rows.append(MonteCarloRow(name=name, group=var.label, unit=unit, true_value=float(tv), predicted_sigma=ps,
-                                      empirical_std=sd, rmse=float(np.sqrt(np.mean(err ** 2))),
-                                      bias=float(err.mean()), ratio=sd / ps if ps > 0 else float("nan"), band=band,
-                                      held=held))
-        return MonteCarloResult(scene=str(self.scene_path), trials=len(seeds) if trials is None else trials,
-                                converged=n, sigma_px=self.sigma, rows=rows, estimates=est, failures=failures,
-                                seeds=ok_seeds, sigma0=np.array(sigma0))
+    def summarize(self, outcomes, trials: int | None = None, **extra) -> MonteCarloResult:
+        """The :class:`MonteCarloResult` of trial outcomes (:meth:`trial`'s return values, trial
+        ``k`` at position ``k``); ``extra`` sets its bookkeeping fields (seed, trial_seconds,
+        wall_seconds, workers). Raises LpError when none converged."""
+        return summarize(self.scene_path, self.sigma, self.layout, outcomes, trials, **extra)
+
+
+def summarize(scene_path, sigma, layout, outcomes, trials: int | None = None, **extra) -> MonteCarloResult:
+    """The :class:`MonteCarloResult` of trial outcomes (trial ``k`` at position ``k``: an
+    ``(estimates, predicted σ, σ0)`` triple or a :class:`MonteCarloFailure`) with the presented
+    quantities' ``layout`` of a study (:attr:`MonteCarloStudy.layout`). Raises LpError when none
+    converged."""
+    est, pred, failures, ok, sigma0 = [], [], [], [], []
+    for k, out in enumerate(outcomes):
+        if isinstance(out, MonteCarloFailure):
+            failures.append(out)
+            continue
+        est.append(out[0])
+        pred.append(out[1])
+        sigma0.append(out[2])
+        ok.append(k)
+    if not est or layout is None:
+        raise LpError(f"{scene_path}: no Monte-Carlo trial converged")
+    est, pred = np.array(est), np.array(pred)
+    n = len(est)
+    band = ratio_band(n)
+    rows = []
+    for j, (var, k, name, unit, chart, tv, held) in enumerate(layout):
+        err = est[:, j] - tv
+        ps = float(np.sqrt(np.mean(pred[:, j] ** 2)))
+        sd = float(est[:, j].std(ddof=1))
+        rows.append(MonteCarloRow(name=name, group=var.label, unit=unit, true_value=float(tv), predicted_sigma=ps,
+                                  empirical_std=sd, rmse=float(np.sqrt(np.mean(err ** 2))),
+                                  bias=float(err.mean()), ratio=sd / ps if ps > 0 else float("nan"), band=band,
+                                  held=held))
+    return MonteCarloResult(scene=str(scene_path), trials=len(outcomes) if trials is None else trials,
+                            converged=n, sigma_px=sigma, rows=rows, estimates=est, failures=failures,
+                            converged_trials=ok, sigma0=np.array(sigma0), **extra)
+
+
+def trial_job(index: int, job: tuple):
+    """The job of one trial for :func:`lp.jobs.run_jobs`: ``job = (scene_path, sigma_px, root_seed,
+    stamp)``. The study (:class:`MonteCarloStudy`: simulation, analysis, compiled kernels) is built
+    once per process (:func:`lp.jobs.once`, keyed by the path, its modification ``stamp`` and σ); the
+    trial's noise is :func:`lp.jobs.job_seed` (root_seed, index). Returns ``(outcome, layout)``: the
+    layout only from the call that laid it out (once per process), else None."""
+    from lp.jobs import job_seed, once
+
+    path, sigma, root, stamp = job
+    study = once(("lp.sim.montecarlo", str(path), stamp, sigma), lambda: MonteCarloStudy(path, sigma))
+    had_layout = study.layout is not None
+    out = study.trial(job_seed(root, index), index)
+    return out, (study.layout if not had_layout and study.layout is not None else None)
 
 
 def scene_sigma_px(scene_path) -> float:
@@ -285,25 +329,70 @@ def scene_sigma_px(scene_path) -> float:
 
 
 def run_montecarlo(scene_path, trials: int, sigma_px: float | None = None, seed: int = 1000,
-                   progress: bool = True) -> MonteCarloResult:
+                   progress: bool = True, *, workers: int | None = 1, scheduler: str | None = None,
+                   job_timeout: float | None = None, batch_size: int | None = None) -> MonteCarloResult:
     """Monte-Carlo study of ``scene_path`` (it must have a ``[simulate]`` block).
 
     The scene is simulated once without noise (same sample positions, so hidden-line removal and
-    edge identification run once) and analysed once (:class:`MonteCarloStudy`); every trial adds fresh
-    Gaussian noise of σ = ``sigma_px`` (default: the scene's) to those points with seed ``seed + k``,
-    adjusts from the scene's initial values, and the scatter of every free presented parameter is
-    compared with its predicted (a priori) σ.
-    With ``progress`` a bar counts the trials on stderr, if stderr is a terminal (:func:`lp.progress.progress`).
+    edge identification run once) and analysed once per process (:class:`MonteCarloStudy`); every
+    trial ``k`` adds fresh Gaussian noise of σ = ``sigma_px`` (default: the scene's) drawn from
+    :func:`lp.jobs.job_rng` (``seed``, k) (SeedSequence spawning), adjusts from the scene's initial
+    values, and the scatter of every free presented parameter is compared with its predicted (a
+    priori) σ. The trials are jobs of :func:`lp.jobs.run_jobs` (``workers``: 1 in this process,
+    N a local Dask cluster, None one per core; ``scheduler`` an existing cluster; ``job_timeout``;
+    ``batch_size`` trials per Dask task, default about 20 tasks per worker): the result does not
+    depend on the number of workers. A trial whose job raised or timed out counts as failed. With
+    ``progress`` a bar counts the trials on stderr, if stderr is a terminal (:func:`lp.progress.progress`).
+    Raises LpError for fewer than 3 trials, a scene without simulation or truth, or when no trial
+    converged.
     """
+    import time
+
+    from lp.jobs import default_workers, run_jobs, scheduler_address
+
     if trials < 3:
         raise LpError("a Monte-Carlo study needs at least 3 trials")
-    study = MonteCarloStudy(scene_path, sigma_px)
-    from lp.progress import progress as progress_bar
+    sigma = float(sigma_px) if sigma_px is not None else scene_sigma_px(scene_path)
+    if not sigma > 0:
+        raise LpError(f"{scene_path}: simulate.sigma_px must be positive for a Monte-Carlo study")
+    path = Path(scene_path).resolve()
+    stamp = path.stat().st_mtime_ns
+    remote = scheduler_address(scheduler) is not None
+    n_workers = 1 if workers == 1 and not remote else (workers or default_workers())
+    if batch_size is None:
+        batch_size = max(1, trials // (20 * max(n_workers, 1)))
+    t0 = time.perf_counter()
+    results = run_jobs(trial_job, [(str(path), sigma, int(seed), stamp)] * trials, workers=workers,
+                       scheduler=scheduler, job_timeout=job_timeout, progress=progress, desc="Monte-Carlo",
+                       batch_size=batch_size)
+    wall = time.perf_counter() - t0
+    layout, outcomes = None, []
+    for k, r in enumerate(results):
+        if r.ok:
+            out, lay = r.value
+            layout = layout if layout is not None else lay
+            outcomes.append(out)
+        else:
+            outcomes.append(MonteCarloFailure(k, f"{r.status}: {r.error}"))
+    if layout is None and any(not isinstance(o, MonteCarloFailure) for o in outcomes):
+        # every worker had the study from an earlier run (this process, or a long-lived cluster's
+        # workers): lay it out here from the first converged trial
+        from lp.jobs import job_seed, once
 
-    iterator = progress_bar(range(trials), desc="Monte-Carlo", unit="trial", enabled=progress)
-    seeds = [seed + k for k in range(trials)]
-    outcomes = [study.trial(seeds[k]) for k in iterator]
-    return study.summarize(outcomes, seeds, trials)
+        study = once(("lp.sim.montecarlo", str(path), stamp, sigma), lambda: MonteCarloStudy(path, sigma))
+        if study.layout is None:
+            k = next(i for i, o in enumerate(outcomes) if not isinstance(o, MonteCarloFailure))
+            study.trial(job_seed(int(seed), k), k)
+        layout = study.layout
+    # each trial's own time; a worker's first (its lowest index) carries its set-up
+    seconds = [r.seconds for r in results]
+    first = {}
+    for r in results:
+        if r.worker not in first and np.isfinite(r.seconds):
+            first[r.worker] = r.seconds
+    return summarize(scene_path, sigma, layout, outcomes, trials, seed=int(seed), trial_seconds=seconds,
+                     wall_seconds=wall, workers=n_workers if not remote else len(first),
+                     first_trial_seconds=max(first.values()) if first else None)
 
 
 def renoised(obs, rng, sigma):
