@@ -150,15 +150,6 @@ def _plane_basis(normal) -> tuple:
     return e1, e2
 
 
-def _circle_residuals(p, c, n, r):
-    """Per point: out-of-plane offset h, in-plane radial distance rho and the in-plane unit w."""
-    d = p - c
-    h = d @ n
-    w = d - np.outer(h, n)
-    rho = np.linalg.norm(w, axis=1)
-    return d, h, w, rho
-
-
 def _algebraic_circle(p) -> tuple:
     """Plane fit then Kåsa's algebraic circle in the plane: (center, normal, radius); ValueError when
     the points are collinear or coincide."""
@@ -216,35 +207,44 @@ def _circle_fit(p: np.ndarray, iterations: int, r_stop: float) -> tuple:
     scale = max(r, float(np.linalg.norm(p.max(axis=0) - p.min(axis=0))))
     if r > r_stop:
         iterations = 0
+    m = len(p)
+
+    def resid(c, n):  # per point: the offset h from the plane, in-plane part w, its length rho
+        d = p - c
+        h = d @ n
+        w = d - h[:, None] * n
+        return d, h, w, np.sqrt(np.einsum("ij,ij->i", w, w))
 
     def cost(c, n, r):
-        _, h, _, rho = _circle_residuals(p, c, n, r)
-        return float(np.sum(h * h) + np.sum((rho - r) ** 2))
+        _, h, _, rho = resid(c, n)
+        e = rho - r
+        return float(h @ h + e @ e)
 
     f = cost(c, n, r)
     lam = 1e-6
+    J = np.zeros((2 * m, 6))
+    J[m:, 5] = -1.0                          # d(rho - r)/dr
+    diag = np.arange(6)
     for _ in range(iterations):
-        d, h, w, rho = _circle_residuals(p, c, n, r)
+        d, h, w, rho = resid(c, n)
         if np.any(rho <= 1e-12 * scale):  # a point on the axis: the radial direction is undefined
             break
         what = w / rho[:, None]
         e1, e2 = _plane_basis(n)
-        m = len(p)
-        J = np.zeros((2 * m, 6))
-        res = np.concatenate([h, rho - r])
+        E = np.column_stack([e1, e2])
         J[:m, 0:3] = -n                      # dh/dc
-        J[:m, 3] = d @ e1                    # dh/da (n <- n + a e1 + b e2)
-        J[:m, 4] = d @ e2
+        J[:m, 3:5] = d @ E                   # dh/da, dh/db (n <- n + a e1 + b e2)
         J[m:, 0:3] = -what                   # drho/dc
-        J[m:, 3] = -h * (what @ e1)          # drho/da
-        J[m:, 4] = -h * (what @ e2)
-        J[m:, 5] = -1.0                      # d(rho - r)/dr
+        J[m:, 3:5] = -h[:, None] * (what @ E)  # drho/da, drho/db
+        res = np.concatenate([h, rho - r])
         JtJ = J.T @ J
         g = J.T @ res
+        damp = np.maximum(JtJ[diag, diag], 1e-12)
         improved = False
         converged = False
         for _ in range(30):
-            A = JtJ + lam * np.diag(np.maximum(np.diag(JtJ), 1e-12))
+            A = JtJ.copy()
+            A[diag, diag] += lam * damp
             try:
                 step = -np.linalg.solve(A, g)
             except np.linalg.LinAlgError:
@@ -258,8 +258,9 @@ def _circle_fit(p: np.ndarray, iterations: int, r_stop: float) -> tuple:
             r2 = r + step[5]
             f2 = cost(c2, n2, r2) if r2 > 0 else np.inf
             if f2 <= f:
-                small = (float(np.linalg.norm(step[0:3])) + abs(step[5]) <= 1e-13 * scale
-                         and float(np.linalg.norm(step[3:5])) <= 1e-13) or f - f2 <= 1e-12 * f
+                sc, sn = step[0:3], step[3:5]
+                small = (math.sqrt(float(sc @ sc)) + abs(step[5]) <= 1e-13 * scale
+                         and math.sqrt(float(sn @ sn)) <= 1e-13) or f - f2 <= 1e-12 * f
                 c, n, r, f = c2, n2, r2, f2
                 lam = max(lam / 10.0, 1e-12)
                 improved = True
@@ -332,8 +333,15 @@ def split_segment(points, options: FeatureOptions | None = None) -> list:
         return []
     mp = int(o.min_points)
 
+    cache = {}
+
+    def fit(a, b):  # the fits of the bisection and of the passes below repeat: once per index range
+        if (a, b) not in cache:
+            cache[(a, b)] = _fit_piece(p, a, b, o)
+        return cache[(a, b)]
+
     def rec(a, b, depth):
-        pc = _fit_piece(p, a, b, o)
+        pc = fit(a, b)
         if pc is None:
             return []
         if pc.rms <= o.max_rms or depth >= o.max_depth or b - a < 2 * mp:
@@ -342,12 +350,6 @@ def split_segment(points, options: FeatureOptions | None = None) -> list:
         return rec(a, m, depth + 1) + rec(m, b, depth + 1)
 
     pieces = rec(0, len(p), 0)
-    cache = {}
-
-    def fit(a, b):  # the fits of the passes below repeat: computed once per index range
-        if (a, b) not in cache:
-            cache[(a, b)] = _fit_piece(p, a, b, o)
-        return cache[(a, b)]
 
     if not pieces:
         return []
