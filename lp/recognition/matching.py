@@ -80,7 +80,13 @@ class MatchOptions:
     Ranking:
 
     - ``min_support``: an instance is accepted when at least this share of its visible model points
-      pairs with data points not claimed by a better instance;
+      (less the hidden ones, below) pairs with data points not claimed by a better instance;
+    - ``occlusion``: in :func:`recognize`, a visible model point without a data point that lies behind
+      an instance accepted before (the segment from a viewpoint to it passes through the convex hull
+      of that instance's model points, entering it more than ``neighbourhood`` before the point) is
+      *hidden*, not missing: it leaves the support's denominator. Candidates are then adjusted with
+      the lower threshold ``adjust_min_support`` in place of ``min_support`` (an occluded instance
+      has a low support until its occluder is accepted); the acceptance keeps ``min_support``;
     - ``max_instances``: at most this many instances per scene;
     - ``duplicate_angle_deg``, ``duplicate_distance``: two poses of one model are the same instance
       when their rotations differ by at most this angle and the model's centroid by at most this
@@ -113,6 +119,8 @@ class MatchOptions:
     polish_mm: float = 0.01
     reverse: bool = True
     min_support: float = 0.5
+    occlusion: bool = True
+    adjust_min_support: float = 0.4
     max_instances: int = 10
     duplicate_angle_deg: float = 5.0
     duplicate_distance: float = 5.0
@@ -136,7 +144,8 @@ class MatchOptions:
             raise ValueError(f"MatchOptions.spin_steps must be at most 360 (1° apart), not {self.spin_steps!r}")
         if not 3 <= self.min_matched:
             raise ValueError(f"MatchOptions.min_matched must be at least 3, not {self.min_matched!r}")
-        for name in ("quick_min_support", "min_support", "ambiguity_margin", "ambiguity_shared"):
+        for name in ("quick_min_support", "min_support", "adjust_min_support", "ambiguity_margin",
+                     "ambiguity_shared"):
             v = getattr(self, name)
             if not 0 <= v <= 1:
                 raise ValueError(f"MatchOptions.{name} must be in [0, 1], not {v!r}")
@@ -151,9 +160,11 @@ class Instance:
     """One recognised object: ``model`` (the model's name) at ``p_world = R_world_model p_model +
     t_world_model``.
 
-    - ``support``: ``matched / visible`` at the final pose;
+    - ``support``: ``matched / (visible − hidden)`` at the final pose;
     - ``matched``: visible model points with a data point within ``neighbourhood``;
     - ``visible``: model points observable from the data's viewpoints at this pose (eq. 3);
+    - ``hidden``: visible model points without a data point that lie behind an instance accepted
+      before this one (``MatchOptions.occlusion``; 0 from :func:`refine`);
     - ``rms``: root mean square distance (mm) of the matched model points from their nearest data
       points;
     - ``seed``: ``(kind, model feature index, data feature index)``, kind ``"vertex"`` or ``"arc"``,
@@ -179,6 +190,7 @@ class Instance:
     iterations: int
     candidates: int
     rival: dict | None = None
+    hidden: int = 0
 
     @property
     def ambiguous(self) -> bool:
@@ -357,10 +369,11 @@ def _feet(q, D, idx, prv, nxt):
     return best, bd
 
 
-def _adjust(model, sel, tree, D, viewpoints, R, t, opt, visible_fn):
+def _adjust(model, sel, tree, D, viewpoints, R, t, opt, visible_fn, dip=None):
     """One adjustment (initial or main) on the model points ``sel``: iterate eqs. 2-4 until the pairs
     repeat or the pose moves no point more than ``converge_mm``, with the pairing distance shrinking
-    to ``neighbourhood``. Returns (R, t, iterations) or None."""
+    to ``neighbourhood``. Returns (R, t, iterations) or None. ``dip``: None or (support, list): True is
+    appended to the list when the support at ``neighbourhood`` falls below that support."""
     P = model.points[sel]
     prev_pairs = None
     since = np.inf
@@ -376,6 +389,8 @@ def _adjust(model, sel, tree, D, viewpoints, R, t, opt, visible_fn):
         n_hit = int(hit.sum())
         if n_hit < opt.min_matched or (radius <= opt.neighbourhood and n_hit < opt.min_support * len(Pv)):
             return None
+        if dip is not None and radius <= opt.neighbourhood and n_hit < dip[0] * len(Pv):
+            dip[1].append(True)
         pairs = (np.flatnonzero(vis)[hit], idx[hit])
         w = (1.0 - (dist[hit] / radius) ** 2) ** 2 if (opt.tukey and radius > opt.neighbourhood) else None
         fit = rigid_fit(Pv[hit], D[idx[hit]], w)
@@ -394,7 +409,7 @@ def _adjust(model, sel, tree, D, viewpoints, R, t, opt, visible_fn):
     return None
 
 
-def _polish(model, tree, poly, viewpoints, R, t, opt, visible_fn):
+def _polish(model, tree, poly, viewpoints, R, t, opt, visible_fn, dip=None):
     """The last stage of the main adjustment: each visible model point within ``neighbourhood`` of a
     data point is paired with its foot on the data polyline around that point (not with the sample
     itself), so that the pose can no longer stick at a sampling offset; plain least squares until no
@@ -410,6 +425,8 @@ def _polish(model, tree, poly, viewpoints, R, t, opt, visible_fn):
         hit = np.isfinite(dist)
         if int(hit.sum()) < max(opt.min_matched, opt.min_support * len(q)):
             return None
+        if dip is not None and int(hit.sum()) < dip[0] * len(q):
+            dip[1].append(True)
         feet, _ = _feet(q[hit], D, idx[hit], *poly)
         fit = rigid_fit(P[vis][hit], feet)
         if fit is None:
@@ -536,8 +553,8 @@ def refine(model: Model, data: Boundaries3D, R, t, seed_point, options=None, tre
     return _refine(model, data, R, t, seed_point, opt, tree, opt.reverse)
 
 
-def _refine(model, data, R, t, seed_point, opt, tree, reverse):
-    """:func:`refine`, with the reverse stage only when ``reverse``."""
+def _refine(model, data, R, t, seed_point, opt, tree, reverse, dip=None):
+    """:func:`refine`, with the reverse stage only when ``reverse``; ``dip`` as in :func:`_adjust`."""
     if tree is None:
         D = _checked_points(data)
         if len(D) == 0:
@@ -555,20 +572,20 @@ def _refine(model, data, R, t, seed_point, opt, tree, reverse):
     near = np.linalg.norm(model.points - seed_point, axis=1) <= opt.initial_radius * model.size
     iterations = 0
     for sel in (np.flatnonzero(near), np.arange(len(model.points))):
-        res = _adjust(model, sel, tree, D, vp, R, t, opt, visible)
+        res = _adjust(model, sel, tree, D, vp, R, t, opt, visible, dip)
         if res is None:
             return None
         R, t, it = res
         iterations += it
     if opt.polish:
-        res = _polish(model, tree, _polyline_neighbours(data), vp, R, t, opt, visible)
+        res = _polish(model, tree, _polyline_neighbours(data), vp, R, t, opt, visible, dip)
         if res is None:
             return None
         R, t, it = res
         iterations += it
         # and point pairs again from there (the feet of a noisy polyline are biased towards it)
         res = _adjust(model, np.arange(len(model.points)), tree, D, vp, R, t,
-                      replace(opt, neighbourhood_start=opt.neighbourhood), visible)
+                      replace(opt, neighbourhood_start=opt.neighbourhood), visible, dip)
         if res is None:
             return None
         R, t, it = res
@@ -581,16 +598,72 @@ def _refine(model, data, R, t, seed_point, opt, tree, reverse):
     return _instance(model, R, t, tree, vp, opt, iterations)
 
 
-def _instance(model, R, t, tree, vp, opt, iterations):
-    """The :class:`Instance` at (R, t), or None when its support is too small."""
+def _instance(model, R, t, tree, vp, opt, iterations, hulls=()):
+    """The :class:`Instance` at (R, t), or None when its support is too small; the unmatched visible
+    points behind one of ``hulls`` (:func:`_hull_at`) are hidden (out of the support's denominator)."""
     vis, hit, _, dist = _evaluate(model, R, t, tree, vp, opt, visible)
     n_vis = int(vis.sum())
     matched = int(hit.sum())
-    if n_vis == 0 or matched < opt.min_matched or matched / n_vis < opt.min_support:
+    hidden = 0
+    if hulls and matched < n_vis:
+        q = model.points[vis][~hit] @ R.T + t
+        hidden = int(np.count_nonzero(_hidden(q, vp, hulls, opt.neighbourhood)))
+    n_eff = n_vis - hidden
+    if n_eff <= 0 or matched < opt.min_matched or matched / n_eff < opt.min_support:
         return None
-    return Instance(model=model.name, R_world_model=R, t_world_model=t, support=matched / n_vis,
+    return Instance(model=model.name, R_world_model=R, t_world_model=t, support=matched / n_eff,
                     matched=matched, visible=n_vis, rms=float(np.sqrt(np.mean(dist ** 2))),
-                    seed=("", -1, -1), iterations=iterations, candidates=0)
+                    seed=("", -1, -1), iterations=iterations, candidates=0, hidden=hidden)
+
+
+# --------------------------------------------------------------------------- occlusion by other instances
+
+def _model_hull(model):
+    """The convex hull of the model points in the model frame: (facet normals (F, 3), offsets (F,),
+    centre (3,), radius) with ``n · p + b ≤ 0`` inside; None when the points span no volume."""
+    from scipy.spatial import ConvexHull, QhullError
+
+    P = model.points
+    if len(P) < 4:
+        return None
+    try:
+        h = ConvexHull(P)
+    except (QhullError, ValueError):
+        return None
+    c = P[h.vertices].mean(axis=0)
+    return h.equations[:, :3].copy(), h.equations[:, 3].copy(), c, float(np.max(np.linalg.norm(P - c, axis=1)))
+
+
+def _hull_at(hull, R, t):
+    """A model hull (:func:`_model_hull`) moved by ``T_world_model`` = (R, t)."""
+    N, b, c, rad = hull
+    Nw = N @ R.T
+    return Nw, b - Nw @ t, R @ c + t, rad
+
+
+def _hidden(q, viewpoints, hulls, margin) -> np.ndarray:
+    """(k,) bool: the points ``q`` (k, 3) whose segment to some viewpoint enters one of the convex
+    ``hulls`` (world frame, :func:`_hull_at`) more than ``margin`` before reaching the point."""
+    out = np.zeros(len(q), bool)
+    for C in viewpoints:
+        V = q - C
+        L = np.linalg.norm(V, axis=1)
+        ok = L > margin
+        for N, b, c0, rad in hulls:
+            s = np.clip((V @ (c0 - C)) / np.where(ok, L * L, 1.0), 0.0, 1.0)
+            near = ok & ~out & (np.linalg.norm(C + s[:, None] * V - c0, axis=1) < rad)
+            if not near.any():
+                continue
+            num = -(N @ C + b)                        # inside: s (n · V) <= num, for every facet
+            den = V[near] @ N.T                       # (k', F)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                ratio = num[None, :] / den
+            s_in = np.max(np.where(den < 0, ratio, -np.inf), axis=1)
+            s_out = np.min(np.where(den > 0, ratio, np.inf), axis=1)
+            never = np.any((den == 0) & (num[None, :] < 0), axis=1)
+            s_max = 1.0 - margin / L[near]
+            out[near] = (s_in < s_out) & (s_out > 0) & (s_in < s_max) & ~never
+    return out
 
 
 # --------------------------------------------------------------------------- ranking
@@ -653,7 +726,53 @@ def _canonical_order(items, key) -> list:
     return sorted(range(len(items)), key=lambda i: (keys[i], i))
 
 
-def recognize(models, data: Boundaries3D, features: Features, options=None) -> list:
+def _model_search(job) -> list:
+    """The candidates of one model, pruned and adjusted (the per-model part of :func:`recognize`, a
+    job of its ``pool``): ``job = (model, data, canonical features, options, adjustment options,
+    vertex order, arc order)``; returns [(instance, rank, data index of each pair, paired model points
+    moved, model centroid, unmatched visible model points moved, whether the support fell below
+    ``min_support`` during the adjustment with ``adjust_min_support``)]."""
+    model, data, canon, opt, ropt, ov, oa = job
+    out = []
+    if len(model.points) == 0:
+        return out
+    tree = cKDTree(data.points)
+    vp = np.asarray(data.viewpoints, float).reshape(-1, 3)
+    cands = candidate_transforms(model.features, canon, opt)
+    if not cands:
+        return out
+    Rs = np.array([c[0] for c in cands])
+    ts = np.array([c[1] for c in cands])
+    # two levels: a coarse subsample for all candidates, the full subsample for the survivors
+    score = np.zeros(len(cands))
+    live = np.flatnonzero(_quick_scores(model, Rs, ts, tree, vp, opt, max(3, opt.quick_points // 4))
+                          >= opt.quick_min_support)
+    if len(live):
+        score[live] = _quick_scores(model, Rs[live], ts[live], tree, vp, opt, opt.quick_points)
+    order = sorted(np.flatnonzero(score >= opt.quick_min_support), key=lambda k: (-score[k], k))
+    centroid = model.points.mean(axis=0)
+    reps = _distinct_poses(Rs, ts, order, centroid, opt)
+    mine = []
+    for rank, k in enumerate(reps):
+        if any(_same_pose(Rs[k], ts[k], I.R_world_model, I.t_world_model, centroid, opt) for I in mine):
+            continue                        # would adjust to an instance already found
+        kind, i, j = cands[k][2]
+        seed_point = model.features.vertices[i].p if kind == "vertex" else model.features.arcs[i].p
+        dip = (opt.min_support, [])
+        inst = _refine(model, data, Rs[k], ts[k], seed_point, ropt, tree, False, dip)
+        if inst is None:
+            continue
+        j_orig = ov[j] if kind == "vertex" else oa[j]
+        inst = replace(inst, seed=(kind, i, j_orig), candidates=len(cands))
+        mine.append(inst)
+        vis, hit, idx, _ = _evaluate(model, inst.R_world_model, inst.t_world_model, tree, vp, opt, visible)
+        moved = model.points[vis][hit] @ inst.R_world_model.T + inst.t_world_model
+        unmatched = model.points[vis][~hit] @ inst.R_world_model.T + inst.t_world_model
+        out.append((inst, rank, idx, moved, centroid, unmatched, bool(dip[1])))
+    return out
+
+
+def recognize(models, data: Boundaries3D, features: Features, options=None, pool=None) -> list:
     """All instances of ``models`` (list of :class:`Model`) in a scene, best first.
 
     For each model: the candidates of :func:`candidate_transforms`, scored on a subsample of the
@@ -671,6 +790,10 @@ def recognize(models, data: Boundaries3D, features: Features, options=None) -> l
     The data features are put in a canonical order (by their coordinates) before matching, so the
     result does not depend on the order of ``features`` or of ``data.segments`` beyond round-off;
     seeds index ``features`` as given. ValueError for bad options or non-finite data points.
+
+    ``pool``: None, or an executor (``concurrent.futures``, e.g. a ``ProcessPoolExecutor`` of 2
+    workers) whose ``map`` runs the per-model candidate search and adjustment in parallel; the
+    ranking stays in the caller, so the result is the same with or without it.
     """
     opt = options or MatchOptions()
     opt.check()
@@ -688,57 +811,36 @@ def recognize(models, data: Boundaries3D, features: Features, options=None) -> l
     oa = _canonical_order(features.arcs, lambda a: (*a.p, *a.tangent, *a.center, a.radius))
     canon = Features(vertices=[features.vertices[i] for i in ov], arcs=[features.arcs[i] for i in oa])
     found = []     # (instance, model index, rank among its model's kept candidates, data index of
-                   #  each pair, paired model points moved, model centroid)
-    for mi, model in enumerate(models):
-        if len(model.points) == 0:
-            continue
-        cands = candidate_transforms(model.features, canon, opt)
-        if not cands:
-            continue
-        Rs = np.array([c[0] for c in cands])
-        ts = np.array([c[1] for c in cands])
-        # two levels: a coarse subsample for all candidates, the full subsample for the survivors
-        score = np.zeros(len(cands))
-        live = np.flatnonzero(_quick_scores(model, Rs, ts, tree, vp, opt, max(3, opt.quick_points // 4))
-                              >= opt.quick_min_support)
-        if len(live):
-            score[live] = _quick_scores(model, Rs[live], ts[live], tree, vp, opt, opt.quick_points)
-        order = sorted(np.flatnonzero(score >= opt.quick_min_support), key=lambda k: (-score[k], k))
-        centroid = model.points.mean(axis=0)
-        reps = _distinct_poses(Rs, ts, order, centroid, opt)
-        mine = []
-        for rank, k in enumerate(reps):
-            if any(_same_pose(Rs[k], ts[k], I.R_world_model, I.t_world_model, centroid, opt) for I in mine):
-                continue                        # would adjust to an instance already found
-            kind, i, j = cands[k][2]
-            seed_point = model.features.vertices[i].p if kind == "vertex" else model.features.arcs[i].p
-            inst = _refine(model, data, Rs[k], ts[k], seed_point, opt, tree, False)
-            if inst is None:
-                continue
-            j_orig = ov[j] if kind == "vertex" else oa[j]
-            inst = replace(inst, seed=(kind, i, j_orig), candidates=len(cands))
-            mine.append(inst)
-            vis, hit, idx, _ = _evaluate(model, inst.R_world_model, inst.t_world_model, tree, vp, opt,
-                                         visible)
-            moved = model.points[vis][hit] @ inst.R_world_model.T + inst.t_world_model
-            found.append((inst, mi, rank, idx, moved, centroid))
+                   #  each pair, paired model points moved, model centroid, unmatched visible points moved)
+    ropt = replace(opt, min_support=min(opt.min_support, opt.adjust_min_support)) if opt.occlusion else opt
+    jobs = [(model, data, canon, opt, ropt, ov, oa) for model in models]
+    per_model = map(_model_search, jobs) if pool is None else pool.map(_model_search, jobs)
+    for mi, rows in enumerate(per_model):
+        found += [(inst, mi, rank, idx, moved, centroid, unmatched, low)
+                  for inst, rank, idx, moved, centroid, unmatched, low in rows]
     claimed = np.zeros(len(D), bool)
-    accepted, accepted_model = [], []
+    hidden = [np.zeros(len(f[6]), bool) for f in found]     # unmatched points behind accepted instances
+    hull_of = {}
+    accepted, accepted_model, hulls = [], [], []              # hulls: of the accepted, in order
     alive = list(range(len(found)))
     while alive and len(accepted) < opt.max_instances:
         best, best_key = None, None
         for a in alive:
-            inst, mi, rank, idx, _, _ = found[a]
+            inst, mi, rank, idx, _, _, _, low = found[a]
             m = int(np.count_nonzero(~claimed[idx]))
-            if m < opt.min_matched or m < opt.min_support * inst.visible:
-                continue
-            key = (-(m / inst.visible), -m, inst.rms, mi, rank)
+            n_hid = int(np.count_nonzero(hidden[a]))
+            n_eff = inst.visible - n_hid
+            if m < opt.min_matched or m < opt.min_support * n_eff or (low and n_hid == 0):
+                continue            # (low: kept by the lower adjustment threshold, for hidden points only)
+            key = (-(m / inst.visible), -m, inst.rms, mi, rank)   # hidden points excuse, do not rank
             if best_key is None or key < best_key:
                 best, best_key = a, key
         if best is None:
             break
-        inst, mi, _, idx_best, moved, centroid = found[best]
-        inst = replace(inst, rival=_rival(found, alive, best, claimed, centroid, opt))
+        inst, mi, _, idx_best, moved, centroid, _, _ = found[best]
+        n_hid = int(np.count_nonzero(hidden[best]))
+        inst = replace(inst, rival=_rival(found, alive, best, claimed, centroid, opt), hidden=n_hid,
+                       support=inst.matched / (inst.visible - n_hid))
         accepted.append(inst)
         accepted_model.append(mi)
         for lst in tree.query_ball_point(moved, opt.neighbourhood):
@@ -746,14 +848,24 @@ def recognize(models, data: Boundaries3D, features: Features, options=None) -> l
         alive = [a for a in alive if a != best and not (
             found[a][1] == mi and _same_pose(found[a][0].R_world_model, found[a][0].t_world_model,
                                              inst.R_world_model, inst.t_world_model, centroid, opt))]
+        if opt.occlusion:
+            if mi not in hull_of:
+                hull_of[mi] = _model_hull(models[mi])
+            h = None if hull_of[mi] is None else _hull_at(hull_of[mi], inst.R_world_model, inst.t_world_model)
+            hulls.append(h)
+            if h is not None:
+                for a in alive:
+                    if len(found[a][6]) and not hidden[a].all():
+                        hidden[a] |= _hidden(found[a][6], vp, [h], opt.neighbourhood)
     if not opt.reverse:
         return accepted
     out = []                # the reverse stage for the accepted instances only
-    for inst, mi in zip(accepted, accepted_model):
+    for k, (inst, mi) in enumerate(zip(accepted, accepted_model)):
         model = models[mi]
         res = _reverse(model, D, vp, inst.R_world_model, inst.t_world_model, opt, visible)
         better = None if res is None else _instance(model, res[0], res[1], tree, vp, opt,
-                                                    inst.iterations + res[2])
+                                                    inst.iterations + res[2],
+                                                    [h for h in hulls[:k] if h is not None])
         out.append(inst if better is None else replace(better, seed=inst.seed, candidates=inst.candidates,
                                                        rival=inst.rival))
     return out
@@ -764,12 +876,12 @@ def _rival(found, alive, best, claimed, centroid, opt):
     points ``claimed`` so far by better instances): among the other live instances of its model at a
     different pose, the best whose pairs share at least ``ambiguity_shared`` of its data points with the
     instance's and whose support on the unclaimed points is within ``ambiguity_margin``; None if none."""
-    inst, mi, _, idx, _, _ = found[best]
+    inst, mi, _, idx, _, _, _, _ = found[best]
     mine = set(np.asarray(idx)[~claimed[idx]].tolist())
     s_best = len(mine) / inst.visible
     out, out_key = None, None
     for a in alive:
-        other, mo, rank, idx_o, _, _ = found[a]
+        other, mo, rank, idx_o, _, _, _, _ = found[a]
         if a == best or mo != mi or _same_pose(other.R_world_model, other.t_world_model, inst.R_world_model,
                                                inst.t_world_model, centroid, opt):
             continue
