@@ -96,14 +96,21 @@ def score_scene(truth, found, centres, tol_mm, tol_deg) -> dict:
 
 
 class Ours:
-    """lp.recognition end to end: stereo boundaries, features, models (built once), recognize."""
+    """lp.recognition end to end: stereo boundaries, features, models (built once), recognize;
+    ``workers`` > 1: the stages share work out to a process pool of that many workers (started here)."""
 
     name = "ours"
 
-    def __init__(self, options=None):
+    def __init__(self, options=None, workers=1):
         from lp.recognition import features, matching, models, stereo
 
         self.options = options  # lp.recognition.matching.MatchOptions, None: its defaults
+        self.pool = None
+        if workers > 1:
+            from concurrent.futures import ProcessPoolExecutor
+
+            self.pool = ProcessPoolExecutor(max_workers=workers)
+            list(self.pool.map(time.sleep, [0.2] * workers))     # start every worker now, not in a timing
 
         self.stereo, self.features, self.matching = stereo, features, matching
         self.stage_times = []       # (stereo, features, matching) s per scene, appended by each call
@@ -113,13 +120,41 @@ class Ours:
     def __call__(self, scene, cloud):
         left, right = scene.cameras
         t0 = time.perf_counter()
-        b = self.stereo.stereo_boundaries(scene.left, scene.right, left, right)
+        b = self.stereo.stereo_boundaries(scene.left, scene.right, left, right, pool=self.pool)
         t1 = time.perf_counter()
-        f = self.features.extract_features(b)
+        f = self.features.extract_features(b, pool=self.pool)
         t2 = time.perf_counter()
-        inst = self.matching.recognize(self.models, b, f, self.options)
+        inst = self.matching.recognize(self.models, b, f, self.options, pool=self.pool)
         self.stage_times.append((t1 - t0, t2 - t1, time.perf_counter() - t2))
         return [(i.model, np.asarray(i.R_world_model, float), np.asarray(i.t_world_model, float)) for i in inst], inst
+
+
+class Baseline:
+    """The stage times of another checkout of lp on the same scenes (benchmarks/recognition_baseline.py
+    in a child process with ``PYTHONPATH`` = that checkout), for ratios measured in the same run."""
+
+    def __init__(self, path):
+        import subprocess
+
+        env = dict(os.environ, PYTHONPATH=str(Path(path).resolve()))
+        self.proc = subprocess.Popen([sys.executable, str(Path(__file__).resolve().parent / "recognition_baseline.py")],
+                                     stdin=subprocess.PIPE, stdout=subprocess.PIPE, env=env)
+
+    def times(self, scene):
+        """(stereo, features, matching) seconds of the baseline on ``scene``."""
+        import pickle
+
+        pickle.dump((scene.left, scene.right, *scene.cameras), self.proc.stdin)
+        self.proc.stdin.flush()
+        return pickle.load(self.proc.stdout)
+
+    def close(self):
+        """End the child."""
+        import pickle
+
+        pickle.dump(None, self.proc.stdin)
+        self.proc.stdin.flush()
+        self.proc.wait()
 
 
 class Peer:
@@ -169,19 +204,28 @@ def _resolve(cand, clouds, P, C, share=0.3):
 
 
 def run(n_scenes=20, kinds=S.SCENE_KINDS, methods=METHODS, tol_mm=2.0, tol_deg=1.0, refine=None, log=print,
-        first_seed=0, options=None) -> dict:
+        first_seed=0, options=None, workers=(1,), baseline=None) -> dict:
     """The benchmark on seeds ``first_seed`` … ``first_seed + n_scenes − 1`` of each kind; returns
     {"results": {method: {kind: figures}}, "skipped": {method: why}} (figures as in the module docstring).
     ``refine``: the collinearity adjustment hook, ``(scene, instances) -> instances`` applied to ours'
     instances (its errors go to the "after adjustment" figures); None: not run. ``options``: the
-    :class:`lp.recognition.matching.MatchOptions` of ours (None: the defaults)."""
+    :class:`lp.recognition.matching.MatchOptions` of ours (None: the defaults). ``workers``: ours is run
+    once per entry (1: one process; n > 1: a pool of n worker processes), the first entry's results
+    scored as "ours", the others' as "ours@n" (same results, their own times). ``baseline``: a path to
+    another checkout of lp whose stage times on the same scenes are measured scene by scene right
+    after ours (:class:`Baseline`), printed as ratios."""
     centres = _centres()
     runners, skipped = {}, {}
     for m in methods:
         try:
-            runners[m] = Ours(options) if m == "ours" else Peer(m)
+            if m == "ours":
+                for k, w in enumerate(workers):
+                    runners["ours" if k == 0 else f"ours@{w}"] = Ours(options, w)
+            else:
+                runners[m] = Peer(m)
         except RuntimeError as e:
             skipped[m] = str(e)
+    base = Baseline(baseline) if baseline is not None and "ours" in runners else None
     for m, why in skipped.items():
         log(f"{m}: {why}")
     out = {m: {} for m in runners}
@@ -191,11 +235,13 @@ def run(n_scenes=20, kinds=S.SCENE_KINDS, methods=METHODS, tol_mm=2.0, tol_deg=1
             sc = S.make_scene(kind, seed)
             scenes.append((sc, S.scene_point_cloud(sc, "left", 2)))
         for m, run_m in runners.items():
-            rows, times, after = [], [], []
+            rows, times, after, base_t = [], [], [], []
             for sc, cloud in scenes:
                 t0 = time.perf_counter()
                 found, raw = run_m(sc, cloud)
                 times.append(time.perf_counter() - t0)
+                if base is not None and m == "ours":
+                    base_t.append(base.times(sc))
                 r = score_scene(sc.truth, found, centres, tol_mm, tol_deg)
                 if kind == "occluded":
                     r["target_recognised"] = score_scene(sc.truth[:1], found, centres, tol_mm, tol_deg)["recognised"] == 1
@@ -205,11 +251,28 @@ def run(n_scenes=20, kinds=S.SCENE_KINDS, methods=METHODS, tol_mm=2.0, tol_deg=1
                     after += score_scene(sc.truth, [(i.model, i.R_world_model, i.t_world_model) for i in ref],
                                          centres, tol_mm, tol_deg)["errors"]
             out[m][kind] = _summary(rows, times, after if refine is not None and m == "ours" else None)
-            if m == "ours":
+            if m.startswith("ours"):
                 st = np.array(run_m.stage_times[-len(scenes):]).reshape(-1, 3)
-                out[m][kind]["stage_time_s_mean"] = dict(zip(("stereo", "features", "matching"), st.mean(axis=0).tolist()))
-            log(_line(m, kind, out[m][kind]))
+                out[m][kind]["stage_time_s_mean"] = dict(zip(STAGES, st.mean(axis=0).tolist()))
+                out[m][kind]["stage_time_s_median"] = dict(zip(STAGES + ("total",), np.median(
+                    np.column_stack([st, st.sum(axis=1)]), axis=0).tolist()))
+                if base_t:
+                    bt = np.array(base_t).reshape(-1, 3)
+                    out[m][kind]["baseline_stage_time_s_median"] = dict(zip(STAGES + ("total",), np.median(
+                        np.column_stack([bt, bt.sum(axis=1)]), axis=0).tolist()))
+                    ratio = np.column_stack([bt, bt.sum(axis=1)]) / np.column_stack([st, st.sum(axis=1)])
+                    out[m][kind]["baseline_ratio_median"] = dict(zip(STAGES + ("total",), np.median(ratio, axis=0).tolist()))
+            out[m][kind]["load_average_1min"] = os.getloadavg()[0]
+            log(_line(m, kind, out[m][kind]) + f"\n        load average (1 min) {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
+    if base is not None:
+        base.close()
+    for r in runners.values():
+        if getattr(r, "pool", None) is not None:
+            r.pool.shutdown()
     return {"results": out, "skipped": skipped}
+
+
+STAGES = ("stereo", "features", "matching")
 
 
 def collinearity_adjustment(scene, instances):
@@ -289,8 +352,13 @@ def _line(m, kind, s):
             f"(of {s['reported']} reported)  error median {_fmt(s['error_mm_median'])} mm / "
             f"{_fmt(s['error_deg_median'])} deg, max {_fmt(s['error_mm_max'])} mm / {_fmt(s['error_deg_max'])} deg  "
             f"after adjustment {_fmt(adj and adj['error_mm_median'])} mm  time {_fmt(s['time_s_mean'])} s/scene"
-            + ("" if "stage_time_s_mean" not in s else
-               " (" + ", ".join(f"{k} {v:.2f}" for k, v in s["stage_time_s_mean"].items()) + ")"))
+            + ("" if "stage_time_s_median" not in s else
+               "\n        stage medians over the scenes: " + ", ".join(f"{k} {v:.3f}" for k, v in s["stage_time_s_median"].items())
+               + " s")
+            + ("" if "baseline_ratio_median" not in s else
+               "\n        baseline medians: " + ", ".join(f"{k} {v:.3f}" for k, v in s["baseline_stage_time_s_median"].items())
+               + " s; median ratio baseline / this, scene by scene: "
+               + ", ".join(f"{k} {v:.2f}" for k, v in s["baseline_ratio_median"].items())))
 
 
 def _options(args):
@@ -315,6 +383,10 @@ def main(argv=None) -> int:
     p.add_argument("--json", help="write the figures to this file")
     p.add_argument("--min-support", type=float, metavar="F",
                    help="ours' MatchOptions.min_support (default: the matcher's, 0.5)")
+    p.add_argument("--workers", type=int, nargs="+", default=[1], metavar="N",
+                   help="run ours once per N: 1 = one process, N > 1 = a pool of N worker processes (default 1)")
+    p.add_argument("--baseline", metavar="CHECKOUT",
+                   help="also time another checkout of lp (e.g. main's) on the same scenes, for ratios")
     p.add_argument("--adjust", action="store_true",
                    help="run lp's collinearity adjustment from each of ours' instances (slow: seconds per part)")
     args = p.parse_args(argv)
@@ -326,7 +398,8 @@ def main(argv=None) -> int:
         print(f"BLAS: {blas}; OpenCV threads 1; OMP_NUM_THREADS={os.environ.get('OMP_NUM_THREADS')}; "
               f"{os.cpu_count()} cores (shared)")
         res = run(args.scenes, args.kinds, args.methods, args.tol_mm, args.tol_deg, first_seed=args.first_seed,
-                  refine=collinearity_adjustment if args.adjust else None, options=_options(args))
+                  refine=collinearity_adjustment if args.adjust else None, options=_options(args),
+                  workers=args.workers, baseline=args.baseline)
         for line in ADJUST_FAILURES:
             print(f"adjustment failed: {line}")
     if args.json:

@@ -544,7 +544,7 @@ def _arc_feature(points, piece: Piece, end: int, source: int, full: bool = False
                full=full, source=source)
 
 
-def extract_features(boundaries: Boundaries3D, options: FeatureOptions | None = None) -> Features:
+def extract_features(boundaries: Boundaries3D, options: FeatureOptions | None = None, pool=None) -> Features:
     """The data arcs and data vertices of ``boundaries`` (§2.3 items 3-5).
 
     Every segment is split into pieces (:func:`split_segment`, with ``max_rms`` raised to
@@ -560,12 +560,22 @@ def extract_features(boundaries: Boundaries3D, options: FeatureOptions | None = 
       inside one segment (a corner the 2D segmentation missed), their tangent lines at the shared
       cut, when they turn by at least ``min_inner_turn_deg``. :func:`line_vertex` makes the vertex
       or rejects the pair; ``sources`` are the segments ``(i, j)`` (``(i, i)`` inside a segment).
+
+    ``pool``: None, or an executor (``concurrent.futures``) whose ``map`` splits the segments in
+    parallel (the same result).
     """
     o = options or FeatureOptions()
     if boundaries.sigma is not None and np.isfinite(boundaries.sigma) and boundaries.sigma > 0:
         o = replace(o, max_rms=max(o.max_rms, o.rms_sigmas * float(boundaries.sigma)))
     segs = boundaries.segments
-    pieces = [split_segment(s, o) for s in segs]
+    if pool is None or len(segs) < 2:
+        pieces = [split_segment(s, o) for s in segs]
+    else:   # longest first, so that the two halves of the work come out about even
+        order = sorted(range(len(segs)), key=lambda i: (-len(segs[i]), i))
+        done = pool.map(split_segment, [segs[i] for i in order], [o] * len(segs))
+        pieces = [None] * len(segs)
+        for i, pcs in zip(order, done):
+            pieces[i] = pcs
     arcs, vertices = [], []
     for i, (s, pcs) in enumerate(zip(segs, pieces)):
         if not pcs:

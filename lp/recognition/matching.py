@@ -20,7 +20,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from lp.recognition.data import Boundaries3D, Features, Model
-from lp.recognition.models import visible, visible_mask
+from lp.recognition.models import Visibility, visible_mask
 from lp.rotations import exp_so3
 
 __all__ = ["MatchOptions", "Instance", "candidate_transforms", "refine", "recognize", "rigid_fit"]
@@ -120,7 +120,7 @@ class MatchOptions:
     reverse: bool = True
     min_support: float = 0.5
     occlusion: bool = True
-    adjust_min_support: float = 0.4
+    adjust_min_support: float = 0.45
     max_instances: int = 10
     duplicate_angle_deg: float = 5.0
     duplicate_distance: float = 5.0
@@ -222,16 +222,32 @@ def rigid_fit(p: np.ndarray, d: np.ndarray, w=None) -> tuple:
     if len(p) < 3 or len(p) != len(d) or not (np.all(np.isfinite(p)) and np.all(np.isfinite(d))):
         return None
     w = np.ones(len(p)) if w is None else np.asarray(w, float).reshape(len(p))
-    if not (np.all(w >= 0) and w.sum() > 0):
+    if not np.all(w >= 0):
         return None
-    pc = w @ p / w.sum()
-    dc = w @ d / w.sum()
+    return _rigid(p, d, w)
+
+
+_KEEP = np.eye(3)
+_FLIP = np.diag([1.0, 1.0, -1.0])
+
+
+def _rigid(p, d, w):
+    """:func:`rigid_fit` of finite (r, 3) pairs, r ≥ 3, with weights ``w`` (r,) ≥ 0 (not checked:
+    the adjustment's inner loop)."""
+    ws = w.sum()
+    if not ws > 0:
+        return None
+    pc = w @ p / ws
+    dc = w @ d / ws
     H = (w[:, None] * (p - pc)).T @ (d - dc)
     U, S, Vt = np.linalg.svd(H)
     if not (np.all(np.isfinite(S)) and S[0] > 0 and S[1] > 1e-9 * S[0]):
         return None
-    sign = 1.0 if np.linalg.det(Vt.T @ U.T) >= 0 else -1.0
-    R = Vt.T @ np.diag([1.0, 1.0, sign]) @ U.T
+    V = Vt.T
+    M = V @ U.T                       # det ±1: its sign cannot flip on round-off
+    det = (M[0, 0] * (M[1, 1] * M[2, 2] - M[1, 2] * M[2, 1]) - M[0, 1] * (M[1, 0] * M[2, 2] - M[1, 2] * M[2, 0])
+           + M[0, 2] * (M[1, 0] * M[2, 1] - M[1, 1] * M[2, 0]))
+    R = V @ (_KEEP if det >= 0 else _FLIP) @ U.T
     return R, dc - R @ pc
 
 
@@ -375,6 +391,7 @@ def _adjust(model, sel, tree, D, viewpoints, R, t, opt, visible_fn, dip=None):
     to ``neighbourhood``. Returns (R, t, iterations) or None. ``dip``: None or (support, list): True is
     appended to the list when the support at ``neighbourhood`` falls below that support."""
     P = model.points[sel]
+    ones = np.ones(len(P))
     prev_pairs = None
     since = np.inf
     for u in range(opt.max_iterations):
@@ -392,8 +409,8 @@ def _adjust(model, sel, tree, D, viewpoints, R, t, opt, visible_fn, dip=None):
         if dip is not None and radius <= opt.neighbourhood and n_hit < dip[0] * len(Pv):
             dip[1].append(True)
         pairs = (np.flatnonzero(vis)[hit], idx[hit])
-        w = (1.0 - (dist[hit] / radius) ** 2) ** 2 if (opt.tukey and radius > opt.neighbourhood) else None
-        fit = rigid_fit(Pv[hit], D[idx[hit]], w)
+        w = (1.0 - (dist[hit] / radius) ** 2) ** 2 if (opt.tukey and radius > opt.neighbourhood) else ones[:n_hit]
+        fit = _rigid(Pv[hit], D[idx[hit]], w)
         if fit is None:
             return None
         R_new, t_new = fit
@@ -428,7 +445,7 @@ def _polish(model, tree, poly, viewpoints, R, t, opt, visible_fn, dip=None):
         if dip is not None and int(hit.sum()) < dip[0] * len(q):
             dip[1].append(True)
         feet, _ = _feet(q[hit], D, idx[hit], *poly)
-        fit = rigid_fit(P[vis][hit], feet)
+        fit = _rigid(P[vis][hit], feet, np.ones(len(feet)))
         if fit is None:
             return None
         R_new, t_new = fit
@@ -553,8 +570,10 @@ def refine(model: Model, data: Boundaries3D, R, t, seed_point, options=None, tre
     return _refine(model, data, R, t, seed_point, opt, tree, opt.reverse)
 
 
-def _refine(model, data, R, t, seed_point, opt, tree, reverse, dip=None):
-    """:func:`refine`, with the reverse stage only when ``reverse``; ``dip`` as in :func:`_adjust`."""
+def _refine(model, data, R, t, seed_point, opt, tree, reverse, dip=None, visible=None):
+    """:func:`refine`, with the reverse stage only when ``reverse``; ``dip`` as in :func:`_adjust`;
+    ``visible``: the model's :class:`lp.recognition.models.Visibility` (built here when None)."""
+    visible = visible or Visibility(model)
     if tree is None:
         D = _checked_points(data)
         if len(D) == 0:
@@ -595,13 +614,13 @@ def _refine(model, data, R, t, seed_point, opt, tree, reverse, dip=None):
         if res is not None:             # otherwise the pose of the point pairs stands
             R, t, it = res
             iterations += it
-    return _instance(model, R, t, tree, vp, opt, iterations)
+    return _instance(model, R, t, tree, vp, opt, iterations, (), visible)
 
 
-def _instance(model, R, t, tree, vp, opt, iterations, hulls=()):
+def _instance(model, R, t, tree, vp, opt, iterations, hulls=(), visible=None):
     """The :class:`Instance` at (R, t), or None when its support is too small; the unmatched visible
     points behind one of ``hulls`` (:func:`_hull_at`) are hidden (out of the support's denominator)."""
-    vis, hit, _, dist = _evaluate(model, R, t, tree, vp, opt, visible)
+    vis, hit, _, dist = _evaluate(model, R, t, tree, vp, opt, visible or Visibility(model))
     n_vis = int(vis.sum())
     matched = int(hit.sum())
     hidden = 0
@@ -753,13 +772,14 @@ def _model_search(job) -> list:
     centroid = model.points.mean(axis=0)
     reps = _distinct_poses(Rs, ts, order, centroid, opt)
     mine = []
+    visible = Visibility(model)
     for rank, k in enumerate(reps):
         if any(_same_pose(Rs[k], ts[k], I.R_world_model, I.t_world_model, centroid, opt) for I in mine):
             continue                        # would adjust to an instance already found
         kind, i, j = cands[k][2]
         seed_point = model.features.vertices[i].p if kind == "vertex" else model.features.arcs[i].p
         dip = (opt.min_support, [])
-        inst = _refine(model, data, Rs[k], ts[k], seed_point, ropt, tree, False, dip)
+        inst = _refine(model, data, Rs[k], ts[k], seed_point, ropt, tree, False, dip, visible)
         if inst is None:
             continue
         j_orig = ov[j] if kind == "vertex" else oa[j]
@@ -862,10 +882,11 @@ def recognize(models, data: Boundaries3D, features: Features, options=None, pool
     out = []                # the reverse stage for the accepted instances only
     for k, (inst, mi) in enumerate(zip(accepted, accepted_model)):
         model = models[mi]
+        visible = Visibility(model)
         res = _reverse(model, D, vp, inst.R_world_model, inst.t_world_model, opt, visible)
         better = None if res is None else _instance(model, res[0], res[1], tree, vp, opt,
                                                     inst.iterations + res[2],
-                                                    [h for h in hulls[:k] if h is not None])
+                                                    [h for h in hulls[:k] if h is not None], visible)
         out.append(inst if better is None else replace(better, seed=inst.seed, candidates=inst.candidates,
                                                        rival=inst.rival))
     return out

@@ -23,7 +23,7 @@ from lp.errors import InputError
 from lp.rotations import check_rotation
 from lp.recognition.data import Arc, Boundaries3D, Features, Model, Vertex, unit
 
-__all__ = ["SMOOTH_DEG", "MODEL_FORMAT", "MODEL_VERSION", "visible_mask", "model_from_shape", "model_from_part",
+__all__ = ["SMOOTH_DEG", "MODEL_FORMAT", "MODEL_VERSION", "visible_mask", "Visibility", "model_from_shape", "model_from_part",
            "model_from_step", "model_from_stereo", "save_model", "load_model", "load_any", "visible"]
 
 #: two faces whose normals along their common edge differ by less than this (degrees) at every
@@ -324,15 +324,45 @@ def visible_mask(p_world: np.ndarray, n_world: np.ndarray, viewpoints: np.ndarra
     eq. 3 on moved points: (..., 3) positions, (..., 2, 3) normals (NaN rows allowed), (V, 3)
     viewpoints → (...) bool. A point is visible when, for every viewpoint C, one of its finite
     normals n has ``n · (C − p) > 0``; a point with no finite normal, or no viewpoint, is visible."""
-    shape = p_world.shape[:-1]
     if len(viewpoints) == 0:
-        return np.ones(shape, bool)
-    finite = ~np.isnan(n_world[..., 0])                                 # (..., 2)
-    nz = np.where(finite[..., None], n_world, 0.0)
-    np_ = np.sum(nz * p_world[..., None, :], axis=-1)                   # n · p, (..., 2)
-    nc = nz @ viewpoints.T                                              # n · C, (..., 2, V)
-    facing = (nc > np_[..., None]) & finite[..., None]
-    return np.all(np.any(facing, axis=-2), axis=-1) | ~np.any(finite, axis=-1)
+        return np.ones(p_world.shape[:-1], bool)
+    return _facing(_normal_tables(p_world, n_world), viewpoints)
+
+
+def _normal_tables(p, n) -> tuple:
+    """(finite (..., 2), normals with NaN rows zeroed (..., 2, 3), n · p (..., 2), no finite normal (...))."""
+    finite = ~np.isnan(n[..., 0])
+    nz = np.where(finite[..., None], n, 0.0)
+    return finite, nz, np.sum(nz * p[..., None, :], axis=-1), ~np.any(finite, axis=-1)
+
+
+def _facing(tables, viewpoints) -> np.ndarray:
+    """Eq. 3 from :func:`_normal_tables` and (V, 3) viewpoints in the same frame."""
+    finite, nz, np_, none = tables
+    facing = (nz @ viewpoints.T > np_[..., None]) & finite[..., None]   # n · C > n · p, (..., 2, V)
+    return np.all(np.any(facing, axis=-2), axis=-1) | none
+
+
+class Visibility:
+    """:func:`visible` of one model at many poses, cheaper: the normals' tables are computed once and
+    the test ``n · (C − p) > 0``, which a rigid motion does not change, is made in the model frame
+    with the viewpoints moved there (``C_model = R_world_modelᵀ (C − t_world_model)``). The same
+    answer as :func:`visible` up to round-off (a face within round-off of edge-on may differ)."""
+
+    def __init__(self, model: Model):
+        self.model = model
+        self.tables = _normal_tables(np.asarray(model.points, float), np.asarray(model.normals, float))
+
+    def __call__(self, model: Model, R_world_model, t_world_model, viewpoints) -> np.ndarray:
+        """The (P,) bool of :func:`visible`; ``model`` must be the one given at construction (the
+        signature of :func:`visible`, so that either can be passed where one is expected)."""
+        if model is not self.model:
+            raise ValueError("Visibility: called with another model than it was built for")
+        vp = np.asarray(viewpoints, float).reshape(-1, 3)
+        if len(vp) == 0:
+            return np.ones(len(self.model.points), bool)
+        R = np.asarray(R_world_model, float).reshape(3, 3)
+        return _facing(self.tables, (vp - np.asarray(t_world_model, float).reshape(3)) @ R)
 
 
 # ------------------------------------------------------------------------------------------------

@@ -114,7 +114,7 @@ class Recognition:
 
 
 def recognize_stereo(models, left_image=None, right_image=None, left_camera=None, right_camera=None,
-                     options: RecognitionOptions | None = None, boundaries=None) -> Recognition:
+                     options: RecognitionOptions | None = None, boundaries=None, pool=None) -> Recognition:
     """Recognise ``models`` (list of :class:`lp.recognition.data.Model`) in a stereo pair.
 
     Either the two images with their calibrated cameras (3D boundaries by
@@ -122,7 +122,9 @@ def recognize_stereo(models, left_image=None, right_image=None, left_camera=None
     :class:`lp.recognition.data.Boundaries3D`, e.g. from :func:`lp.recognition.stereo.read_points_csv`;
     the images are then not used). Features by :func:`lp.recognition.features.extract_features`,
     instances by :func:`lp.recognition.matching.recognize`. ValueError for no models;
-    the stages' own errors (:class:`lp.errors.InputError`) for bad images or cameras.
+    the stages' own errors (:class:`lp.errors.InputError`) for bad images or cameras. ``pool``: None,
+    or an executor (``concurrent.futures``, e.g. ``ProcessPoolExecutor(2)``) that the three stages
+    share out work to (right image, segments, models); the result is the same.
     """
     from lp.recognition.features import extract_features
     from lp.recognition.matching import recognize
@@ -135,12 +137,12 @@ def recognize_stereo(models, left_image=None, right_image=None, left_camera=None
     if boundaries is None:
         from lp.recognition.stereo import stereo_boundaries
 
-        boundaries = stereo_boundaries(left_image, right_image, left_camera, right_camera, opt.stereo)
+        boundaries = stereo_boundaries(left_image, right_image, left_camera, right_camera, opt.stereo, pool)
         times["stereo"] = time.perf_counter() - t0
     t1 = time.perf_counter()
-    feats = extract_features(boundaries, opt.features)
+    feats = extract_features(boundaries, opt.features, pool)
     t2 = time.perf_counter()
-    found = recognize(list(models), boundaries, feats, opt.matching)
+    found = recognize(list(models), boundaries, feats, opt.matching, pool)
     t3 = time.perf_counter()
     times.update(features=t2 - t1, matching=t3 - t2, total=t3 - t0)
     return Recognition(found, list(models), boundaries, feats, times)

@@ -739,7 +739,7 @@ def _right_support(R: _Side, P, tol: float) -> float:
 
 
 def stereo_boundaries(left_image, right_image, left_camera, right_camera,
-                      options: StereoOptions | None = None) -> Boundaries3D:
+                      options: StereoOptions | None = None, pool=None) -> Boundaries3D:
     """The 3D B-rep of a calibrated stereo pair (module docstring).
 
     ``left_image``, ``right_image``: numpy arrays (uint8 gray or BGR) of the sizes of their cameras;
@@ -750,11 +750,16 @@ def stereo_boundaries(left_image, right_image, left_camera, right_camera,
     median depth Z of the points (f the mean focal length, B the baseline; the normal-case depth σ),
     ``source`` ``"stereo"``. Raises :class:`StereoError` for no edges, a camera without intrinsics or
     image size, an image of the wrong size, coincident projection centres.
+
+    ``pool``: None, or an executor (``concurrent.futures``) on which the right image's boundaries are
+    found while the caller does the left image's (the same result).
     """
     o = options or StereoOptions()
     _check_inputs(left_image, right_image, left_camera, right_camera)
+    right_job = None if pool is None else pool.submit(image_boundaries, right_image, o, "right image")
     L = _Side(image_boundaries(left_image, o, "left image"), left_camera)
-    R = _Side(image_boundaries(right_image, o, "right image"), right_camera)
+    R = _Side(image_boundaries(right_image, o, "right image") if right_job is None else right_job.result(),
+              right_camera)
     RL, CL = left_camera.pose.R_cam_world, left_camera.pose.C_world
     RR, CR = right_camera.pose.R_cam_world, right_camera.pose.C_world
     Rrel = RR @ RL.T
