@@ -130,8 +130,8 @@ class Ours:
 
 
 class Baseline:
-    """The stage times of another checkout of lp on the same scenes (benchmarks/recognition_baseline.py
-    in a child process with ``PYTHONPATH`` = that checkout), for ratios measured in the same run."""
+    """The stage times of a checkout of lp on the same scenes (benchmarks/recognition_baseline.py in a
+    child process with ``PYTHONPATH`` = that checkout), for ratios measured in the same run."""
 
     def __init__(self, path):
         import subprocess
@@ -212,8 +212,9 @@ def run(n_scenes=20, kinds=S.SCENE_KINDS, methods=METHODS, tol_mm=2.0, tol_deg=1
     :class:`lp.recognition.matching.MatchOptions` of ours (None: the defaults). ``workers``: ours is run
     once per entry (1: one process; n > 1: a pool of n worker processes), the first entry's results
     scored as "ours", the others' as "ours@n" (same results, their own times). ``baseline``: a path to
-    another checkout of lp whose stage times on the same scenes are measured scene by scene right
-    after ours (:class:`Baseline`), printed as ratios."""
+    another checkout of lp: after each of ours' scenes, that checkout and this one time the scene in
+    two child processes alike (:class:`Baseline`, one process, one thread each), and the ratios of
+    their stage times are printed (medians over the scenes)."""
     centres = _centres()
     runners, skipped = {}, {}
     for m in methods:
@@ -225,7 +226,11 @@ def run(n_scenes=20, kinds=S.SCENE_KINDS, methods=METHODS, tol_mm=2.0, tol_deg=1
                 runners[m] = Peer(m)
         except RuntimeError as e:
             skipped[m] = str(e)
-    base = Baseline(baseline) if baseline is not None and "ours" in runners else None
+    base = mine = None
+    if baseline is not None and "ours" in runners:      # two children alike: the same conditions for both
+        import lp
+
+        base, mine = Baseline(baseline), Baseline(Path(lp.__file__).resolve().parent.parent)
     for m, why in skipped.items():
         log(f"{m}: {why}")
     out = {m: {} for m in runners}
@@ -235,13 +240,14 @@ def run(n_scenes=20, kinds=S.SCENE_KINDS, methods=METHODS, tol_mm=2.0, tol_deg=1
             sc = S.make_scene(kind, seed)
             scenes.append((sc, S.scene_point_cloud(sc, "left", 2)))
         for m, run_m in runners.items():
-            rows, times, after, base_t = [], [], [], []
+            rows, times, after, base_t, mine_t = [], [], [], [], []
             for sc, cloud in scenes:
                 t0 = time.perf_counter()
                 found, raw = run_m(sc, cloud)
                 times.append(time.perf_counter() - t0)
                 if base is not None and m == "ours":
                     base_t.append(base.times(sc))
+                    mine_t.append(mine.times(sc))
                 r = score_scene(sc.truth, found, centres, tol_mm, tol_deg)
                 if kind == "occluded":
                     r["target_recognised"] = score_scene(sc.truth[:1], found, centres, tol_mm, tol_deg)["recognised"] == 1
@@ -258,14 +264,18 @@ def run(n_scenes=20, kinds=S.SCENE_KINDS, methods=METHODS, tol_mm=2.0, tol_deg=1
                     np.column_stack([st, st.sum(axis=1)]), axis=0).tolist()))
                 if base_t:
                     bt = np.array(base_t).reshape(-1, 3)
+                    mt = np.array(mine_t).reshape(-1, 3)
                     out[m][kind]["baseline_stage_time_s_median"] = dict(zip(STAGES + ("total",), np.median(
                         np.column_stack([bt, bt.sum(axis=1)]), axis=0).tolist()))
-                    ratio = np.column_stack([bt, bt.sum(axis=1)]) / np.column_stack([st, st.sum(axis=1)])
+                    out[m][kind]["this_child_stage_time_s_median"] = dict(zip(STAGES + ("total",), np.median(
+                        np.column_stack([mt, mt.sum(axis=1)]), axis=0).tolist()))
+                    ratio = np.column_stack([bt, bt.sum(axis=1)]) / np.column_stack([mt, mt.sum(axis=1)])
                     out[m][kind]["baseline_ratio_median"] = dict(zip(STAGES + ("total",), np.median(ratio, axis=0).tolist()))
             out[m][kind]["load_average_1min"] = os.getloadavg()[0]
             log(_line(m, kind, out[m][kind]) + f"\n        load average (1 min) {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
     if base is not None:
         base.close()
+        mine.close()
     for r in runners.values():
         if getattr(r, "pool", None) is not None:
             r.pool.shutdown()
@@ -356,8 +366,10 @@ def _line(m, kind, s):
                "\n        stage medians over the scenes: " + ", ".join(f"{k} {v:.3f}" for k, v in s["stage_time_s_median"].items())
                + " s")
             + ("" if "baseline_ratio_median" not in s else
-               "\n        baseline medians: " + ", ".join(f"{k} {v:.3f}" for k, v in s["baseline_stage_time_s_median"].items())
-               + " s; median ratio baseline / this, scene by scene: "
+               "\n        in two child processes, scene by scene, medians: baseline " + ", ".join(
+                   f"{k} {v:.3f}" for k, v in s["baseline_stage_time_s_median"].items())
+               + " s; this " + ", ".join(f"{k} {v:.3f}" for k, v in s["this_child_stage_time_s_median"].items())
+               + " s; median ratio baseline / this: "
                + ", ".join(f"{k} {v:.2f}" for k, v in s["baseline_ratio_median"].items())))
 
 

@@ -1,4 +1,4 @@
-"""The stage timer of another checkout of lp (the baseline of ``benchmarks/recognition.py --baseline``).
+"""The stage timer of a checkout of lp (both sides of ``benchmarks/recognition.py --baseline``).
 
 Run as a child process with ``PYTHONPATH`` set to that checkout, so that ``import lp`` is its code:
 it builds the eight models of :data:`lp.recognition.scenes.MODEL_NAMES`, then reads pickled jobs

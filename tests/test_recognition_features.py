@@ -339,3 +339,24 @@ def test_smooth_free_form_curve_gives_arcs_and_no_vertex():
     f = extract_features(Boundaries3D([P], ["curve"]))
     assert f.vertices == [] and len(f.arcs) == 2
     assert np.linalg.norm(f.arcs[0].p - P[0]) < 0.5 and np.linalg.norm(f.arcs[1].p - P[-1]) < 0.5
+
+
+def test_a_pool_gives_the_same_features():
+    """extract_features with an executor (threads here) gives the features it gives without one: the
+    noisy box edges plus a line-arc-line segment (pieces split in the pool, in another order)."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    rng = np.random.default_rng(2)
+    R, t = _rotation(3), np.array([10.0, 20.0, 30.0])
+    _, _, segs, joints = box_boundaries(R=R, t=t)
+    arc = _circle_points([0.0, 0.0, 200.0], [0.0, 0.0, 1.0], 15.0, 0.0, 2.0, 60)
+    segs = [s + rng.normal(0, 0.1, s.shape) for s in segs] + [_line_arc_line()[0] + [0.0, 0.0, 200.0], arc]
+    b = Boundaries3D(segs, ["straight"] * 12 + ["curve", "convex"], joints)
+    f0 = extract_features(b)
+    with ThreadPoolExecutor(2) as pool:
+        f1 = extract_features(b, pool=pool)
+    assert len(f0.vertices) == len(f1.vertices) >= 24 and len(f0.arcs) == len(f1.arcs) >= 2
+    for a, c in zip(f0.vertices, f1.vertices):
+        assert np.array_equal(a.p, c.p) and np.array_equal(a.u1, c.u1) and a.sources == c.sources
+    for a, c in zip(f0.arcs, f1.arcs):
+        assert np.array_equal(a.p, c.p) and a.radius == c.radius and a.source == c.source

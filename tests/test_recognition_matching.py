@@ -500,3 +500,67 @@ def test_max_instances_and_empty_inputs():
     assert recognize([], data, feats) == []
     with pytest.raises(ValueError, match="neighbourhood"):
         recognize(models, data, feats, MatchOptions(neighbourhood=0.0))
+
+
+def _hidden_behind_box(points, lo, hi, viewpoints=VIEWPOINTS):
+    """Which points (k, 3) have a segment to some viewpoint passing through the axis-aligned box
+    [lo, hi] (slab test)."""
+    out = np.zeros(len(points), bool)
+    for C in viewpoints:
+        V = points - C
+        with np.errstate(divide="ignore", invalid="ignore"):
+            a, b = (lo - C) / V, (hi - C) / V
+        s_in = np.nanmax(np.minimum(a, b), axis=1)
+        s_out = np.nanmin(np.maximum(a, b), axis=1)
+        out |= (s_in < s_out) & (s_out > 0) & (s_in < 1)
+    return out
+
+
+def _occluded_box_scene():
+    """A 60 × 40 × 30 box behind a wall (a 100 × 10 × 70 box between it and the viewpoints, its near
+    half hidden): the box's data points and vertices the wall hides are removed."""
+    target, wall = box("target"), box("wall", 100.0, 10.0, 70.0)
+    R_t, t_t = rot([0, 0, 1], 10.0), np.array([-20.0, -10.0, 0.0])
+    R_w, t_w = np.eye(3), np.array([-25.0, -55.0, 0.0])
+    data, feats, truth = render([(target, R_t, t_t), (wall, R_w, t_w)], np.random.default_rng(3), noise=0.05)
+    lo, hi = t_w, t_w + np.array([100.0, 10.0, 70.0])
+    segs = [s[~_hidden_behind_box(s, lo, hi)] for s in data.segments]
+    keep = [i for i, s in enumerate(segs) if len(s) >= 2]
+    data = Boundaries3D([segs[i] for i in keep], [data.kinds[i] for i in keep], viewpoints=VIEWPOINTS)
+    verts = [v for v in feats.vertices if not _hidden_behind_box(v.p[None], lo, hi)[0]]
+    return [target, wall], data, Features(verts, feats.arcs), truth
+
+
+def test_points_hidden_behind_an_accepted_instance_do_not_count_against_support():
+    """Constructed: the wall hides about half of the target box's visible points (measured: 76 of 160
+    matched, 84 hidden). Without the occlusion rule the box is not found (support 0.475 < 0.5); with
+    it, the wall is accepted first, the box's unmatched points behind the wall's hull are hidden, and
+    the box is found where it is (a box has 4 proper symmetries: the moved shapes are compared) with
+    support = matched / (visible − hidden) ≥ 0.9 (every visible point not hidden has its data point)."""
+    models, data, feats, truth = _occluded_box_scene()
+    without = recognize(models, data, feats, MatchOptions(occlusion=False))
+    assert [i.model for i in without] == ["wall"]
+    found = recognize(models, data, feats)
+    assert [i.model for i in found] == ["wall", "target"]
+    tgt = found[1]
+    R, t = truth[0][1:]
+    moved = models[0].points @ tgt.R_world_model.T + tgt.t_world_model
+    true = models[0].points @ R.T + t
+    assert np.max(np.min(np.linalg.norm(moved[:, None] - true[None], axis=2), axis=1)) < 0.3
+    assert 0.4 * tgt.visible < tgt.hidden < 0.7 * tgt.visible
+    assert tgt.support == pytest.approx(tgt.matched / (tgt.visible - tgt.hidden))
+    assert tgt.support > 0.9 and tgt.matched / tgt.visible < 0.5
+    assert found[0].hidden == 0
+
+
+def test_a_pool_gives_the_same_instances():
+    """recognize with an executor (here threads) returns what it returns without one."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    models, data, feats, _ = _scene(np.random.default_rng(5))
+    a = recognize(models, data, feats)
+    with ThreadPoolExecutor(2) as pool:
+        b = recognize(models, data, feats, pool=pool)
+    assert [(i.model, i.matched, i.visible) for i in a] == [(i.model, i.matched, i.visible) for i in b]
+    for i, j in zip(a, b):
+        assert np.array_equal(i.R_world_model, j.R_world_model) and np.array_equal(i.t_world_model, j.t_world_model)

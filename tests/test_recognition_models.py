@@ -10,7 +10,7 @@ import pytest
 from lp.errors import InputError
 from lp.recognition.data import Boundaries3D, Features, Vertex
 from lp.recognition.models import (load_any, load_model, model_from_part, model_from_shape, model_from_step,
-                                   model_from_stereo, save_model, visible)
+                                   model_from_stereo, save_model, visible, Visibility)
 
 FIXTURES = Path(__file__).resolve().parent.parent / "fixtures"
 A, B, C = 80.0, 60.0, 40.0   # cadquery's box is centred on the origin
@@ -126,6 +126,26 @@ def test_visible_from_above_hides_the_bottom(box_model):
     mask4 = visible(m, Rx, [0.0, 0.0, 100.0], [[0.0, 0.0, 500.0]])
     assert mask4[np.abs(z + C / 2) < 1e-9].all() and not mask4[top].any()
     assert visible(m, np.eye(3), np.zeros(3), np.zeros((0, 3))).all()
+
+
+def test_visibility_in_the_model_frame_agrees_with_visible(box_model, cq):
+    """Visibility (the test made in the model frame, tables once) gives visible's answer at 200
+    random poses and viewpoint pairs (generic: no face within round-off of edge-on), and the cases
+    above (edge-on faces at the identity pose, no viewpoint); another model is refused."""
+    from lp.rotations import exp_so3
+
+    m = box_model
+    vis = Visibility(m)
+    rng = np.random.default_rng(4)
+    for _ in range(200):
+        R, t = exp_so3(rng.normal(size=3)), rng.normal(size=3) * 50
+        V = rng.normal(size=(2, 3)) * 400
+        assert np.array_equal(vis(m, R, t, V), visible(m, R, t, V))
+    for V in ([[0.0, 0.0, 500.0]], [[-10.0, -600.0, 500.0], [10.0, -600.0, 500.0]], np.zeros((0, 3))):
+        assert np.array_equal(vis(m, np.eye(3), np.zeros(3), V), visible(m, np.eye(3), np.zeros(3), V))
+    other = model_from_shape(cq.Workplane().box(10, 10, 10), "other")
+    with pytest.raises(ValueError):
+        vis(other, np.eye(3), np.zeros(3), [[0.0, 0.0, 500.0]])
 
 
 def test_save_load_round_trip(tmp_path, box_model, bore_model):
