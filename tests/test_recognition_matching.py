@@ -540,7 +540,7 @@ def test_points_hidden_behind_an_accepted_instance_do_not_count_against_support(
     models, data, feats, truth = _occluded_box_scene()
     without = recognize(models, data, feats, MatchOptions(occlusion=False))
     assert [i.model for i in without] == ["wall"]
-    found = recognize(models, data, feats)
+    found = recognize(models, data, feats, MatchOptions(occlusion=True))
     assert [i.model for i in found] == ["wall", "target"]
     tgt = found[1]
     R, t = truth[0][1:]

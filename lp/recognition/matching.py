@@ -81,7 +81,8 @@ class MatchOptions:
 
     - ``min_support``: an instance is accepted when at least this share of its visible model points
       (less the hidden ones, below) pairs with data points not claimed by a better instance;
-    - ``occlusion``: in :func:`recognize`, a visible model point without a data point that lies behind
+    - ``occlusion`` (off by default: no gain on held-out scenes, docs/recognition.md): in
+      :func:`recognize`, a visible model point without a data point that lies behind
       an instance accepted before (the segment from a viewpoint to it passes through the convex hull
       of that instance's model points, entering it more than ``neighbourhood`` before the point) is
       *hidden*, not missing: it leaves the support's denominator. Candidates are then adjusted with
@@ -119,7 +120,7 @@ class MatchOptions:
     polish_mm: float = 0.01
     reverse: bool = True
     min_support: float = 0.5
-    occlusion: bool = True
+    occlusion: bool = False
     adjust_min_support: float = 0.45
     max_instances: int = 10
     duplicate_angle_deg: float = 5.0
