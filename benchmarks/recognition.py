@@ -239,9 +239,11 @@ def run(n_scenes=20, kinds=S.SCENE_KINDS, methods=METHODS, tol_mm=2.0, tol_deg=1
         for seed in range(first_seed, first_seed + n_scenes):
             sc = S.make_scene(kind, seed)
             scenes.append((sc, S.scene_point_cloud(sc, "left", 2)))
-        for m, run_m in runners.items():
-            rows, times, after, base_t, mine_t = [], [], [], [], []
-            for sc, cloud in scenes:
+        acc = {m: ([], [], []) for m in runners}             # rows, times, after
+        base_t, mine_t = [], []
+        for sc, cloud in scenes:        # every method on a scene in turn: the same load for each
+            for m, run_m in runners.items():
+                rows, times, after = acc[m]
                 t0 = time.perf_counter()
                 found, raw = run_m(sc, cloud)
                 times.append(time.perf_counter() - t0)
@@ -252,17 +254,24 @@ def run(n_scenes=20, kinds=S.SCENE_KINDS, methods=METHODS, tol_mm=2.0, tol_deg=1
                 if kind == "occluded":
                     r["target_recognised"] = score_scene(sc.truth[:1], found, centres, tol_mm, tol_deg)["recognised"] == 1
                 rows.append(r)
-                if refine is not None and raw is not None:
+                if refine is not None and raw is not None and m == "ours":
                     ref = refine(sc, raw)
                     after += score_scene(sc.truth, [(i.model, i.R_world_model, i.t_world_model) for i in ref],
                                          centres, tol_mm, tol_deg)["errors"]
+        for m, run_m in runners.items():
+            rows, times, after = acc[m]
             out[m][kind] = _summary(rows, times, after if refine is not None and m == "ours" else None)
             if m.startswith("ours"):
                 st = np.array(run_m.stage_times[-len(scenes):]).reshape(-1, 3)
                 out[m][kind]["stage_time_s_mean"] = dict(zip(STAGES, st.mean(axis=0).tolist()))
                 out[m][kind]["stage_time_s_median"] = dict(zip(STAGES + ("total",), np.median(
                     np.column_stack([st, st.sum(axis=1)]), axis=0).tolist()))
-                if base_t:
+                if m != "ours" and "ours" in runners:   # the pool's speed-up, scene by scene
+                    s1 = np.array(runners["ours"].stage_times[-len(scenes):]).reshape(-1, 3)
+                    q = np.column_stack([s1, s1.sum(axis=1)]) / np.column_stack([st, st.sum(axis=1)])
+                    out[m][kind]["speedup_vs_one_process_median"] = dict(zip(STAGES + ("total",),
+                                                                             np.median(q, axis=0).tolist()))
+                if base_t and m == "ours":
                     bt = np.array(base_t).reshape(-1, 3)
                     mt = np.array(mine_t).reshape(-1, 3)
                     out[m][kind]["baseline_stage_time_s_median"] = dict(zip(STAGES + ("total",), np.median(
@@ -365,6 +374,9 @@ def _line(m, kind, s):
             + ("" if "stage_time_s_median" not in s else
                "\n        stage medians over the scenes: " + ", ".join(f"{k} {v:.3f}" for k, v in s["stage_time_s_median"].items())
                + " s")
+            + ("" if "speedup_vs_one_process_median" not in s else
+               "\n        median speed-up against one process, scene by scene: " + ", ".join(
+                   f"{k} {v:.2f}" for k, v in s["speedup_vs_one_process_median"].items()))
             + ("" if "baseline_ratio_median" not in s else
                "\n        in two child processes, scene by scene, medians: baseline " + ", ".join(
                    f"{k} {v:.3f}" for k, v in s["baseline_stage_time_s_median"].items())
