@@ -25,10 +25,15 @@ every 2nd pixel), ours the two images. Overlapping peer instances of different m
 more than 30 % of their explained scene points) are resolved to the one explaining more points.
 
 BLAS is pinned to 1 thread (threadpoolctl), OpenCV to 1 thread, OMP_NUM_THREADS=1 (Open3D); the
-machine has 2 cores shared with other jobs, so times are indicative.
+machine has 2 cores shared with other jobs, so times are indicative. Ours' stage times are printed as
+medians over the scenes with the load average; ``--workers 1 2`` runs ours in one process and with a
+pool of 2 worker processes, scene by scene in turn (speed-up printed); ``--baseline CHECKOUT`` also
+times that checkout (e.g. main's) and this one in two child processes alike, for ratios in the same
+run (benchmarks/recognition_baseline.py).
 
     .venv/bin/python benchmarks/recognition.py --scenes 20 --json out/recognition.json
     .venv/bin/python benchmarks/recognition.py --scenes 3 --kinds block occluded --methods ppf
+    .venv/bin/python benchmarks/recognition.py --kinds cluttered --methods ours --workers 1 2 --baseline /work/main
 """
 from __future__ import annotations
 
