@@ -342,3 +342,68 @@ def test_segments_and_overlay_of_grey_alpha_and_16_bit_photographs():
         assert e.shape == ref.shape and np.abs(e - ref).max() < 0.05
         ov = overlay_segments(img, detect_segments(img), {})
         assert ov.shape == (120, 160, 3) and ov.dtype == np.uint8
+
+
+def _half_pixel_draws(name, segs, used, draws, seed):
+    """``draws`` copies of the clustered segments ``segs`` (their directions as labels, from ``used``) with
+    0.5 px Gaussian noise on both coordinates of every endpoint, σ = 0.5 px stated."""
+    lab = [Segment(segs[i].view, segs[i].p1, segs[i].p2, a, None, segs[i].where) for a, idx in used.items() for i in idx]
+    for k in range(draws):
+        rng = np.random.default_rng(seed + k)
+        yield CalibrationData(points={}, size=(640, 480), sigma_px=0.5, segments=[
+            Segment(s.view, s.p1 + rng.normal(0, 0.5, 2), s.p2 + rng.normal(0, 0.5, 2), s.direction, None, s.where)
+            for s in lab])
+
+
+def _radius_sf(C, r, n=20000):
+    """P(|e| > r) for e ~ N(0, C) in 2D (the radius of a correlated 2D normal), by quadrature over the angle:
+    (1 / (2π √det C)) ∫ exp(−r² q(θ) / 2) / q(θ) dθ with q(θ) = cos²θ / w1 + sin²θ / w2 (w the eigenvalues of C)."""
+    w = np.linalg.eigvalsh(C)
+    th = (np.arange(n) + 0.5) * (2 * np.pi / n)
+    q = np.cos(th) ** 2 / w[0] + np.sin(th) ** 2 / w[1]
+    return float(np.mean(np.exp(-0.5 * r * r * q) / q) / np.sqrt(w[0] * w[1]))
+
+
+def test_line_rich_room_corner_through_the_image_path_and_with_half_pixel_endpoint_noise():
+    """Issue 21's evidence on the line-rich room corner (lp.calibration.simulate.render_line_rich: floor and two
+    walls covered by a weave of 15 mm stripes in 1 m blocks, 640 × 480, f = 520 px, k1 = −0.03, principal
+    point (+7, −5) px off the centre): what ``lp calibrate lines --image`` runs (LSD, unlabelled clustering,
+    linear start, the refinement with k1 free; σ = 0.5 px a priori), then 0.5 px of Gaussian noise on both
+    coordinates of every kept endpoint (the clustered directions as labels), refined again.
+
+    Measured (benchmarks/one_photo_calibration.py --scenes room): about 1100 segments, a priori σ(f) 0.097 %,
+    σ(u0, v0) (0.67, 0.61) px at 0.5 px: the bounds (f 0.5 %, principal point 3 px) are 5.2 σ and about
+    4.6 σ, and the test asserts that they are (≥ 4.8 σ for f; P(|e| > 3 px) < 2.5e-5 for the principal point
+    with its predicted covariance, 2.0e-5 measured). False-failure probability: 2e-7 (f, normal) + < 2.5e-5
+    (the principal point's radius) for the one draw (docs/testing.md's ledger; more draws would not fit the
+    suite's budget: the benchmark runs them, ``--draws``). The clean run is
+    deterministic (fixed render seed). The command line itself runs on a rendered photograph in
+    test_cli_segments_from_a_rendered_photograph_with_overlay and test_cli_box_of_boxes_photograph_with_overlay
+    (its precision report on a thousand segments costs minutes and gigabytes: docs/calibration.md)."""
+    from lp.calibration.lines import detect_segments
+    from lp.calibration.simulate import line_rich_camera, render_line_rich
+
+    cam = line_rich_camera("room")
+    img = render_line_rich("room", cam, rng=np.random.default_rng(5))
+    segs = detect_segments(img, view="room", source="room.png")
+    opt = SolveOptions(method="gn", xtol=1e-6, max_iterations=50)
+    clean = calibrate_lines_ml(CalibrationData(points={}, segments=segs, size=(640, 480), sigma_px=0.5), terms=("k1",),
+                               scale_by_sigma0=False, options=opt, with_report=False)
+    i, t = clean.intrinsics, cam.intrinsics
+    assert abs(i.fx - t.fx) < 0.005 * t.fx  # clean: measured −0.055 %
+    assert np.hypot(i.cx - t.cx, i.cy - t.cy) < 3.0  # clean: measured 0.69 px
+    used = clean.details["views"]["room"]["segments_used"]
+    assert all(len(v) >= 250 for v in used.values()), {a: len(v) for a, v in used.items()}  # 416 / 359 / 325
+    for d in _half_pixel_draws("room", segs, used, 1, 2100):
+        res = calibrate_lines_ml(d, terms=("k1",), scale_by_sigma0=False, options=opt, with_report=False)
+        i, rr = res.intrinsics, res.refinement
+        assert rr.converged
+        sf = rr.sigma["fx"] / i.fx
+        iv = next(v for v in rr.solution.analyzed.vars if isinstance(v, IntrinsicsVar))
+        idx = np.asarray(rr.solution.analyzed.full_index(iv))[[2, 3]]
+        C = rr.solution.covariance(False)[np.ix_(idx, idx)]
+        # the bounds are wide against the predicted σ: the test could fail for a wrong estimator only
+        assert 0.005 / sf > 4.8 and _radius_sf(C, 3.0) < 2.5e-5, (sf, C)
+        # false-failure probability 2e-7 (f, normal) + < 2.5e-5 (principal point radius)
+        assert abs(i.fx - t.fx) < 0.005 * t.fx
+        assert np.hypot(i.cx - t.cx, i.cy - t.cy) < 3.0
