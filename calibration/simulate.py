@@ -384,6 +384,19 @@ def manhattan_data(camera: Camera, n_per_axis: int = 12, sigma: float = 0.0, rng
                            sigma_px=sigma if sigma > 0 else 1.0)
 
 
+def _sample_rays(camera: Camera, s: int):
+    """World directions (rows, not normalised) of the ``s`` × ``s`` samples of every pixel, row-major over the
+    supersampled canvas (H·s, W·s), through the camera's distortion (every sample undistorted)."""
+    intr = camera.intrinsics
+    W, H = intr.width, intr.height
+    off = (np.arange(s) + 0.5) / s - 0.5
+    u = (np.arange(W)[:, None] + off[None, :]).reshape(-1)
+    v = (np.arange(H)[:, None] + off[None, :]).reshape(-1)
+    uu, vv = np.meshgrid(u, v)
+    x, y = intr.normalized_from_pixels(np.column_stack([uu.ravel(), vv.ravel()]))
+    return np.column_stack([x, y, np.ones_like(x)]) @ camera.pose.R_cam_world
+
+
 def room_corner_camera(f: float = 600.0, width: int = 640, height: int = 480, k1: float = 0.0, cx=None, cy=None,
                        C=(2200.0, 1800.0, 1500.0), target=(300.0, 250.0, 200.0), name: str = "room") -> Camera:
     """A camera inside the room [0, 3000]³ looking into its corner at the origin (all three axes receding)."""
@@ -405,13 +418,8 @@ def render_room_corner(camera: Camera, tile: float = 250.0, supersample: int = 3
     intr = camera.intrinsics
     W, H = intr.width, intr.height
     s = int(supersample)
-    off = (np.arange(s) + 0.5) / s - 0.5
-    u = (np.arange(W)[:, None] + off[None, :]).reshape(-1)
-    v = (np.arange(H)[:, None] + off[None, :]).reshape(-1)
-    uu, vv = np.meshgrid(u, v)
-    x, y = intr.normalized_from_pixels(np.column_stack([uu.ravel(), vv.ravel()]))
-    R, C = camera.pose.R_cam_world, camera.pose.C_world
-    d = np.column_stack([x, y, np.ones_like(x)]) @ R  # world directions (rows): Rᵀ (x, y, 1)
+    C = camera.pose.C_world
+    d = _sample_rays(camera, s)  # world directions (rows): Rᵀ (x, y, 1)
     best = np.full(len(d), np.inf)
     val = np.full(len(d), 128.0)
     levels = {0: (60.0, 200.0), 1: (90.0, 225.0), 2: (40.0, 170.0)}
@@ -524,13 +532,8 @@ def _ground_canvas(camera: Camera, s: int, tile: float, levels, sky: float, exte
     ``sky`` where the ray misses it; rays through the camera's distortion (every sample undistorted)."""
     intr = camera.intrinsics
     W, H = intr.width, intr.height
-    off = (np.arange(s) + 0.5) / s - 0.5
-    u = (np.arange(W)[:, None] + off[None, :]).reshape(-1)
-    v = (np.arange(H)[:, None] + off[None, :]).reshape(-1)
-    uu, vv = np.meshgrid(u, v)
-    x, y = intr.normalized_from_pixels(np.column_stack([uu.ravel(), vv.ravel()]))
-    R, C = camera.pose.R_cam_world, camera.pose.C_world
-    d = np.column_stack([x, y, np.ones_like(x)]) @ R
+    C = camera.pose.C_world
+    d = _sample_rays(camera, s)
     with np.errstate(divide="ignore", invalid="ignore"):
         lam = -C[2] / d[:, 2]
     P = C[None, :2] + lam[:, None] * d[:, :2]
@@ -610,19 +613,6 @@ def weave_grey(P, k: int, side: int, stripe: float, block: float, phase: int = 0
     across = np.where(blk == 0, a, b)
     lo, hi = WEAVE_LEVELS[(k, side)]
     return np.where(np.floor(across / stripe) % 2 == 0, lo, hi)
-
-
-def _sample_rays(camera: Camera, s: int):
-    """World directions (rows, not normalised) of the ``s`` × ``s`` samples of every pixel, row-major over the
-    supersampled canvas (H·s, W·s), through the camera's distortion (every sample undistorted)."""
-    intr = camera.intrinsics
-    W, H = intr.width, intr.height
-    off = (np.arange(s) + 0.5) / s - 0.5
-    u = (np.arange(W)[:, None] + off[None, :]).reshape(-1)
-    v = (np.arange(H)[:, None] + off[None, :]).reshape(-1)
-    uu, vv = np.meshgrid(u, v)
-    x, y = intr.normalized_from_pixels(np.column_stack([uu.ravel(), vv.ravel()]))
-    return np.column_stack([x, y, np.ones_like(x)]) @ camera.pose.R_cam_world
 
 
 def render_weave(camera: Camera, planes=(), boxes=(), stripe: float = 20.0, block: float = 1000.0,
