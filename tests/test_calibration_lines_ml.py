@@ -407,3 +407,20 @@ def test_line_rich_room_corner_through_the_image_path_and_with_half_pixel_endpoi
         # false-failure probability 2e-7 (f, normal) + < 2.5e-5 (principal point radius)
         assert abs(i.fx - t.fx) < 0.005 * t.fx
         assert np.hypot(i.cx - t.cx, i.cy - t.cy) < 3.0
+
+
+def test_weave_stripes_turn_by_90_degrees_from_block_to_block():
+    """lp.calibration.simulate.weave_grey on the floor (normal Z): inside a block the grey changes across the
+    stripes only, the stripes of the next block run the other way, and the faces' grey pairs differ."""
+    from lp.calibration.simulate import WEAVE_LEVELS, weave_grey
+
+    def g(x, y, phase=0):
+        return float(weave_grey(np.array([[x, y, 0.0]]), 2, 1, 10.0, 100.0, phase)[0])
+
+    lo, hi = WEAVE_LEVELS[(2, 1)]
+    # block (0, 0): stripes across x (edges along Y)
+    assert g(5, 5) == g(5, 95) == lo and g(15, 5) == g(15, 95) == hi
+    # block (1, 0): stripes across y (edges along X)
+    assert g(105, 5) == g(195, 5) == lo and g(105, 15) == g(195, 15) == hi
+    assert g(5, 5, phase=1) == g(95, 5, phase=1)  # the phase swaps the blocks' orientation
+    assert len(set(WEAVE_LEVELS.values())) == 6
