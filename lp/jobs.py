@@ -327,6 +327,9 @@ class _client:
         import dask
         from distributed import Client, LocalCluster
 
+        # distributed sets OMP_NUM_THREADS and friends in this process's environment for the workers it
+        # spawns; the caller's environment is put back on exit
+        self.environ = dict(os.environ)
         self.config = dask.config.set({"distributed.scheduler.allowed-failures": int(self.retries)})
         self.config.__enter__()
         if self.address is None:
@@ -337,7 +340,7 @@ class _client:
             try:
                 self.client = Client(self.address, timeout=10)
             except OSError as exc:
-                self.config.__exit__(None, None, None)
+                self.__exit__(None, None, None)
                 raise InputError(None, "--scheduler", f"cannot reach {self.address}: {_one_line(exc)}") from None
         return self.client
 
@@ -349,4 +352,9 @@ class _client:
                 self.cluster.close()
         finally:
             self.config.__exit__(None, None, None)
+            for k in [k for k in os.environ if k not in self.environ]:
+                del os.environ[k]
+            for k, v in self.environ.items():
+                if os.environ.get(k) != v:
+                    os.environ[k] = v
         return False

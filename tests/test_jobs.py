@@ -152,3 +152,11 @@ def test_batches_give_the_same_results():
     assert [r.value for r in one] == [r.value for r in batched] and [r.index for r in batched] == list(range(9))
     failing = run_jobs(h.fail_some, [{4}] * 6, workers=2, batch_size=3, progress=False)
     assert [r.status for r in failing] == ["ok", "ok", "ok", "ok", "error", "ok"]
+
+
+def test_the_callers_environment_is_left_as_it_was():
+    import os
+
+    before = dict(os.environ)
+    run_jobs(h.noisy_solve, [1] * 2, workers=2, progress=False)
+    assert dict(os.environ) == before
