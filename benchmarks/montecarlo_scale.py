@@ -54,6 +54,8 @@ def main(argv=None) -> int:
     p.add_argument("--trials", type=int, default=1000)
     p.add_argument("--scene", default=str(ROOT / "fixtures" / "table11.toml"), type=lambda x: str(Path(x).resolve()))
     p.add_argument("--baseline", metavar="PYTHON", help="a python whose lp is the checkout to compare with")
+    p.add_argument("--repeats", type=int, default=1,
+                   help="run the modes this many times, interleaved (the host is noisy); medians are printed")
     args = p.parse_args(argv)
 
     from importlib.metadata import version
@@ -80,18 +82,28 @@ def main(argv=None) -> int:
     for n in (1, 2):
         modes.append((f"Dask, {n} worker{'s' if n > 1 else ''} (cluster started before)", None, n))
     modes.append(("lp montecarlo --workers 2 (cluster start included)", ["--workers", "2"], None))
-    for name, extra, cluster_workers in modes:
-        js = tmp / f"{len(rows)}.json"
-        if cluster_workers is None:
-            wall, cpu, rc, err = run(lp + extra + ["--json", str(js)])
-        else:
-            with LocalCluster(n_workers=cluster_workers, threads_per_worker=1, processes=True, dashboard_address=None,
-                              silence_logs=logging.ERROR) as cluster:
-                wall, cpu, rc, err = run(lp + ["--scheduler", cluster.scheduler_address, "--json", str(js)])
-        rows.append((name, wall, cpu, rc, err))
-        if rc == 0:
-            docs[name] = json.loads(js.read_text())
-    print(f"\n| mode | wall s | CPU s (client) | per trial, median ms | a worker's first trial s | trials/s |")
+    walls: dict = {}
+    for rep in range(args.repeats):
+        for name, extra, cluster_workers in modes:
+            js = tmp / f"{name[:8].replace(' ', '_')}-{rep}.json"
+            if cluster_workers is None:
+                wall, cpu, rc, err = run(lp + extra + ["--json", str(js)])
+            else:
+                with LocalCluster(n_workers=cluster_workers, threads_per_worker=1, processes=True,
+                                  dashboard_address=None, silence_logs=logging.ERROR) as cluster:
+                    wall, cpu, rc, err = run(lp + ["--scheduler", cluster.scheduler_address, "--json", str(js)])
+            walls.setdefault(name, []).append(wall)
+            if rep == 0:
+                rows.append((name, wall, cpu, rc, err))
+            if rc == 0:
+                docs[name] = json.loads(js.read_text())
+    if args.repeats > 1:
+        import statistics
+
+        rows = [(n, statistics.median(walls[n]) if n in walls else w, c, rc, e) for n, w, c, rc, e in rows]
+        print("# walls per mode over the repeats (s): "
+              + "; ".join(f"{n}: {', '.join(f'{w:.1f}' for w in ws)}" for n, ws in walls.items()))
+    print(f"\n| mode | wall s{' (median)' if args.repeats > 1 else ''} | CPU s (client, first run) | per trial, median ms | a worker's first trial s | trials/s |")
     print("|---|---:|---:|---:|---:|---:|")
     for name, wall, cpu, rc, err in rows:
         d = docs.get(name)

@@ -150,7 +150,10 @@ def _one_line(exc: BaseException) -> str:
     return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
 
 
-def _call(fn, index, item):
+_NONE = object()
+
+
+def _call(fn, index, item, shared=_NONE):
     """Run one job on a worker: (status, value, error, seconds, worker)."""
     worker = "local"
     try:
@@ -162,7 +165,7 @@ def _call(fn, index, item):
     t0 = time.perf_counter()
     try:
         with blas_threads(1):
-            value = fn(index, item)
+            value = fn(index, item) if shared is _NONE else fn(index, item, shared)
     except Exception as exc:  # a failed job is a result of the run, not its end
         return "error", None, _one_line(exc), time.perf_counter() - t0, worker
     return "ok", value, None, time.perf_counter() - t0, worker
@@ -172,7 +175,7 @@ def _alarm(signum, frame):
     raise JobTimeout("the job ran longer than its time limit")
 
 
-def _run_here(fn, items, job_timeout, bar) -> list:
+def _run_here(fn, items, job_timeout, bar, shared=_NONE) -> list:
     use_alarm = job_timeout is not None and threading.current_thread() is threading.main_thread()
     old = signal.signal(signal.SIGALRM, _alarm) if use_alarm else None
     results = []
@@ -182,7 +185,7 @@ def _run_here(fn, items, job_timeout, bar) -> list:
             try:
                 if use_alarm:
                     signal.setitimer(signal.ITIMER_REAL, float(job_timeout))
-                status, value, error, seconds, worker = _call(fn, i, item)
+                status, value, error, seconds, worker = _call(fn, i, item, shared)
             except JobTimeout:
                 status, value, error, seconds, worker = ("timeout", None, f"longer than {job_timeout:g} s",
                                                          time.perf_counter() - t0, "local")
@@ -199,16 +202,17 @@ def _run_here(fn, items, job_timeout, bar) -> list:
     return results
 
 
-def _call_batch(fn, start, items) -> list:
+def _call_batch(fn, start, items, shared=_NONE) -> list:
     """Run jobs ``start``, ``start + 1``, ... of one task on a worker: a list of :func:`_call` tuples."""
-    return [_call(fn, start + k, item) for k, item in enumerate(items)]
+    return [_call(fn, start + k, item, shared) for k, item in enumerate(items)]
 
 
-def _run_dask(fn, items, client, job_timeout, bar, batch_size: int) -> list:
+def _run_dask(fn, items, client, job_timeout, bar, batch_size: int, shared=_NONE) -> list:
     token = uuid.uuid4().hex[:12]
     starts = list(range(0, len(items), batch_size))
-    futures = [client.submit(_call_batch, fn, a, items[a:a + batch_size], key=f"lp-job-{token}-{a}", pure=False)
-               for a in starts]
+    extra = () if shared is _NONE else (client.scatter(shared, broadcast=True, hash=False),)
+    futures = [client.submit(_call_batch, fn, a, items[a:a + batch_size], *extra, key=f"lp-job-{token}-{a}",
+                             pure=False) for a in starts]
     index = {f.key: t for t, f in enumerate(futures)}
     spans = [(a, min(a + batch_size, len(items))) for a in starts]
     results: list = [None] * len(items)
@@ -277,7 +281,7 @@ def _check_timeouts(client, index, spans, started, job_timeout, results, pending
 
 def run_jobs(fn: Callable[[int, Any], Any], items: Sequence, *, workers: int | None = None,
              scheduler: str | None = None, job_timeout: float | None = None, retries: int = 2,
-             progress: bool = True, desc: str = "jobs", batch_size: int = 1) -> list:
+             progress: bool = True, desc: str = "jobs", batch_size: int = 1, shared=None) -> list:
     """Run ``fn(index, items[index])`` for every item and return the :class:`JobResult` list in
     item order.
 
@@ -288,7 +292,11 @@ def run_jobs(fn: Callable[[int, Any], Any], items: Sequence, *, workers: int | N
     re-runs a job whose worker died before recording it as an error. ``progress`` shows one bar over
     all jobs on a terminal (:func:`lp.progress.progress`). ``batch_size``: jobs per Dask task (many short
     jobs pay the scheduler's per-task cost once per batch; a timed-out or lost task takes its whole
-    batch with it, and its time limit is ``job_timeout`` times the batch's size).
+    batch with it, and its time limit is ``job_timeout`` times the batch's size). ``shared``: a
+    zero-argument callable whose result every job also receives, ``fn(index, item, value)``: it is
+    called once, in this process (while a local cluster starts, in parallel with it), and the value
+    is sent once to every worker (Dask's broadcast scatter): set-up that is the same for all jobs and
+    cheaper to ship than to redo (it must pickle).
 
     Raises :class:`lp.errors.InputError` for a bad ``workers``, ``job_timeout`` or scheduler address,
     and when the scheduler cannot be reached (one line naming it); a job's own exception never
@@ -306,11 +314,36 @@ def run_jobs(fn: Callable[[int, Any], Any], items: Sequence, *, workers: int | N
     bar = progress_bar(total=n, desc=desc, unit="job", enabled=progress)
     with bar:
         if address is None and workers == 1:
-            return _run_here(fn, items, job_timeout, bar)
+            return _run_here(fn, items, job_timeout, bar, _NONE if shared is None else shared())
         if n == 0:
             return []
-        with _client(address, workers, retries) as client:
-            return _run_dask(fn, items, client, job_timeout, bar, max(1, int(batch_size)))
+        starting = _client(address, workers, retries)
+        value = _NONE
+        if shared is not None:  # the shared set-up here while the cluster starts in a thread
+            box: dict = {}
+            t = threading.Thread(target=lambda: box.update(_enter(starting)), daemon=True)
+            t.start()
+            try:
+                value = shared()
+            except BaseException:
+                t.join()
+                starting.close()
+                raise
+            t.join()
+            if "error" in box:
+                starting.close()
+                raise box["error"]
+        with starting as client:
+            return _run_dask(fn, items, client, job_timeout, bar, max(1, int(batch_size)), value)
+
+
+def _enter(starting) -> dict:
+    """Start the client of ``starting`` (a :class:`_client`); ``{"error": exc}`` when that raised."""
+    try:
+        starting.start()
+        return {}
+    except BaseException as exc:  # re-raised in the caller's thread
+        return {"error": exc}
 
 
 class _client:
@@ -319,9 +352,15 @@ class _client:
 
     def __init__(self, address, workers, retries):
         self.address, self.workers, self.retries = address, workers, retries
-        self.cluster = self.client = self.config = None
+        self.cluster = self.client = self.config = self.environ = None
 
     def __enter__(self):
+        if self.client is None:
+            self.start()
+        return self.client
+
+    def start(self):
+        """Start the cluster (if local) and connect; raises InputError for an unreachable scheduler."""
         import logging
 
         import dask
@@ -342,7 +381,11 @@ class _client:
             except OSError as exc:
                 self.__exit__(None, None, None)
                 raise InputError(None, "--scheduler", f"cannot reach {self.address}: {_one_line(exc)}") from None
-        return self.client
+
+    def close(self) -> None:
+        """Close what :meth:`start` opened (nothing when it did not get that far)."""
+        if self.config is not None:
+            self.__exit__(None, None, None)
 
     def __exit__(self, *exc):
         try:
@@ -351,10 +394,13 @@ class _client:
             if self.cluster is not None:
                 self.cluster.close()
         finally:
-            self.config.__exit__(None, None, None)
-            for k in [k for k in os.environ if k not in self.environ]:
-                del os.environ[k]
-            for k, v in self.environ.items():
-                if os.environ.get(k) != v:
-                    os.environ[k] = v
+            if self.config is not None:
+                self.config.__exit__(None, None, None)
+                self.config = None
+            if self.environ is not None:
+                for k in [k for k in os.environ if k not in self.environ]:
+                    del os.environ[k]
+                for k, v in self.environ.items():
+                    if os.environ.get(k) != v:
+                        os.environ[k] = v
         return False

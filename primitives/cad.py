@@ -42,14 +42,14 @@ from lp.camera import Camera, distort_normalized, affine
 from lp.variables import Values, Var
 
 from lp.primitives import csg
-from lp.primitives.curves import (CylinderCylinderCurve, PlaneConeCurve, PlaneCylinderCurve, PlanePlaneLine, PlaneSphereCircle,
-                     SphereSphereCircle, SurfaceCurve, ray_line_t, ray_plane)
+from lp.primitives.curves import (CylinderCylinderCurve, PlaneConeCurve, PlaneCylinderAxialCurve, PlaneCylinderCurve, SurfaceCurve,
+                                  PlaneEllipsoidCurve, PlanePlaneLine, PlaneSphereCircle, SphereSphereCircle)
 from lp.primitives.solids import CylinderVar, FrustumVar, PlaneVar, SphereVar
 from lp.primitives.surfaces import Surface, ops, frame_around, vadd, vcomb, vcross, vdot, vperp, vscale, vsub
 
 __all__ = [
-    "EdgeFeature", "EdgeReport", "UnsupportedEdge", "UnsupportedFace", "PlaneCylinderAxialCurve",
-    "PlaneEllipsoidCurve", "RayCaster", "pixels_from_normalized",
+    "EdgeFeature", "EdgeReport", "UnsupportedEdge", "UnsupportedFace",
+    "RayCaster", "pixels_from_normalized",
     "build_solid", "identify_edges", "hlr", "HLRResult", "export_step", "export_stl", "write_step", "parameter_lines",
     "from_cadquery", "CadModel",
     "ON_SURFACE_REL_TOL", "AGREEMENT_TOL",
@@ -75,106 +75,6 @@ class UnsupportedEdge(ValueError):
 
 class UnsupportedFace(ValueError):
     """A face whose OCC surface type is not plane, cylinder, cone or sphere (:func:`from_cadquery`)."""
-
-
-# ================================================================================================
-# A curve the primitives package does not have: plane ∩ cylinder parametrised by the axial coordinate
-# ================================================================================================
-
-
-class PlaneCylinderAxialCurve(SurfaceCurve):
-    """Plane ∩ cylinder for a plane (nearly) parallel to the cylinder's axis — the case eq. 31
-    (:class:`~lp.primitives.curves.PlaneCylinderCurve`) cannot write, e.g. the vertical lines where a
-    boss crosses a side face of a box. Parametrised by the axial coordinate s from the cylinder's
-    point c (t = s, length units): with n⊥ = n − (n·a) a, ρ = |n⊥|, m = n⊥/ρ, b = a × m,
-
-        cos β(s) = (n·(p0 − c) − s n·a) / (R ρ),
-        P(s) = c + s a + R (cos β m + branch · sin β b).
-
-    Exact for any plane that is not perpendicular to the axis; for n·a = 0 it is the generator line
-    through the two points where the plane's trace cuts the cross-section circle. ``branch`` ±1 picks
-    one of those two lines. Defined in :mod:`lp.primitives.cad` because the boolean of a box and an
-    upright cylinder needs it; it uses the surface parameters of :mod:`lp.primitives.surfaces` like every
-    other intersection curve.
-    """
-
-    kinds = ("plane", "cylinder")
-
-    def __init__(self, plane: Surface, cylinder: Surface, branch: int = 1, name=None):
-        if branch not in (1, -1):
-            raise ValueError("branch must be +1 or -1")
-        super().__init__((plane, cylinder), name)
-        self.branch = branch
-        if name is None:
-            self.name += f" ({'+' if branch > 0 else '-'}, axial)"
-
-    def _extra_key(self):
-        return (self.branch,)
-
-    def _point(self, values, t, center=None):
-        P, C = self._sp(values, 0), self._sp(values, 1)
-        n, p0 = P["normal"], P["point"]
-        c, a, R = C["point"], C["axis"], C["radius"]
-        npp = vperp(n, a)
-        rho = ops.sqrt(vdot(npp, npp))
-        m = vscale(1.0 / rho, npp)
-        b = vcross(a, m)
-        cb = (vdot(n, vsub(p0, c)) - t * vdot(n, a)) / (R * rho)
-        sb = ops.sqrt(1.0 - cb * cb)
-        return vcomb((1.0, c), (t, a), (R * cb, m), (self.branch * R * sb, b))
-
-    def init_t(self, values, origin, directions):
-        C = self._np(values, 1)
-        return ray_line_t(origin, directions, C["point"], C["axis"])
-
-    def t_range(self, values, center=None):
-        raise ValueError(f"{self.name}: its t-range comes from the B-rep edge (EdgeFeature.t_range)")
-
-
-class PlaneEllipsoidCurve(SurfaceCurve):
-    """Plane ∩ ellipsoid (also a spheroid's): the affine image of a plane ∩ unit-sphere circle.
-
-    With the ellipsoid p = c + M x, M = R diag(s), |x| = 1, the plane n·(p − p0) = 0 becomes
-    m·x = δ in sphere space, m = Mᵀn/|Mᵀn|, δ = n·(p0 − c)/|Mᵀn|: the circle of centre δ m and radius
-    sqrt(1 − δ²) there, so
-
-        P(t) = c + M (δ m + sqrt(1 − δ²)(cos t u' + sin t v')),   (u', v') = frame_around(m),
-
-    a 3D ellipse (t: the angle in sphere space from u' ∝ ref × m, ``ref`` the fixed generic direction
-    of :data:`lp.primitives.surfaces.REF_DIRECTION`). Defined in :mod:`lp.primitives.cad` because
-    :mod:`lp.primitives.curves` has no plane ∩ ellipsoid class and a CSG spheroid on a box needs one.
-    """
-
-    kinds = ("plane", "ellipsoid")
-
-    def __init__(self, plane: Surface, ellipsoid: Surface, name=None):
-        super().__init__((plane, ellipsoid), name)
-
-    def _sphere_space(self, values):
-        P, E = self._sp(values, 0), self._sp(values, 1)
-        n, p0 = P["normal"], P["point"]
-        c, cols, sm = E["center"], E["R"], E["semi"]
-        mt = tuple(sm[i] * vdot(cols[i], n) for i in range(3))  # Mᵀ n
-        L = ops.sqrt(vdot(mt, mt))
-        m = vscale(1.0 / L, mt)
-        delta = vdot(n, vsub(p0, c)) / L
-        rho = ops.sqrt(1.0 - delta * delta)
-        u, v = frame_around(m)
-        return c, cols, sm, m, delta, rho, u, v
-
-    def _point(self, values, t, center=None):
-        c, cols, sm, m, delta, rho, u, v = self._sphere_space(values)
-        x = vcomb((delta, m), (rho * ops.cos(t), u), (rho * ops.sin(t), v))
-        return vadd(c, vcomb((sm[0] * x[0], cols[0]), (sm[1] * x[1], cols[1]), (sm[2] * x[2], cols[2])))
-
-    def init_t(self, values, origin, directions):
-        vals = [np.asarray(x, float) for x in values]
-        P = self._np(vals, 0)
-        c, cols, sm, m, delta, rho, u, v = self._sphere_space(vals)
-        X = ray_plane(origin, directions, P["point"], P["normal"], P["point"])
-        Rm = np.column_stack([np.array(col_, float) for col_ in cols])
-        x = (X - np.array(c, float)) @ Rm / np.array(sm, float)
-        return np.arctan2(x @ np.array(v, float), x @ np.array(u, float))
 
 
 # ================================================================================================

@@ -247,7 +247,7 @@ def test_tilted_part_intersection_curves():
 
 
 def test_ellipsoid_on_a_box():
-    """Plane ∩ ellipsoid (cad.PlaneEllipsoidCurve) against OpenCascade's B-spline edges; a spheroid's
+    """Plane ∩ ellipsoid (curves.PlaneEllipsoidCurve) against OpenCascade's B-spline edges; a spheroid's
     equator cut shows the message for an OCC approximation coarser than 1e-6 mm."""
     part = Box("b", 100, 100, 50) | Spheroid("e", 40, 30, 70).rotate((10, 20, 30)).translate((0, 0, 50))
     shape = cad.build_solid(part)

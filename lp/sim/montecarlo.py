@@ -293,16 +293,15 @@ def summarize(scene_path, sigma, layout, outcomes, trials: int | None = None, **
                             converged_trials=ok, sigma0=np.array(sigma0), **extra)
 
 
-def trial_job(index: int, job: tuple):
-    """The job of one trial for :func:`lp.jobs.run_jobs`: ``job = (scene_path, sigma_px, root_seed,
-    stamp)``. The study (:class:`MonteCarloStudy`: simulation, analysis, compiled kernels) is built
-    once per process (:func:`lp.jobs.once`, keyed by the path, its modification ``stamp`` and σ); the
-    trial's noise is :func:`lp.jobs.job_seed` (root_seed, index). Returns ``(outcome, layout)``: the
-    layout only from the call that laid it out (once per process), else None."""
-    from lp.jobs import job_seed, once
+def trial_job(index: int, job: tuple, study: "MonteCarloStudy"):
+    """The job of one trial for :func:`lp.jobs.run_jobs`: ``job = (root_seed,)``, ``study`` the
+    :class:`MonteCarloStudy` every job shares (built once by the caller and sent once to each worker;
+    its problem is analysed, i.e. its kernels loaded, on a worker's first trial). The trial's noise is
+    :func:`lp.jobs.job_seed` (root_seed, index). Returns ``(outcome, layout)``: the layout only from
+    the call that laid it out (once per process), else None."""
+    from lp.jobs import job_seed
 
-    path, sigma, root, stamp = job
-    study = once(("lp.sim.montecarlo", str(path), stamp, sigma), lambda: MonteCarloStudy(path, sigma))
+    (root,) = job
     had_layout = study.layout is not None
     out = study.trial(job_seed(root, index), index)
     return out, (study.layout if not had_layout and study.layout is not None else None)
@@ -355,16 +354,20 @@ def run_montecarlo(scene_path, trials: int, sigma_px: float | None = None, seed:
     sigma = float(sigma_px) if sigma_px is not None else scene_sigma_px(scene_path)
     if not sigma > 0:
         raise LpError(f"{scene_path}: simulate.sigma_px must be positive for a Monte-Carlo study")
-    path = Path(scene_path).resolve()
-    stamp = path.stat().st_mtime_ns
+    studies: list = []
+
+    def build():  # once, here, while a local cluster starts; shipped to the workers
+        studies.append(MonteCarloStudy(scene_path, sigma))
+        return studies[0]
+
     remote = scheduler_address(scheduler) is not None
     n_workers = 1 if workers == 1 and not remote else (workers or default_workers())
     if batch_size is None:
         batch_size = max(1, trials // (20 * max(n_workers, 1)))
     t0 = time.perf_counter()
-    results = run_jobs(trial_job, [(str(path), sigma, int(seed), stamp)] * trials, workers=workers,
-                       scheduler=scheduler, job_timeout=job_timeout, progress=progress, desc="Monte-Carlo",
-                       batch_size=batch_size)
+    results = run_jobs(trial_job, [(int(seed),)] * trials, workers=workers, scheduler=scheduler,
+                       job_timeout=job_timeout, progress=progress, desc="Monte-Carlo", batch_size=batch_size,
+                       shared=build)
     wall = time.perf_counter() - t0
     layout, outcomes = None, []
     for k, r in enumerate(results):
@@ -375,15 +378,13 @@ def run_montecarlo(scene_path, trials: int, sigma_px: float | None = None, seed:
         else:
             outcomes.append(MonteCarloFailure(k, f"{r.status}: {r.error}"))
     if layout is None and any(not isinstance(o, MonteCarloFailure) for o in outcomes):
-        # every worker had the study from an earlier run (this process, or a long-lived cluster's
-        # workers): lay it out here from the first converged trial
-        from lp.jobs import job_seed, once
+        # every worker had laid the study out before (a long-lived cluster's workers): lay it out here
+        # from the first converged trial
+        from lp.jobs import job_seed
 
-        study = once(("lp.sim.montecarlo", str(path), stamp, sigma), lambda: MonteCarloStudy(path, sigma))
-        if study.layout is None:
-            k = next(i for i, o in enumerate(outcomes) if not isinstance(o, MonteCarloFailure))
-            study.trial(job_seed(int(seed), k), k)
-        layout = study.layout
+        k = next(i for i, o in enumerate(outcomes) if not isinstance(o, MonteCarloFailure))
+        studies[0].trial(job_seed(int(seed), k), k)
+        layout = studies[0].layout
     # each trial's own time; a worker's first (its lowest index) carries its set-up
     seconds = [r.seconds for r in results]
     first = {}
