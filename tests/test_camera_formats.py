@@ -105,6 +105,13 @@ def test_colmap_bad_inputs(tmp_path):
         write_colmap(tmp_path / "s", [skewed])
 
 
+def _refused(reader, path, text, match):
+    """``reader`` refuses the file ``path`` written with ``text``, with an InputError matching ``match``."""
+    path.write_text(text)
+    with pytest.raises(InputError, match=match):
+        reader(path)
+
+
 def _system_mrcal():
     py = shutil.which("python3", path="/usr/bin")
     if py is None:
@@ -169,15 +176,9 @@ def test_mrcal_file_as_documented(tmp_path):
     assert cam.name == "cam" and cam.intrinsics.fx == 1761.181055 and cam.intrinsics.k3 == 0.01968883397
     assert cam.intrinsics.p2 == 0.0005275929652 and cam.intrinsics.width == 4000
     text = (tmp_path / "cam.cameramodel").read_text()
-    (tmp_path / "bad.cameramodel").write_text(text.replace("0.0, 0.0, 0.0, ]", "0.1, 0.0, 0.0, ]"))
-    with pytest.raises(InputError, match="non-zero k4"):
-        read_mrcal(tmp_path / "bad.cameramodel")
-    (tmp_path / "bad.cameramodel").write_text(text.replace("LENSMODEL_OPENCV8", "LENSMODEL_CAHVOR"))
-    with pytest.raises(InputError, match="lensmodel: 'LENSMODEL_CAHVOR' is not one lp reads"):
-        read_mrcal(tmp_path / "bad.cameramodel")
-    (tmp_path / "bad.cameramodel").write_text("__import__('os').system('true')")
-    with pytest.raises(InputError, match="not an mrcal cameramodel"):
-        read_mrcal(tmp_path / "bad.cameramodel")
+    _refused(read_mrcal, tmp_path / "bad.cameramodel", text.replace("0.0, 0.0, 0.0, ]", "0.1, 0.0, 0.0, ]"), "non-zero k4")
+    _refused(read_mrcal, tmp_path / "bad.cameramodel", text.replace("LENSMODEL_OPENCV8", "LENSMODEL_CAHVOR"), "lensmodel: 'LENSMODEL_CAHVOR' is not one lp reads")
+    _refused(read_mrcal, tmp_path / "bad.cameramodel", "__import__('os').system('true')", "not an mrcal cameramodel")
 
 
 def test_ros_camera_info(tmp_path):
@@ -216,15 +217,9 @@ def test_ros_camera_info(tmp_path):
     again = read_ros_camera_info(path)
     np.testing.assert_array_equal(again.vector(), intr.vector())
     text = (tmp_path / "ost.yaml").read_text()
-    (tmp_path / "bad.yaml").write_text(text.replace("plumb_bob", "equidistant"))
-    with pytest.raises(InputError, match="distortion_model: 'equidistant' is not one lp reads"):
-        read_ros_camera_info(tmp_path / "bad.yaml")
-    (tmp_path / "bad.yaml").write_text(text.replace("data: [423.06, 0, 340.76, 0, 421.22, 245.07, 0, 0, 1]", "data: [1, 2]"))
-    with pytest.raises(InputError, match="camera_matrix.data: must have 9 numbers"):
-        read_ros_camera_info(tmp_path / "bad.yaml")
-    (tmp_path / "bad.yaml").write_text(text.replace("image_width: 640\n", ""))
-    with pytest.raises(InputError, match="image_width: missing"):
-        read_ros_camera_info(tmp_path / "bad.yaml")
+    _refused(read_ros_camera_info, tmp_path / "bad.yaml", text.replace("plumb_bob", "equidistant"), "distortion_model: 'equidistant' is not one lp reads")
+    _refused(read_ros_camera_info, tmp_path / "bad.yaml", text.replace("data: [423.06, 0, 340.76, 0, 421.22, 245.07, 0, 0, 1]", "data: [1, 2]"), "camera_matrix.data: must have 9 numbers")
+    _refused(read_ros_camera_info, tmp_path / "bad.yaml", text.replace("image_width: 640\n", ""), "image_width: missing")
     rational = text.replace("plumb_bob", "rational_polynomial").replace(
         "cols: 5\n  data: [-0.3277, 0.1130, 0.0008, -0.0003, 0]", "cols: 8\n  data: [-0.3277, 0.1130, 0.0008, -0.0003, 0, 0, 0, 0]")
     (tmp_path / "r.yaml").write_text(rational)
