@@ -87,10 +87,24 @@ def main(argv=None) -> int:
             if old.get(name) != new.get(name):
                 print(f"  {old.get(name, '(none)'):45s} -> {new.get(name, '(removed)')}")
         t0 = time.time()
+        py = run([venv / "bin" / "python", "-c", "import platform; print(platform.python_version())"],
+                 capture_output=True, text=True).stdout.strip()
+        text = HEADER.format(date=time.strftime("%Y-%m-%d"), py=py)
+        text += "".join(new[n] + "\n" for n in sorted(new))
+        # the suite checks constraints.txt itself (every requirement pinned): it runs with the new pins in
+        # place, and the old file comes back if it fails (or with --dry-run)
+        previous = CONSTRAINTS.read_text()
+        CONSTRAINTS.write_text(text)
         # the README's test command (.ci/run)
-        test = run([venv / "bin" / "python", "-m", "pytest", "-q", "-n", "auto", "-p", "no:cacheprovider", *args.pytest_args],
-                   cwd=ROOT, env=env, capture_output=True, text=True)
+        try:
+            test = run([venv / "bin" / "python", "-m", "pytest", "-q", "-n", "auto", "-p", "no:cacheprovider",
+                        *args.pytest_args], cwd=ROOT, env=env, capture_output=True, text=True)
+        except BaseException:
+            CONSTRAINTS.write_text(previous)
+            raise
         out = test.stdout + test.stderr
+        if test.returncode or args.dry_run:
+            CONSTRAINTS.write_text(previous)
         if test.returncode:
             failures = [l for l in out.splitlines() if l.startswith(("FAILED", "ERROR"))]
             print("\n".join(failures or out.splitlines()[-60:]))
@@ -100,14 +114,9 @@ def main(argv=None) -> int:
         lines = out.strip().splitlines()
         warn = [k for k, l in enumerate(lines) if "warnings summary" in l]
         print("\n".join(lines[warn[0]:] if warn else lines[-1:]))  # the warnings too, if any
-        py = run([venv / "bin" / "python", "-c", "import platform; print(platform.python_version())"],
-                 capture_output=True, text=True).stdout.strip()
-        text = HEADER.format(date=time.strftime("%Y-%m-%d"), py=py)
-        text += "".join(new[n] + "\n" for n in sorted(new))
         if args.dry_run:
             print(text, end="")
         else:
-            CONSTRAINTS.write_text(text)
             print(f"refresh_pins: wrote {CONSTRAINTS.relative_to(ROOT)} ({len(new)} pins)")
         return 0
     finally:
