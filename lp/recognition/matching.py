@@ -411,12 +411,10 @@ def _adjust(model, sel, tree, D, viewpoints, R, t, opt, visible_fn, dip=None):
             dip[1].append(True)
         pairs = (np.flatnonzero(vis)[hit], idx[hit])
         w = (1.0 - (dist[hit] / radius) ** 2) ** 2 if (opt.tukey and radius > opt.neighbourhood) else ones[:n_hit]
-        fit = _rigid(Pv[hit], D[idx[hit]], w)
-        if fit is None:
+        step = _moved(P, R, t, _rigid(Pv[hit], D[idx[hit]], w))
+        if step is None:
             return None
-        R_new, t_new = fit
-        move = float(np.max(np.linalg.norm(P @ (R_new - R).T + (t_new - t), axis=1)))
-        R, t = R_new, t_new
+        R, t, move = step
         since += move
         if radius <= opt.neighbourhood:
             same = prev_pairs is not None and np.array_equal(prev_pairs[0], pairs[0]) \
@@ -425,6 +423,15 @@ def _adjust(model, sel, tree, D, viewpoints, R, t, opt, visible_fn, dip=None):
                 return R, t, u + 1
             prev_pairs = pairs
     return None
+
+
+def _moved(P, R, t, fit):
+    """``(R_new, t_new, move)`` of a rigid ``fit`` (None when it failed: None), ``move`` the largest
+    displacement (mm) of the model points ``P`` from the pose (R, t) to the new one."""
+    if fit is None:
+        return None
+    R_new, t_new = fit
+    return R_new, t_new, float(np.max(np.linalg.norm(P @ (R_new - R).T + (t_new - t), axis=1)))
 
 
 def _polish(model, tree, poly, viewpoints, R, t, opt, visible_fn, dip=None):
@@ -446,12 +453,10 @@ def _polish(model, tree, poly, viewpoints, R, t, opt, visible_fn, dip=None):
         if dip is not None and int(hit.sum()) < dip[0] * len(q):
             dip[1].append(True)
         feet, _ = _feet(q[hit], D, idx[hit], *poly)
-        fit = _rigid(P[vis][hit], feet, np.ones(len(feet)))
-        if fit is None:
+        step = _moved(P, R, t, _rigid(P[vis][hit], feet, np.ones(len(feet))))
+        if step is None:
             return None
-        R_new, t_new = fit
-        move = float(np.max(np.linalg.norm(P @ (R_new - R).T + (t_new - t), axis=1)))
-        R, t = R_new, t_new
+        R, t, move = step
         since += move
         if move <= opt.polish_mm:
             return R, t, u + 1
@@ -518,8 +523,7 @@ def _reverse(model, D, viewpoints, R, t, opt, visible_fn):
         t_new = S @ (t - c) + c + x[3:]
         if not (np.all(np.isfinite(R_new)) and np.all(np.isfinite(t_new))):
             return None
-        move = float(np.max(np.linalg.norm(P @ (R_new - R).T + (t_new - t), axis=1)))
-        R, t = R_new, t_new
+        R, t, move = _moved(P, R, t, (R_new, t_new))
         if move <= opt.converge_mm:
             return R, t, u + 1
     return None
